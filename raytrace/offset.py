@@ -1,0 +1,28 @@
+"""Shadow-ray origins that neither self-intersect (acne) nor tunnel through walls (leaks).
+
+A hit point computed in float32 is off its triangle's plane by a few units in the last place
+(ulp) of the triangle's largest coordinate, whatever the scene's scale or position. So the
+origin moves along the geometric normal, on the side being shaded, by a fixed number of
+those ulps: scale-free (the same at 1e-4 and at 1e6) and far thinner than any wall.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenes.geometry import TriangleGeometry
+
+OFFSET_ULPS = 32  # hit-point error is a few ulps; 32 leaves a wide margin and is still ~4e-6 relative
+
+
+def face_offsets(geometry: TriangleGeometry) -> np.ndarray:
+    """Per-triangle offset distance: (F,) float32, ``OFFSET_ULPS`` ulps of its largest coordinate."""
+    if geometry.triangle_count == 0:
+        return np.zeros(0, np.float32)
+    largest = np.abs(geometry.vertices[geometry.faces]).reshape(len(geometry.faces), -1).max(axis=1)
+    return (OFFSET_ULPS * np.spacing(np.maximum(largest, np.float32(1e-30)))).astype(np.float32)
+
+
+def offset_origins(points: np.ndarray, geometric_normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Move points (M, 3) along unit geometric normals (M, 3), facing the shaded side, by offsets (M,)."""
+    return (points + geometric_normals * offsets[:, None]).astype(np.float32)

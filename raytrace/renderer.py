@@ -1,0 +1,301 @@
+"""The ray-traced reference renderer.
+
+Primary rays through the pixels (Embree), the shared Phong equation at every hit, shadow
+rays toward every light sample that can contribute. The image is cut into chunks of whole
+pixels with a fixed size, shaded on a thread pool (embreex and numpy release the GIL) and
+assembled in order, so memory stays bounded and the output is bit-identical whatever the
+thread count.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenes.geometry import TriangleGeometry, build_geometry
+from scenes.model import Scene
+from shading.camera import PinholeCamera
+from shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms, n_dot_l
+from shading.image_io import RenderImage
+from shading.lights import light_samplers
+from shading.plan import RenderPlan, make_plan
+from shading.result import RenderResult
+
+from .caster import RayCaster
+from .offset import face_offsets, offset_origins
+
+# Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
+CHUNK_SAMPLE_ELEMENTS = 1 << 19
+MIN_CHUNK_RAYS = 4096
+MAX_CHUNK_RAYS = 1 << 15  # small enough that even a 320×240 image spreads over the threads
+SHADOW_TFAR_SHRINK = np.float32(1 - 2**-16)  # stop just short of the light's own position
+
+
+@dataclass
+class ChunkOutput:
+    """Per-pixel layers and counts of one chunk of pixels."""
+
+    ambient: np.ndarray
+    diffuse: np.ndarray
+    specular: np.ndarray
+    alpha: np.ndarray
+    hits: int
+    shadow_rays: np.ndarray  # (n_lights,) int64
+    seconds: dict = field(default_factory=dict)
+
+
+@dataclass
+class SurfacePoints:
+    """Everything the shading needs at M hit points (float32 unless noted).
+
+    position (M, 3) float64, normal (M, 3) shading normal facing the viewer,
+    geometric (M, 3) face normal facing the viewer, to_viewer (M, 3), ka/kd/ks (M, 3),
+    shininess (M,), offset (M,) shadow-ray offset distance.
+    """
+
+    position: np.ndarray
+    normal: np.ndarray
+    geometric: np.ndarray
+    to_viewer: np.ndarray
+    ka: np.ndarray
+    kd: np.ndarray
+    ks: np.ndarray
+    shininess: np.ndarray
+    offset: np.ndarray
+
+
+def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.ndarray, u: np.ndarray,
+                   v: np.ndarray, ray_dirs: np.ndarray) -> SurfacePoints:
+    """Reconstruct hit points from barycentrics and orient normals two-sided, toward the viewer.
+
+    Smooth faces use the renormalized interpolated vertex normal; where that cancels to
+    (nearly) zero length inside a triangle, the face normal is used instead.
+    """
+    tri = geometry.faces[face]
+    w = np.stack([1 - u.astype(np.float64) - v, u, v], axis=-1)  # (M, 3)
+    verts = geometry.vertices[tri].astype(np.float64)  # (M, 3, 3)
+    position = np.einsum("mk,mkc->mc", w, verts)
+    geometric = geometry.face_normals[face]
+    interp = np.einsum("mk,mkc->mc", w, geometry.vertex_normals[tri].astype(np.float64))
+    length = np.linalg.norm(interp, axis=1)
+    usable = geometry.face_smooth[face] & (length > 1e-6)
+    normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
+    to_viewer = -ray_dirs
+    facing = np.einsum("ij,ij->i", geometric, to_viewer) >= 0
+    sign = np.where(facing, 1.0, -1.0)[:, None]
+    mat = geometry.face_material[face]
+    m = geometry.materials
+    return SurfacePoints(
+        position=position,
+        normal=(normal * sign).astype(np.float32),
+        geometric=(geometric * sign).astype(np.float32),
+        to_viewer=to_viewer.astype(np.float32),
+        ka=m.ka[mat], kd=m.kd[mat], ks=m.ks[mat], shininess=m.n[mat],
+        offset=offsets[face],
+    )
+
+
+def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: RenderPlan,
+                 caster: RayCaster | None, n_lights: int):
+    """Diffuse and specular sums over every light sample, with shadow rays where planned.
+
+    Parameters
+    ----------
+    ids : (M,) int64
+        Global primary-ray indices: the random streams of the light samples.
+    caster : RayCaster or None
+        None renders local illumination only (no shadow rays at all).
+
+    Returns
+    -------
+    diffuse, specular : (M, 3) float32
+    shadow_rays : (n_lights,) int64, shadow rays cast toward each scene light
+    shadow_seconds : float
+    """
+    m = len(ids)
+    diffuse = np.zeros((m, 3), np.float32)
+    specular = np.zeros((m, 3), np.float32)
+    counts = np.zeros(n_lights, np.int64)
+    shadow_seconds = 0.0
+    normal = points.normal[:, None, :]
+    shadow_lights = {lp.index for lp in plan.lights if lp.shadow_rays}
+    for sampler in samplers:
+        s = sampler.sample(points.position, ids)
+        incident = s.intensity
+        casts = np.array([i in shadow_lights for i in s.light_index]) & s.shadows
+        if caster is not None and casts.any():
+            t0 = time.perf_counter()
+            lit_side = n_dot_l(normal, s.to_light) > 0
+            # Behind the geometric plane, the shaded side cannot see the light: dark, no ray needed.
+            above = n_dot_l(points.geometric[:, None, :], s.to_light) > 0
+            want = lit_side & casts[None, :] & (incident.max(axis=-1) > 0)
+            need_ray = want & above
+            pi, ki = np.nonzero(need_ray)
+            origins = offset_origins(points.position[pi], points.geometric[pi], points.offset[pi])
+            tfar = np.where(np.isfinite(s.distance[pi, ki]), s.distance[pi, ki] * SHADOW_TFAR_SHRINK, np.inf)
+            blocked = caster.occluded(origins, s.to_light[pi, ki], tfar.astype(np.float32))
+            visible = np.ones(need_ray.shape, bool)
+            visible[want & ~above] = False
+            visible[pi[blocked], ki[blocked]] = False
+            incident = np.where(visible[..., None], incident, np.float32(0))
+            np.add.at(counts, s.light_index[ki], 1)
+            shadow_seconds += time.perf_counter() - t0
+        d, sp = direct_terms(normal, points.to_viewer[:, None, :], s.to_light, incident,
+                             points.kd[:, None, :], points.ks[:, None, :], points.shininess[:, None],
+                             specular=plan.specular)
+        diffuse += d.sum(axis=1, dtype=np.float32)
+        if sp is not None:
+            specular += sp.sum(axis=1, dtype=np.float32)
+    return diffuse, specular, counts, shadow_seconds
+
+
+class _Tracer:
+    """The state one render shares across chunks (read-only while chunks run)."""
+
+    def __init__(self, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan):
+        self.scene = scene
+        self.geometry = geometry
+        self.plan = plan
+        self.camera = PinholeCamera.from_scene(scene.camera)
+        self.caster = RayCaster(geometry)
+        self.offsets = face_offsets(geometry)
+        planned = {lp.index for lp in plan.lights if lp.contributes}
+        self.samplers = light_samplers(scene.lights, scene.render.seed,
+                                       MIN_DISTANCE_FRACTION * geometry.extent, include=planned)
+        self.ambient = np.asarray(scene.ambient, np.float32)
+
+    def chunk(self, first: int, stop: int) -> ChunkOutput:
+        spp = self.plan.spp
+        n_pix = stop - first
+        t0 = time.perf_counter()
+        px, py = self.camera.sample_positions(first, stop, spp, self.plan.seed)
+        dirs = self.camera.directions(px, py)
+        origins = np.broadcast_to(self.camera.position.astype(np.float32), dirs.shape)
+        hits = self.caster.intersect(origins, dirs)
+        t1 = time.perf_counter()
+        hit = hits.face >= 0
+        idx = np.nonzero(hit)[0]
+        rays = n_pix * spp
+        amb = np.zeros((rays, 3), np.float32)
+        dif = np.zeros((rays, 3), np.float32)
+        spe = np.zeros((rays, 3), np.float32)
+        counts = np.zeros(len(self.scene.lights), np.int64)
+        shadow_s = 0.0
+        if idx.size:
+            pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx])
+            if self.plan.ambient:
+                amb[idx] = ambient_term(self.ambient, pts.ka)
+            if self.samplers:
+                ids = first * spp + idx.astype(np.int64)
+                d, s, counts, shadow_s = shade_direct(pts, self.samplers, ids, self.plan, self.caster,
+                                                      len(self.scene.lights))
+                dif[idx], spe[idx] = d, s
+        t2 = time.perf_counter()
+
+        def per_pixel(x):
+            return x.reshape(n_pix, spp, -1).mean(axis=1, dtype=np.float64).astype(np.float32)
+
+        return ChunkOutput(
+            per_pixel(amb), per_pixel(dif), per_pixel(spe),
+            hit.reshape(n_pix, spp).mean(axis=1).astype(np.float32),
+            int(idx.size), counts,
+            {"intersect": t1 - t0, "shade": t2 - t1 - shadow_s, "shadow": shadow_s},
+        )
+
+
+def chunk_ranges(n_pixels: int, spp: int, samples_per_ray: int) -> list[tuple[int, int]]:
+    """Fixed pixel ranges, sized so a chunk's light-sample arrays stay within the budget."""
+    rays = min(MAX_CHUNK_RAYS, max(MIN_CHUNK_RAYS, CHUNK_SAMPLE_ELEMENTS // max(1, samples_per_ray)))
+    pixels = max(1, rays // spp)
+    return [(a, min(a + pixels, n_pixels)) for a in range(0, n_pixels, pixels)]
+
+
+def render(scene: Scene, *, threads: int | None = None, local_only: bool = False,
+           progress=None) -> RenderResult:
+    """Render the reference image of ``scene``.
+
+    Parameters
+    ----------
+    scene : Scene
+        With any command-line overrides already applied (:meth:`Scene.with_overrides`).
+    threads : int, optional
+        Worker threads (default: the number of cores). The output does not depend on it.
+    local_only : bool
+        Local illumination only, as a rasterizer sees it: the plan casts no shadow rays.
+    progress : callable, optional
+        Called with the number of pixels finished after each chunk.
+
+    Returns
+    -------
+    RenderResult
+        Engine ``raytrace``; stats count primary rays, hits and shadow rays per light.
+    """
+    t_start = time.perf_counter()
+    geometry = build_geometry(scene)
+    plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only)
+    t_geom = time.perf_counter()
+    tracer = _Tracer(scene, geometry, plan)
+    t_bvh = time.perf_counter()
+    w, h = scene.camera.width, scene.camera.height
+    n_pix = w * h
+    samples_per_ray = sum(s.samples_per_point for s in tracer.samplers) or 1
+    ranges = chunk_ranges(n_pix, plan.spp, samples_per_ray)
+    layers = {name: np.zeros((n_pix, 3), np.float32) for name in ("ambient", "diffuse", "specular")}
+    alpha = np.zeros(n_pix, np.float32)
+    shadow_counts = np.zeros(len(scene.lights), np.int64)
+    stage = {"intersect": 0.0, "shade": 0.0, "shadow": 0.0}
+    hits = 0
+    workers = threads or os.cpu_count() or 1
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for (a, b), out in zip(ranges, pool.map(lambda r: tracer.chunk(*r), ranges)):
+            layers["ambient"][a:b], layers["diffuse"][a:b], layers["specular"][a:b] = out.ambient, out.diffuse, out.specular
+            alpha[a:b] = out.alpha
+            shadow_counts += out.shadow_rays
+            hits += out.hits
+            for k in stage:
+                stage[k] += out.seconds[k]
+            if progress is not None:
+                progress(b - a)
+    t_end = time.perf_counter()
+    beauty = layers["ambient"] + layers["diffuse"] + layers["specular"]
+    image = RenderImage(
+        beauty=beauty.reshape(h, w, 3), ambient=layers["ambient"].reshape(h, w, 3),
+        diffuse=layers["diffuse"].reshape(h, w, 3), specular=layers["specular"].reshape(h, w, 3),
+        alpha=alpha.reshape(h, w),
+    )
+    stats = {
+        "primary_rays": n_pix * plan.spp,
+        "hits": hits,
+        "shadow_rays": int(shadow_counts.sum()),
+        "shadow_rays_per_light": [int(c) for c in shadow_counts],
+        "light_samples_per_hit": samples_per_ray if tracer.samplers else 0,
+        "triangles": geometry.triangle_count,
+        "threads": workers,
+        "chunks": len(ranges),
+        "seconds": {
+            "geometry": t_geom - t_start, "bvh": t_bvh - t_geom, "trace": t_end - t_bvh,
+            # summed over threads, so they can add up to more than the wall-clock trace time
+            "intersect_thread": stage["intersect"], "shade_thread": stage["shade"],
+            "shadow_thread": stage["shadow"],
+        },
+    }
+    return RenderResult(
+        scene=scene.name, scene_hash=scene.source_hash, engine="raytrace", image=image,
+        plan=plan.to_dict(), stats=stats, settings=render_settings(scene, local_only),
+        seconds=t_end - t_start, notes=list(geometry.notes),
+    )
+
+
+def render_settings(scene: Scene, local_only: bool = False) -> dict:
+    """Everything besides the scene file that determines the pixels (part of a reference's key)."""
+    return {
+        "width": scene.camera.width, "height": scene.camera.height,
+        "spp": scene.render.spp, "seed": scene.render.seed,
+        "area_estimator": scene.render.area_estimator,
+        "area_samples": [getattr(l, "samples", None) for l in scene.lights],
+        "shadows": [l.shadows and not local_only for l in scene.lights],
+    }

@@ -1,0 +1,29 @@
+"""The one error type for bad input: it names the file, the field and what was expected."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class SceneError(ValueError):
+    """Bad scene input, reported to the user as one line ``FILE: FIELD: MESSAGE``.
+
+    Parameters
+    ----------
+    source : str or Path
+        The file (or built-in scene name) the bad value came from.
+    field : str
+        The field path, e.g. ``lights[1].intensity``; empty for whole-file problems.
+    message : str
+        What was expected and what was found.
+    """
+
+    def __init__(self, source: str | Path, field: str, message: str):
+        self.source = str(source)
+        self.field = field
+        self.message = message
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        parts = [self.source, self.field, self.message] if self.field else [self.source, self.message]
+        return ": ".join(parts)

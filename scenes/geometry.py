@@ -1,0 +1,236 @@
+"""Triangle geometry of a scene: one world-space triangle soup that every renderer shares.
+
+Objects are tessellated (icosphere, plane, box) or loaded (trimesh), transformed to world
+space, cleaned (degenerate triangles dropped, broken vertex normals repaired) and
+concatenated. Flat-shaded objects get unshared vertices whose normals equal the face
+normal, so Gouraud and Phong interpolation of them is exactly flat.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from .errors import SceneError
+from .model import Scene, SceneObject
+
+
+@dataclass(frozen=True)
+class MaterialTable:
+    """Phong coefficients of every material, indexed by ``TriangleGeometry.face_material``.
+
+    Attributes
+    ----------
+    names : tuple of str
+    ka, kd, ks : (Mt, 3) float32
+    n : (Mt,) float32
+    """
+
+    names: tuple[str, ...]
+    ka: np.ndarray
+    kd: np.ndarray
+    ks: np.ndarray
+    n: np.ndarray
+
+
+@dataclass(frozen=True)
+class TriangleGeometry:
+    """The whole scene as triangles in world space.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float32
+    faces : (F, 3) int32
+    vertex_normals : (V, 3) float32, unit length
+    face_normals : (F, 3) float32, unit length, agreeing in orientation with the vertex normals
+    face_material : (F,) int32, index into ``materials``
+    face_smooth : (F,) bool, False where the object has ``normals = "flat"``
+    face_object : (F,) int32, index of the scene object each face came from
+    materials : MaterialTable
+    extent : float, the diagonal of the bounding box (1 for an empty scene)
+    notes : tuple of str, repairs made while building (dropped triangles, fixed normals)
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    vertex_normals: np.ndarray
+    face_normals: np.ndarray
+    face_material: np.ndarray
+    face_smooth: np.ndarray
+    face_object: np.ndarray
+    materials: MaterialTable
+    extent: float
+    notes: tuple[str, ...] = ()
+
+    @property
+    def triangle_count(self) -> int:
+        return int(self.faces.shape[0])
+
+
+def object_transform(obj: SceneObject) -> np.ndarray:
+    """The 4×4 float64 matrix ``T · Rz · Ry · Rx · S`` of an object."""
+    ax, ay, az = (math.radians(a) for a in obj.rotate)
+    cx, sx, cy, sy, cz, sz = math.cos(ax), math.sin(ax), math.cos(ay), math.sin(ay), math.cos(az), math.sin(az)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    m = np.eye(4)
+    m[:3, :3] = rz @ ry @ rx @ np.diag(obj.scale)
+    m[:3, 3] = obj.translate
+    return m
+
+
+def _normalize(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    length = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = v / length
+    return unit, length[..., 0]
+
+
+def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Vertices (V,3), faces (F,3) and optional vertex normals of an object in its own space."""
+    if obj.shape == "sphere":
+        m = trimesh.creation.icosphere(subdivisions=obj.subdivisions, radius=obj.radius)
+        v = np.asarray(m.vertices, dtype=np.float64)
+        return v, np.asarray(m.faces, dtype=np.int64), v / obj.radius
+    if obj.shape == "plane":
+        w, d = obj.size[0] / 2, obj.size[1] / 2
+        v = np.array([[-w, 0, -d], [-w, 0, d], [w, 0, d], [w, 0, -d]], dtype=np.float64)
+        return v, np.array([[0, 1, 2], [0, 2, 3]]), np.tile([0.0, 1.0, 0.0], (4, 1))
+    if obj.shape == "box":
+        m = trimesh.creation.box(extents=obj.extents)
+        return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64), None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m = trimesh.load(obj.path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise SceneError(source, f"{field}.path", f"cannot load mesh {obj.path}: {exc}") from None
+    if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
+        raise SceneError(source, f"{field}.path", f"expected a triangle mesh in {obj.path}, found no triangles")
+    v = np.asarray(m.vertices, dtype=np.float64)
+    f = np.asarray(m.faces, dtype=np.int64)
+    if not np.isfinite(v).all():
+        bad = int((~np.isfinite(v).all(axis=1)).sum())
+        raise SceneError(source, f"{field}.path", f"expected finite vertex positions, {bad} vertices are NaN or inf in {obj.path}")
+    if f.min() < 0 or f.max() >= len(v):
+        raise SceneError(source, f"{field}.path", f"face indices out of range in {obj.path}")
+    normals = None
+    if "vertex_normals" in m._cache:  # only normals the file itself provided
+        normals = np.asarray(m._cache["vertex_normals"], dtype=np.float64)
+        if normals.shape != v.shape:
+            normals = None
+    return v, f, normals
+
+
+def _area_weighted_normals(v: np.ndarray, f: np.ndarray, face_cross: np.ndarray) -> np.ndarray:
+    acc = np.zeros_like(v)
+    for corner in range(3):  # three scatter-adds, not a loop over triangles
+        np.add.at(acc, f[:, corner], face_cross)
+    return _normalize(acc)[0]
+
+
+def _object_triangles(obj: SceneObject, index: int, source: str, notes: list[str]):
+    field = f"objects[{index}]"
+    v, f, normals = _local_mesh(obj, field, source)
+    m = object_transform(obj)
+    lin = m[:3, :3]
+    v = v @ lin.T + m[:3, 3]
+    if normals is not None:
+        normals = normals @ np.linalg.inv(lin)  # inverse transpose, applied to row vectors
+    if np.linalg.det(lin) < 0:  # a mirroring transform flips the winding; undo that
+        f = f[:, ::-1]
+
+    # Degenerate triangles (zero area, repeated or collinear vertices) have no normal: drop them.
+    v32 = v.astype(np.float32).astype(np.float64)
+    cross = np.cross(v32[f[:, 1]] - v32[f[:, 0]], v32[f[:, 2]] - v32[f[:, 0]])
+    area2 = np.linalg.norm(cross, axis=1)
+    tri = v32[f]
+    longest = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2), axis=1)
+    keep = area2 > 1e-10 * longest**2  # a triangle thinner than 1e-10 of its longest edge is a line
+    if not keep.all():
+        notes.append(f"{field}: dropped {int((~keep).sum())} degenerate triangles")
+        f, cross = f[keep], cross[keep]
+    if len(f) == 0:
+        raise SceneError(source, field, "expected at least one triangle with non-zero area")
+    face_n = _normalize(cross)[0]
+
+    if obj.normals == "flat":
+        v = v[f].reshape(-1, 3)
+        vn = np.repeat(face_n, 3, axis=0)
+        f = np.arange(len(v)).reshape(-1, 3)
+        return v, f, vn, face_n
+
+    if normals is None:
+        vn = _area_weighted_normals(v, f, cross)
+    else:
+        vn, length = _normalize(normals)
+        broken = ~np.isfinite(length) | (length < 1e-12)
+        if broken.any():
+            notes.append(f"{field}: repaired {int(broken.sum())} zero-length or NaN vertex normals from face normals")
+            vn[broken] = _area_weighted_normals(v, f, cross)[broken]
+    # Vertices no face uses may still have no normal; give them any unit vector.
+    bad = ~np.isfinite(vn).all(axis=1)
+    vn[bad] = (0.0, 0.0, 1.0)
+    # Orient each face normal with its vertex normals, so that two-sided flipping keeps them together.
+    agree = np.einsum("ij,ij->i", face_n, vn[f].sum(axis=1)) >= 0
+    face_n = np.where(agree[:, None], face_n, -face_n)
+    return v, f, vn, face_n
+
+
+def build_geometry(scene: Scene) -> TriangleGeometry:
+    """Tessellate, transform and concatenate every object of ``scene``.
+
+    Raises
+    ------
+    SceneError
+        For a mesh that cannot be loaded or has no usable triangles.
+    """
+    source = str(scene.path) if scene.path else scene.name
+    names = tuple(sorted(scene.materials))
+    mat_index = {name: i for i, name in enumerate(names)}
+    notes: list[str] = []
+    parts = [_object_triangles(obj, i, source, notes) for i, obj in enumerate(scene.objects)]
+    verts, faces, vnorm, fnorm, fmat, fsmooth, fobj = [], [], [], [], [], [], []
+    offset = 0
+    for i, (obj, (v, f, vn, fn)) in enumerate(zip(scene.objects, parts)):
+        verts.append(v)
+        faces.append(f + offset)
+        vnorm.append(vn)
+        fnorm.append(fn)
+        fmat.append(np.full(len(f), mat_index[obj.material], np.int32))
+        fsmooth.append(np.full(len(f), obj.normals == "smooth"))
+        fobj.append(np.full(len(f), i, np.int32))
+        offset += len(v)
+    if parts:
+        vertices = np.concatenate(verts)
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        extent = float(np.linalg.norm(hi - lo)) or 1.0
+    else:
+        vertices = np.zeros((0, 3))
+        extent = 1.0
+    cat = (lambda xs, shape, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(shape, dt))
+    mats = [scene.materials[n] for n in names]
+    table = MaterialTable(
+        names=names,
+        ka=np.array([m.ka for m in mats], np.float32).reshape(-1, 3),
+        kd=np.array([m.kd for m in mats], np.float32).reshape(-1, 3),
+        ks=np.array([m.ks for m in mats], np.float32).reshape(-1, 3),
+        n=np.array([m.n for m in mats], np.float32).reshape(-1),
+    )
+    return TriangleGeometry(
+        vertices=vertices.astype(np.float32),
+        faces=cat(faces, (0, 3), np.int32),
+        vertex_normals=cat(vnorm, (0, 3), np.float32),
+        face_normals=cat(fnorm, (0, 3), np.float32),
+        face_material=cat(fmat, (0,), np.int32),
+        face_smooth=cat(fsmooth, (0,), bool),
+        face_object=cat(fobj, (0,), np.int32),
+        materials=table,
+        extent=extent,
+        notes=tuple(notes),
+    )

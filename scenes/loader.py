@@ -1,0 +1,413 @@
+"""The TOML scene loader: validates a scene file once and builds the frozen scene model.
+
+Every problem becomes a :class:`scenes.errors.SceneError` naming the file and the field path
+(``lights[1].intensity``) with what was expected, so the CLI can print one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from .errors import SceneError
+from .model import (
+    AreaLight,
+    Camera,
+    DirectionalLight,
+    Material,
+    PointLight,
+    RenderSettings,
+    Scene,
+    SceneObject,
+)
+
+LIBRARY = Path(__file__).parent / "library"
+
+# Bytes the renderers keep per pixel (13 float32 channels, coverage, hit records and the
+# per-chunk ray buffers amortised): the basis of the "would exceed memory" check.
+BYTES_PER_PIXEL = 256
+MAX_SUBDIVISIONS = 8
+MAX_SAMPLES = 1 << 16
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+class _Reader:
+    """Reads typed values out of a TOML table, raising SceneError with the field path."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, field: str, message: str) -> SceneError:
+        return SceneError(self.source, field, message)
+
+    def table(self, value: Any, field: str, allowed: set[str]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(field, f"expected a table, got {_fmt(value)}")
+        for key in value:
+            if key not in allowed:
+                where = f"{field}.{key}" if field else key
+                raise self.fail(where, f"unknown field (expected one of: {', '.join(sorted(allowed))})")
+        return value
+
+    @staticmethod
+    def _is_number(value: Any) -> bool:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+    def number(self, value: Any, field: str, *, minimum: float | None = None,
+               positive: bool = False, maximum: float | None = None) -> float:
+        ok = self._is_number(value)
+        if ok and minimum is not None and value < minimum:
+            ok = False
+        if ok and positive and value <= 0:
+            ok = False
+        if ok and maximum is not None and value > maximum:
+            ok = False
+        if not ok:
+            raise self.fail(field, f"expected {self._describe(1, minimum, positive, maximum)}, got {_fmt(value)}")
+        return float(value)
+
+    @staticmethod
+    def _describe(count: int, minimum, positive, maximum) -> str:
+        noun = "a finite number" if count == 1 else f"{count} finite numbers"
+        if positive:
+            noun += " > 0"
+        elif minimum is not None:
+            noun += f" ≥ {minimum:g}"
+        if maximum is not None:
+            noun += f" ≤ {maximum:g}"
+        return noun
+
+    def vector(self, value: Any, field: str, count: int, *, minimum: float | None = None,
+               positive: bool = False, scalar_ok: bool = False, nonzero: bool = False) -> tuple[float, ...]:
+        if scalar_ok and self._is_number(value):
+            value = [value] * count
+        ok = isinstance(value, list) and len(value) == count and all(self._is_number(v) for v in value)
+        if ok and minimum is not None:
+            ok = all(v >= minimum for v in value)
+        if ok and positive:
+            ok = all(v > 0 for v in value)
+        if not ok:
+            what = self._describe(count, minimum, positive, None)
+            if scalar_ok:
+                what += " or one number"
+            raise self.fail(field, f"expected {what}, got {_fmt(value)}")
+        if nonzero and all(v == 0 for v in value):
+            raise self.fail(field, f"expected a non-zero vector, got {_fmt(value)}")
+        return tuple(float(v) for v in value)
+
+    def integer(self, value: Any, field: str, *, minimum: int, maximum: int | None = None) -> int:
+        ok = isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+        if ok and maximum is not None:
+            ok = value <= maximum
+        if not ok:
+            bound = f" ≤ {maximum}" if maximum is not None else ""
+            raise self.fail(field, f"expected an integer ≥ {minimum}{bound}, got {_fmt(value)}")
+        return value
+
+    def boolean(self, value: Any, field: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(field, f"expected true or false, got {_fmt(value)}")
+        return value
+
+    def choice(self, value: Any, field: str, options: tuple[str, ...]) -> str:
+        if value not in options:
+            raise self.fail(field, f"expected one of {', '.join(repr(o) for o in options)}, got {_fmt(value)}")
+        return value
+
+    def string(self, value: Any, field: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(field, f"expected a non-empty string, got {_fmt(value)}")
+        return value
+
+    def attenuation(self, value: Any, field: str) -> tuple[float, float, float]:
+        named = {"none": (1.0, 0.0, 0.0), "linear": (0.0, 1.0, 0.0), "quadratic": (0.0, 0.0, 1.0)}
+        if isinstance(value, str):
+            if value not in named:
+                raise self.fail(field, f"expected 'none', 'linear', 'quadratic' or [c0, c1, c2], got {_fmt(value)}")
+            return named[value]
+        coeffs = self.vector(value, field, 3, minimum=0.0)
+        if all(c == 0 for c in coeffs):
+            raise self.fail(field, "expected [c0, c1, c2] with at least one coefficient > 0, got [0, 0, 0]")
+        return coeffs
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _norm(a) -> float:
+    return math.sqrt(sum(x * x for x in a))
+
+
+def _camera(r: _Reader, doc: Any) -> Camera:
+    t = r.table(doc, "camera", {"position", "look_at", "up", "fov", "width", "height"})
+    for key in ("position", "look_at"):
+        if key not in t:
+            raise r.fail(f"camera.{key}", "missing (expected 3 numbers)")
+    position = r.vector(t["position"], "camera.position", 3)
+    look_at = r.vector(t["look_at"], "camera.look_at", 3)
+    up = r.vector(t.get("up", [0.0, 1.0, 0.0]), "camera.up", 3, nonzero=True)
+    forward = tuple(a - b for a, b in zip(look_at, position))
+    if _norm(forward) == 0:
+        raise r.fail("camera.look_at", "expected a point different from camera.position")
+    if _norm(_cross(forward, up)) <= 1e-9 * _norm(forward) * _norm(up):
+        raise r.fail("camera.up", f"expected a vector not parallel to the view direction, got {_fmt(list(up))}")
+    fov = r.number(t.get("fov", 40.0), "camera.fov", positive=True, maximum=179.0)
+    width = r.integer(t.get("width", 320), "camera.width", minimum=1)
+    height = r.integer(t.get("height", 240), "camera.height", minimum=1)
+    check_resolution(r.source, "camera", width, height)
+    return Camera(position, look_at, up, fov, width, height)
+
+
+def memory_bytes() -> int:
+    """Physical memory of this machine in bytes."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        return 16 << 30
+
+
+def check_resolution(source: str, field: str, width: int, height: int) -> None:
+    """Reject a resolution whose image buffers alone would not fit in this machine's memory."""
+    need = width * height * BYTES_PER_PIXEL
+    have = memory_bytes()
+    if need > have // 2:
+        raise SceneError(
+            source, f"{field}.width",
+            f"expected a resolution whose buffers fit in memory: {width}×{height} needs about "
+            f"{need / 2**30:.1f} GiB, this machine has {have / 2**30:.1f} GiB",
+        )
+
+
+def _materials(r: _Reader, doc: Any) -> dict[str, Material]:
+    t = r.table(doc, "materials", set(doc) if isinstance(doc, dict) else set())
+    out = {}
+    for name, body in t.items():
+        f = f"materials.{name}"
+        m = r.table(body, f, {"ka", "kd", "ks", "n"})
+        out[name] = Material(
+            name=name,
+            ka=r.vector(m.get("ka", 0.0), f"{f}.ka", 3, minimum=0.0, scalar_ok=True),
+            kd=r.vector(m.get("kd", 0.0), f"{f}.kd", 3, minimum=0.0, scalar_ok=True),
+            ks=r.vector(m.get("ks", 0.0), f"{f}.ks", 3, minimum=0.0, scalar_ok=True),
+            n=r.number(m.get("n", 1.0), f"{f}.n", minimum=0.0),
+        )
+    return out
+
+
+_SHAPE_FIELDS = {
+    "plane": {"size"},
+    "box": {"extents"},
+    "sphere": {"radius", "subdivisions"},
+    "mesh": {"path"},
+}
+_COMMON_OBJECT_FIELDS = {"shape", "material", "normals", "scale", "rotate", "translate"}
+
+
+def _object(r: _Reader, doc: Any, f: str, materials: dict, base: Path | None) -> SceneObject:
+    if not isinstance(doc, dict):
+        raise r.fail(f, f"expected a table, got {_fmt(doc)}")
+    if "shape" not in doc:
+        raise r.fail(f"{f}.shape", "missing (expected 'plane', 'box', 'sphere' or 'mesh')")
+    shape = r.choice(doc["shape"], f"{f}.shape", tuple(_SHAPE_FIELDS))
+    t = r.table(doc, f, _COMMON_OBJECT_FIELDS | _SHAPE_FIELDS[shape])
+    if "material" not in t:
+        raise r.fail(f"{f}.material", "missing (expected the name of a [materials] table)")
+    material = r.string(t["material"], f"{f}.material")
+    if material not in materials:
+        known = ", ".join(sorted(materials)) or "none defined"
+        raise r.fail(f"{f}.material", f"unknown material {material!r} (known: {known})")
+    default_normals = "smooth" if shape in ("sphere", "mesh") else "flat"
+    normals = r.choice(t.get("normals", default_normals), f"{f}.normals", ("smooth", "flat"))
+    scale = r.vector(t.get("scale", 1.0), f"{f}.scale", 3, scalar_ok=True)
+    if any(s == 0 for s in scale):
+        raise r.fail(f"{f}.scale", f"expected non-zero scale factors, got {_fmt(t.get('scale'))}")
+    kwargs: dict[str, Any] = dict(
+        shape=shape, material=material, normals=normals, scale=scale,
+        rotate=r.vector(t.get("rotate", [0.0, 0.0, 0.0]), f"{f}.rotate", 3),
+        translate=r.vector(t.get("translate", [0.0, 0.0, 0.0]), f"{f}.translate", 3),
+    )
+    if shape == "plane":
+        kwargs["size"] = r.vector(t.get("size", [1.0, 1.0]), f"{f}.size", 2, positive=True)
+    elif shape == "box":
+        kwargs["extents"] = r.vector(t.get("extents", [1.0, 1.0, 1.0]), f"{f}.extents", 3, positive=True)
+    elif shape == "sphere":
+        kwargs["radius"] = r.number(t.get("radius", 1.0), f"{f}.radius", positive=True)
+        kwargs["subdivisions"] = r.integer(t.get("subdivisions", 3), f"{f}.subdivisions",
+                                           minimum=0, maximum=MAX_SUBDIVISIONS)
+    else:
+        if "path" not in t:
+            raise r.fail(f"{f}.path", "missing (expected a mesh file path relative to the scene file)")
+        rel = r.string(t["path"], f"{f}.path")
+        path = (base / rel) if base is not None else Path(rel)
+        if not path.is_file():
+            raise r.fail(f"{f}.path", f"mesh file not found: {path}")
+        if not os.access(path, os.R_OK):
+            raise r.fail(f"{f}.path", f"mesh file not readable: {path}")
+        kwargs["path"] = path.resolve()
+    return SceneObject(**kwargs)
+
+
+def _light(r: _Reader, doc: Any, f: str):
+    if not isinstance(doc, dict):
+        raise r.fail(f, f"expected a table, got {_fmt(doc)}")
+    if "type" not in doc:
+        raise r.fail(f"{f}.type", "missing (expected 'point', 'directional' or 'area')")
+    kind = r.choice(doc["type"], f"{f}.type", ("point", "directional", "area"))
+
+    def need(t, key, what):
+        if key not in t:
+            raise r.fail(f"{f}.{key}", f"missing (expected {what})")
+        return t[key]
+
+    if kind == "point":
+        t = r.table(doc, f, {"type", "position", "intensity", "attenuation", "shadows"})
+        return PointLight(
+            position=r.vector(need(t, "position", "3 numbers"), f"{f}.position", 3),
+            intensity=r.vector(t.get("intensity", 1.0), f"{f}.intensity", 3, minimum=0.0, scalar_ok=True),
+            attenuation=r.attenuation(t.get("attenuation", "none"), f"{f}.attenuation"),
+            shadows=r.boolean(t.get("shadows", True), f"{f}.shadows"),
+        )
+    if kind == "directional":
+        t = r.table(doc, f, {"type", "direction", "intensity", "shadows"})
+        d = r.vector(need(t, "direction", "3 numbers"), f"{f}.direction", 3, nonzero=True)
+        n = _norm(d)
+        return DirectionalLight(
+            direction=tuple(x / n for x in d),
+            intensity=r.vector(t.get("intensity", 1.0), f"{f}.intensity", 3, minimum=0.0, scalar_ok=True),
+            shadows=r.boolean(t.get("shadows", True), f"{f}.shadows"),
+        )
+    t = r.table(doc, f, {"type", "corner", "edge1", "edge2", "radiance", "samples", "attenuation", "shadows"})
+    e1 = r.vector(need(t, "edge1", "3 numbers"), f"{f}.edge1", 3, nonzero=True)
+    e2 = r.vector(need(t, "edge2", "3 numbers"), f"{f}.edge2", 3, nonzero=True)
+    if _norm(_cross(e1, e2)) <= 1e-12 * _norm(e1) * _norm(e2):
+        raise r.fail(f"{f}.edge2", f"expected an edge not parallel to edge1, got {_fmt(list(e2))}")
+    return AreaLight(
+        corner=r.vector(need(t, "corner", "3 numbers"), f"{f}.corner", 3),
+        edge1=e1,
+        edge2=e2,
+        radiance=r.vector(t.get("radiance", 1.0), f"{f}.radiance", 3, minimum=0.0, scalar_ok=True),
+        samples=r.integer(t.get("samples", 16), f"{f}.samples", minimum=1, maximum=MAX_SAMPLES),
+        attenuation=r.attenuation(t.get("attenuation", "quadratic"), f"{f}.attenuation"),
+        shadows=r.boolean(t.get("shadows", True), f"{f}.shadows"),
+    )
+
+
+def _render(r: _Reader, doc: Any) -> RenderSettings:
+    t = r.table(doc, "render", {"spp", "seed", "area_estimator"})
+    return RenderSettings(
+        spp=r.integer(t.get("spp", 1), "render.spp", minimum=1, maximum=4096),
+        seed=r.integer(t.get("seed", 0), "render.seed", minimum=0, maximum=2**32 - 1),
+        area_estimator=r.choice(t.get("area_estimator", "sampled"), "render.area_estimator",
+                                ("sampled", "analytic")),
+    )
+
+
+def _list(r: _Reader, doc: Any, field: str) -> list:
+    if not isinstance(doc, list):
+        raise r.fail(field, f"expected an array of tables ([[{field}]]), got {_fmt(doc)}")
+    return doc
+
+
+def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | None = None,
+                source_hash: str = "") -> Scene:
+    """Build a :class:`Scene` from an already parsed TOML document.
+
+    Parameters
+    ----------
+    doc : dict
+        The TOML document.
+    source : str
+        The file name used in error messages.
+    base : Path, optional
+        Directory that relative mesh paths are resolved against.
+    name : str, optional
+        Scene name used when the document has none (the file stem).
+    """
+    r = _Reader(source)
+    top = r.table(doc, "", {"name", "description", "camera", "ambient", "materials", "objects",
+                            "lights", "render", "validation"})
+    if "camera" not in top:
+        raise r.fail("camera", "missing (expected a [camera] table)")
+    camera = _camera(r, top["camera"])
+    ambient_table = r.table(top.get("ambient", {}), "ambient", {"intensity"})
+    ambient = r.vector(ambient_table.get("intensity", 0.0), "ambient.intensity", 3, minimum=0.0, scalar_ok=True)
+    materials = _materials(r, top.get("materials", {}))
+    objects = tuple(_object(r, o, f"objects[{i}]", materials, base)
+                    for i, o in enumerate(_list(r, top.get("objects", []), "objects")))
+    lights = tuple(_light(r, l, f"lights[{i}]") for i, l in enumerate(_list(r, top.get("lights", []), "lights")))
+    validation = top.get("validation", {})
+    if not isinstance(validation, dict):
+        raise r.fail("validation", f"expected a table, got {_fmt(validation)}")
+    scene_name = top.get("name", name or Path(source).stem)
+    r.string(scene_name, "name")
+    description = top.get("description", "")
+    if not isinstance(description, str):
+        raise r.fail("description", f"expected a string, got {_fmt(description)}")
+    return Scene(
+        name=scene_name, camera=camera, ambient=ambient, materials=materials, objects=objects,
+        lights=lights, render=_render(r, top.get("render", {})), validation=validation,
+        path=None, source_hash=source_hash, description=description,
+    )
+
+
+def scene_hash(scene_bytes: bytes, objects: tuple[SceneObject, ...]) -> str:
+    """SHA-256 over the scene file and every mesh file it uses, in object order."""
+    h = hashlib.sha256(scene_bytes)
+    for obj in objects:
+        if obj.path is not None:
+            h.update(obj.path.read_bytes())
+    return h.hexdigest()
+
+
+def resolve_scene_path(arg: str | Path) -> Path:
+    """A scene argument is a file path or the name of a built-in scene (``spheres``, ``hard/grazing``)."""
+    p = Path(arg)
+    if p.is_file():
+        return p
+    candidate = LIBRARY / f"{arg}.toml"
+    if not p.suffix and candidate.is_file():
+        return candidate
+    known = ", ".join(builtin_names())
+    raise SceneError(str(arg), "", f"no such scene file or built-in scene (built-in: {known})")
+
+
+def load_scene(arg: str | Path) -> Scene:
+    """Load a scene file (or built-in scene name), raising :class:`SceneError` on bad input."""
+    path = resolve_scene_path(arg)
+    source = str(arg) if not Path(arg).is_file() else str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise SceneError(source, "", f"cannot read file: {exc.strerror}") from None
+    try:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise SceneError(source, "", "expected a UTF-8 TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(source, "", f"invalid TOML: {exc}") from None
+    scene = parse_scene(doc, source, base=path.parent, name=path.stem)
+    return replace(scene, path=path.resolve(), source_hash=scene_hash(raw, scene.objects))
+
+
+def builtin_names(include_hard: bool = False) -> list[str]:
+    """Names of the built-in scenes (``library/*.toml``; with ``include_hard`` also ``hard/*``)."""
+    names = sorted(p.stem for p in LIBRARY.glob("*.toml"))
+    if include_hard:
+        names += sorted(f"hard/{p.stem}" for p in (LIBRARY / "hard").glob("*.toml"))
+    return names
+

@@ -1,0 +1,162 @@
+"""The scene model: frozen dataclasses that every renderer reads.
+
+A scene is plain data. The TOML loader (:mod:`scenes.loader`) validates a file once at the
+boundary and builds these objects; nothing downstream re-checks types or ranges.
+Vectors are tuples of Python floats so that scenes are hashable and immutable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Mapping
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera; ``fov`` is the vertical field of view in degrees."""
+
+    position: Vec3
+    look_at: Vec3
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov: float = 40.0
+    width: int = 320
+    height: int = 240
+
+
+@dataclass(frozen=True)
+class Material:
+    """Phong coefficients: ``ka``, ``kd``, ``ks`` per RGB channel and the exponent ``n``."""
+
+    name: str
+    ka: Vec3 = (0.0, 0.0, 0.0)
+    kd: Vec3 = (0.0, 0.0, 0.0)
+    ks: Vec3 = (0.0, 0.0, 0.0)
+    n: float = 1.0
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One object of the scene; only the fields of its ``shape`` are meaningful.
+
+    The transform is ``translate · rotate(z) · rotate(y) · rotate(x) · scale``.
+    """
+
+    shape: str  # "plane" | "box" | "sphere" | "mesh"
+    material: str
+    normals: str  # "smooth" | "flat"
+    scale: Vec3 = (1.0, 1.0, 1.0)
+    rotate: Vec3 = (0.0, 0.0, 0.0)
+    translate: Vec3 = (0.0, 0.0, 0.0)
+    radius: float = 1.0
+    subdivisions: int = 3
+    size: tuple[float, float] = (1.0, 1.0)
+    extents: Vec3 = (1.0, 1.0, 1.0)
+    path: Path | None = None
+
+
+@dataclass(frozen=True)
+class PointLight:
+    """Isotropic point light; ``attenuation`` holds (c0, c1, c2) of 1/(c0 + c1·d + c2·d²)."""
+
+    position: Vec3
+    intensity: Vec3
+    attenuation: Vec3 = (1.0, 0.0, 0.0)
+    shadows: bool = True
+    type: str = field(default="point", init=False)
+
+
+@dataclass(frozen=True)
+class DirectionalLight:
+    """Light from infinitely far away; ``direction`` is the unit vector the light travels along."""
+
+    direction: Vec3
+    intensity: Vec3
+    shadows: bool = True
+    type: str = field(default="directional", init=False)
+
+
+@dataclass(frozen=True)
+class AreaLight:
+    """One-sided Lambertian parallelogram ``corner + s·edge1 + t·edge2``, s, t in [0, 1].
+
+    It emits radiance ``radiance`` on the side of ``edge1 × edge2`` and is sampled with
+    ``samples`` stratified points per shaded point.
+    """
+
+    corner: Vec3
+    edge1: Vec3
+    edge2: Vec3
+    radiance: Vec3
+    samples: int = 16
+    attenuation: Vec3 = (0.0, 0.0, 1.0)
+    shadows: bool = True
+    type: str = field(default="area", init=False)
+
+
+Light = PointLight | DirectionalLight | AreaLight
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How the reference is rendered: primary rays per pixel, the seed, the area-light estimator."""
+
+    spp: int = 1
+    seed: int = 0
+    area_estimator: str = "sampled"  # "sampled" | "analytic"
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A whole scene, as loaded from one TOML file.
+
+    ``source_hash`` is the SHA-256 of the scene file and of every mesh file it names, so a
+    stored reference can tell when it is stale. ``validation`` is the raw ``[validation]``
+    table; :mod:`validation.tolerances` interprets it.
+    """
+
+    name: str
+    camera: Camera
+    ambient: Vec3
+    materials: Mapping[str, Material]
+    objects: tuple[SceneObject, ...]
+    lights: tuple[Light, ...]
+    render: RenderSettings = RenderSettings()
+    validation: Mapping[str, object] = field(default_factory=dict)
+    path: Path | None = None
+    source_hash: str = ""
+    description: str = ""
+
+    def with_overrides(
+        self,
+        *,
+        width: int | None = None,
+        height: int | None = None,
+        spp: int | None = None,
+        seed: int | None = None,
+        area_samples: int | None = None,
+        area_estimator: str | None = None,
+        shadows: bool | None = None,
+    ) -> "Scene":
+        """Return a copy with command-line overrides applied (``None`` keeps the scene's value)."""
+        camera = replace(
+            self.camera,
+            width=self.camera.width if width is None else width,
+            height=self.camera.height if height is None else height,
+        )
+        render = replace(
+            self.render,
+            spp=self.render.spp if spp is None else spp,
+            seed=self.render.seed if seed is None else seed,
+            area_estimator=self.render.area_estimator if area_estimator is None else area_estimator,
+        )
+        lights = []
+        for light in self.lights:
+            if shadows is not None:
+                light = replace(light, shadows=shadows)
+            if area_samples is not None and isinstance(light, AreaLight):
+                light = replace(light, samples=area_samples)
+            lights.append(light)
+        return replace(self, camera=camera, render=render, lights=tuple(lights))

@@ -1,0 +1,90 @@
+"""The Phong illumination equation — the one implementation every renderer calls.
+
+    I = Ia·ka + Σ_p f_att(d_p)·I_p·( kd·max(0, N·L_p) + ks·max(0, R_p·V)^n ),  R = 2(N·L)N − L
+
+The specular term is zero wherever N·L ≤ 0, so a light behind the surface never leaks a
+highlight. All functions take and return float32 arrays and broadcast over leading axes,
+so they shade a whole batch of points against a whole batch of light samples at once.
+``raster/shaders/phong.glsl`` mirrors these functions line for line.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# A light closer than this fraction of the scene's extent is treated as at this distance:
+# it keeps 1/(c0 + c1·d + c2·d²) finite for a light on (or 1e-9 from) a surface.
+MIN_DISTANCE_FRACTION = 1e-6
+
+
+def attenuation_factor(distance: np.ndarray, coefficients: np.ndarray, min_distance: float) -> np.ndarray:
+    """f_att(d) = 1 / (c0 + c1·d + c2·d²), with d clamped below at ``min_distance``.
+
+    Parameters
+    ----------
+    distance : (...,) float32
+        Distance to the light; ``inf`` for directional lights gives 1 when c = (1, 0, 0).
+    coefficients : (..., 3) float32
+        (c0, c1, c2), broadcast against ``distance``.
+    min_distance : float
+        The clamp (see ``MIN_DISTANCE_FRACTION``).
+    """
+    d = np.maximum(distance, np.float32(min_distance))
+    c = np.asarray(coefficients, np.float32)
+    # Horner form; c1·d and c2·d² are skipped when zero so that d = inf stays finite.
+    denom = c[..., 0] + np.where(c[..., 1] > 0, c[..., 1] * d, 0) + np.where(c[..., 2] > 0, c[..., 2] * d * d, 0)
+    return (np.float32(1.0) / denom).astype(np.float32)
+
+
+def ambient_term(ambient_intensity: np.ndarray, ka: np.ndarray) -> np.ndarray:
+    """Ia·ka: (3,) and (M, 3) float32 to (M, 3) float32."""
+    return (np.asarray(ambient_intensity, np.float32) * ka).astype(np.float32)
+
+
+def n_dot_l(normal: np.ndarray, to_light: np.ndarray) -> np.ndarray:
+    """N·L for unit vectors: (..., 3) to (...,) float32."""
+    return np.einsum("...i,...i->...", normal, to_light).astype(np.float32)
+
+
+def direct_terms(
+    normal: np.ndarray,
+    to_viewer: np.ndarray,
+    to_light: np.ndarray,
+    incident: np.ndarray,
+    kd: np.ndarray,
+    ks: np.ndarray,
+    shininess: np.ndarray,
+    specular: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Diffuse and specular reflection of one light sample per (point, sample) pair.
+
+    Parameters
+    ----------
+    normal, to_viewer : (M, 1, 3) float32
+        Unit shading normal N (already facing the viewer) and unit direction V to the viewer.
+    to_light : (M, K, 3) float32
+        Unit direction L to each light sample.
+    incident : (M, K, 3) float32
+        f_att(d)·I·visibility of each sample.
+    kd, ks : (M, 1, 3) float32
+    shininess : (M, 1) float32
+        The exponent n ≥ 0; n = 0 gives ks·I wherever N·L > 0.
+    specular : bool
+        False skips the specular term (the plan found every ks zero).
+
+    Returns
+    -------
+    diffuse : (M, K, 3) float32
+    specular : (M, K, 3) float32, or None when ``specular`` is False
+    """
+    cos_theta = n_dot_l(normal, to_light)  # (M, K)
+    lit = cos_theta > 0
+    diffuse = incident * kd * np.maximum(cos_theta, 0)[..., None]
+    if not specular:
+        return diffuse.astype(np.float32), None
+    reflected = 2 * cos_theta[..., None] * normal - to_light
+    # Clipped to [0, 1]: rounding can push R·V a hair above 1, and x**1e7 would then overflow.
+    r_dot_v = np.clip(np.einsum("...i,...i->...", reflected, to_viewer), 0, 1).astype(np.float32)
+    lobe = np.power(r_dot_v, shininess, dtype=np.float32)  # 0**0 = 1 by convention
+    spec = np.where(lit[..., None], incident * ks * lobe[..., None], np.float32(0))
+    return diffuse.astype(np.float32), spec.astype(np.float32)

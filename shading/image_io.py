@@ -1,0 +1,133 @@
+"""Image I/O: multi-layer float32 OpenEXR (HDR, unclamped) and clamped sRGB PNG previews.
+
+Every file is written to a temporary name in the target directory and renamed into place,
+so an interrupted write never leaves a half-written or mixed file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+LAYERS = ("ambient", "diffuse", "specular")
+HEADER_KEY = "shadecheck"  # one EXR string attribute holding the metadata as JSON
+
+
+@dataclass
+class RenderImage:
+    """The layers of one render.
+
+    Attributes
+    ----------
+    beauty, ambient, diffuse, specular : (H, W, 3) float32, linear radiometry
+    alpha : (H, W) float32, the fraction of the pixel's primary rays that hit a surface
+    """
+
+    beauty: np.ndarray
+    ambient: np.ndarray
+    diffuse: np.ndarray
+    specular: np.ndarray
+    alpha: np.ndarray
+
+    def layer(self, name: str) -> np.ndarray:
+        return getattr(self, name)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.alpha.shape
+
+
+def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
+    """Call ``write(tmp_path)`` and rename the result onto ``path``; on failure leave ``path`` alone."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_exr(path: str | Path, image: RenderImage, metadata: dict) -> None:
+    """Write R, G, B, A and the ``ambient``/``diffuse``/``specular`` layers as float32 EXR.
+
+    ``metadata`` (JSON-serialisable) is stored in the header attribute ``shadecheck``.
+    """
+    import OpenEXR
+
+    channels = {}
+    for prefix, rgb in [("", image.beauty)] + [(f"{n}.", image.layer(n)) for n in LAYERS]:
+        for c, name in enumerate("RGB"):
+            channels[prefix + name] = np.ascontiguousarray(rgb[..., c], dtype=np.float32)
+    channels["A"] = np.ascontiguousarray(image.alpha, dtype=np.float32)
+    header = {
+        "compression": OpenEXR.ZIP_COMPRESSION,
+        "type": OpenEXR.scanlineimage,
+        HEADER_KEY: json.dumps(metadata, sort_keys=True),
+    }
+    atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
+
+
+def read_exr_metadata(path: str | Path) -> dict:
+    """The ``shadecheck`` metadata of an EXR without reading its pixels ({} if it has none)."""
+    import OpenEXR
+
+    header = OpenEXR.File(str(path), header_only=True).header()
+    raw = header.get(HEADER_KEY)
+    return json.loads(raw) if isinstance(raw, str) else {}
+
+
+def read_exr(path: str | Path) -> tuple[RenderImage, dict]:
+    """Read an EXR written by :func:`write_exr` (or any RGB[A] EXR; missing layers are zero)."""
+    import OpenEXR
+
+    f = OpenEXR.File(str(path), separate_channels=True)
+    ch = {name: np.asarray(c.pixels, dtype=np.float32) for name, c in f.channels().items()}
+    if not all(k in ch for k in "RGB"):
+        raise ValueError(f"{path}: expected R, G, B channels, found {sorted(ch)}")
+    shape = ch["R"].shape
+
+    def rgb(prefix: str) -> np.ndarray:
+        if prefix + "R" not in ch:
+            return np.zeros(shape + (3,), np.float32)
+        return np.stack([ch[prefix + c] for c in "RGB"], axis=-1)
+
+    image = RenderImage(
+        beauty=rgb(""), ambient=rgb("ambient."), diffuse=rgb("diffuse."), specular=rgb("specular."),
+        alpha=ch.get("A", np.ones(shape, np.float32)),
+    )
+    raw = f.header().get(HEADER_KEY)
+    return image, (json.loads(raw) if isinstance(raw, str) else {})
+
+
+def srgb_encode(linear: np.ndarray) -> np.ndarray:
+    """Linear [0, 1] values to sRGB-encoded [0, 1] (the IEC 61966-2-1 curve)."""
+    x = np.clip(linear, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def png_preview(rgb: np.ndarray) -> tuple[np.ndarray, int]:
+    """Clamp and sRGB-encode (H, W, 3) linear float to uint8; also return the overflowed pixel count."""
+    overflow = int(np.any(rgb > 1.0, axis=-1).sum())
+    return (srgb_encode(np.nan_to_num(rgb)) * 255 + 0.5).astype(np.uint8), overflow
+
+
+def write_png(path: str | Path, rgb: np.ndarray) -> int:
+    """Write a clamped sRGB PNG preview of linear (H, W, 3) values; return how many pixels overflowed 1."""
+    from PIL import Image
+
+    data, overflow = png_preview(rgb)
+    atomic_write(path, lambda tmp: Image.fromarray(data, "RGB").save(tmp, format="PNG"))
+    return overflow

@@ -1,0 +1,142 @@
+"""Light sampling: every light answers "from these points, where are you and how bright?".
+
+Each sampler turns a batch of M shading points into a :class:`LightSamples` of K samples
+per point — directions, distances and incident intensity (attenuation included) — so the
+shading code never asks which kind of light it is. Point lights and directional lights are
+delta lights (one sample each, grouped so that 1,000 point lights are one batch); an area
+light contributes ``samples`` stratified points with intensity L_e·A·cos θ_light / samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.model import AreaLight, DirectionalLight, Light, PointLight
+
+from .illumination import attenuation_factor
+from .sampling import STREAM_AREA_LIGHT, stratified_2d
+
+
+@dataclass
+class LightSamples:
+    """K light samples for each of M shading points.
+
+    Attributes
+    ----------
+    to_light : (M, K, 3) float32, unit direction from the point toward the sample
+    distance : (M, K) float32, distance to the sample (``inf`` for directional lights)
+    intensity : (M, K, 3) float32, f_att(d)·I of the sample, before visibility
+    light_index : (K,) int, the scene light each column belongs to
+    shadows : (K,) bool, whether that light casts shadows
+    """
+
+    to_light: np.ndarray
+    distance: np.ndarray
+    intensity: np.ndarray
+    light_index: np.ndarray
+    shadows: np.ndarray
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d = np.linalg.norm(v, axis=-1)
+    safe = np.where(d > 0, d, 1.0)
+    # A light exactly at the point has no direction: L = 0 gives N·L = 0, no contribution.
+    return np.where((d > 0)[..., None], v / safe[..., None], 0.0), d
+
+
+class PointLights:
+    """All point lights of a scene as one batch of delta samples."""
+
+    def __init__(self, lights: list[tuple[int, PointLight]], min_distance: float):
+        self.index = np.array([i for i, _ in lights])
+        self.position = np.array([l.position for _, l in lights], np.float64)  # (P, 3)
+        self.intensity = np.array([l.intensity for _, l in lights], np.float32)
+        self.coefficients = np.array([l.attenuation for _, l in lights], np.float32)
+        self.shadows = np.array([l.shadows for _, l in lights], bool)
+        self.min_distance = min_distance
+        self.samples_per_point = len(lights)
+
+    def sample(self, points: np.ndarray, ids: np.ndarray) -> LightSamples:
+        to_light, dist = _unit(self.position[None] - points.astype(np.float64)[:, None])
+        dist = dist.astype(np.float32)
+        att = attenuation_factor(dist, self.coefficients[None], self.min_distance)
+        return LightSamples(to_light.astype(np.float32), dist, att[..., None] * self.intensity[None],
+                            self.index, self.shadows)
+
+
+class DirectionalLights:
+    """All directional lights as one batch; L = −direction, no attenuation."""
+
+    def __init__(self, lights: list[tuple[int, DirectionalLight]]):
+        self.index = np.array([i for i, _ in lights])
+        self.to_light = -np.array([l.direction for _, l in lights], np.float32)  # (D, 3)
+        self.intensity = np.array([l.intensity for _, l in lights], np.float32)
+        self.shadows = np.array([l.shadows for _, l in lights], bool)
+        self.samples_per_point = len(lights)
+
+    def sample(self, points: np.ndarray, ids: np.ndarray) -> LightSamples:
+        m, k = len(points), len(self.index)
+        return LightSamples(
+            np.broadcast_to(self.to_light, (m, k, 3)),
+            np.full((m, k), np.inf, np.float32),
+            np.broadcast_to(self.intensity, (m, k, 3)),
+            self.index, self.shadows,
+        )
+
+
+class AreaLightSampler:
+    """A one-sided parallelogram light sampled at ``samples`` stratified points per shaded point."""
+
+    def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float):
+        self.light = light
+        self.index = index
+        self.corner = np.asarray(light.corner, np.float64)
+        self.edge1 = np.asarray(light.edge1, np.float64)
+        self.edge2 = np.asarray(light.edge2, np.float64)
+        cross = np.cross(self.edge1, self.edge2)
+        self.area = float(np.linalg.norm(cross))
+        self.normal = cross / self.area
+        self.radiance = np.asarray(light.radiance, np.float32)
+        self.coefficients = np.asarray(light.attenuation, np.float32)
+        self.seed = seed
+        self.min_distance = min_distance
+        self.samples_per_point = light.samples
+
+    def sample_points(self, ids: np.ndarray) -> np.ndarray:
+        """Stratified points on the light for each id: (M, K, 3) float64."""
+        st = stratified_2d(self.light.samples, self.seed, STREAM_AREA_LIGHT + 2 * self.index, ids)
+        return self.corner + st[..., :1] * self.edge1 + st[..., 1:] * self.edge2
+
+    def sample(self, points: np.ndarray, ids: np.ndarray) -> LightSamples:
+        to_light, dist = _unit(self.sample_points(ids) - points.astype(np.float64)[:, None])
+        # Lambertian emitter, one-sided: cos θ at the light, zero behind it.
+        cos_light = np.maximum(0.0, -(to_light @ self.normal))
+        weight = (self.area / self.light.samples) * cos_light  # (M, K)
+        dist = dist.astype(np.float32)
+        att = attenuation_factor(dist, self.coefficients, self.min_distance)
+        intensity = (weight * att)[..., None].astype(np.float32) * self.radiance
+        k = self.light.samples
+        return LightSamples(to_light.astype(np.float32), dist, intensity.astype(np.float32),
+                            np.full(k, self.index), np.full(k, self.light.shadows))
+
+
+def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
+                   include: set[int] | None = None) -> list:
+    """Samplers for the lights whose indices are in ``include`` (default: all that emit).
+
+    Lights of zero intensity are always skipped; samplers keep the scene's light indices.
+    """
+    bright = [(i, l) for i, l in enumerate(lights)
+              if (include is None or i in include)
+              and max(l.radiance if isinstance(l, AreaLight) else l.intensity) > 0]
+    samplers: list = []
+    points = [(i, l) for i, l in bright if isinstance(l, PointLight)]
+    if points:
+        samplers.append(PointLights(points, min_distance))
+    directional = [(i, l) for i, l in bright if isinstance(l, DirectionalLight)]
+    if directional:
+        samplers.append(DirectionalLights(directional))
+    samplers += [AreaLightSampler(i, l, seed, min_distance) for i, l in bright if isinstance(l, AreaLight)]
+    return samplers

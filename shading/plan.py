@@ -1,0 +1,79 @@
+"""The render plan: which terms, lights, shadow rays and samples a scene actually calls for.
+
+Renderers make the plan first and then do only that work, and the plan is reported with
+the render stats, so a test can prove that nothing the scene does not ask for was simulated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from scenes.geometry import TriangleGeometry
+from scenes.model import AreaLight, Scene
+
+
+@dataclass(frozen=True)
+class LightPlan:
+    """What is done for one scene light."""
+
+    index: int
+    type: str
+    samples: int  # light samples per shaded point (1 for delta lights, 0 when skipped)
+    shadow_rays: bool  # whether shadow rays are cast toward it
+    contributes: bool  # False when its intensity is zero or no term can use it
+
+
+@dataclass(frozen=True)
+class RenderPlan:
+    """Everything a renderer will simulate for one scene and settings."""
+
+    engine: str
+    ambient: bool
+    diffuse: bool
+    specular: bool
+    lights: tuple[LightPlan, ...]
+    spp: int
+    seed: int
+    area_estimator: str
+    width: int
+    height: int
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_supported: bool = True) -> RenderPlan:
+    """Decide which terms and lights matter, from the materials actually used by triangles.
+
+    Parameters
+    ----------
+    shadows_supported : bool
+        False for rasterizers, which simulate local illumination only.
+    """
+    used = np.unique(geometry.face_material)
+    mats = geometry.materials
+    any_ka = bool(used.size and mats.ka[used].max() > 0)
+    any_kd = bool(used.size and mats.kd[used].max() > 0)
+    any_ks = bool(used.size and mats.ks[used].max() > 0)
+    lights = []
+    for i, light in enumerate(scene.lights):
+        emission = light.radiance if isinstance(light, AreaLight) else light.intensity
+        contributes = max(emission) > 0 and (any_kd or any_ks)
+        samples = (light.samples if isinstance(light, AreaLight) else 1) if contributes else 0
+        lights.append(LightPlan(i, light.type, samples, contributes and light.shadows and shadows_supported,
+                                contributes))
+    any_light = any(l.contributes for l in lights)
+    return RenderPlan(
+        engine=engine,
+        ambient=any_ka and max(scene.ambient) > 0,
+        diffuse=any_kd and any_light,
+        specular=any_ks and any_light,
+        lights=tuple(lights),
+        spp=scene.render.spp,
+        seed=scene.render.seed,
+        area_estimator=scene.render.area_estimator,
+        width=scene.camera.width,
+        height=scene.camera.height,
+    )

@@ -1,0 +1,62 @@
+"""The result of one render, whichever engine made it, and how it is saved."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .image_io import RenderImage, write_exr, write_png
+
+
+@dataclass
+class RenderResult:
+    """An image with the plan that made it, the stats that prove it and its timings.
+
+    Attributes
+    ----------
+    scene : str, the scene name
+    scene_hash : str, SHA-256 of the scene file and its meshes
+    engine : str, ``raytrace``, ``raster``, ``gl`` or ``mitsuba``
+    image : RenderImage
+    plan : dict, :meth:`shading.plan.RenderPlan.to_dict`
+    stats : dict, counts (``primary_rays``, ``shadow_rays``, ...) and per-stage ``seconds``
+    settings : dict, everything besides the scene that determines the pixels
+    seconds : float, wall-clock time of the render
+    """
+
+    scene: str
+    scene_hash: str
+    engine: str
+    image: RenderImage
+    plan: dict
+    stats: dict
+    settings: dict
+    seconds: float
+    notes: list[str] = field(default_factory=list)
+
+    def metadata(self) -> dict:
+        """What goes into the EXR header: enough to tell a stale reference."""
+        return {
+            "scene": self.scene,
+            "scene_hash": self.scene_hash,
+            "engine": self.engine,
+            "settings": self.settings,
+            "plan": self.plan,
+            "stats": self.stats,
+        }
+
+    def save(self, path: str | Path) -> dict:
+        """Write an EXR (all layers, HDR) or, for ``.png``, a clamped sRGB preview of the beauty.
+
+        Returns
+        -------
+        dict
+            ``{"output": str}`` plus ``"overflow_pixels"`` for PNG.
+        """
+        path = Path(path)
+        if path.suffix.lower() == ".png":
+            overflow = write_png(path, self.image.beauty)
+            self.stats["overflow_pixels"] = overflow
+            return {"output": str(path), "overflow_pixels": overflow}
+        write_exr(path, self.image, self.metadata())
+        return {"output": str(path)}

@@ -1,0 +1,1 @@
+"""Validation: engines registry, metrics, comparisons, reports, the CLI and the pytest plugin."""

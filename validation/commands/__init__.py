@@ -1,0 +1,1 @@
+"""Subcommands of the ``shadecheck`` CLI, one module each."""
