@@ -404,6 +404,16 @@ def load_scene(arg: str | Path) -> Scene:
     return replace(scene, path=path.resolve(), source_hash=scene_hash(raw, scene.objects))
 
 
+def loads_scene(text: str, source: str = "<string>", base: Path | None = None) -> Scene:
+    """Load a scene from TOML text (tests and generated scenes); mesh paths resolve against ``base``."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(source, "", f"invalid TOML: {exc}") from None
+    scene = parse_scene(doc, source, base=base, name=Path(source).stem)
+    return replace(scene, source_hash=scene_hash(text.encode(), scene.objects))
+
+
 def builtin_names(include_hard: bool = False) -> list[str]:
     """Names of the built-in scenes (``library/*.toml``; with ``include_hard`` also ``hard/*``)."""
     names = sorted(p.stem for p in LIBRARY.glob("*.toml"))
