@@ -119,12 +119,21 @@ def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, 
         raise SceneError(source, f"{field}.path", f"expected finite vertex positions, {bad} vertices are NaN or inf in {obj.path}")
     if f.min() < 0 or f.max() >= len(v):
         raise SceneError(source, f"{field}.path", f"face indices out of range in {obj.path}")
-    normals = None
-    if "vertex_normals" in m._cache:  # only normals the file itself provided
-        normals = np.asarray(m._cache["vertex_normals"], dtype=np.float64)
-        if normals.shape != v.shape:
-            normals = None
+    normals = _file_vertex_normals(m)
+    if normals is not None and normals.shape != v.shape:
+        normals = None
     return v, f, normals
+
+
+def _file_vertex_normals(m: trimesh.Trimesh) -> np.ndarray | None:
+    """Vertex normals the mesh file itself provided (None when trimesh would compute them)."""
+    if "vertex_normals" in m._cache:
+        return np.asarray(m._cache["vertex_normals"], dtype=np.float64)
+    raw = (m.metadata or {}).get("_ply_raw", {}).get("vertex", {}).get("data")
+    names = raw.dtype.names if hasattr(raw, "dtype") else (tuple(raw) if isinstance(raw, dict) else ())
+    if raw is not None and all(k in (names or ()) for k in ("nx", "ny", "nz")):
+        return np.stack([np.asarray(raw[k], dtype=np.float64).reshape(-1) for k in ("nx", "ny", "nz")], axis=-1)
+    return None
 
 
 def _area_weighted_normals(v: np.ndarray, f: np.ndarray, face_cross: np.ndarray) -> np.ndarray:

@@ -19,11 +19,12 @@ STREAM_AREA_LIGHT = 16  # + 2·light index (two dimensions each)
 def hash_u32(x: np.ndarray) -> np.ndarray:
     """The 'lowbias32' integer hash (uint32 in, uint32 out), wrapping arithmetic."""
     x = np.asarray(x, dtype=np.uint32)
-    x = x ^ (x >> np.uint32(16))
-    x = x * np.uint32(0x7FEB352D)
-    x = x ^ (x >> np.uint32(15))
-    x = x * np.uint32(0x846CA68B)
-    return x ^ (x >> np.uint32(16))
+    with np.errstate(over="ignore"):  # wrapping multiplication is the point
+        x = x ^ (x >> np.uint32(16))
+        x = x * np.uint32(0x7FEB352D)
+        x = x ^ (x >> np.uint32(15))
+        x = x * np.uint32(0x846CA68B)
+        return x ^ (x >> np.uint32(16))
 
 
 def uniform(seed: int, stream: int, index: np.ndarray) -> np.ndarray:
