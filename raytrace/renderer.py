@@ -214,6 +214,79 @@ def chunk_ranges(n_pixels: int, spp: int, samples_per_ray: int) -> list[tuple[in
     return [(a, min(a + pixels, n_pixels)) for a in range(0, n_pixels, pixels)]
 
 
+@dataclass
+class Frame:
+    """What one render shares between its pixel ranges: geometry, plan, tracer and chunk grid.
+
+    ``ranges`` is the fixed chunk grid of the whole image; every pixel range is traced in
+    exactly these chunks, which is what makes a tiled render bit-identical to a whole one.
+    """
+
+    geometry: TriangleGeometry
+    plan: RenderPlan
+    tracer: _Tracer
+    samples_per_ray: int
+    ranges: list[tuple[int, int]]
+    seconds: dict  # {"geometry", "bvh"}
+
+
+@dataclass
+class PixelBlock:
+    """The traced layers of the pixels ``first … stop − 1`` (row-major) and their counts.
+
+    ambient, diffuse, specular (P, 3) float32, alpha (P,) float32 with P = stop − first;
+    shadow_rays (n_lights,) int64; seconds sums the per-chunk stage times.
+    """
+
+    first: int
+    stop: int
+    ambient: np.ndarray
+    diffuse: np.ndarray
+    specular: np.ndarray
+    alpha: np.ndarray
+    hits: int
+    shadow_rays: np.ndarray
+    chunks: int
+    seconds: dict
+
+
+def prepare_frame(scene: Scene, local_only: bool = False) -> Frame:
+    """Build the geometry, plan, BVH and chunk grid of ``scene`` (nothing traced yet)."""
+    t0 = time.perf_counter()
+    geometry = build_geometry(scene)
+    plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only)
+    t1 = time.perf_counter()
+    tracer = _Tracer(scene, geometry, plan)
+    t2 = time.perf_counter()
+    samples_per_ray = sum(s.samples_per_point for s in tracer.samplers) or 1
+    ranges = chunk_ranges(scene.camera.width * scene.camera.height, plan.spp, samples_per_ray)
+    return Frame(geometry, plan, tracer, samples_per_ray, ranges, {"geometry": t1 - t0, "bvh": t2 - t1})
+
+
+def trace_pixels(frame: Frame, first: int, stop: int, threads: int, progress=None) -> PixelBlock:
+    """Trace pixels ``first … stop − 1`` in the frame's chunks (clipped to the range) on ``threads`` threads."""
+    ranges = [(max(a, first), min(b, stop)) for a, b in frame.ranges if a < stop and b > first]
+    n_pix = stop - first
+    layers = {name: np.zeros((n_pix, 3), np.float32) for name in ("ambient", "diffuse", "specular")}
+    alpha = np.zeros(n_pix, np.float32)
+    shadow_counts = np.zeros(len(frame.tracer.scene.lights), np.int64)
+    stage = {"intersect": 0.0, "shade": 0.0, "shadow": 0.0}
+    hits = 0
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for (a, b), out in zip(ranges, pool.map(lambda r: frame.tracer.chunk(*r), ranges)):
+            a, b = a - first, b - first
+            layers["ambient"][a:b], layers["diffuse"][a:b], layers["specular"][a:b] = out.ambient, out.diffuse, out.specular
+            alpha[a:b] = out.alpha
+            shadow_counts += out.shadow_rays
+            hits += out.hits
+            for k in stage:
+                stage[k] += out.seconds[k]
+            if progress is not None:
+                progress(b - a)
+    return PixelBlock(first, stop, layers["ambient"], layers["diffuse"], layers["specular"], alpha,
+                      hits, shadow_counts, len(ranges), stage)
+
+
 def render(scene: Scene, *, threads: int | None = None, local_only: bool = False,
            progress=None) -> RenderResult:
     """Render the reference image of ``scene``.
@@ -235,49 +308,44 @@ def render(scene: Scene, *, threads: int | None = None, local_only: bool = False
         Engine ``raytrace``; stats count primary rays, hits and shadow rays per light.
     """
     t_start = time.perf_counter()
-    geometry = build_geometry(scene)
-    plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only)
-    t_geom = time.perf_counter()
-    tracer = _Tracer(scene, geometry, plan)
+    frame = prepare_frame(scene, local_only)
     t_bvh = time.perf_counter()
-    w, h = scene.camera.width, scene.camera.height
-    n_pix = w * h
-    samples_per_ray = sum(s.samples_per_point for s in tracer.samplers) or 1
-    ranges = chunk_ranges(n_pix, plan.spp, samples_per_ray)
-    layers = {name: np.zeros((n_pix, 3), np.float32) for name in ("ambient", "diffuse", "specular")}
-    alpha = np.zeros(n_pix, np.float32)
-    shadow_counts = np.zeros(len(scene.lights), np.int64)
-    stage = {"intersect": 0.0, "shade": 0.0, "shadow": 0.0}
-    hits = 0
     workers = threads or os.cpu_count() or 1
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        for (a, b), out in zip(ranges, pool.map(lambda r: tracer.chunk(*r), ranges)):
-            layers["ambient"][a:b], layers["diffuse"][a:b], layers["specular"][a:b] = out.ambient, out.diffuse, out.specular
-            alpha[a:b] = out.alpha
-            shadow_counts += out.shadow_rays
-            hits += out.hits
-            for k in stage:
-                stage[k] += out.seconds[k]
-            if progress is not None:
-                progress(b - a)
+    block = trace_pixels(frame, 0, scene.camera.width * scene.camera.height, workers, progress)
     t_end = time.perf_counter()
+    seconds = {"geometry": frame.seconds["geometry"], "bvh": frame.seconds["bvh"], "trace": t_end - t_bvh}
+    return frame_result(scene, frame.plan.to_dict(), frame.geometry.triangle_count,
+                        frame.samples_per_ray if frame.tracer.samplers else 0, list(frame.geometry.notes),
+                        block, workers, seconds, t_end - t_start, local_only)
+
+
+def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit: int, notes: list[str],
+                 block: PixelBlock, threads: int, seconds: dict, wall: float,
+                 local_only: bool = False) -> RenderResult:
+    """The :class:`RenderResult` of a whole image traced as ``block`` (pixels 0 … W·H − 1).
+
+    ``seconds`` holds the wall-clock ``geometry``, ``bvh`` and ``trace`` stage times.
+    """
+    w, h = scene.camera.width, scene.camera.height
+    layers = {"ambient": block.ambient, "diffuse": block.diffuse, "specular": block.specular}
     beauty = layers["ambient"] + layers["diffuse"] + layers["specular"]
     image = RenderImage(
         beauty=beauty.reshape(h, w, 3), ambient=layers["ambient"].reshape(h, w, 3),
         diffuse=layers["diffuse"].reshape(h, w, 3), specular=layers["specular"].reshape(h, w, 3),
-        alpha=alpha.reshape(h, w),
+        alpha=block.alpha.reshape(h, w),
     )
+    shadow_counts, stage = block.shadow_rays, block.seconds
     stats = {
-        "primary_rays": n_pix * plan.spp,
-        "hits": hits,
+        "primary_rays": w * h * plan["spp"],
+        "hits": block.hits,
         "shadow_rays": int(shadow_counts.sum()),
         "shadow_rays_per_light": [int(c) for c in shadow_counts],
-        "light_samples_per_hit": samples_per_ray if tracer.samplers else 0,
-        "triangles": geometry.triangle_count,
-        "threads": workers,
-        "chunks": len(ranges),
+        "light_samples_per_hit": light_samples_per_hit,
+        "triangles": triangles,
+        "threads": threads,
+        "chunks": block.chunks,
         "seconds": {
-            "geometry": t_geom - t_start, "bvh": t_bvh - t_geom, "trace": t_end - t_bvh,
+            "geometry": seconds["geometry"], "bvh": seconds["bvh"], "trace": seconds["trace"],
             # summed over threads, so they can add up to more than the wall-clock trace time
             "intersect_thread": stage["intersect"], "shade_thread": stage["shade"],
             "shadow_thread": stage["shadow"],
@@ -285,8 +353,8 @@ def render(scene: Scene, *, threads: int | None = None, local_only: bool = False
     }
     return RenderResult(
         scene=scene.name, scene_hash=scene.source_hash, engine="raytrace", image=image,
-        plan=plan.to_dict(), stats=stats, settings=render_settings(scene, local_only),
-        seconds=t_end - t_start, notes=list(geometry.notes),
+        plan=plan, stats=stats, settings=render_settings(scene, local_only),
+        seconds=wall, notes=notes,
     )
 
 
