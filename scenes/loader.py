@@ -82,7 +82,8 @@ class _Reader:
 
     @staticmethod
     def _describe(count: int, minimum, positive, maximum) -> str:
-        noun = "a finite number" if count == 1 else f"{count} finite numbers"
+        # TOML allows nan and inf; the message shows them in the "got" part.
+        noun = "a number" if count == 1 else f"{count} numbers"
         if positive:
             noun += " > 0"
         elif minimum is not None:
@@ -102,8 +103,6 @@ class _Reader:
             ok = all(v > 0 for v in value)
         if not ok:
             what = self._describe(count, minimum, positive, None)
-            if scalar_ok:
-                what += " or one number"
             raise self.fail(field, f"expected {what}, got {_fmt(value)}")
         if nonzero and all(v == 0 for v in value):
             raise self.fail(field, f"expected a non-zero vector, got {_fmt(value)}")
