@@ -174,3 +174,30 @@ def test_builtin_scenes_render_finite_images(name):
         values = result.image.layer(layer)
         assert np.isfinite(values).all() and (values >= 0).all()
     assert result.image.beauty.max() > 0.1
+
+
+def test_area_light_diffuse_approaches_lambert_irradiance_as_samples_grow(scene_from_toml):
+    from shading.polygon_irradiance import parallelogram, polygon_irradiance
+
+    area = """
+[[lights]]
+type = "area"
+corner = [-0.6, 1.5, -0.4]
+edge1 = [1.2, 0.0, 0.0]
+edge2 = [0.0, 0.3, 0.8]
+radiance = [3.0, 2.0, 1.0]
+shadows = false
+"""
+    scene = scene_from_toml(PLANE + area)
+    p, _ = plane_hits(scene)
+    light = scene.lights[0]
+    exact = polygon_irradiance(p.reshape(-1, 3), np.tile([0.0, 1.0, 0.0], (p.size // 3, 1)),
+                               parallelogram(light.corner, light.edge1, light.edge2), light.radiance)
+    exact = exact.reshape(p.shape) * np.array([0.5, 0.6, 0.7])
+    errors = []
+    for samples in (4, 16, 64, 256):
+        got = render(scene.with_overrides(area_samples=samples)).image.diffuse
+        errors.append(np.sqrt(np.mean((got - exact) ** 2)) / np.mean(exact))
+    # Stratified sampling converges at least as fast as 1/sqrt(samples): ×4 samples, error ÷ ≥ 2.
+    assert all(b < a / 1.8 for a, b in zip(errors, errors[1:])), errors
+    assert errors[-1] < 5e-3, errors
