@@ -1,0 +1,67 @@
+"""The depth test: keep, per pixel, the nearest fragment, with a deterministic tie-break.
+
+Depth and triangle index are packed into one int64 key per fragment, so the z-buffer is a
+single ``np.minimum.at`` scatter per chunk: independent of the order in which chunks
+arrive, and on an exact depth tie the lower triangle index wins (as in a ray tracer
+that reports the first of two coincident hits, the result is at least reproducible).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shading.camera import PinholeCamera
+
+EMPTY = np.iinfo(np.int64).max
+_INF_BITS = np.float64(np.inf).view(np.int64)  # bit patterns of positive floats sort like the floats
+
+
+def depth_planes(cam: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """Coefficients of 1/depth as an affine function of pixel coordinates, per triangle.
+
+    A triangle's plane ``n·P = c`` (camera space) meets the ray ``P = z·D`` through pixel
+    (px, py), ``D = (x, y, 1)`` with x, y affine in px, py, at ``1/z = n·D / c``. Taken from
+    the original triangle, so its near-clipped pieces share the exact same depth.
+
+    Parameters
+    ----------
+    cam : (F, 3, 3) float64
+        Camera-space vertices (right, up, forward).
+
+    Returns
+    -------
+    (F, 3) float64
+        (A, B, C) with ``1/depth = A·px + B·py + C``.
+    """
+    n = np.cross(cam[:, 1] - cam[:, 0], cam[:, 2] - cam[:, 0])
+    c = np.einsum("ij,ij->i", n, cam[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):  # c = 0: seen edge-on, never covers
+        m = n / c[:, None]
+    sx = camera.tan_half_fov * camera.aspect
+    sy = camera.tan_half_fov
+    # x = sx·(2·px/W − 1), y = sy·(1 − 2·py/H): collect the px, py and constant parts.
+    a = m[:, 0] * (2 * sx / camera.width)
+    b = -m[:, 1] * (2 * sy / camera.height)
+    const = -m[:, 0] * sx + m[:, 1] * sy + m[:, 2]
+    return np.stack([a, b, const], axis=-1)
+
+
+class DepthBuffer:
+    """Nearest-fragment keys for ``n_pixels`` pixels and triangle ids below ``n_ids``."""
+
+    def __init__(self, n_pixels: int, n_ids: int):
+        self.key = np.full(n_pixels, EMPTY, np.int64)
+        # Low bits carry the triangle id; the high bits keep ≥ 40 of float64's 52 mantissa
+        # bits of depth for up to 4 million triangles — far finer than float32 geometry.
+        self.shift = max(1, int(max(n_ids - 1, 1)).bit_length())
+        self.mask = (1 << self.shift) - 1
+
+    def add(self, pixel: np.ndarray, inverse_depth: np.ndarray, ids: np.ndarray) -> None:
+        """Depth-test fragments: (N,) pixel indices, 1/depth (float64, larger is nearer) and ids."""
+        inv = np.where(inverse_depth > 0, inverse_depth, np.float64(np.finfo(np.float64).tiny))
+        far = (_INF_BITS - inv.view(np.int64)) >> self.shift  # ascending in depth
+        np.minimum.at(self.key, pixel, (far << self.shift) | ids.astype(np.int64))
+
+    def owner(self) -> np.ndarray:
+        """The winning id of every pixel, −1 where nothing was drawn: (n_pixels,) int64."""
+        return np.where(self.key == EMPTY, -1, self.key & self.mask)
