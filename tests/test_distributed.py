@@ -1,0 +1,217 @@
+"""Parallel renders: a real Dask LocalCluster (2 worker processes on 127.0.0.1) and the local process pool.
+
+Checks the same bytes as a serial render (tiled and whole), a worker killed mid-job and its job
+retried, a failing scene reported as an error without losing the other results, bounded retries,
+and Ctrl-C stopping the workers without waiting for running jobs.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+from raytrace import render
+from scenes.loader import load_scene
+from tests.test_tiles import assert_same_render
+from validation import distributed as dist
+from validation.distributed import DaskExecutor, Job, LocalExecutor, RenderRequest, render_all
+
+distributed = pytest.importorskip("distributed")
+
+
+# --- jobs that misbehave on purpose (module level: workers import them by reference) ----------
+
+def crash_once(marker: str, value):
+    """Kill the worker process the first time (no cleanup, like a segfault or the OOM killer)."""
+    m = Path(marker)
+    if not m.exists():
+        m.write_text(str(os.getpid()))
+        os._exit(13)
+    return value, os.getpid()
+
+
+def fail_counting(counter: str, times: int, value):
+    """Raise the first ``times`` calls, counting every call in a file."""
+    c = Path(counter)
+    calls = int(c.read_text()) + 1 if c.exists() else 1
+    c.write_text(str(calls))
+    if calls <= times:
+        raise RuntimeError(f"flaky call {calls}")
+    return value
+
+
+def bad_input(value):
+    from scenes.errors import SceneError
+
+    raise SceneError("scene.toml", "lights[0].intensity", f"expected a number, got {value!r}")
+
+
+def sleep_then_mark(marker: str, seconds: float):
+    time.sleep(seconds)
+    Path(marker).write_text("finished")
+    return seconds
+
+
+def square(x):
+    return x * x
+
+
+# --- fixtures --------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def cluster():
+    """Two single-threaded worker processes and a scheduler, all on loopback, closed whatever happens."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, silence_logs=logging.CRITICAL) as c:
+        yield c
+
+
+@pytest.fixture
+def dask_executor(cluster):
+    with DaskExecutor(cluster.scheduler_address) as ex:
+        ex._client.wait_for_workers(2, timeout=30)  # a worker killed by a previous test is back
+        yield ex
+
+
+def scenes():
+    """Small renders: an area light with spp > 1 that the tests cut into tiles, and two whole ones."""
+    return [
+        RenderRequest("cornell/raytrace", load_scene("cornell").with_overrides(width=64, height=48, spp=32,
+                                                                              area_samples=2)),
+        RenderRequest("spheres/raytrace", load_scene("spheres").with_overrides(width=48, height=36, spp=2)),
+        RenderRequest("sun/raytrace/local", load_scene("sun").with_overrides(width=48, height=36), local_only=True),
+    ]
+
+
+# --- Dask ------------------------------------------------------------------------------------
+
+def test_cluster_is_loopback_only(cluster):
+    assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+    workers = cluster.scheduler_info["workers"]
+    assert len(workers) == 2 and all(a.startswith("tcp://127.0.0.1:") for a in workers)
+
+
+def test_dask_renders_are_the_serial_bytes_tiled_and_whole(dask_executor):
+    requests = scenes()
+    got = dict(render_all(requests, dask_executor, tile_work=1 << 16))
+    assert [r.key for r in got] and {r.key for r in got} == {r.key for r in requests}
+    for request, outcome in got.items():
+        assert outcome.ok, outcome.error
+        serial = render(request.scene, local_only=request.local_only)
+        assert_same_render(serial, outcome.value)
+    tiled = {r.key: o.value.stats.get("tiles", 1) for r, o in got.items()}
+    assert tiled["cornell/raytrace"] == 3  # 64×48 at spp 32 is three chunks: three tiles
+    assert tiled["spheres/raytrace"] == 1
+
+
+def test_dask_worker_killed_mid_job_is_retried_and_the_rest_arrive(dask_executor, tmp_path):
+    marker = tmp_path / "crashed"
+    jobs = [Job("crash", crash_once, (str(marker), "survived"))] + [Job(f"sq{i}", square, (i,)) for i in range(6)]
+    outcomes = {o.key: o for o in dask_executor.run(jobs)}
+    assert marker.exists()  # the first run really did kill its worker
+    crashed_pid = int(marker.read_text())
+    value, pid = outcomes["crash"].value
+    assert outcomes["crash"].ok and value == "survived" and pid != crashed_pid
+    assert all(outcomes[f"sq{i}"].value == i * i for i in range(6))
+
+
+def test_dask_failing_scene_is_an_error_row_and_the_others_still_render(dask_executor, tmp_path, scene_file):
+    mesh = tmp_path / "tri.ply"
+    mesh.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                    "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                    "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+    path = scene_file('[camera]\nposition = [0.3, 0.3, 3.0]\nlook_at = [0.3, 0.3, 0.0]\nwidth = 48\nheight = 36\n'
+                      '[materials.m]\nkd = 0.5\n[[objects]]\nshape = "mesh"\npath = "tri.ply"\nmaterial = "m"\n'
+                      '[[lights]]\ntype = "point"\nposition = [0.0, 0.0, 2.0]\nintensity = 1.0\n')
+    broken = load_scene(str(path))
+    mesh.unlink()  # gone by the time a worker builds the geometry
+    requests = scenes()[1:] + [RenderRequest("broken/raytrace", broken)]
+    got = {r.key: o for r, o in render_all(requests, dask_executor)}
+    assert set(got) == {r.key for r in requests}
+    assert not got["broken/raytrace"].ok and got["broken/raytrace"].error.startswith("SceneError: ")
+    assert "tri.ply" in got["broken/raytrace"].error
+    assert got["broken/raytrace"].attempts == 1  # bad input fails the same way again: not retried
+    for r in requests[:-1]:
+        assert got[r.key].ok and got[r.key].value.stats["hits"] > 0
+
+
+def test_dask_raising_job_is_retried_a_bounded_number_of_times(dask_executor, tmp_path):
+    jobs = [Job("flaky", fail_counting, (str(tmp_path / "flaky"), 1, "ok")),
+            Job("hopeless", fail_counting, (str(tmp_path / "hopeless"), 99, "never"))]
+    got = {o.key: o for o in dask_executor.run(jobs, max_attempts=3)}
+    assert got["flaky"].ok and got["flaky"].value == "ok" and got["flaky"].attempts == 2
+    assert not got["hopeless"].ok and got["hopeless"].attempts == 3
+    assert got["hopeless"].error == "RuntimeError: flaky call 3"
+    assert (tmp_path / "hopeless").read_text() == "3"  # ran exactly three times, then gave up
+
+
+# --- local process pool ----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def pool():
+    with LocalExecutor(2) as ex:
+        yield ex
+
+
+def test_local_pool_renders_are_the_serial_bytes(pool):
+    requests = scenes()
+    got = dict(render_all(requests, pool, tile_work=1 << 16))
+    for request, outcome in got.items():
+        assert outcome.ok, outcome.error
+        assert_same_render(render(request.scene, local_only=request.local_only), outcome.value)
+    assert got[requests[0]].value.stats["tiles"] == 3
+
+
+def test_local_pool_worker_death_is_retried_on_a_fresh_pool(pool, tmp_path):
+    marker = tmp_path / "crashed"
+    jobs = [Job("crash", crash_once, (str(marker), 7))] + [Job(f"sq{i}", square, (i,)) for i in range(5)]
+    got = {o.key: o for o in pool.run(jobs)}
+    assert int(marker.read_text()) != got["crash"].value[1]  # a new process ran the retry
+    assert got["crash"].ok and got["crash"].value[0] == 7 and got["crash"].attempts == 2
+    assert all(got[f"sq{i}"].ok and got[f"sq{i}"].value == i * i for i in range(5))
+
+
+def test_local_pool_errors_bounded_and_bad_input_not_retried(pool, tmp_path):
+    jobs = [Job("hopeless", fail_counting, (str(tmp_path / "n"), 99, None)),
+            Job("bad", bad_input, (-1,)), Job("fine", square, (3,))]
+    got = {o.key: o for o in pool.run(jobs, max_attempts=2)}
+    assert got["hopeless"].attempts == 2 and (tmp_path / "n").read_text() == "2"
+    assert got["bad"].attempts == 1
+    assert got["bad"].error == "SceneError: scene.toml: lights[0].intensity: expected a number, got -1"
+    assert got["fine"].value == 9
+
+
+def test_ctrl_c_stops_the_local_workers_without_waiting(tmp_path):
+    finished = [tmp_path / f"finished{i}" for i in range(2)]
+    jobs = [Job("quick", square, (2,))] + [Job(f"slow{i}", sleep_then_mark, (str(f), 20.0))
+                                           for i, f in enumerate(finished)]
+    seen = []
+    with pytest.raises(KeyboardInterrupt):
+        with LocalExecutor(2) as ex:
+            for outcome in ex.run(jobs):
+                seen.append(outcome)
+                procs = list(ex._pool._processes.values())  # started on demand: look now
+                raise KeyboardInterrupt  # what Ctrl-C raises in the main thread
+    assert [o.key for o in seen] == ["quick"] and seen[0].value == 4  # kept what had finished
+    assert procs and not any(p.is_alive() for p in procs)
+    assert not any(f.exists() for f in finished)  # the slow jobs were stopped, not waited for
+
+
+def test_parallel_options_pick_the_executor():
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    dist.add_parallel_options(parser)
+    assert parser.parse_args([]).workers is None
+    assert parser.parse_args(["--workers", "3"]).workers == 3
+    assert parser.parse_args(["--scheduler", "tcp://127.0.0.1:1"]).scheduler == "tcp://127.0.0.1:1"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"])
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--workers", "0"])
