@@ -18,6 +18,7 @@ import numpy as np
 
 from scenes.geometry import TriangleGeometry, build_geometry
 from scenes.model import Scene
+from shading.area_estimators import estimator_notes, ratio_visibility, sample_weights
 from shading.camera import PinholeCamera
 from shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms, n_dot_l
 from shading.image_io import RenderImage
@@ -124,8 +125,17 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
     normal = points.normal[:, None, :]
     shadow_lights = {lp.index for lp in plan.lights if lp.shadow_rays}
     for sampler in samplers:
+        analytic = getattr(sampler, "analytic", False)
+        if analytic:
+            # Lambert's closed form for the unshadowed diffuse term (shading.area_estimators).
+            irradiance = sampler.irradiance(points.position, points.normal) if plan.diffuse else None
+            if sampler.samples_per_point == 0:  # no shadows, no specular: nothing to sample
+                if irradiance is not None:
+                    diffuse += points.kd * irradiance
+                continue
         s = sampler.sample(points.position, ids)
         incident = s.intensity
+        visible = None
         casts = np.array([i in shadow_lights for i in s.light_index]) & s.shadows
         if caster is not None and casts.any():
             t0 = time.perf_counter()
@@ -144,6 +154,17 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
             incident = np.where(visible[..., None], incident, np.float32(0))
             np.add.at(counts, s.light_index[ki], 1)
             shadow_seconds += time.perf_counter() - t0
+        if analytic:
+            if irradiance is not None:
+                if visible is not None:  # the ratio estimator: E · Σ w·V / Σ w
+                    weight = sample_weights(s.intensity, n_dot_l(normal, s.to_light))
+                    irradiance = irradiance * ratio_visibility(weight, visible)[:, None]
+                diffuse += points.kd * irradiance
+            if plan.specular:  # no closed form for the Phong lobe: it stays sampled
+                _, sp = direct_terms(normal, points.to_viewer[:, None, :], s.to_light, incident,
+                                     points.kd[:, None, :], points.ks[:, None, :], points.shininess[:, None])
+                specular += sp.sum(axis=1, dtype=np.float32)
+            continue
         d, sp = direct_terms(normal, points.to_viewer[:, None, :], s.to_light, incident,
                              points.kd[:, None, :], points.ks[:, None, :], points.shininess[:, None],
                              specular=plan.specular)
@@ -165,7 +186,13 @@ class _Tracer:
         self.offsets = face_offsets(geometry)
         planned = {lp.index for lp in plan.lights if lp.contributes}
         self.samplers = light_samplers(scene.lights, scene.render.seed,
-                                       MIN_DISTANCE_FRACTION * geometry.extent, include=planned)
+                                       MIN_DISTANCE_FRACTION * geometry.extent, include=planned,
+                                       area_estimator=scene.render.area_estimator)
+        shadowed = {lp.index for lp in plan.lights if lp.shadow_rays}
+        for sampler in self.samplers:
+            if getattr(sampler, "analytic", False):  # it samples only for shadows or highlights
+                sampler.samples_per_point = sampler.samples_needed(sampler.index in shadowed, plan.specular)
+        self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
         self.ambient = np.asarray(scene.ambient, np.float32)
 
     def chunk(self, first: int, stop: int) -> ChunkOutput:
@@ -315,7 +342,8 @@ def render(scene: Scene, *, threads: int | None = None, local_only: bool = False
     t_end = time.perf_counter()
     seconds = {"geometry": frame.seconds["geometry"], "bvh": frame.seconds["bvh"], "trace": t_end - t_bvh}
     return frame_result(scene, frame.plan.to_dict(), frame.geometry.triangle_count,
-                        frame.samples_per_ray if frame.tracer.samplers else 0, list(frame.geometry.notes),
+                        frame.samples_per_ray if frame.tracer.samplers else 0,
+                        list(frame.geometry.notes) + frame.tracer.notes,
                         block, workers, seconds, t_end - t_start, local_only)
 
 
