@@ -1,0 +1,197 @@
+// phong_lighting.glsl — the Phong equation and light sampling of shadecheck in GLSL, included by
+// every shading mode (flat, gouraud, phong). Each function mirrors one numpy function line for
+// line, with the same names and the same order of operations, so that a difference between the
+// gl engine and the ray tracer is a difference in WHERE the equation is evaluated, never in WHAT:
+//
+//   hash_u32            shading/sampling.py      hash_u32
+//   uniform01           shading/sampling.py      uniform        ("uniform" is a GLSL keyword)
+//   lattice_2d          shading/sampling.py      lattice_2d     (one point k, float64 as in numpy)
+//   stratified_2d       shading/sampling.py      stratified_2d  (one point k of one id)
+//   attenuation_factor  shading/illumination.py  attenuation_factor
+//   ambient_term        shading/illumination.py  ambient_term
+//   n_dot_l             shading/illumination.py  n_dot_l
+//   direct_terms        shading/illumination.py  direct_terms   (one point, one light sample)
+//   unit_vector         shading/lights.py        _unit
+//   point_light_sample  shading/lights.py        PointLights.sample        (one light of the batch)
+//   directional_sample  shading/lights.py        DirectionalLights.sample  (one light of the batch)
+//   area_light_sample   shading/lights.py        AreaLightSampler.sample_points + .sample (sample k)
+//   shade               raytrace/renderer.py     shade_direct with caster=None (local illumination,
+//                                                no shadow rays) plus _Tracer.chunk's ambient term
+//
+// The lights arrive exactly as shading.lights.light_samplers() builds them (same selection,
+// same order: point lights, directional lights, then each area light), packed by raster/gl.py.
+
+// ---- scene-wide inputs (set by raster/gl.py) ----------------------------------------------
+uniform vec3 u_camera;        // camera position, world space
+uniform vec3 u_ambient;       // Ia
+uniform bool u_ambient_on;    // plan.ambient
+uniform bool u_specular_on;   // plan.specular (False: every ks is zero, the term is skipped)
+uniform float u_min_distance; // MIN_DISTANCE_FRACTION * geometry.extent
+uniform uint u_seed;          // scene.render.seed & 0xFFFFFFFF
+uniform int u_point_count;
+uniform int u_directional_count;
+uniform int u_area_count;
+
+struct PointLight { vec4 position; vec4 intensity; vec4 attenuation; };  // .w unused
+struct DirectionalLight { vec4 to_light; vec4 intensity; };               // to_light = -direction
+struct AreaLight {
+    vec4 corner; vec4 edge1; vec4 edge2;
+    vec4 normal;      // .xyz unit normal (edge1 x edge2), .w = area / samples
+    vec4 radiance; vec4 attenuation;
+    uvec4 info;       // .x samples, .y random stream STREAM_AREA_LIGHT + 2 * scene light index
+};
+struct Material { vec4 ka; vec4 kd; vec4 ks; vec4 shininess; };            // shininess.x = n
+struct Face {
+    vec4 normal;      // geometry.face_normals (oriented with the vertex normals)
+    vec4 centre;      // the centroid ("centroid" is a GLSL keyword): flat shading evaluates here
+    uvec4 info;       // .x material index, .y 1 where the face is smooth
+};
+
+layout(std430, binding = 0) readonly buffer PointLights { PointLight point_lights[]; };
+layout(std430, binding = 1) readonly buffer DirectionalLights { DirectionalLight directional_lights[]; };
+layout(std430, binding = 2) readonly buffer AreaLights { AreaLight area_lights[]; };
+layout(std430, binding = 3) readonly buffer Materials { Material materials[]; };
+layout(std430, binding = 4) readonly buffer Faces { Face faces[]; };
+
+// ---- shading/sampling.py -------------------------------------------------------------------
+const double GOLDEN = 0.6180339887498949LF;  // sampling.GOLDEN
+
+uint hash_u32(uint x)
+{
+    x = x ^ (x >> 16u);
+    x = x * 0x7FEB352Du;
+    x = x ^ (x >> 15u);
+    x = x * 0x846CA68Bu;
+    return x ^ (x >> 16u);
+}
+
+double uniform01(uint seed, uint stream, uint index)
+{
+    uint key = hash_u32(seed ^ hash_u32(stream));
+    uint h = hash_u32(index ^ key);
+    return double(h >> 8u) * (1.0LF / 16777216.0LF);
+}
+
+dvec2 lattice_2d(uint k, uint count)
+{
+    // float64 like numpy, so that the wrap mod(lattice + shift, 1) below decides exactly alike
+    return dvec2((double(k) + 0.5LF) / double(count), fract(double(k) * GOLDEN));
+}
+
+vec2 stratified_2d(uint k, uint count, uint seed, uint stream, uint id)
+{
+    dvec2 shift = dvec2(uniform01(seed, stream, id), uniform01(seed, stream + 1u, id));
+    return vec2(fract(lattice_2d(k, count) + shift));  // np.mod(x, 1.0) for x >= 0
+}
+
+// ---- shading/illumination.py ---------------------------------------------------------------
+float attenuation_factor(float distance, vec3 coefficients, float min_distance)
+{
+    float d = max(distance, min_distance);
+    vec3 c = coefficients;
+    // c1*d and c2*d^2 are skipped when zero, as in numpy (there so that d = inf stays finite)
+    float denom = c.x + (c.y > 0.0 ? c.y * d : 0.0) + (c.z > 0.0 ? c.z * d * d : 0.0);
+    return 1.0 / denom;
+}
+
+vec3 ambient_term(vec3 ambient_intensity, vec3 ka)
+{
+    return ambient_intensity * ka;
+}
+
+float n_dot_l(vec3 normal, vec3 to_light)
+{
+    return dot(normal, to_light);
+}
+
+void direct_terms(vec3 normal, vec3 to_viewer, vec3 to_light, vec3 incident, vec3 kd, vec3 ks,
+                  float shininess, bool specular, out vec3 diffuse, out vec3 spec)
+{
+    float cos_theta = n_dot_l(normal, to_light);
+    bool lit = cos_theta > 0.0;
+    diffuse = incident * kd * max(cos_theta, 0.0);
+    if (!specular) {
+        spec = vec3(0.0);
+        return;
+    }
+    vec3 reflected = 2.0 * cos_theta * normal - to_light;
+    // Clipped to [0, 1]: rounding can push R.V a hair above 1, and x^1e7 would then overflow.
+    float r_dot_v = clamp(dot(reflected, to_viewer), 0.0, 1.0);
+    // numpy's 0**0 = 1 and 0**n = 0; GLSL leaves pow(0, y) undefined for y <= 0, so spell it out.
+    float lobe = shininess == 0.0 ? 1.0 : (r_dot_v > 0.0 ? pow(r_dot_v, shininess) : 0.0);
+    spec = lit ? incident * ks * lobe : vec3(0.0);
+}
+
+// ---- shading/lights.py ---------------------------------------------------------------------
+vec3 unit_vector(vec3 v, out float d)
+{
+    d = length(v);
+    // A light exactly at the point has no direction: L = 0 gives N.L = 0, no contribution.
+    return d > 0.0 ? v / d : vec3(0.0);
+}
+
+void point_light_sample(PointLight light, vec3 point, out vec3 to_light, out vec3 intensity)
+{
+    float dist;
+    to_light = unit_vector(light.position.xyz - point, dist);
+    float att = attenuation_factor(dist, light.attenuation.xyz, u_min_distance);
+    intensity = att * light.intensity.rgb;
+}
+
+void directional_sample(DirectionalLight light, out vec3 to_light, out vec3 intensity)
+{
+    to_light = light.to_light.xyz;
+    intensity = light.intensity.rgb;
+}
+
+void area_light_sample(AreaLight light, uint k, vec3 point, uint id, out vec3 to_light, out vec3 intensity)
+{
+    vec2 st = stratified_2d(k, light.info.x, u_seed, light.info.y, id);
+    vec3 sample_point = light.corner.xyz + st.x * light.edge1.xyz + st.y * light.edge2.xyz;
+    float dist;
+    to_light = unit_vector(sample_point - point, dist);
+    // Lambertian emitter, one-sided: cos theta at the light, zero behind it.
+    float cos_light = max(0.0, -dot(to_light, light.normal.xyz));
+    float weight = light.normal.w * cos_light;  // (area / samples) * cos_light
+    float att = attenuation_factor(dist, light.attenuation.xyz, u_min_distance);
+    intensity = (weight * att) * light.radiance.rgb;
+}
+
+// ---- raytrace/renderer.py ------------------------------------------------------------------
+// Ambient, diffuse and specular at one point: N already faces the viewer, V is unit, id picks
+// the area-light random streams (pixel index, vertex index or triangle index).
+void shade(vec3 position, vec3 normal, vec3 to_viewer, Material m, uint id,
+           out vec3 ambient, out vec3 diffuse, out vec3 specular)
+{
+    ambient = u_ambient_on ? ambient_term(u_ambient, m.ka.rgb) : vec3(0.0);
+    diffuse = vec3(0.0);
+    specular = vec3(0.0);
+    vec3 to_light, incident, d, s;
+    for (int i = 0; i < u_point_count; ++i) {
+        point_light_sample(point_lights[i], position, to_light, incident);
+        direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, d, s);
+        diffuse += d;
+        specular += s;
+    }
+    for (int i = 0; i < u_directional_count; ++i) {
+        directional_sample(directional_lights[i], to_light, incident);
+        direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, d, s);
+        diffuse += d;
+        specular += s;
+    }
+    for (int i = 0; i < u_area_count; ++i) {
+        AreaLight light = area_lights[i];
+        for (uint k = 0u; k < light.info.x; ++k) {
+            area_light_sample(light, k, position, id, to_light, incident);
+            direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, d, s);
+            diffuse += d;
+            specular += s;
+        }
+    }
+}
+
+// raytrace.renderer.surface_points' two-sided rule: +1 where the geometric normal faces the viewer.
+float facing_sign(vec3 geometric, vec3 to_viewer)
+{
+    return dot(geometric, to_viewer) >= 0.0 ? 1.0 : -1.0;
+}
