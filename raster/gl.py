@@ -333,6 +333,9 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     notes = list(geometry.notes)
     if plan.spp > 1:
         notes.append(f"gl: one sample at each pixel centre (the scene's spp = {plan.spp} is for the ray tracer)")
+    if plan.area_estimator != "sampled" and any(lp.type == "area" and lp.contributes for lp in plan.lights):
+        notes.append(f"gl: area lights use the sampled estimator (area_estimator = {plan.area_estimator!r} "
+                     "is the ray tracer's)")
     settings = {**render_settings(scene, local_only=True), "shading": shading}
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="gl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings,
