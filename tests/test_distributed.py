@@ -215,3 +215,162 @@ def test_parallel_options_pick_the_executor():
         parser.parse_args(["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"])
     with pytest.raises(SystemExit):
         parser.parse_args(["--workers", "0"])
+
+
+# --- shadecheck references -------------------------------------------------------------------
+
+SMALL = ["--width", "48", "--height", "36"]
+
+
+def references(*argv):
+    """Run ``shadecheck references ... --json`` in this process; (exit code, parsed JSON)."""
+    import contextlib
+    import io
+    import json
+
+    from validation.cli import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main(["references", *argv, "--json"])
+    return code, json.loads(out.getvalue())
+
+
+def stored_image(path):
+    from shading.image_io import read_exr
+
+    return read_exr(path)
+
+
+def test_references_fill_the_store_with_the_serial_bytes_then_reuse_them(tmp_path):
+    store = tmp_path / "store"
+    code, out = references("spheres", "sun", *SMALL, "--store", str(store), "--workers", "2")
+    assert code == 0 and out["counts"] == {"rendered": 4, "current": 0, "stale": 0, "error": 0}
+    assert out["executor"] == "local (2 workers)"
+    for row in out["rows"]:
+        image, meta = stored_image(row["path"])
+        scene = load_scene(row["scene"]).with_overrides(width=48, height=36)
+        serial = render(scene, local_only=row["variant"] == "local")
+        assert image.beauty.tobytes() == serial.image.beauty.tobytes()
+        assert meta["scene_hash"] == scene.source_hash and meta["store"]["variant"] == row["variant"]
+    code, again = references("spheres", "sun", *SMALL, "--store", str(store), "--workers", "2")
+    assert code == 0 and again["counts"] == {"rendered": 0, "current": 4, "stale": 0, "error": 0}
+    assert not list(store.rglob("*.tmp*"))
+
+
+SCENE = """
+[camera]
+position = [0.0, 2.0, 4.0]
+look_at = [0.0, 0.0, 0.0]
+width = 48
+height = 36
+[materials.m]
+kd = 0.5
+[[objects]]
+shape = "sphere"
+material = "m"
+[[lights]]
+type = "point"
+position = [1.0, 3.0, 2.0]
+intensity = {intensity}
+shadows = false
+"""
+
+
+def test_stale_references_are_left_alone_unless_update(tmp_path, scene_file):
+    store = str(tmp_path / "store")
+    path = scene_file(SCENE.format(intensity=1.0), "ball.toml")
+    code, out = references(str(path), "--store", store, "--workers", "1")
+    assert code == 0 and [r["state"] for r in out["rows"]] == ["rendered"]  # no shadows: local only
+    ref = Path(out["rows"][0]["path"])
+    before = ref.read_bytes()
+    path.write_text(SCENE.format(intensity=0.5))  # same settings, new scene hash: stale
+    code, out = references(str(path), "--store", store, "--workers", "1")
+    assert code == 0 and out["rows"][0]["state"] == "stale" and "scene file" in out["rows"][0]["message"]
+    assert ref.read_bytes() == before
+    code, out = references(str(path), "--store", store, "--workers", "1", "--update")
+    assert code == 0 and out["rows"][0]["state"] == "rendered"
+    image, meta = stored_image(ref)
+    assert meta["scene_hash"] == load_scene(str(path)).source_hash
+    assert image.diffuse.max() > 0 and ref.read_bytes() != before
+
+
+def test_references_on_the_dask_cluster_with_a_failing_scene(cluster, tmp_path, scene_file):
+    store = tmp_path / "store"
+    bad = scene_file(SCENE.format(intensity="[1.0, -2.0]"), "bad.toml")  # rejected by the loader
+    code, out = references("spheres", str(bad), "no-such-scene", *SMALL, "--store", str(store),
+                           "--scheduler", cluster.scheduler_address)
+    assert code == 1
+    assert out["counts"] == {"rendered": 2, "current": 0, "stale": 0, "error": 2}
+    assert out["executor"].startswith(f"dask ({cluster.scheduler_address}")
+    errors = {r["scene"]: r["message"] for r in out["rows"] if r["state"] == "error"}
+    assert set(errors) == {str(bad), "no-such-scene"} and "intensity" in errors[str(bad)]
+    for row in out["rows"]:
+        if row["state"] == "rendered":
+            scene = load_scene("spheres").with_overrides(width=48, height=36)
+            serial = render(scene, local_only=row["variant"] == "local")
+            assert stored_image(row["path"])[0].diffuse.tobytes() == serial.image.diffuse.tobytes()
+
+
+def test_ctrl_c_keeps_finished_references_and_stops_the_workers(tmp_path):
+    """A real SIGINT to a real ``shadecheck references`` with a 10-second reference still rendering."""
+    import signal
+    import subprocess
+    import sys
+
+    import psutil
+
+    slow = tmp_path / "slow.toml"
+    slow.write_text(SLOW)
+    store = tmp_path / "store"
+    cmd = [sys.executable, "-m", "validation.cli", "references", str(slow), "spheres", "--store", str(store),
+           "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).resolve().parents[1])
+    try:
+        first = proc.stdout.readline()  # the first reference is stored: spheres, while slow renders
+        assert first.split()[0] == "rendered" and "spheres/" in first, first
+        children = psutil.Process(proc.pid).children(recursive=True)
+        proc.send_signal(signal.SIGINT)
+        rest, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    stored = [p.relative_to(store).parts[0] for p in store.rglob("*.exr")]
+    assert "spheres" in stored and "slow" not in stored
+    assert not list(store.rglob("*.tmp*"))
+    for p in store.rglob("*.exr"):  # every kept file is whole and carries its key
+        assert stored_image(p)[1]["scene_hash"]
+    psutil.wait_procs(children, timeout=10)
+    assert children and not any(c.is_running() and c.status() != psutil.STATUS_ZOMBIE for c in children)
+
+
+SLOW = """
+name = "slow"
+[camera]
+position = [0.0, 1.0, 3.9]
+look_at = [0.0, 1.0, 0.0]
+width = 16
+height = 16
+[render]
+spp = 128
+[materials.white]
+kd = 0.73
+ks = 0.2
+n = 20.0
+[[objects]]
+shape = "box"
+extents = [3.0, 3.0, 3.0]
+material = "white"
+translate = [0.0, 1.0, 0.0]
+[[lights]]
+type = "area"   # 128 rays × 1024 samples per pixel: about 10 s on one core, never finishes here
+corner = [-0.25, 1.98, -0.25]
+edge1 = [0.5, 0.0, 0.0]
+edge2 = [0.0, 0.0, 0.5]
+radiance = 12.0
+samples = 1024
+shadows = false
+"""
