@@ -133,6 +133,16 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
                 if irradiance is not None:
                     diffuse += points.kd * irradiance
                 continue
+            if irradiance is not None and not plan.specular and caster is not None and sampler.index in shadow_lights:
+                # Only the shadow ratio is needed: the lean visibility pass, no sampled intensities.
+                t0 = time.perf_counter()
+                origins = offset_origins(points.position, points.geometric, points.offset)
+                ratio, rays = sampler.visible_fraction(points.position, points.normal, points.geometric, origins,
+                                                       ids, caster.occluded, SHADOW_TFAR_SHRINK)
+                diffuse += points.kd * (irradiance * ratio[:, None])
+                counts[sampler.index] += rays
+                shadow_seconds += time.perf_counter() - t0
+                continue
         s = sampler.sample(points.position, ids)
         incident = s.intensity
         visible = None

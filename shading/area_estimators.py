@@ -22,14 +22,19 @@ only for points closer than that to the light.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from scenes.model import AreaLight
 
 from .lights import AreaLightSampler
 from .polygon_irradiance import parallelogram, polygon_irradiance
+from .sampling import STREAM_AREA_LIGHT, lattice_2d, uniform
 
 ESTIMATORS = ("sampled", "analytic")
+# Light samples per batch of the visibility pass: its (points, samples) float32 arrays stay in cache.
+VISIBILITY_BATCH = 1 << 15
 
 
 def analytic_supported(light: AreaLight) -> bool:
@@ -60,6 +65,73 @@ class AnalyticAreaLight(AreaLightSampler):
     def irradiance(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """Unshadowed irradiance E at points (M, 3) with unit normals (M, 3): (M, 3) float32."""
         return polygon_irradiance(points, normals, self.polygon, self.scaled_radiance).astype(np.float32)
+
+    def visible_fraction(self, points: np.ndarray, normals: np.ndarray, geometric: np.ndarray,
+                         origins: np.ndarray, ids: np.ndarray,
+                         occluded: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                         tfar_shrink: float) -> tuple[np.ndarray, int]:
+        """The ratio Σ w·V / Σ w of every point, from its own shadow rays: no intensities, no colours.
+
+        The diffuse term needs nothing else from the samples, so this computes only what
+        the ratio needs, in float32, on the same stratified points as :meth:`sample` (same
+        streams): per point, directions scaled by one point-wide factor (so the weights are
+        scale-free), weights w ∝ cos θ_light · cos θ / d², and shadow rays where w > 0 and
+        the sample is above the geometric plane (below it: not visible, no ray needed, as
+        in the sampled estimator). The rays run from ``origins`` along the unnormalized
+        direction, so the light sample is at t = scale and the ray stops at t·``tfar_shrink``.
+
+        Parameters
+        ----------
+        points : (M, 3) float64 positions
+        normals, geometric : (M, 3) float32 unit shading and geometric normals (facing the viewer)
+        origins : (M, 3) float32 shadow-ray origins (offset off the surface)
+        ids : (M,) int64 random streams (primary-ray indices)
+        occluded : callable (origins (N, 3), directions (N, 3), tfar (N,)) → (N,) bool
+        tfar_shrink : float, ray length as a fraction of the distance to the sample
+
+        Returns
+        -------
+        ratio : (M,) float32, see :func:`ratio_visibility`
+        rays : int, shadow rays cast
+        """
+        m, k = len(points), self.light.samples
+        ratio = np.empty(m, np.float32)
+        rays = 0
+        step = max(1, VISIBILITY_BATCH // k)
+        lattice = lattice_2d(k).astype(np.float32)
+        stream = STREAM_AREA_LIGHT + 2 * self.index
+        light_normal = self.normal.astype(np.float32)
+        for a in range(0, m, step):  # batches of points; everything inside is vectorized
+            b = min(a + step, m)
+            rel = self.corner - np.asarray(points[a:b], np.float64)  # (B, 3) to the light's corner
+            scale = np.linalg.norm(rel, axis=1) + np.linalg.norm(self.edge1) + np.linalg.norm(self.edge2)
+            r, e1, e2 = ((x / scale[:, None]).astype(np.float32)
+                         for x in (rel, np.broadcast_to(self.edge1, rel.shape), np.broadcast_to(self.edge2, rel.shape)))
+            # Cranley–Patterson-shifted lattice, as shading.sampling.stratified_2d (in float32).
+            su = uniform(self.seed, stream, ids[a:b]).astype(np.float32)[:, None]
+            sv = uniform(self.seed, stream + 1, ids[a:b]).astype(np.float32)[:, None]
+            u = lattice[None, :, 0] + su
+            u -= u >= 1
+            v = lattice[None, :, 1] + sv
+            v -= v >= 1
+            d = [r[:, c:c + 1] + u * e1[:, c:c + 1] + v * e2[:, c:c + 1] for c in range(3)]  # 3 × (B, K)
+            n, g = normals[a:b], geometric[a:b]
+            cos_light = -(d[0] * light_normal[0] + d[1] * light_normal[1] + d[2] * light_normal[2])
+            cos_surface = d[0] * n[:, 0:1] + d[1] * n[:, 1:2] + d[2] * n[:, 2:3]
+            above = d[0] * g[:, 0:1] + d[1] * g[:, 1:2] + d[2] * g[:, 2:3] > 0
+            length2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+            weight = np.maximum(cos_light, 0) * np.maximum(cos_surface, 0) / (length2 * length2)
+            need = (weight > 0) & above
+            flat = np.flatnonzero(need)
+            if flat.size:
+                pi = a + flat // k
+                dirs = np.stack([c.reshape(-1)[flat] for c in d], axis=1)
+                tfar = (scale[pi - a] * tfar_shrink).astype(np.float32)
+                blocked = occluded(origins[pi], dirs, tfar)
+                need.reshape(-1)[flat[blocked]] = False
+                rays += flat.size
+            ratio[a:b] = ratio_visibility(weight, need)
+        return ratio, rays
 
 
 def ratio_visibility(weight: np.ndarray, visible: np.ndarray) -> np.ndarray:
