@@ -40,12 +40,13 @@ class ScreenTriangles:
 
     Attributes
     ----------
-    x, y : (T, 3) float64
-        Vertex pixel coordinates, reordered so that every triangle has positive signed area
-        (``E > 0`` is the inside of every edge).
-    threshold : (T, 3) float64
-        Per edge k (vertex k → vertex k+1): covered where ``E_k > threshold``; ``−tiny`` for
-        top-left edges (centres on the edge count), 0 otherwise.
+    x, y : (3, T) float64
+        Vertex pixel coordinates (one row per corner, so each corner is a contiguous array),
+        reordered so that every triangle has positive signed area: ``E > 0`` is the inside
+        of every edge.
+    threshold : (3, T) float64
+        Per edge k (corner k → corner k+1): covered where ``E_k > threshold``; ``−tiny``
+        for top-left edges (centres exactly on the edge count), 0 otherwise.
     x0, y0, nx, ny : (T,) int64
         First column and row and the number of columns and rows of pixel centres in the
         bounding box, clamped to the image (≥ 1 for every kept triangle).
@@ -87,13 +88,23 @@ def top_left(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     return (dy < 0) | ((dy == 0) & (dx > 0))
 
 
+def _first_centre(lo: np.ndarray, size: int) -> np.ndarray:
+    """Index of the first pixel centre ≥ lo, clamped to [0, size] (floats, so huge lo is safe)."""
+    return np.clip(np.ceil(lo - 0.5), 0, size)
+
+
+def _last_centre(hi: np.ndarray, size: int) -> np.ndarray:
+    """Index of the last pixel centre ≤ hi, clamped to [−1, size − 1]."""
+    return np.clip(np.floor(hi - 0.5), -1, size - 1)
+
+
 def setup_triangles(px: np.ndarray, py: np.ndarray, width: int, height: int) -> ScreenTriangles:
     """Orient triangles, derive edge thresholds and clamp bounding boxes to the image.
 
     Parameters
     ----------
-    px, py : (T, 3) float64
-        Vertex pixel coordinates (column, row; pixel centres at j + 0.5, i + 0.5).
+    px, py : (3, T) float64
+        Vertex pixel coordinates (column, row; pixel centres at j + 0.5, i + 0.5), corner-major.
     width, height : int
 
     Returns
@@ -101,32 +112,27 @@ def setup_triangles(px: np.ndarray, py: np.ndarray, width: int, height: int) -> 
     ScreenTriangles
         Only triangles with non-zero area whose bounding box holds at least one pixel centre.
     """
-    px = np.asarray(px, np.float64)
-    py = np.asarray(py, np.float64)
-    area2 = edge_function(px[:, 1], py[:, 1], px[:, 2], py[:, 2], px[:, 0], py[:, 0])
-    lo_x, hi_x = px.min(axis=1), px.max(axis=1)
-    lo_y, hi_y = py.min(axis=1), py.max(axis=1)
-    # Centres j + 0.5 inside [lo, hi]: j from ceil(lo − 0.5) to floor(hi − 0.5); clipping the
-    # floats to the image first keeps huge near-plane coordinates out of the integer cast.
-    x0 = np.ceil(np.clip(lo_x - 0.5, -1, width)).astype(np.int64)
-    x1 = np.floor(np.clip(hi_x - 0.5, -1, width)).astype(np.int64)
-    y0 = np.ceil(np.clip(lo_y - 0.5, -1, height)).astype(np.int64)
-    y1 = np.floor(np.clip(hi_y - 0.5, -1, height)).astype(np.int64)
-    x0, y0 = np.maximum(x0, 0), np.maximum(y0, 0)
-    x1, y1 = np.minimum(x1, width - 1), np.minimum(y1, height - 1)
-    keep = np.isfinite(area2) & (area2 != 0) & (x1 >= x0) & (y1 >= y0)
-    index = np.flatnonzero(keep)
-    x, y, area2 = px[index], py[index], area2[index]
-    # Swapping vertices 1 and 2 of negatively oriented triangles negates each edge function
+    x = [np.asarray(px[k], np.float64) for k in range(3)]
+    y = [np.asarray(py[k], np.float64) for k in range(3)]
+    area2 = edge_function(x[1], y[1], x[2], y[2], x[0], y[0])
+    bx0 = _first_centre(np.minimum(np.minimum(x[0], x[1]), x[2]), width)
+    bx1 = _last_centre(np.maximum(np.maximum(x[0], x[1]), x[2]), width)
+    by0 = _first_centre(np.minimum(np.minimum(y[0], y[1]), y[2]), height)
+    by1 = _last_centre(np.maximum(np.maximum(y[0], y[1]), y[2]), height)
+    # NaN area (a vertex at infinity) fails the comparison and is dropped with the rest.
+    index = np.flatnonzero((area2 != 0) & np.isfinite(area2) & (bx1 >= bx0) & (by1 >= by0))
+    x = [c[index] for c in x]
+    y = [c[index] for c in y]
+    # Swapping corners 1 and 2 of negatively oriented triangles negates each edge function
     # exactly (see edge_function), so inside is E > 0 for every triangle afterwards.
-    flip = area2 < 0
-    x[flip] = x[flip][:, [0, 2, 1]]
-    y[flip] = y[flip][:, [0, 2, 1]]
-    dx = np.roll(x, -1, axis=1) - x
-    dy = np.roll(y, -1, axis=1) - y
-    threshold = np.where(top_left(dx, dy), _INCLUSIVE, 0.0)
-    return ScreenTriangles(x, y, threshold, x0[index], y0[index],
-                           (x1 - x0 + 1)[index], (y1 - y0 + 1)[index], index)
+    flip = area2[index] < 0
+    x[1], x[2] = np.where(flip, x[2], x[1]), np.where(flip, x[1], x[2])
+    y[1], y[2] = np.where(flip, y[2], y[1]), np.where(flip, y[1], y[2])
+    threshold = np.stack([np.where(top_left(x[(k + 1) % 3] - x[k], y[(k + 1) % 3] - y[k]), _INCLUSIVE, 0.0)
+                          for k in range(3)])
+    x0, y0 = bx0[index].astype(np.int64), by0[index].astype(np.int64)
+    return ScreenTriangles(np.stack(x), np.stack(y), threshold, x0, y0,
+                           bx1[index].astype(np.int64) - x0 + 1, by1[index].astype(np.int64) - y0 + 1, index)
 
 
 @dataclass
@@ -148,6 +154,8 @@ def make_tiles(tris: ScreenTriangles) -> Tiles:
     tx = -(-tris.nx // TILE)  # tiles across and down each bounding box
     ty = -(-tris.ny // TILE)
     count = tx * ty
+    if (count == 1).all():  # the common case of a fine mesh: skip the index arithmetic
+        return Tiles(np.arange(len(tris)), tris.x0, tris.y0, tris.nx, tris.ny)
     tri = np.repeat(np.arange(len(tris)), count)
     start = np.cumsum(count) - count
     local = np.arange(len(tri)) - np.repeat(start, count)  # tile number inside its box
@@ -161,7 +169,7 @@ def make_tiles(tris: ScreenTriangles) -> Tiles:
 
 @dataclass
 class Fragments:
-    """Covered pixel centres of one chunk.
+    """Covered pixel centres of one chunk, in no particular order.
 
     tri : (N,) int64 row of ScreenTriangles; pixel : (N,) int64 ``i·W + j``;
     value : (N,) float64 the affine attribute ``A·px + B·py + C`` there (None if none asked).
@@ -180,61 +188,85 @@ def fragments(tris: ScreenTriangles, width: int, height: int,
     ----------
     tris : ScreenTriangles
     width, height : int
-    planes : (T, 3) float64, optional
+    planes : (3, T) float64, optional
         Coefficients (A, B, C) of an attribute affine in pixel coordinates (such as 1/depth),
         evaluated at every covered centre.
 
     Yields
     ------
     Fragments
-        In a fixed order (bins, then tiles in triangle order), so results are deterministic.
+        In a fixed order (so results are reproducible), each chunk at most
+        ``CHUNK_CANDIDATES`` candidates.
     """
     if len(tris) == 0:
         return
     tiles = make_tiles(tris)
-    # Bin each tile by the smallest padded size that holds it, columns and rows separately.
+    # Bin each tile by the smallest padded size that holds it, columns and rows separately,
+    # then gather everything a tile needs once, in bin order, so each bin is a plain slice.
     bx = np.searchsorted(BIN_SIZES, tiles.nx)
     by = np.searchsorted(BIN_SIZES, tiles.ny)
     bin_id = by * len(BIN_SIZES) + bx
     order = np.argsort(bin_id, kind="stable")
-    bounds = np.flatnonzero(np.diff(bin_id[order])) + 1
-    for group in np.split(order, bounds):
-        sy = int(BIN_SIZES[by[group[0]]])
-        sx = int(BIN_SIZES[bx[group[0]]])
+    t = tiles.tri[order]
+    blk = _Block(
+        tri=t, x=np.take(tris.x, t, axis=1), y=np.take(tris.y, t, axis=1),
+        threshold=np.take(tris.threshold, t, axis=1),
+        x0=tiles.x0[order], y0=tiles.y0[order], nx=tiles.nx[order], ny=tiles.ny[order],
+        planes=None if planes is None else np.take(planes, t, axis=1),
+    )
+    sorted_bins = bin_id[order]
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(sorted_bins)) + 1, [len(order)]])
+    for a, b in zip(starts[:-1], starts[1:]):
+        sy = int(BIN_SIZES[sorted_bins[a] // len(BIN_SIZES)])
+        sx = int(BIN_SIZES[sorted_bins[a] % len(BIN_SIZES)])
         step = max(1, CHUNK_CANDIDATES // (sx * sy))
-        for a in range(0, len(group), step):
-            yield _evaluate_bin(tris, tiles, group[a:a + step], sx, sy, width, planes)
+        for c in range(a, b, step):
+            yield blk.evaluate(slice(c, min(c + step, b)), sx, sy, width)
 
 
-def _evaluate_bin(tris: ScreenTriangles, tiles: Tiles, sel: np.ndarray, sx: int, sy: int,
-                  width: int, planes: np.ndarray | None) -> Fragments:
-    """Edge functions of a (tiles, sy, sx) block of candidate centres, all tiles at once."""
-    t = tiles.tri[sel]
-    cols = np.arange(sx)
-    rows = np.arange(sy)
-    # Candidates past a tile's own width or height get NaN coordinates: every comparison
-    # with NaN is False, so padding can never be covered and needs no separate mask.
-    px = np.where(cols < tiles.nx[sel, None], tiles.x0[sel, None] + cols + 0.5, np.nan)[:, None, :]
-    py = np.where(rows < tiles.ny[sel, None], tiles.y0[sel, None] + rows + 0.5, np.nan)[:, :, None]
-    x = tris.x[t][:, None, None, :]  # (N, 1, 1, 3)
-    y = tris.y[t][:, None, None, :]
-    thr = tris.threshold[t]
-    rel_x = [x[..., k] - px for k in range(3)]  # (N, 1, sx) each
-    rel_y = [y[..., k] - py for k in range(3)]  # (N, sy, 1) each
-    covered = None
-    for k in range(3):  # the three edges, not a loop over triangles
-        k1 = (k + 1) % 3
-        e = rel_x[k] * rel_y[k1] - rel_y[k] * rel_x[k1]
-        inside = e > thr[:, k, None, None]
-        covered = inside if covered is None else covered & inside
-    flat = np.flatnonzero(covered)
-    tile, rem = np.divmod(flat, sx * sy)
-    r, c = np.divmod(rem, sx)
-    sel_t = sel[tile]
-    pixel = (tiles.y0[sel_t] + r) * width + tiles.x0[sel_t] + c
-    tri = t[tile]
-    value = None
-    if planes is not None:
-        pl = planes[tri]
-        value = pl[:, 0] * (tiles.x0[sel_t] + c + 0.5) + pl[:, 1] * (tiles.y0[sel_t] + r + 0.5) + pl[:, 2]
-    return Fragments(tri, pixel, value)
+@dataclass
+class _Block:
+    """Per-tile data in bin order: corner coordinates (3, N), thresholds (3, N), boxes, planes (3, N)."""
+
+    tri: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    threshold: np.ndarray
+    x0: np.ndarray
+    y0: np.ndarray
+    nx: np.ndarray
+    ny: np.ndarray
+    planes: np.ndarray | None
+
+    def evaluate(self, s: slice, sx: int, sy: int, width: int) -> Fragments:
+        """Edge functions of a (sy, sx, tiles) block of candidate centres, all tiles at once.
+
+        The tile axis is last so that every broadcast operation runs long contiguous inner
+        loops; the row and column axes are only a few elements each.
+        """
+        n = s.stop - s.start
+        cols = np.arange(sx)[:, None]
+        rows = np.arange(sy)[:, None]
+        # Candidates past a tile's own width or height get NaN coordinates: every comparison
+        # with NaN is False, so padding can never be covered and needs no separate mask.
+        cx = np.where(cols < self.nx[s], self.x0[s] + cols + 0.5, np.nan)  # (sx, n)
+        cy = np.where(rows < self.ny[s], self.y0[s] + rows + 0.5, np.nan)  # (sy, n)
+        rx = [self.x[k, s] - cx for k in range(3)]  # corner k relative to the centres
+        ry = [(self.y[k, s] - cy)[:, None, :] for k in range(3)]
+        covered = None
+        for k in range(3):  # the three edges, not a loop over triangles
+            k1 = (k + 1) % 3
+            e = rx[k] * ry[k1]
+            e -= ry[k] * rx[k1]
+            inside = e > self.threshold[k, s]
+            covered = inside if covered is None else np.logical_and(covered, inside, out=covered)
+        flat = np.flatnonzero(covered)
+        cell, tile = np.divmod(flat, n)  # flat = (row·sx + col)·n + tile
+        r, c = np.divmod(cell, sx)
+        tile += s.start
+        pixel = (self.y0[tile] + r) * width + self.x0[tile] + c
+        value = None
+        if self.planes is not None:
+            a, b, const = self.planes[:, tile]
+            value = a * (self.x0[tile] + c + 0.5) + b * (self.y0[tile] + r + 0.5) + const
+        return Fragments(self.tri[tile], pixel, value)

@@ -4,9 +4,9 @@ Triangles are projected with the ray tracer's own pinhole camera, clipped at a n
 (:mod:`raster.clipping`), and their coverage is sampled exactly at pixel centres — the
 points that the ray tracer's one-sample-per-pixel rays pass through — with a watertight
 top-left rule (:mod:`raster.coverage`). The depth test keeps the nearest fragment per pixel
-(:mod:`raster.zbuffer`), then shading is deferred: each covered pixel is shaded once from
-its winning triangle, with perspective-correct barycentrics of the *original* triangle
-(exact ray–plane weights, so clipping never distorts interpolation).
+(:mod:`raster.zbuffer`). Shading is deferred: each covered pixel is shaded once, from its
+winning triangle, with perspective-correct weights of the *original* triangle
+(:mod:`raster.interpolation`: exact ray–plane weights, so clipping never distorts them).
 
 The illumination equation is the shared one (``direct_terms`` and ``ambient_term`` from
 :mod:`shading.illumination`, looked up in this module's namespace at call time), local
@@ -17,6 +17,8 @@ illumination only: no shadows. Shading modes:
 * ``phong``: the normal interpolated and renormalized per pixel, evaluated per pixel —
   the same computation as the ray tracer's ``local_only`` render at spp = 1.
 
+Normals are two-sided like the ray tracer's: where the geometric normal faces away from
+the viewer (seen from the pixel, vertex or centroid being shaded), both are flipped.
 Area-light sample streams: phong uses the pixel index ``i·W + j`` (the ray tracer's id at
 spp = 1), gouraud the global vertex index, flat the triangle index.
 """
@@ -40,11 +42,12 @@ from shading.result import RenderResult
 
 from .clipping import clip_near
 from .coverage import fragments, setup_triangles
+from .interpolation import RaySetup, camera_rays, camera_rotation, dot_ray, world_directions
 from .zbuffer import DepthBuffer, depth_planes
 
 SHADING_MODES = ("flat", "gouraud", "phong")
-# The near plane, as a fraction of the scene's extent: far closer than any pixel of a
-# pinhole camera can see a surface the ray tracer would miss, yet keeps 1/depth finite.
+# The near plane, as a fraction of the scene's extent: far closer than any surface the ray
+# tracer's pixel-centre rays could hit in a real scene, yet it keeps 1/depth finite.
 NEAR_FRACTION = 1e-6
 # Light-sample elements (points × samples per point) per shading chunk, as in the ray tracer.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
@@ -55,9 +58,10 @@ NORMAL_EPSILON = 1e-6  # interpolated normals shorter than this fall back to the
 
 @dataclass
 class Frame:
-    """What every shading stage of one render reads (read-only after setup).
+    """What every stage of one render reads (read-only after setup).
 
-    cam_tris (F, 3, 3) float64 camera-space vertices of every triangle; world (V, 3) float64.
+    world : (V, 3) float64 vertices; corners : (3, F) int64 vertex index of each corner;
+    cam : (3, 3, F) float64 camera-space vertices (component, corner, triangle).
     """
 
     scene: Scene
@@ -67,7 +71,22 @@ class Frame:
     samplers: list
     ambient: np.ndarray
     world: np.ndarray
-    cam_tris: np.ndarray
+    corners: np.ndarray
+    cam: np.ndarray
+
+    @classmethod
+    def build(cls, scene: Scene) -> "Frame":
+        geometry = build_geometry(scene)
+        plan = make_plan(scene, geometry, "raster", shadows_supported=False)
+        planned = {lp.index for lp in plan.lights if lp.contributes}
+        samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
+                                  include=planned)
+        camera = PinholeCamera.from_scene(scene.camera)
+        world = geometry.vertices.astype(np.float64)
+        corners = np.ascontiguousarray(geometry.faces.T, dtype=np.int64)
+        cam_vertices = np.ascontiguousarray(camera.to_camera_space(world).T)  # (3, V)
+        return cls(scene, geometry, plan, camera, samplers, np.asarray(scene.ambient, np.float32), world,
+                   corners, np.take(cam_vertices, corners, axis=1))
 
     @property
     def samples_per_point(self) -> int:
@@ -79,8 +98,11 @@ class Frame:
         return int(min(MAX_CHUNK_POINTS, max(MIN_CHUNK_POINTS, per)))
 
 
+Terms = tuple[np.ndarray, np.ndarray, np.ndarray]  # ambient, diffuse, specular, each (M, 3) float32
+
+
 def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer: np.ndarray,
-               material: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               material: np.ndarray, ids: np.ndarray) -> Terms:
     """The shared Phong equation at M points, local illumination (every light sample visible).
 
     Parameters
@@ -109,20 +131,26 @@ def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer
     for sampler in frame.samplers:  # a handful of light batches, not a loop over points
         s = sampler.sample(position, ids)
         d, sp = direct_terms(n, v, s.to_light, s.intensity, kd, ks, shininess, specular=plan.specular)
-        diffuse += d.sum(axis=1, dtype=np.float32)
+        diffuse += _sum_samples(d)
         if sp is not None:
-            specular += sp.sum(axis=1, dtype=np.float32)
+            specular += _sum_samples(sp)
     return ambient, diffuse, specular
 
 
-def illuminate_chunked(frame: Frame, position, normal, to_viewer, material, ids):
-    """:func:`illuminate` over bounded chunks of points: (M, 3, 3) float32 (term, point, rgb)."""
-    out = np.zeros((3, len(ids), 3), np.float32)
+def _sum_samples(x: np.ndarray) -> np.ndarray:
+    """Sum (M, K, 3) over the K light samples in float32 (a plain view when K = 1: same value)."""
+    return x[:, 0] if x.shape[1] == 1 else x.sum(axis=1, dtype=np.float32)
+
+
+def illuminate_chunked(frame: Frame, position, normal, to_viewer, material, ids) -> Terms:
+    """:func:`illuminate` over bounded chunks of points."""
+    out = [np.zeros((len(ids), 3), np.float32) for _ in range(3)]
     step = frame.chunk_points()
     for a in range(0, len(ids), step):
         s = slice(a, a + step)
-        out[:, s] = illuminate(frame, position[s], normal[s], to_viewer[s], material[s], ids[s])
-    return out
+        for layer, term in zip(out, illuminate(frame, position[s], normal[s], to_viewer[s], material[s], ids[s])):
+            layer[s] = term
+    return tuple(out)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -141,42 +169,63 @@ def pixel_centres(pixel: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray
     return j + 0.5, i + 0.5
 
 
-def barycentrics(frame: Frame, tri: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
-    """Perspective-correct barycentrics of the original triangles at pixel centres: (M, 3) float64.
+@dataclass
+class VisibleTriangles:
+    """The triangles that won at least one pixel, with their ray coefficients.
 
-    The ray through the pixel hits the triangle at weights proportional to the volumes
-    ``D·(P_{k+1} × P_{k+2})`` (camera space, D the unnormalized ray direction): exact
-    ray–plane weights, identical to interpolating with 1/depth in screen space.
+    tris : (Tv,) int64 triangle indices; row : (F,) int64 their row here (−1 for the rest);
+    rays : RaySetup of those triangles; normal_map : (3, 3, Tv) interpolated normal × denominator.
     """
-    cam = frame.camera
-    p = frame.cam_tris[tri]  # (M, 3, 3)
-    d = np.stack([(2.0 * px / cam.width - 1.0) * cam.tan_half_fov * cam.aspect,
-                  (1.0 - 2.0 * py / cam.height) * cam.tan_half_fov, np.ones_like(px)], axis=-1)
-    w = np.stack([np.einsum("mi,mi->m", d, np.cross(p[:, (k + 1) % 3], p[:, (k + 2) % 3])) for k in range(3)],
-                 axis=-1)
-    return w / w.sum(axis=1, keepdims=True)
+
+    tris: np.ndarray
+    row: np.ndarray
+    rays: RaySetup
+    normal_map: np.ndarray | None
+
+    @classmethod
+    def from_owner(cls, frame: Frame, owner: np.ndarray, with_normals: bool) -> "VisibleTriangles":
+        g = frame.geometry
+        seen = np.zeros(len(g.faces), bool)
+        seen[owner[owner >= 0]] = True
+        tris = np.flatnonzero(seen)
+        row = np.full(len(g.faces), -1, np.int64)
+        row[tris] = np.arange(len(tris))
+        rays = RaySetup.from_vertices(np.take(frame.cam, tris, axis=2))
+        normal_map = None
+        if with_normals:
+            normals = np.ascontiguousarray(g.vertex_normals.T, dtype=np.float64)  # (3, V)
+            normal_map = rays.linear_map(np.take(normals, frame.corners[:, tris], axis=1))
+        return cls(tris, row, rays, normal_map)
 
 
-def shade_phong(frame: Frame, pixel: np.ndarray, tri: np.ndarray) -> np.ndarray:
+def barycentrics(frame: Frame, vis: VisibleTriangles, tri: np.ndarray, px: np.ndarray,
+                 py: np.ndarray) -> np.ndarray:
+    """Perspective-correct barycentrics (3, M) float64 of the original triangles at pixel coordinates."""
+    dx, dy = camera_rays(frame.camera, px, py)
+    return vis.rays.weights(vis.row[tri], dx, dy)[0]
+
+
+def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.ndarray) -> Terms:
     """Per-pixel Phong: reconstruct the surface point as the ray tracer does and shade it.
 
-    Returns
-    -------
-    (3, M, 3) float32, the ambient, diffuse and specular terms.
+    The point is where the pixel's ray meets the triangle's plane; the normal is the
+    interpolated vertex normal, renormalized (the face normal where it is flat or cancels).
     """
-    g = frame.geometry
-    px, py = pixel_centres(pixel, frame.camera.width)
-    w = barycentrics(frame, tri, px, py)
-    corners = g.faces[tri]
-    position = np.einsum("mk,mkc->mc", w, frame.world[corners])
-    interp = np.einsum("mk,mkc->mc", w, g.vertex_normals[corners].astype(np.float64))
-    length = np.linalg.norm(interp, axis=1)
+    g, cam = frame.geometry, frame.camera
+    rows = vis.row[tri]
+    dx, dy = camera_rays(cam, *pixel_centres(pixel, cam.width))
+    denom = dot_ray(vis.rays.total, rows, dx, dy)
+    z = vis.rays.volume[rows] / denom
+    position = cam.position + np.stack([z * dx, z * dy, z], axis=1) @ camera_rotation(cam)
+    scaled = dot_ray(vis.normal_map, rows, dx, dy)  # (3, M): interpolated normal × denom
+    scaled_len = np.sqrt(scaled[0] * scaled[0] + scaled[1] * scaled[1] + scaled[2] * scaled[2])
     geometric = g.face_normals[tri]
-    usable = g.face_smooth[tri] & (length > NORMAL_EPSILON)
-    normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
-    to_viewer = -frame.camera.directions(px, py)
+    usable = g.face_smooth[tri] & (scaled_len > NORMAL_EPSILON * np.abs(denom))
+    inv = np.where(usable, np.sign(denom) / np.where(usable, scaled_len, 1.0), 0.0)
+    normal = np.where(usable[:, None], (scaled * inv).T, geometric)
+    to_viewer = -world_directions(cam, dx, dy).astype(np.float32)
     normal = two_sided(normal, geometric, to_viewer)
-    return np.stack(illuminate(frame, position, normal, to_viewer, g.face_material[tri], pixel))
+    return illuminate(frame, position, normal, to_viewer, g.face_material[tri], pixel)
 
 
 @dataclass
@@ -184,7 +233,7 @@ class VertexTerms:
     """Per-vertex illumination of the visible triangles, for Gouraud interpolation.
 
     terms : (3, E, 3) float32, ambient/diffuse/specular of E evaluations;
-    corner_row : (F, 3) int64, the evaluation each visible triangle's corner uses (−1 elsewhere);
+    corner_row : (Tv, 3) int64, the evaluation each corner of each visible triangle uses;
     evaluations : int, E.
     """
 
@@ -193,7 +242,7 @@ class VertexTerms:
     evaluations: int
 
 
-def vertex_terms(frame: Frame, visible: np.ndarray) -> VertexTerms:
+def vertex_terms(frame: Frame, vis: VisibleTriangles) -> VertexTerms:
     """Evaluate the equation at each vertex of the visible triangles, once per side it is seen from.
 
     A vertex is shared by triangles that may be seen from opposite sides (a silhouette of
@@ -201,8 +250,8 @@ def vertex_terms(frame: Frame, visible: np.ndarray) -> VertexTerms:
     as each triangle's geometric normal requires — at most twice, never once per corner.
     """
     g = frame.geometry
-    tris = np.flatnonzero(visible)
-    corners = g.faces[tris].astype(np.int64)  # (Tv, 3)
+    tris = vis.tris
+    corners = frame.corners[:, tris].T  # (Tv, 3)
     to_cam = frame.camera.position - frame.world[corners]  # (Tv, 3, 3)
     facing = np.einsum("tc,tkc->tk", g.face_normals[tris].astype(np.float64), to_cam) >= 0
     n_vert = len(g.vertices)
@@ -220,33 +269,38 @@ def vertex_terms(frame: Frame, visible: np.ndarray) -> VertexTerms:
     normal = (g.vertex_normals[vert] * sign).astype(np.float32)
     to_viewer = _unit(frame.camera.position - frame.world[vert]).astype(np.float32)
     terms = illuminate_chunked(frame, frame.world[vert], normal, to_viewer, material[vert], vert.astype(np.int64))
-    corner_row = np.full((len(g.faces), 3), -1, np.int64)
-    corner_row[tris] = np.where(facing, row[0, corners], row[1, corners])
-    return VertexTerms(terms, corner_row, len(vert))
+    corner_row = np.where(facing, row[0, corners], row[1, corners])
+    return VertexTerms(np.stack(terms), corner_row, len(vert))
 
 
-def face_terms(frame: Frame, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def shade_gouraud(frame: Frame, vis: VisibleTriangles, vterms: VertexTerms, pixel: np.ndarray,
+                  tri: np.ndarray) -> Terms:
+    """Each term interpolated perspective-correctly (in float64) from the three corner evaluations."""
+    bary = barycentrics(frame, vis, tri, *pixel_centres(pixel, frame.camera.width))  # (3, M)
+    rows = vterms.corner_row[vis.row[tri]]  # (M, 3)
+    out = sum(bary[k][None, :, None] * vterms.terms[:, rows[:, k]] for k in range(3))
+    return tuple(out.astype(np.float32))
+
+
+def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
     """Flat shading: the equation once per visible triangle, at its centroid, with its face normal.
 
     Returns
     -------
-    terms : (3, F, 3) float32 (zero for invisible triangles)
-    evaluations : int
+    (3, Tv, 3) float32, the three terms per row of ``vis``.
     """
     g = frame.geometry
-    tris = np.flatnonzero(visible)
-    centroid = frame.world[g.faces[tris]].mean(axis=1)
+    tris = vis.tris
+    centroid = frame.world[frame.corners[:, tris].T].mean(axis=1)
     to_viewer = _unit(frame.camera.position - centroid).astype(np.float32)
     geometric = g.face_normals[tris]
     normal = two_sided(geometric, geometric, to_viewer)
-    terms = np.zeros((3, len(g.faces), 3), np.float32)
-    terms[:, tris] = illuminate_chunked(frame, centroid, normal, to_viewer, g.face_material[tris],
-                                        tris.astype(np.int64))
-    return terms, len(tris)
+    return np.stack(illuminate_chunked(frame, centroid, normal, to_viewer, g.face_material[tris],
+                                       tris.astype(np.int64)))
 
 
 def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
-    """Project, clip, cover and depth-test every triangle.
+    """Clip, project, cover and depth-test every triangle.
 
     Returns
     -------
@@ -257,11 +311,13 @@ def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
     w, h = cam.width, cam.height
     t0 = time.perf_counter()
     near = NEAR_FRACTION * frame.geometry.extent
-    clipped = clip_near(frame.cam_tris, near)
-    px, py = cam.camera_to_pixels(clipped.vertices.reshape(-1, 3))
-    screen = setup_triangles(px.reshape(-1, 3), py.reshape(-1, 3), w, h)
+    clipped = clip_near(frame.cam, near)
+    v = clipped.vertices
+    px, py = cam.camera_to_pixels(v.reshape(3, -1).T)  # the camera's own projection, corner-major
+    n = v.shape[2]
+    screen = setup_triangles(px.reshape(3, n), py.reshape(3, n), w, h)
     source = clipped.source[screen.index]  # original triangle of each screen triangle
-    planes = depth_planes(frame.cam_tris, cam)[source]
+    planes = depth_planes(RaySetup.from_vertices(np.take(frame.cam, source, axis=2)), cam)
     t1 = time.perf_counter()
     n_faces = len(frame.geometry.faces)
     zbuffer = DepthBuffer(w * h, n_faces)
@@ -274,10 +330,10 @@ def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
         n_fragments += len(ids)
     owner = zbuffer.owner()
     t2 = time.perf_counter()
-    in_front = (frame.cam_tris[:, :, 2] >= near)
+    in_front = (frame.cam[2] >= near).sum(axis=0)
     counts = {
-        "triangles_clipped": int((in_front.any(axis=1) & ~in_front.all(axis=1)).sum()),
-        "triangles_behind": int((~in_front.any(axis=1)).sum()),
+        "triangles_clipped": int(((in_front > 0) & (in_front < 3)).sum()),
+        "triangles_behind": int((in_front == 0).sum()),
         "triangles_drawn": int(drawn.sum()),
         "fragments": n_fragments,
         "coverage_tests": int((screen.nx * screen.ny).sum()),
@@ -305,15 +361,8 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
     if shading not in SHADING_MODES:
         raise ValueError(f"shading: expected one of {', '.join(SHADING_MODES)}, got {shading!r}")
     t_start = time.perf_counter()
-    geometry = build_geometry(scene)
-    plan = make_plan(scene, geometry, "raster", shadows_supported=False)
-    planned = {lp.index for lp in plan.lights if lp.contributes}
-    samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
-                              include=planned)
-    camera = PinholeCamera.from_scene(scene.camera)
-    world = geometry.vertices.astype(np.float64)
-    cam_tris = camera.to_camera_space(world)[geometry.faces] if len(geometry.faces) else np.zeros((0, 3, 3))
-    frame = Frame(scene, geometry, plan, camera, samplers, np.asarray(scene.ambient, np.float32), world, cam_tris)
+    frame = Frame.build(scene)
+    geometry, camera = frame.geometry, frame.camera
     t_geom = time.perf_counter()
 
     owner, counts = rasterize(frame)
@@ -321,31 +370,31 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
 
     w, h = camera.width, camera.height
     covered = np.flatnonzero(owner >= 0)
-    visible = np.zeros(len(geometry.faces), bool)
-    visible[owner[covered]] = True
+    vis = VisibleTriangles.from_owner(frame, owner, with_normals=shading == "phong")
     if shading == "gouraud":
-        vterms = vertex_terms(frame, visible)
+        vterms = vertex_terms(frame, vis)
         evaluations = vterms.evaluations
     elif shading == "flat":
-        fterms, evaluations = face_terms(frame, visible)
+        fterms = face_terms(frame, vis)
+        evaluations = len(vis.tris)
     else:
         evaluations = len(covered)
-    t_vertex = time.perf_counter()
+    t_prepare = time.perf_counter()
 
-    layers = np.zeros((3, w * h, 3), np.float32)  # ambient, diffuse, specular
+    layers = [np.zeros((w * h, 3), np.float32) for _ in range(3)]  # ambient, diffuse, specular
     step = frame.chunk_points()
     done = 0
     for a in range(0, len(covered), step):
         pixel = covered[a:a + step]
         tri = owner[pixel]
         if shading == "phong":
-            layers[:, pixel] = shade_phong(frame, pixel, tri)
+            terms = shade_phong(frame, vis, pixel, tri)
         elif shading == "gouraud":
-            bary = barycentrics(frame, tri, *pixel_centres(pixel, w))
-            rows = vterms.corner_row[tri]  # (M, 3)
-            layers[:, pixel] = np.einsum("mk,tmkc->tmc", bary, vterms.terms[:, rows]).astype(np.float32)
+            terms = shade_gouraud(frame, vis, vterms, pixel, tri)
         else:
-            layers[:, pixel] = fterms[:, tri]
+            terms = fterms[:, vis.row[tri]]
+        for layer, term in zip(layers, terms):
+            layer[pixel] = term
         if progress is not None:
             end = int(pixel[-1]) + 1
             progress(end - done)
@@ -362,7 +411,7 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
     stats = {
         "triangles": geometry.triangle_count,
         **counts,
-        "triangles_visible": int(visible.sum()),
+        "triangles_visible": int(len(vis.tris)),
         "covered_pixels": int(len(covered)),
         "shading": shading,
         "shading_evaluations": int(evaluations),
@@ -371,8 +420,8 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         "shadow_rays": 0,
         "seconds": {
             "geometry": t_geom - t_start, **stage,
-            "vertex_or_face_shading": t_vertex - t_raster,  # gouraud: per vertex, flat: per triangle
-            "pixel_shading": t_end - t_vertex,
+            "prepare": t_prepare - t_raster,  # visible set; gouraud: per vertex, flat: per triangle
+            "pixel_shading": t_end - t_prepare,
         },
     }
     notes = list(geometry.notes)
@@ -380,6 +429,7 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         notes.append(f"raster samples each pixel at its centre only; spp = {scene.render.spp} is not used")
     return RenderResult(
         scene=scene.name, scene_hash=scene.source_hash, engine="raster", image=image,
-        plan=plan.to_dict(), stats=stats, settings={**render_settings(scene, local_only=True), "shading": shading},
+        plan=frame.plan.to_dict(), stats=stats,
+        settings={**render_settings(scene, local_only=True), "shading": shading},
         seconds=t_end - t_start, notes=notes,
     )

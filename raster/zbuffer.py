@@ -12,38 +12,32 @@ import numpy as np
 
 from shading.camera import PinholeCamera
 
+from .interpolation import RaySetup
+
 EMPTY = np.iinfo(np.int64).max
 _INF_BITS = np.float64(np.inf).view(np.int64)  # bit patterns of positive floats sort like the floats
 
 
-def depth_planes(cam: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+def depth_planes(rays: RaySetup, camera: PinholeCamera) -> np.ndarray:
     """Coefficients of 1/depth as an affine function of pixel coordinates, per triangle.
 
-    A triangle's plane ``n·P = c`` (camera space) meets the ray ``P = z·D`` through pixel
-    (px, py), ``D = (x, y, 1)`` with x, y affine in px, py, at ``1/z = n·D / c``. Taken from
-    the original triangle, so its near-clipped pieces share the exact same depth.
-
-    Parameters
-    ----------
-    cam : (F, 3, 3) float64
-        Camera-space vertices (right, up, forward).
+    A triangle's plane ``n·P = c`` (camera space, ``n = ΣC_k``, ``c = det(P0, P1, P2)``)
+    meets the ray ``P = z·D`` through pixel (px, py), ``D = (x, y, 1)`` with x, y affine in
+    px, py, at ``1/z = n·D / c``. Taken from the original triangle, so its near-clipped
+    pieces share the exact same depth.
 
     Returns
     -------
-    (F, 3) float64
+    (3, T) float64
         (A, B, C) with ``1/depth = A·px + B·py + C``.
     """
-    n = np.cross(cam[:, 1] - cam[:, 0], cam[:, 2] - cam[:, 0])
-    c = np.einsum("ij,ij->i", n, cam[:, 0])
     with np.errstate(divide="ignore", invalid="ignore"):  # c = 0: seen edge-on, never covers
-        m = n / c[:, None]
+        m = rays.total / rays.volume
     sx = camera.tan_half_fov * camera.aspect
     sy = camera.tan_half_fov
     # x = sx·(2·px/W − 1), y = sy·(1 − 2·py/H): collect the px, py and constant parts.
-    a = m[:, 0] * (2 * sx / camera.width)
-    b = -m[:, 1] * (2 * sy / camera.height)
-    const = -m[:, 0] * sx + m[:, 1] * sy + m[:, 2]
-    return np.stack([a, b, const], axis=-1)
+    return np.stack([m[0] * (2 * sx / camera.width), -m[1] * (2 * sy / camera.height),
+                     -m[0] * sx + m[1] * sy + m[2]])
 
 
 class DepthBuffer:
