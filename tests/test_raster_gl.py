@@ -134,10 +134,11 @@ def edge_distance(scene, pixels: np.ndarray) -> np.ndarray:
     geometry = build_geometry(scene)
     camera = PinholeCamera.from_scene(scene.camera)
     cam = camera.to_camera_space(geometry.vertices)
-    assert (cam[:, 2] > 0).all(), "the helper projects edges; keep test geometry in front of the camera"
-    x, y = camera.camera_to_pixels(cam)
+    x, y = camera.camera_to_pixels(np.where(cam[:, 2:] > 0, cam, 1.0))
     edges = np.unique(np.sort(np.concatenate([geometry.faces[:, [0, 1]], geometry.faces[:, [1, 2]],
                                               geometry.faces[:, [2, 0]]]), axis=1), axis=0)
+    # Edges reaching behind the camera are left out: that can only make a comparison stricter.
+    edges = edges[(cam[edges, 2] > 0).all(axis=1)]
     a = np.stack([x[edges[:, 0]], y[edges[:, 0]]], -1)
     ab = np.stack([x[edges[:, 1]], y[edges[:, 1]]], -1) - a
     centres = pixels[:, None, ::-1] + 0.5
@@ -193,6 +194,21 @@ def test_phong_equals_the_local_ray_tracer(gl, scene_from_toml):
     m = compare(scene, layers_of(raytrace_local(scene)), result)
     assert m["compared"] > 0.9 * 64 * 48 and m["worst"] < REL
     assert result.image.specular.max() > 0.1 and result.image.diffuse.max() > 0.3  # every term is exercised
+
+
+def test_geometry_behind_the_camera_is_clipped_at_the_near_plane(gl, scene_from_toml):
+    # The floor reaches behind the camera: GL clips it at the near plane, the ray tracer
+    # needs no clipping; a wrong near plane or depth mapping would break the agreement.
+    # The camera looks down steeply, so the nearest visible floor is ~1.7 units away.
+    text = BASE.format(normals="").replace("size = [10.0, 10.0]", "size = [40.0, 40.0]\ntranslate = [0.0, 0.0, 6.0]") \
+        .replace("look_at = [0.0, 0.8, 0.0]", "look_at = [-0.3, 0.5, 3.0]")
+    scene = scene_from_toml(text + LIGHTS)
+    cam = PinholeCamera.from_scene(scene.camera).to_camera_space(build_geometry(scene).vertices)
+    assert (cam[:, 2] < 0).any()
+    result = gl.render(scene, "phong")
+    m = compare(scene, layers_of(raytrace_local(scene)), result)
+    assert m["compared"] > 0.9 * 64 * 48 and m["worst"] < REL
+    assert result.image.alpha[-1].all()  # the floor right under the camera is there
 
 
 def test_flat_equals_the_ray_tracers_flat_shading(gl, scene_from_toml):
