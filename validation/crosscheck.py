@@ -5,8 +5,11 @@ with stratified pixel samples, so both integrate the pixel's box footprint). For
 and channel the difference of the two means has a standard error estimated from those
 renders, and a z-test at significance ``ALPHA``, Šidák-corrected for the number of tests
 (α_test = 1 − (1 − α)^(1/N)), accepts or rejects it — as Mitsuba's own render tests judge.
-The check passes when at least ``MIN_SHARE`` of the compared pixels accept (all three
-channels) and the mean relative error Σ|Δ| / Σ|Mitsuba| stays within ``MAX_MEAN_RELATIVE_ERROR``.
+Because that standard error is itself estimated from a few renders, each statistic is
+judged through its Student-t tail (Welch–Satterthwaite degrees of freedom) and reported as
+the normal |z| of the same tail probability. The check passes when at least ``MIN_SHARE``
+of the compared pixels accept (all three channels) and the mean relative error
+Σ|Δ| / Σ|Mitsuba| stays within ``MAX_MEAN_RELATIVE_ERROR``.
 
 Mitsuba is physically based: a scene with other attenuation, shadowless lights, ambient or
 specular terms is compared on its diffuse term, with inverse-square attenuation and shadows
@@ -154,7 +157,7 @@ def _mitsuba_stack(scene: Scene, spp: int, seeds: int) -> tuple[np.ndarray, np.n
     images, alpha = [], None
     for k in range(seeds):
         # The same seed numbers as the ray tracer's are fine: the two engines' streams are unrelated.
-        img, a = mitsuba_engine.render_diffuse(loaded, seed=scene.render.seed + k, spp=spp)
+        img, a = mitsuba_engine.render_diffuse(loaded, seed=scene.render.seed + k)
         images.append(img)
         alpha = a > 0 if alpha is None else alpha | (a > 0)
     return np.stack(images).astype(np.float64), alpha, loaded
@@ -184,6 +187,28 @@ def analytic_check(scene: Scene, threads=None) -> dict:
             "samples": [l.samples for l in areas]}
 
 
+def _equivalent_z(diff, v_rt, k_rt, v_mi, k_mi, floor) -> np.ndarray:
+    """|z| of each difference, with the Student-t null distribution its estimated variance implies.
+
+    The standard error comes from only a few renders, so diff/se follows Student's t with
+    the Welch–Satterthwaite degrees of freedom, not the normal law: with normal quantiles
+    8 renders would reject ~0.3 % of correct pixel channels at the corrected α. The t
+    statistic is therefore mapped through its own p-value to the normal quantile with the
+    same tail probability, and that |z| is compared with the normal critical value. The
+    ``floor`` variance is a known constant (infinitely many degrees of freedom).
+    """
+    from scipy import stats
+
+    var = v_rt + v_mi + floor
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(var > 0, np.abs(diff) / np.sqrt(var), np.where(diff == 0, 0.0, np.inf))
+        dof_den = v_rt**2 / max(k_rt - 1, 1) + v_mi**2 / max(k_mi - 1, 1)
+        dof = np.where(dof_den > 0, var**2 / dof_den, np.inf)
+    dof = np.clip(dof, min(k_rt, k_mi) - 1, None)  # Welch's ν is at least the smaller sample's
+    p = np.where(np.isfinite(dof), 2 * stats.t.sf(t, np.where(np.isfinite(dof), dof, 1.0)), 2 * stats.norm.sf(t))
+    return np.where(t == 0, 0.0, stats.norm.isf(p / 2))
+
+
 def compare(rt: np.ndarray, mi: np.ndarray, compared: np.ndarray, *, alpha: float = ALPHA,
             min_share: float = MIN_SHARE, max_mre: float = MAX_MEAN_RELATIVE_ERROR) -> dict:
     """The noise-aware verdict on two stacks of independent renders.
@@ -201,15 +226,14 @@ def compare(rt: np.ndarray, mi: np.ndarray, compared: np.ndarray, *, alpha: floa
         ``passed``, ``z_critical``, ``share_accepted``, ``mean_relative_error``,
         ``noise_level``, ``mitsuba_noise``, ``pixels_compared``, ``pixels_rejected``, ``z`` (H, W).
     """
-    k = rt.shape[0]
+    k_rt, k_mi = rt.shape[0], mi.shape[0]
     mean_rt, mean_mi = rt.mean(axis=0), mi.mean(axis=0)
     # The two engines' renders are independent, so the variances of the means add.
-    var = rt.var(axis=0, ddof=1) / k + mi.var(axis=0, ddof=1) / mi.shape[0]
-    floor = RELATIVE_SE_FLOOR * np.maximum(np.abs(mean_mi), np.abs(mean_rt))
-    se = np.sqrt(var + floor**2)
+    v_rt, v_mi = rt.var(axis=0, ddof=1) / k_rt, mi.var(axis=0, ddof=1) / k_mi
+    var = v_rt + v_mi
+    floor = (RELATIVE_SE_FLOOR * np.maximum(np.abs(mean_mi), np.abs(mean_rt))) ** 2
     diff = mean_rt - mean_mi
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.where(se > 0, np.abs(diff) / se, np.where(diff == 0, 0.0, np.inf))
+    z = _equivalent_z(diff, v_rt, k_rt, v_mi, k_mi, floor)
     n = int(compared.sum())
     tests = max(1, 3 * n)
     per_test = 1.0 - (1.0 - alpha) ** (1.0 / tests)  # Šidák
@@ -299,7 +323,7 @@ def crosscheck(scene: Scene, spp: int = DEFAULT_SPP, *, seeds: int = DEFAULT_SEE
                      "raise --spp")
     return CrosscheckResult(
         scene=scene.name, verdict="pass" if stats["passed"] else "fail", variant=loaded.variant,
-        width=phys.camera.width, height=phys.camera.height, spp=spp, raytrace_spp=raytrace_spp,
+        width=phys.camera.width, height=phys.camera.height, spp=loaded.spp, raytrace_spp=raytrace_spp,
         seeds=seeds, alpha=ALPHA, z_critical=stats["z_critical"], min_share=MIN_SHARE,
         max_mean_relative_error=MAX_MEAN_RELATIVE_ERROR, share_accepted=stats["share_accepted"],
         mean_relative_error=stats["mean_relative_error"], noise_level=stats["noise_level"],

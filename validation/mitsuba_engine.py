@@ -114,9 +114,13 @@ def _emitters(scene: Scene) -> tuple[dict, list[str]]:
     return out, notes
 
 
+def _fill(params, key: str, values: np.ndarray, dtype) -> None:
+    """Set a mesh buffer as a flat array of the parameter's own type (scalar and JIT variants differ)."""
+    params[key] = type(params[key])(np.ascontiguousarray(values, dtype).reshape(-1))
+
+
 def _meshes(geometry: TriangleGeometry, reflectance_scale: float) -> dict:
     """One Mitsuba mesh per (material, smooth) group of the triangle soup, two-sided diffuse BSDFs."""
-    import drjit as dr
     import mitsuba as mi
 
     out = {}
@@ -138,10 +142,10 @@ def _meshes(geometry: TriangleGeometry, reflectance_scale: float) -> dict:
         name = f"{geometry.materials.names[mat]}_{'smooth' if smooth else 'flat'}"
         mesh = mi.Mesh(name, len(used), len(local_faces), props, has_vertex_normals=bool(smooth))
         params = mi.traverse(mesh)
-        params["vertex_positions"] = dr.ravel(mi.Point3f(np.ascontiguousarray(geometry.vertices[used].T)))
-        params["faces"] = dr.ravel(mi.Vector3u(np.ascontiguousarray(local_faces.T)))
+        _fill(params, "vertex_positions", geometry.vertices[used], np.float32)
+        _fill(params, "faces", local_faces, np.uint32)
         if smooth:
-            params["vertex_normals"] = dr.ravel(mi.Normal3f(np.ascontiguousarray(geometry.vertex_normals[used].T)))
+            _fill(params, "vertex_normals", geometry.vertex_normals[used], np.float32)
         params.update()
         out[f"mesh_{name}"] = mesh
     return out
@@ -156,6 +160,7 @@ class MitsubaScene:
     output_scale: float  # DIFFUSE_SCALE × the reflectance scale
     notes: list[str]
     load_seconds: float
+    spp: int  # samples per pixel the sampler really takes (multijitter rounds to a grid)
 
 
 def load(scene: Scene, spp: int, geometry: TriangleGeometry | None = None) -> MitsubaScene:
@@ -188,15 +193,24 @@ def load(scene: Scene, spp: int, geometry: TriangleGeometry | None = None) -> Mi
         **emitters,
     }
     loaded = mi.load_dict(doc)
+    actual = int(loaded.sensors()[0].sampler().sample_count())
+    if actual != spp:
+        notes.append(f"Mitsuba's multijitter sampler takes {actual} samples per pixel (asked for {spp})")
     return MitsubaScene(loaded, choice.variant, DIFFUSE_SCALE * reflectance_scale, notes,
-                        time.perf_counter() - t0)
+                        time.perf_counter() - t0, actual)
 
 
-def render_diffuse(loaded: MitsubaScene, seed: int, spp: int) -> tuple[np.ndarray, np.ndarray]:
-    """One independent render: the diffuse layer (H, W, 3) and coverage alpha (H, W), float32."""
+def render_diffuse(loaded: MitsubaScene, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """One independent render with ``loaded.spp`` samples per pixel.
+
+    Returns
+    -------
+    diffuse : (H, W, 3) float32, π × Mitsuba's radiance
+    alpha : (H, W) float32, coverage
+    """
     import mitsuba as mi
 
-    image = np.asarray(mi.render(loaded.scene, seed=int(seed), spp=int(spp)), dtype=np.float32)
+    image = np.asarray(mi.render(loaded.scene, seed=int(seed), spp=loaded.spp), dtype=np.float32)
     return (image[..., :3] * np.float32(loaded.output_scale)).astype(np.float32), image[..., 3].copy()
 
 
@@ -304,14 +318,16 @@ def render(scene: Scene, *, shading=None, local_only=False, threads=None, progre
     spp = max(scene.render.spp, MIN_ENGINE_SPP)
     loaded = load(scene, spp, geometry)
     t1 = time.perf_counter()
-    diffuse, alpha = render_diffuse(loaded, scene.render.seed, spp)
+    diffuse, alpha = render_diffuse(loaded, scene.render.seed)
+    spp = loaded.spp
     t2 = time.perf_counter()
     if progress is not None:
         progress(scene.camera.width * scene.camera.height)
     zero = np.zeros_like(diffuse)
     notes = list(geometry.notes) + loaded.notes + ["mitsuba renders the diffuse term only (ambient and specular are 0)"]
-    if spp != scene.render.spp:
-        notes.append(f"mitsuba used {spp} samples per pixel (scene spp {scene.render.spp} is below {MIN_ENGINE_SPP})")
+    if scene.render.spp < MIN_ENGINE_SPP:
+        notes.append(f"mitsuba used {spp} samples per pixel (the scene asks for {scene.render.spp}; "
+                     f"Mitsuba renders at least {MIN_ENGINE_SPP})")
     settings = {"width": scene.camera.width, "height": scene.camera.height, "spp": spp,
                 "seed": scene.render.seed, "variant": loaded.variant}
     stats = {"spp": spp, "variant": loaded.variant, "triangles": geometry.triangle_count,
