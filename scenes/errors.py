@@ -26,4 +26,12 @@ class SceneError(ValueError):
 
     def __str__(self) -> str:
         parts = [self.source, self.field, self.message] if self.field else [self.source, self.message]
-        return ": ".join(parts)
+        return _one_line(": ".join(parts))
+
+
+def _one_line(text: str) -> str:
+    """Escape line breaks and other unprintable characters (a TOML key may hold any of them),
+    so that the error stays the one line the CLI promises."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)

@@ -18,6 +18,8 @@ import trimesh
 from .errors import SceneError
 from .model import Scene, SceneObject
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
 
 @dataclass(frozen=True)
 class MaterialTable:
@@ -149,8 +151,14 @@ def _object_triangles(obj: SceneObject, index: int, source: str, notes: list[str
     m = object_transform(obj)
     lin = m[:3, :3]
     v = v @ lin.T + m[:3, 3]
+    largest = float(np.abs(v).max()) if v.size else 0.0
+    if not largest <= FLOAT32_MAX:  # the renderers work in float32: inf there would poison everything
+        raise SceneError(source, field, f"expected vertex coordinates within float32 range (±{FLOAT32_MAX:.3g}) "
+                                        f"after the object's transform, got {largest:.3g}")
     if normals is not None:
-        normals = normals @ np.linalg.inv(lin)  # inverse transpose, applied to row vectors
+        # NaN or inf normals from a file are expected here (repaired below): no warning for them.
+        with np.errstate(invalid="ignore", over="ignore"):
+            normals = normals @ np.linalg.inv(lin)  # inverse transpose, applied to row vectors
     if np.linalg.det(lin) < 0:  # a mirroring transform flips the winding; undo that
         f = f[:, ::-1]
 

@@ -33,6 +33,7 @@ LIBRARY = Path(__file__).parent / "library"
 BYTES_PER_PIXEL = 256
 MAX_SUBDIVISIONS = 8
 MAX_SAMPLES = 1 << 16
+FLOAT32_MAX = 3.4028234663852886e38  # numpy.finfo(numpy.float32).max
 
 
 def _fmt(value: Any) -> str:
@@ -65,7 +66,18 @@ class _Reader:
 
     @staticmethod
     def _is_number(value: Any) -> bool:
-        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        # Finite in float32 too: every renderer computes in float32, where 1e39 is already inf.
+        return (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                and abs(value) <= FLOAT32_MAX)
+
+    @staticmethod
+    def _out_of_range(value: Any) -> str:
+        """A note for values that are finite numbers but too large for float32 ('' otherwise)."""
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) > FLOAT32_MAX
+               for v in values):
+            return f" (within ±{FLOAT32_MAX:.3g}, the float32 range)"
+        return ""
 
     def number(self, value: Any, field: str, *, minimum: float | None = None,
                positive: bool = False, maximum: float | None = None) -> float:
@@ -77,7 +89,8 @@ class _Reader:
         if ok and maximum is not None and value > maximum:
             ok = False
         if not ok:
-            raise self.fail(field, f"expected {self._describe(1, minimum, positive, maximum)}, got {_fmt(value)}")
+            note = self._out_of_range(value) if maximum is None else ""
+            raise self.fail(field, f"expected {self._describe(1, minimum, positive, maximum)}{note}, got {_fmt(value)}")
         return float(value)
 
     @staticmethod
@@ -102,7 +115,7 @@ class _Reader:
         if ok and positive:
             ok = all(v > 0 for v in value)
         if not ok:
-            what = self._describe(count, minimum, positive, None)
+            what = self._describe(count, minimum, positive, None) + self._out_of_range(value)
             raise self.fail(field, f"expected {what}, got {_fmt(value)}")
         if nonzero and all(v == 0 for v in value):
             raise self.fail(field, f"expected a non-zero vector, got {_fmt(value)}")
