@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -86,6 +87,8 @@ def run(args) -> int:
         if "overflow_pixels" in saved:
             msg += f"; {saved['overflow_pixels']} pixels overflowed 1.0 and were clamped in the PNG"
         print(msg)
-        for note in result.notes:
-            print(f"note: {note}")
+    # Notes say what was repaired or approximated (dropped triangles, fixed normals): warnings,
+    # on stderr so that --json output stays one clean JSON object.
+    for note in result.notes:
+        print(f"shadecheck: warning: {note}", file=sys.stderr)
     return 0
