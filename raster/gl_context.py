@@ -99,8 +99,9 @@ def _create() -> GLContext:
     try:
         ctx = moderngl.create_standalone_context(backend="egl", require=REQUIRED_VERSION)
     except Exception as exc:  # glcontext raises plain Exception for every EGL failure
+        device = os.environ.get("GLCONTEXT_DEVICE_INDEX", "0")
         raise ContextError(f"cannot create an EGL OpenGL {REQUIRED_VERSION // 100}.{REQUIRED_VERSION // 10 % 10} "
-                           f"context: {exc}") from None
+                           f"context on EGL device {device} (GLCONTEXT_DEVICE_INDEX): {exc}") from None
     info = ctx.info
     try:
         clip_control = _gl_function(egl, "glClipControl", _U, _U)

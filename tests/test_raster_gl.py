@@ -7,6 +7,8 @@ may legitimately pick different triangles. Their count is checked to be tiny.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -418,3 +420,21 @@ def test_missing_egl_is_reported_not_crashed(monkeypatch, scene_from_toml, capsy
         engine.render(scene_from_toml(BASE.format(normals="") + SUN), "phong")
     assert main(["render", "spheres", "--engine", "gl", "-o", "/tmp/never.png", "--width", "8", "--height", "8"]) == 2
     assert "libEGL" in capsys.readouterr().err
+
+
+def test_the_glsl_mirrors_every_function_of_the_illumination_module():
+    # Runs without GL: every public function of shading/illumination.py has a GLSL twin of the
+    # same name, named in the header comment, so the two cannot silently drift apart.
+    import inspect
+
+    import shading.illumination as illumination
+    from raster.gl import load_shader_sources
+
+    glsl = load_shader_sources()["phong_lighting.glsl"]
+    header = glsl.split("// ---- scene-wide inputs")[0]
+    functions = [name for name, f in inspect.getmembers(illumination, inspect.isfunction)
+                 if f.__module__ == illumination.__name__ and not name.startswith("_")]
+    assert {"attenuation_factor", "ambient_term", "n_dot_l", "direct_terms"} <= set(functions)
+    for name in functions:
+        assert f"shading/illumination.py  {name}" in header, name
+        assert re.search(rf"^\w+ {name}\(", glsl, re.MULTILINE), name
