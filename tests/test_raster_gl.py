@@ -296,6 +296,17 @@ def test_vertex_and_face_shading_use_the_numpy_equation_and_streams(gl, scene_fr
     assert np.abs(wrong_seed.image.diffuse - result.image.diffuse).max() > 1e-3  # the streams matter
 
 
+@pytest.mark.parametrize("shading", ["flat", "gouraud", "phong"])
+def test_agrees_with_the_numpy_rasterizer(gl, scene_from_toml, shading):
+    # Two independent rasterizers of the same conventions (pixel-centre coverage, centroid /
+    # vertex / pixel evaluation, stream ids): measured worst 1.6e-5, 3.6e-4 and 7.2e-5.
+    from raster import software
+
+    scene = scene_from_toml(BASE.format(normals="") + LIGHTS)
+    m = compare(scene, layers_of(software.render(scene, shading)), gl.render(scene, shading))
+    assert m["compared"] > 0.9 * 64 * 48 and m["worst"] < REL
+
+
 def test_gouraud_misses_the_lowpoly_highlight_that_phong_keeps(gl):
     from scenes.loader import load_scene
 
