@@ -180,12 +180,12 @@ def layers_of(result) -> dict:
 
 
 def test_probe_reports_the_renderer(gl):
-    from validation.commands.doctor import run_checks
+    from validation.commands.doctor import CHECKS
 
     ok, detail = gl_context.probe()
     context = gl_context.get_context()
     assert ok and context.renderer in detail and "OpenGL" in detail
-    assert run_checks()["opengl-egl"] == {"ok": True, "detail": detail}
+    assert CHECKS["opengl-egl"]() == (True, detail)  # what `shadecheck doctor` prints
     assert gl_context.get_context() is context  # one context per process
 
 
