@@ -346,6 +346,7 @@ def _mitsuba_spp(sw: _Sweep, scene: Scene, quick: bool) -> None:
         sw.result.notes.append("mitsuba-spp: unavailable: the mitsuba engine is not installed")
         return
     from validation import mitsuba_engine as me
+    from validation.bench import mitsuba_diffuse
 
     settings, quick_settings, ref_full, ref_quick = SWEEPS["mitsuba-spp"]
     settings = quick_settings if quick else settings
@@ -358,11 +359,11 @@ def _mitsuba_spp(sw: _Sweep, scene: Scene, quick: bool) -> None:
     mask = ~me.emitter_pixels(scene)
     name = f"mitsuba {loaded.variant}, {n_ref} spp"
     ref = sw.reference(name, "Mitsuba (direct, multijitter) at a much higher spp; pixels seeing the light left out",
-                       lambda: me.render_diffuse(loaded, 7919, n_ref)[0])
+                       lambda: mitsuba_diffuse(loaded, 7919, n_ref)[0])
     method = f"mitsuba {loaded.variant} multijitter"
     for n in settings:
         def run(n=n):  # the whole engine: scene load and render, as for the ray tracer
-            return me.render_diffuse(me.load(scene, n), scene.render.seed, n)[0]
+            return mitsuba_diffuse(me.load(scene, n), scene.render.seed, n)[0]
 
         sec, runs, image = sw.timed(method, run)
         sw.add("mitsuba-spp", method, n, n, sec, runs, relative_rmse(image, ref, mask), name, "diffuse")

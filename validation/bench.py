@@ -1,0 +1,457 @@
+"""``shadecheck bench``: is the project fast where it matters? Each row against a baseline of the same run.
+
+Machines are shared and noisy, so no row reports an absolute time alone: every figure is
+a ratio of two timings measured here, one after the other, each the median of at least
+three runs. Each row states its target and whether it is met. ``quick=True`` shrinks every
+size so the whole table takes seconds (the test runs it); its numbers show that the
+machinery works, not whether the targets are met at full size.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from scenes.loader import load_scene, loads_scene
+from scenes.model import Scene
+
+REPEATS = 3
+GIB = 1 << 30
+
+# One point light with shadows over a floor and two finely tessellated spheres (2 × 81 920 + 2 triangles).
+BENCH_SCENE = """
+name = "bench"
+[camera]
+position = [0.0, 1.6, 4.6]
+look_at = [0.0, 0.6, 0.0]
+fov = 40.0
+width = {width}
+height = {height}
+[ambient]
+intensity = 0.05
+[materials.m]
+ka = 0.2
+kd = [0.6, 0.55, 0.5]
+ks = 0.3
+n = 24.0
+[[objects]]
+shape = "plane"
+size = [10.0, 10.0]
+material = "m"
+[[objects]]
+shape = "sphere"
+radius = 0.8
+subdivisions = {subdivisions}
+material = "m"
+translate = [-0.9, 0.8, 0.0]
+[[objects]]
+shape = "sphere"
+radius = 0.8
+subdivisions = {subdivisions}
+material = "m"
+translate = [0.9, 0.8, 0.0]
+[[lights]]
+type = "point"
+position = [3.0, 5.0, 4.0]
+intensity = 1.0
+shadows = true
+"""
+
+
+def bench_scene(width: int, height: int, subdivisions: int, spheres: int = 2) -> Scene:
+    """The benchmark scene; ``spheres = 1`` keeps only the first sphere (for the triangle sweep)."""
+    text = BENCH_SCENE.format(width=width, height=height, subdivisions=subdivisions)
+    if spheres == 1:
+        head, _, tail = text.rpartition("[[objects]]\nshape = \"sphere\"")
+        text = head + tail[tail.index("[[lights]]"):]
+    return loads_scene(text, source="bench.toml")
+
+
+@dataclass
+class Row:
+    """One line of the table: ``value`` in ``unit`` against its target.
+
+    ``met`` is None when the row could not be measured (``detail`` says why).
+    """
+
+    name: str
+    value: float | None
+    unit: str
+    target: str
+    met: bool | None
+    detail: str
+    data: dict = field(default_factory=dict)
+
+
+def median_time(fn: Callable[[], object], repeats: int = REPEATS, warm: bool = True) -> tuple[float, object]:
+    """Median wall-clock seconds of ``repeats`` calls (after one untimed warm-up call) and the last result."""
+    if warm:
+        fn()
+    runs, out = [], None
+    for _ in range(max(REPEATS, repeats)):
+        t0 = time.perf_counter()
+        out = fn()
+        runs.append(time.perf_counter() - t0)
+    return statistics.median(runs), out
+
+
+class RecordingCaster:
+    """Wraps a :class:`raytrace.caster.RayCaster` and keeps every batch of rays it casts, in order."""
+
+    def __init__(self, caster):
+        self.caster = caster
+        self.batches: list = []  # ("intersect", origins, dirs) | ("occluded", origins, dirs, tfar)
+
+    def intersect(self, origins, directions):
+        self.batches.append(("intersect", np.array(origins), np.array(directions)))
+        return self.caster.intersect(origins, directions)
+
+    def occluded(self, origins, directions, tfar):
+        self.batches.append(("occluded", np.array(origins), np.array(directions), np.array(tfar)))
+        return self.caster.occluded(origins, directions, tfar)
+
+
+def recorded_rays(scene: Scene) -> tuple[object, list, dict]:
+    """Render ``scene`` once on one thread while recording the exact rays it casts.
+
+    Returns the geometry, the ray batches in casting order and the render's stats.
+    """
+    from raytrace.renderer import frame_result, prepare_frame, trace_pixels
+
+    frame = prepare_frame(scene)
+    rec = RecordingCaster(frame.tracer.caster)
+    frame.tracer.caster = rec
+    block = trace_pixels(frame, 0, scene.camera.width * scene.camera.height, 1)  # 1 thread: one ordered list
+    batches = rec.batches
+    result = frame_result(scene, frame.plan.to_dict(), frame.geometry.triangle_count, frame.samples_per_ray,
+                          [], block, 1, {"geometry": 0, "bvh": 0, "trace": 0}, 0.0)
+    return frame.geometry, batches, result.stats
+
+
+def cast_batches(geometry, batches: list, threads: int, build: bool = True, caster=None) -> float:
+    """Seconds Embree alone needs for these batches on ``threads`` threads (BVH build included if ``build``)."""
+    from raytrace.caster import RayCaster
+
+    t0 = time.perf_counter()
+    caster = RayCaster(geometry) if build or caster is None else caster
+
+    def run(b):
+        if b[0] == "intersect":
+            caster.intersect(b[1], b[2])
+        else:
+            caster.occluded(b[1], b[2], b[3])
+
+    if threads == 1:
+        for b in batches:
+            run(b)
+    else:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            list(pool.map(run, batches))
+    return time.perf_counter() - t0
+
+
+def ray_count(batches: list) -> int:
+    return sum(len(b[1]) for b in batches)
+
+
+def row_raytrace_vs_embree(quick: bool, threads: int) -> Row:
+    from raytrace import render
+
+    size, subdiv = (128, 4) if quick else (512, 6)
+    scene = bench_scene(size, size, subdiv)
+    geometry, batches, stats = recorded_rays(scene)
+    end_to_end, result = median_time(lambda: render(scene, threads=threads))
+    raw, _ = median_time(lambda: cast_batches(geometry, batches, threads))
+    cast_only, _ = median_time(lambda: cast_batches(geometry, batches, threads, build=False,
+                                                    caster=_prebuilt(geometry)))
+    same = (result.stats["shadow_rays"] == stats["shadow_rays"]
+            and ray_count(batches) == stats["primary_rays"] + stats["shadow_rays"])
+    ratio = end_to_end / raw
+    sec = result.stats["seconds"]
+    detail = (f"{size}x{size}, {geometry.triangle_count} triangles, {stats['primary_rays']} primary + "
+              f"{stats['shadow_rays']} shadow rays, {threads} threads: render {end_to_end:.3f} s, embreex "
+              f"{raw:.3f} s (BVH build {raw - cast_only:.3f} s + casting {cast_only:.3f} s); "
+              f"render stages: geometry {sec['geometry']:.3f} s, BVH {sec['bvh']:.3f} s, trace {sec['trace']:.3f} s"
+              + ("" if same else "; WARNING: ray counts differ"))
+    return Row("ray tracer end-to-end / embreex casting the same rays", ratio, "x", "<= 1.5",
+               ratio <= 1.5 and same, detail,
+               {"render_s": end_to_end, "embree_s": raw, "embree_cast_only_s": cast_only,
+                "ratio_vs_cast_only": end_to_end / cast_only, "triangles": geometry.triangle_count,
+                "rays": ray_count(batches)})
+
+
+_PREBUILT: dict[int, object] = {}
+
+
+def _prebuilt(geometry):
+    from raytrace.caster import RayCaster
+
+    if id(geometry) not in _PREBUILT:
+        _PREBUILT.clear()
+        _PREBUILT[id(geometry)] = RayCaster(geometry)
+    return _PREBUILT[id(geometry)]
+
+
+def row_thread_scaling(quick: bool) -> Row:
+    size, subdiv = (128, 4) if quick else (512, 6)
+    geometry, batches, _ = recorded_rays(bench_scene(size, size, subdiv))
+    caster = _prebuilt(geometry)
+    one, _ = median_time(lambda: cast_batches(geometry, batches, 1, build=False, caster=caster))
+    two, _ = median_time(lambda: cast_batches(geometry, batches, 2, build=False, caster=caster))
+    speedup = one / two
+    cores = os.cpu_count() or 1
+    detail = (f"embreex casting {ray_count(batches)} rays: 1 thread {one:.3f} s, 2 threads {two:.3f} s "
+              f"({cores} cores on this machine, shared with whatever else runs)")
+    return Row("ray casting speed-up, 2 threads vs 1", speedup, "x", ">= 1.7", speedup >= 1.7, detail,
+               {"one_s": one, "two_s": two, "cores": cores})
+
+
+def trace_seconds(scene: Scene, threads: int) -> tuple[float, float, dict]:
+    """Median end-to-end and trace-stage (rays + shading, no geometry or BVH) seconds, and the stats."""
+    from raytrace import render
+
+    render(scene, threads=threads)  # warm-up
+    runs = [render(scene, threads=threads) for _ in range(REPEATS)]
+    return (statistics.median(r.seconds for r in runs),
+            statistics.median(r.stats["seconds"]["trace"] for r in runs), runs[-1].stats)
+
+
+def row_triangles(quick: bool, threads: int) -> Row:
+    # One sphere of 20·4^s triangles (plus the floor): s = 3 → 1 282, s = 8 → 1 310 722.
+    levels = (3, 5) if quick else (3, 5, 6, 7, 8)
+    size = 128 if quick else 512
+    per_ray, raw = {}, {}
+    for s in levels:
+        scene = bench_scene(size, size, s, spheres=1)
+        _, trace, stats = trace_seconds(scene, threads)
+        n = stats["triangles"]
+        per_ray[n] = trace / (stats["primary_rays"] + stats["shadow_rays"])
+        geometry, batches, _ = recorded_rays(scene)
+        caster = _prebuilt(geometry)
+        t, _ = median_time(lambda: cast_batches(geometry, batches, threads, build=False, caster=caster))
+        raw[n] = t / ray_count(batches)
+    counts = sorted(per_ray)
+    growth = per_ray[counts[-1]] / per_ray[counts[0]]
+    detail = ("trace stage (casting + shading) per ray: "
+              + ", ".join(f"{n} tris {per_ray[n] * 1e9:.0f} ns" for n in counts)
+              + f" ({size}², one sphere and the floor, geometry and BVH build excluded); embreex alone: "
+              + ", ".join(f"{raw[n] * 1e9:.0f} ns" for n in counts)
+              + f" (growth {raw[counts[-1]] / raw[counts[0]]:.2f}x)")
+    return Row(f"time per ray, {counts[0]} → {counts[-1]} triangles", growth, "x growth", "<= 2", growth <= 2,
+               detail, {"ns_per_ray": {str(n): per_ray[n] * 1e9 for n in counts},
+                        "embree_ns_per_ray": {str(n): raw[n] * 1e9 for n in counts}})
+
+
+def row_resolution(quick: bool, threads: int) -> Row:
+    sizes = (32, 64, 128) if quick else (128, 256, 512)
+    subdiv = 4 if quick else 6
+    per_ray, end_to_end = {}, {}
+    for size in sizes:
+        total, trace, stats = trace_seconds(bench_scene(size, size, subdiv), threads)
+        per_ray[size] = trace / (stats["primary_rays"] + stats["shadow_rays"])
+        end_to_end[size] = total / stats["primary_rays"]
+    growth = per_ray[sizes[-1]] / per_ray[sizes[0]]
+    detail = ("trace stage per ray: " + ", ".join(f"{s}² {per_ray[s] * 1e9:.0f} ns" for s in sizes)
+              + "; end to end per primary ray (fixed geometry/BVH cost spread over fewer rays): "
+              + ", ".join(f"{s}² {end_to_end[s] * 1e9:.0f} ns" for s in sizes))
+    return Row(f"time per ray, {sizes[0]}² → {sizes[-1]}²", growth, "x growth",
+               "<= 2 (the triangle row's bound; issue 6 sets none)", growth <= 2, detail,
+               {"ns_per_ray": {str(s): per_ray[s] * 1e9 for s in sizes},
+                "end_to_end_ns_per_primary_ray": {str(s): end_to_end[s] * 1e9 for s in sizes}})
+
+
+def row_raster_vs_gl(quick: bool) -> Row:
+    from validation.engines import EngineUnavailable, engine_names, render_with
+
+    size, subdiv = (128, 4) if quick else (512, 6)
+    scene = bench_scene(size, size, subdiv)
+    name = f"software rasterizer / GL, {size}² Phong"
+    missing = [e for e in ("raster", "gl") if e not in engine_names()]
+    if missing:
+        return Row(name, None, "x", "<= 5", None, f"unavailable: engine {', '.join(missing)} not installed")
+    times = {}
+    for engine in ("raster", "gl"):
+        try:
+            times[engine], _ = median_time(lambda: render_with(engine, scene, shading="phong"))
+        except EngineUnavailable as exc:
+            return Row(name, None, "x", "<= 5", None, f"unavailable: {engine}: {exc}")
+        except Exception as exc:  # a broken engine is a row that says so, not a crashed table
+            return Row(name, None, "x", "<= 5", None, f"unavailable: {engine} failed: {type(exc).__name__}: {exc}")
+    ratio = times["raster"] / times["gl"]
+    tris = 2 + 2 * 20 * 4 ** subdiv
+    detail = f"{tris} triangles, end to end: raster {times['raster']:.3f} s, gl {times['gl']:.3f} s"
+    return Row(name, ratio, "x", "<= 5", ratio <= 5, detail, {"raster_s": times["raster"], "gl_s": times["gl"]})
+
+
+MEMORY_SCRIPT = r"""
+import json, resource, sys, time
+from scenes.loader import load_scene
+from raytrace import render
+w, samples = int(sys.argv[1]), int(sys.argv[2])
+scene = load_scene("cornell").with_overrides(width=w, height=w, area_samples=samples)
+t0 = time.perf_counter()
+result = render(scene)
+print(json.dumps({"maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  "seconds": time.perf_counter() - t0, "shadow_rays": result.stats["shadow_rays"]}))
+"""
+
+
+def row_peak_memory(quick: bool) -> Row:
+    size, samples = (256, 16) if quick else (1024, 64)
+    name = f"peak memory, {size}² render with {samples} area samples"
+    base = subprocess.run([sys.executable, "-c", "import resource, scenes.loader, raytrace; "
+                           "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"],
+                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "-c", MEMORY_SCRIPT, str(size), str(samples)],
+                          capture_output=True, text=True, timeout=1800)
+    if proc.returncode != 0 or base.returncode != 0:
+        return Row(name, None, "GiB", "<= 2 GiB", None, f"unavailable: the subprocess failed: {proc.stderr[-300:]}")
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    peak = out["maxrss_kib"] * 1024 / GIB
+    idle = int(base.stdout.strip()) * 1024 / GIB
+    detail = (f"cornell, {out['shadow_rays']} shadow rays, {out['seconds']:.1f} s; maxrss of a fresh process "
+              f"(imports only: {idle:.2f} GiB)")
+    return Row(name, peak, "GiB", "<= 2 GiB", peak <= 2, detail,
+               {"maxrss_gib": peak, "imports_gib": idle, "seconds": out["seconds"]})
+
+
+def time_at_error(points: list[tuple[float, float]], error: float) -> float | None:
+    """Seconds a method needs for ``error``: log–log interpolation of its (seconds, error) points.
+
+    Beyond the measured range the curve is extended along its last segment; None with < 2 points.
+    """
+    pts = sorted((e, t) for t, e in points if e > 0)
+    if len(pts) < 2:
+        return None
+    le = np.log([p[0] for p in pts])
+    lt = np.log([p[1] for p in pts])
+    x = math.log(error)
+    if x <= le[0]:
+        i = 0
+    elif x >= le[-1]:
+        i = len(pts) - 2
+    else:
+        i = int(np.searchsorted(le, x)) - 1
+    slope = (lt[i + 1] - lt[i]) / (le[i + 1] - le[i]) if le[i + 1] != le[i] else 0.0
+    return float(math.exp(lt[i] + slope * (x - le[i])))
+
+
+def mitsuba_diffuse(loaded, seed: int, spp: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`validation.mitsuba_engine.render_diffuse` of a scene loaded for ``spp``.
+
+    Older versions of it took ``spp`` as an argument, newer ones read it from ``loaded``.
+    """
+    import inspect
+
+    from validation import mitsuba_engine as me
+
+    if len(inspect.signature(me.render_diffuse).parameters) >= 3:
+        return me.render_diffuse(loaded, seed, spp)
+    return me.render_diffuse(loaded, seed)
+
+
+def row_mitsuba(quick: bool, threads: int) -> Row:
+    from raytrace import render
+    from validation.cost import relative_rmse
+    from validation.engines import EngineUnavailable, engine_names
+
+    size = 48 if quick else 128
+    name = f"project / Mitsuba at equal error, cornell {size}², diffuse with shadows"
+    target = "<= 0.5"
+    if "mitsuba" not in engine_names():
+        return Row(name, None, "x", target, None, "unavailable: the mitsuba engine is not installed")
+    from validation import mitsuba_engine as me
+
+    scene = load_scene("cornell").with_overrides(width=size, height=size)
+    project_samples = (4, 16, 64) if quick else (4, 16, 64, 256)
+    mitsuba_spp = (16, 64) if quick else (16, 64, 256, 1024)
+    level_spp = mitsuba_spp[-2]  # the equal-error level: what Mitsuba reaches at 256 spp (quick: 16)
+    ref_n = 512 if quick else 4096
+    try:
+        loaded = me.load(scene, ref_n)
+    except EngineUnavailable as exc:
+        return Row(name, None, "x", target, None, f"unavailable: {exc}")
+    mask = ~me.emitter_pixels(scene)
+    mi_ref, _ = mitsuba_diffuse(loaded, 7919, ref_n)
+    ours_ref = render(scene.with_overrides(area_estimator="analytic", area_samples=ref_n), threads=threads).image.diffuse
+    mitsuba_pts, mitsuba_total, project_pts = [], {}, []
+    for spp in mitsuba_spp:
+        scene_spp = me.load(scene, spp)
+        t, (image, _) = median_time(lambda: mitsuba_diffuse(scene_spp, 1, spp))
+        t_load, _ = median_time(lambda: me.load(scene, spp), warm=False)
+        mitsuba_pts.append((t, relative_rmse(image, mi_ref, mask)))
+        mitsuba_total[spp] = t + t_load
+    for n in project_samples:
+        s = scene.with_overrides(area_estimator="analytic", area_samples=n)
+        t, result = median_time(lambda: render(s, threads=threads))
+        project_pts.append((t, relative_rmse(result.image.diffuse, ours_ref, mask)))
+    t_mi, level = mitsuba_pts[mitsuba_spp.index(level_spp)]
+    t_ours = time_at_error(project_pts, level)
+    ratio = t_ours / t_mi
+    ratio_total = t_ours / mitsuba_total[level_spp]
+    detail = (f"equal error = Mitsuba's {level:.2%} relative RMSE at {level_spp} spp: Mitsuba {loaded.variant} "
+              f"multijitter renders it in {t_mi:.3f} s (scene load not counted; {mitsuba_total[level_spp]:.3f} s "
+              f"with it: ratio {ratio_total:.2f}), the project's analytic estimator in {t_ours:.3f} s end to end "
+              f"(interpolated); each against its own converged image ({ref_n} samples), pixels seeing the light "
+              f"left out. project (s, error): "
+              + ", ".join(f"{n}: ({t:.3f}, {e:.2%})" for n, (t, e) in zip(project_samples, project_pts))
+              + "; mitsuba: " + ", ".join(f"{n}: ({t:.3f}, {e:.2%})" for n, (t, e) in zip(mitsuba_spp, mitsuba_pts)))
+    return Row(name, ratio, "x", target, ratio <= 0.5, detail,
+               {"error_level": level, "project_s": t_ours, "mitsuba_s": t_mi,
+                "mitsuba_with_load_s": mitsuba_total[level_spp], "ratio_with_load": ratio_total,
+                "project": project_pts, "mitsuba": mitsuba_pts,
+                "agreement_of_converged_images": relative_rmse(ours_ref, mi_ref, mask)})
+
+
+ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba")
+
+
+def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progress: bool = True) -> list[Row]:
+    """Measure every row (``rows`` names a subset); a row that cannot run says why instead of failing."""
+    from tqdm import tqdm
+
+    threads = threads or min(2, os.cpu_count() or 1)
+    makers = {
+        "raytrace": lambda: row_raytrace_vs_embree(quick, threads),
+        "threads": lambda: row_thread_scaling(quick),
+        "triangles": lambda: row_triangles(quick, threads),
+        "resolution": lambda: row_resolution(quick, threads),
+        "raster-gl": lambda: row_raster_vs_gl(quick),
+        "memory": lambda: row_peak_memory(quick),
+        "mitsuba": lambda: row_mitsuba(quick, threads),
+    }
+    out = []
+    for key in tqdm(rows, desc="bench", unit="row", leave=False, file=sys.stderr,
+                    disable=not progress or not sys.stderr.isatty()):
+        try:
+            out.append(makers[key]())
+        except Exception as exc:  # one broken row must not hide the others
+            out.append(Row(key, None, "", "", None, f"unavailable: {type(exc).__name__}: {exc}"))
+    return out
+
+
+def format_table(rows: list[Row], quick: bool) -> str:
+    lines = [("row", "measured", "target", "met")]
+    for r in rows:
+        value = "—" if r.value is None else f"{r.value:.3g} {r.unit}"
+        met = "n/a" if r.met is None else ("yes" if r.met else "NO")
+        lines.append((r.name, value, r.target, met))
+    widths = [max(len(l[i]) for l in lines) for i in range(4)]
+    text = ["shadecheck bench" + (" (quick: reduced sizes, targets apply to the full run)" if quick else "")]
+    text += ["  ".join(c.ljust(w) for c, w in zip(l, widths)).rstrip() for l in lines]
+    text += [f"- {r.name}: {r.detail}" for r in rows]
+    return "\n".join(text)
+
+
+def to_dict(rows: list[Row], quick: bool) -> dict:
+    return {"quick": quick, "rows": [asdict(r) for r in rows]}
