@@ -14,7 +14,7 @@ from scenes.errors import SceneError
 from .engines import EngineUnavailable
 
 # Subcommand modules, each with ``register(subparsers)`` setting ``func(args) -> int``.
-COMMANDS = ["render", "scenes", "doctor", "crosscheck", "references", "cost", "bench"]
+COMMANDS = ["render", "scenes", "doctor", "crosscheck", "references", "cost", "validate", "bench"]
 
 
 class UsageError(Exception):

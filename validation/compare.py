@@ -52,9 +52,11 @@ class Inputs:
 
 
 def as_inputs(x, what: str) -> Inputs:
-    """Accept a RenderResult, a RenderImage, an EXR path or an (H, W, 3) array."""
+    """Accept a RenderResult, a RenderImage, an EXR path or an (H, W, 3) array (or Inputs, unchanged)."""
     from shading.result import RenderResult
 
+    if isinstance(x, Inputs):
+        return x
     if isinstance(x, RenderResult):
         return Inputs(x.image, x.image.alpha, True, x.metadata(), f"{x.engine} render of {x.scene}")
     if isinstance(x, RenderImage):
@@ -64,8 +66,9 @@ def as_inputs(x, what: str) -> Inputs:
             image, meta = read_exr(x)
         except Exception as exc:  # OpenEXR raises plain exceptions for missing/corrupt files
             raise ComparisonError(f"{what}: cannot read {x}: {exc}") from None
-        # Layers are only trustworthy in files this project wrote (others read back as zeros).
-        return Inputs(image, image.alpha, bool(meta), meta, str(x))
+        # Layers are only trustworthy in files this project wrote (others read back as zeros),
+        # and not in a baseline written from a bare RGB array ("layers": false).
+        return Inputs(image, image.alpha, bool(meta) and bool(meta.get("layers", True)), meta, str(x))
     arr = np.asarray(x)
     if arr.ndim != 3 or arr.shape[-1] != 3:
         raise ComparisonError(f"{what}: expected a RenderResult, RenderImage, EXR path or (H, W, 3) array, "
@@ -160,8 +163,8 @@ class ComparisonResult:
             "labels": dict(self.labels),
         }
 
-    def summary(self) -> str:
-        """One line: verdict, the numbers that decided it, and the attributed cause."""
+    def summary(self, with_cause: bool = True) -> str:
+        """One line: verdict, the numbers that decided it, and (``with_cause``) the attributed cause."""
         b = self.beauty
         head = "PASS" if self.passed else "FAIL"
         flip = f", FLIP {b.flip_mean:.4f}" if b.flip_mean is not None else ""
@@ -169,7 +172,7 @@ class ComparisonResult:
         line = (f"{head}: {b.percent_over_fail:.3g} % of pixels over fail {self.tolerances.fail:g} "
                 f"(allowed {self.tolerances.failpercent:g} %), max error {b.max_error:.3g} "
                 f"(hardfail {self.tolerances.hardfail:g}), RMSE {b.rmse:.3g}, PSNR {psnr} dB{flip}")
-        if self.attribution.significant:
+        if with_cause and self.attribution.significant:
             line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
         return line
 

@@ -1,0 +1,284 @@
+"""The shadecheck pytest plugin (registered through the ``pytest11`` entry point).
+
+The fixture ``shadecheck_compare`` judges an image against a reference with the same
+comparison, tolerances and attribution as ``shadecheck validate``, and fails the test with
+the metrics in the message::
+
+    def test_phong(shadecheck_compare):
+        result = render_with("raster", scene, shading="phong")
+        shadecheck_compare(result, reference=scene)            # the ray-traced reference
+        shadecheck_compare(result.image, reference="ref.exr")  # or an EXR / image / array
+        shadecheck_compare(result)                             # or a stored baseline (below)
+
+    @pytest.mark.shadecheck(fail=0.02, failpercent=1.0)        # per-test tolerances
+    def test_gouraud(shadecheck_compare): ...
+
+Options: ``--shadecheck-baseline DIR`` (baselines ``DIR/<test>.exr`` for calls without a
+reference, and the reference store for scene references), ``--shadecheck-generate`` (write
+missing baselines, leave existing ones), ``--shadecheck-update`` (rewrite only the baselines
+that fail, and stale scene references), ``--shadecheck-results DIR`` (test, reference and
+diff images of each failure), ``--shadecheck-report DIR`` (an HTML summary of every
+comparison of the session, through the same report code as ``validate``).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+MARKER = "shadecheck"
+TOLERANCE_KEYS = ("fail", "failpercent", "hardfail", "flip", "nonnegative")
+
+
+def pytest_addoption(parser):
+    group = parser.getgroup("shadecheck", "shadecheck image comparisons")
+    group.addoption("--shadecheck-baseline", metavar="DIR", default=None,
+                    help="folder of baseline EXRs (and of the reference store for scene references)")
+    group.addoption("--shadecheck-generate", action="store_true",
+                    help="write missing baselines (existing ones are left alone)")
+    group.addoption("--shadecheck-update", action="store_true",
+                    help="rewrite the baselines that fail (and stale scene references)")
+    group.addoption("--shadecheck-results", metavar="DIR", default=None,
+                    help="write test, reference and diff images of every failing comparison here")
+    group.addoption("--shadecheck-report", metavar="DIR", default=None,
+                    help="write an HTML summary (index.html, summary.json) of every comparison")
+    parser.addini("shadecheck_baseline", "default for --shadecheck-baseline", default=None)
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        f"{MARKER}(fail=, failpercent=, hardfail=, flip=, nonnegative=): per-test tolerances for "
+        "the shadecheck_compare fixture")
+    config.stash[_SESSION_KEY] = _Session(config)
+
+
+@dataclass
+class _Session:
+    """What the plugin keeps over a test session."""
+
+    config: object
+    records: list = field(default_factory=list)  # validation.suite.TaskResult, for the HTML summary
+    report_index: Path | None = None
+
+    def option(self, name):
+        return self.config.getoption(name)
+
+    @property
+    def baseline_dir(self) -> Path | None:
+        value = self.option("shadecheck_baseline") or self.config.getini("shadecheck_baseline")
+        return Path(value) if value else None
+
+    def store_root(self) -> Path:
+        base = self.baseline_dir
+        if base is not None:
+            return base / "references"
+        return Path(self.config.cache.mkdir("shadecheck-references"))
+
+
+_SESSION_KEY = pytest.StashKey[_Session]()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    state = session.config.stash.get(_SESSION_KEY, None)
+    target = session.config.getoption("shadecheck_report", None)
+    if state is None or not target or not state.records:
+        return
+    from validation.report import write_report
+
+    state.report_index = write_report(target, state.records, title="shadecheck: pytest comparisons")
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    # Runs after pytest_sessionfinish wrote the report (the terminal reporter prints its
+    # summary at the end of its own sessionfinish wrapper).
+    state = config.stash.get(_SESSION_KEY, None)
+    if state is not None and state.report_index is not None:
+        terminalreporter.write_line(f"shadecheck report: {state.report_index}")
+
+
+def _test_name(nodeid: str) -> str:
+    """``tests/test_x.py::test_y[a-1]`` → ``test_x.test_y[a-1]`` made safe as a file name."""
+    path, _, rest = nodeid.partition("::")
+    stem = Path(path).stem
+    return re.sub(r"[^A-Za-z0-9._\[\]-]", "_", f"{stem}.{rest.replace('::', '.')}")
+
+
+def _load_scene_arg(x):
+    """A Scene, or a built-in scene name / ``.toml`` path as a Scene; None for anything else."""
+    from scenes.model import Scene
+
+    if isinstance(x, Scene):
+        return x
+    if isinstance(x, (str, Path)) and not str(x).lower().endswith(".exr"):
+        from scenes.loader import load_scene
+
+        return load_scene(x)
+    return None
+
+
+class ShadecheckCompare:
+    """The callable the ``shadecheck_compare`` fixture returns (one per test)."""
+
+    def __init__(self, request, state: _Session):
+        self.request = request
+        self.state = state
+        self.name = _test_name(request.node.nodeid)
+        self.calls = 0
+        marker = request.node.get_closest_marker(MARKER)
+        self.marker_tolerances = dict(marker.kwargs) if marker else {}
+        unknown = set(self.marker_tolerances) - set(TOLERANCE_KEYS)
+        if unknown:
+            raise TypeError(f"@pytest.mark.{MARKER}: unknown tolerance(s) {', '.join(sorted(unknown))} "
+                                    f"(expected: {', '.join(TOLERANCE_KEYS)})")
+
+    def __call__(self, image_or_exr, reference=None, *, name: str | None = None, scene=None,
+                 shading: str | None = None, engine: str | None = None, **tolerances):
+        """Compare and fail the test (with the metrics) unless it passes; return the ComparisonResult.
+
+        Parameters
+        ----------
+        image_or_exr : RenderResult, RenderImage, EXR path or (H, W, 3) array
+        reference : Scene, scene name or ``.toml`` path (the ray-traced reference, like for
+            like), or RenderResult / RenderImage / EXR path / array; None: the stored baseline.
+        name : str, optional
+            Baseline name (default: the test's name, numbered after its first comparison).
+        scene : Scene, optional
+            Its ``[validation]`` table sets tolerances when the reference is not a scene.
+        shading, engine : str, optional
+            Default: read from a RenderResult (labels, mode defaults, attribution wording).
+        **tolerances
+            ``fail``, ``failpercent``, ``hardfail``, ``flip``, ``nonnegative`` (over the marker's).
+        """
+        from shading.result import RenderResult
+        from validation.compare import as_inputs
+
+        unknown = set(tolerances) - set(TOLERANCE_KEYS)
+        if unknown:
+            raise TypeError(f"shadecheck_compare: unknown tolerance(s) {', '.join(sorted(unknown))} "
+                            f"(expected: {', '.join(TOLERANCE_KEYS)})")
+        self.calls += 1
+        label = name or (self.name if self.calls == 1 else f"{self.name}-{self.calls}")
+        label = re.sub(r"[^A-Za-z0-9._\[\]-]", "_", label)
+        if isinstance(image_or_exr, RenderResult):
+            engine = engine or image_or_exr.engine
+            shading = shading or (image_or_exr.settings or {}).get("shading")
+        test = as_inputs(image_or_exr, "test")
+        overrides = {**self.marker_tolerances, **tolerances}
+        scene_ref = _load_scene_arg(reference) if reference is not None else None
+        if scene_ref is not None:
+            result, ref_image, records = self._against_scene(image_or_exr, test, scene_ref, shading, overrides,
+                                                             engine, label)
+            scene = scene_ref
+        elif reference is None:
+            outcome = self._against_baseline(test, scene, shading, overrides, engine, label)
+            if outcome is None:
+                return None  # a baseline was generated
+            result, ref_image, records = outcome
+        else:
+            from validation.compare import compare
+
+            ref = as_inputs(reference, "reference")
+            result = compare(test, ref, scene=scene, shading=shading, tolerances=overrides or None,
+                             labels={"test_name": label, "engine": engine, "shading": shading})
+            ref_image, records = ref.image, []
+        self._record(label, engine, shading, result, test.image, ref_image, records)
+        if not result.passed:
+            self._fail(label, result, test.image, ref_image)
+        return result
+
+    def _against_scene(self, raw, test, scene, shading, overrides, engine, label):
+        from validation.compare import compare
+        from validation.store import ReferenceStore
+        from validation.suite import _plan_casts_shadows
+
+        store = ReferenceStore(self.state.store_root())
+        has_shadows = _plan_casts_shadows(test.metadata.get("plan"))
+        variant = "shadows" if has_shadows else "local"
+        update = bool(self.state.option("shadecheck_update"))
+        ref_image, record = store.get(scene, variant, update=update)
+        records = [record]
+        shadow_image = None
+        if not has_shadows and any(l.shadows for l in scene.lights):
+            shadow_image, shadow_record = store.get(scene, "shadows", update=update)
+            records.append(shadow_record)
+        result = compare(test, ref_image, scene=scene, shading=shading, tolerances=overrides or None,
+                         shadow_reference=shadow_image, reference_has_shadows=has_shadows,
+                         labels={"test_name": label, "engine": engine, "shading": shading,
+                                 "reference": record.path})
+        return result, ref_image, records
+
+    def _against_baseline(self, test, scene, shading, overrides, engine, label):
+        from shading.image_io import write_exr
+        from validation.compare import as_inputs, compare
+
+        base = self.state.baseline_dir
+        if base is None:
+            pytest.fail("shadecheck_compare without a reference needs a baseline folder: "
+                        "pass --shadecheck-baseline DIR (or set shadecheck_baseline in the ini file)", pytrace=False)
+        path = base / f"{label}.exr"
+        meta = {**test.metadata, "baseline": label, "layers": test.has_layers}
+        if not path.is_file():
+            if self.state.option("shadecheck_generate") or self.state.option("shadecheck_update"):
+                write_exr(path, test.image, meta)
+                self._note(f"shadecheck: generated baseline {path}")
+                return None
+            pytest.fail(f"shadecheck: baseline {path} is missing; run with --shadecheck-generate to write it",
+                        pytrace=False)
+        ref = as_inputs(path, "baseline")
+        result = compare(test, ref, scene=scene, shading=shading, tolerances=overrides or None,
+                         reference_has_shadows=False,
+                         labels={"test_name": label, "engine": engine, "shading": shading, "reference": str(path)})
+        if not result.passed and self.state.option("shadecheck_update"):
+            write_exr(path, test.image, meta)
+            self._note(f"shadecheck: updated failing baseline {path} ({result.summary()})")
+            result.labels["baseline_updated"] = True
+            result.passed, result.failures = True, []
+        return result, ref.image, []
+
+    def _note(self, line: str) -> None:
+        import warnings
+
+        warnings.warn(line, UserWarning, stacklevel=3)
+
+    def _record(self, label, engine, shading, result, test_image, ref_image, records):
+        from validation.suite import Task, TaskResult
+
+        task = Task(label, engine or "image", shading)
+        self.state.records.append(TaskResult(
+            task, "pass" if result.passed else "fail", result.summary(), scene_name=label,
+            description=self.request.node.nodeid, comparison=result, references=records,
+            timings={"compare": result.seconds}, test_image=test_image, reference_image=ref_image))
+
+    def _fail(self, label, result, test_image, ref_image):
+        where = ""
+        target = self.state.option("shadecheck_results")
+        if target:
+            where = "\n  images: " + str(write_failure_images(Path(target) / label, result, test_image, ref_image))
+        pytest.fail(f"shadecheck: {label}: {result.message()}{where}", pytrace=False)
+
+
+def write_failure_images(directory: Path, result, test_image, ref_image) -> Path:
+    """``test.png``, ``reference.png``, ``diff.png`` (heat map), ``flip.png`` and ``test.exr`` of a failure."""
+    from shading.image_io import write_exr, write_png
+    from validation.report import FLIP_COLORMAP, HEAT_COLORMAP, _save_png, colorize, heat_scale_max
+
+    directory.mkdir(parents=True, exist_ok=True)
+    write_png(directory / "test.png", test_image.beauty)
+    write_png(directory / "reference.png", ref_image.beauty)
+    write_exr(directory / "test.exr", test_image, {"comparison": result.to_dict()})
+    if result.error_map is not None:
+        vmax = heat_scale_max(result.error_map, result.tolerances.fail)
+        _save_png(directory / "diff.png", colorize(result.error_map, vmax, HEAT_COLORMAP))
+    if result.flip_map is not None:
+        _save_png(directory / "flip.png", colorize(result.flip_map, 1.0, FLIP_COLORMAP))
+    return directory
+
+
+@pytest.fixture
+def shadecheck_compare(request):
+    """Compare an image with a reference (scene, EXR, image) or a stored baseline; fail with the metrics."""
+    return ShadecheckCompare(request, request.config.stash[_SESSION_KEY])
