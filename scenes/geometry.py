@@ -138,6 +138,20 @@ def _file_vertex_normals(m: trimesh.Trimesh) -> np.ndarray | None:
     return None
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b of (N, 3) arrays: np.cross's arithmetic without its generic-axis overhead."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _length(e: np.ndarray) -> np.ndarray:
+    """Row-wise Euclidean length of (N, 3), summed x² + y² + z² left to right as np.linalg.norm does."""
+    return np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
+
+
 def _area_weighted_normals(v: np.ndarray, f: np.ndarray, face_cross: np.ndarray) -> np.ndarray:
     acc = np.zeros_like(v)
     for corner in range(3):  # three scatter-adds, not a loop over triangles
@@ -164,10 +178,13 @@ def _object_triangles(obj: SceneObject, index: int, source: str, notes: list[str
 
     # Degenerate triangles (zero area, repeated or collinear vertices) have no normal: drop them.
     v32 = v.astype(np.float32).astype(np.float64)
-    cross = np.cross(v32[f[:, 1]] - v32[f[:, 0]], v32[f[:, 2]] - v32[f[:, 0]])
+    p0, p1, p2 = v32[f[:, 0]], v32[f[:, 1]], v32[f[:, 2]]
+    e01, e02, e12 = p1 - p0, p2 - p0, p2 - p1
+    cross = _cross(e01, e02)
     area2 = np.linalg.norm(cross, axis=1)
-    tri = v32[f]
-    longest = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2), axis=1)
+    # The three edge lengths (|v0 − v2| = |e02|), with norm's own arithmetic: the same bits as
+    # np.linalg.norm(tri − roll(tri)) without the (F, 3, 3) copies, which cost more than the rest.
+    longest = np.maximum(np.maximum(_length(e02), _length(e01)), _length(e12))
     keep = area2 > 1e-10 * longest**2  # a triangle thinner than 1e-10 of its longest edge is a line
     if not keep.all():
         notes.append(f"{field}: dropped {int((~keep).sum())} degenerate triangles")
@@ -194,7 +211,7 @@ def _object_triangles(obj: SceneObject, index: int, source: str, notes: list[str
     bad = ~np.isfinite(vn).all(axis=1)
     vn[bad] = (0.0, 0.0, 1.0)
     # Orient each face normal with its vertex normals, so that two-sided flipping keeps them together.
-    agree = np.einsum("ij,ij->i", face_n, vn[f].sum(axis=1)) >= 0
+    agree = np.einsum("ij,ij->i", face_n, vn[f[:, 0]] + vn[f[:, 1]] + vn[f[:, 2]]) >= 0
     face_n = np.where(agree[:, None], face_n, -face_n)
     return v, f, vn, face_n
 
