@@ -359,3 +359,21 @@ def test_cli_exit_status_and_report(mitsuba_ready, scene_file, capsys, monkeypat
     assert main(args) == 1
     assert "FAIL" in capsys.readouterr().out
     assert main(["crosscheck", str(path), "--seeds", "1"]) == 2
+
+
+@pytest.mark.parametrize("name", ["cornell", "torus"])
+def test_physically_attenuated_library_scenes_pass(mitsuba_ready, name):
+    from scenes.loader import load_scene
+    from validation.crosscheck import crosscheck
+
+    r = crosscheck(load_scene(name), spp=16, seeds=12, raytrace_spp=4, max_pixels=40 * 30, analytic=False)
+    assert r.verdict == "pass", r.summary()
+    assert r.pixels_compared > 300
+    if name == "cornell":  # the ceiling light is in view: its pixels are left out
+        assert r.pixels_excluded > 0
+
+
+def test_mitsuba_sample_counts_are_even_square_grids():
+    from validation.mitsuba_engine import grid_spp
+
+    assert [grid_spp(n) for n in (1, 4, 5, 16, 32, 36, 49, 64, 65)] == [4, 4, 16, 16, 36, 36, 64, 64, 100]

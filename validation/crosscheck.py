@@ -9,7 +9,8 @@ Because that standard error is itself estimated from a few renders, each statist
 judged through its Student-t tail (Welch–Satterthwaite degrees of freedom) and reported as
 the normal |z| of the same tail probability. The check passes when at least ``MIN_SHARE``
 of the compared pixels accept (all three channels) and the mean relative error
-Σ|Δ| / Σ|Mitsuba| stays within ``MAX_MEAN_RELATIVE_ERROR``.
+Σ|Δ| / Σ|Mitsuba| stays within ``MAX_MEAN_RELATIVE_ERROR`` plus what noise alone adds to
+it (√(2/π) × the noise level: the mean of |N(0, σ)| is √(2/π)·σ).
 
 Mitsuba is physically based: a scene with other attenuation, shadowless lights, ambient or
 specular terms is compared on its diffuse term, with inverse-square attenuation and shadows
@@ -31,7 +32,7 @@ from scenes.model import AreaLight, DirectionalLight, Scene
 
 ALPHA = 0.01  # family-wise significance of the per-pixel z-tests
 MIN_SHARE = 0.995  # share of compared pixels that must accept
-MAX_MEAN_RELATIVE_ERROR = 0.01
+MAX_MEAN_RELATIVE_ERROR = 0.01  # allowed beyond the noise's own share (see compare)
 # A standard-error floor: float32 rounding makes noiseless pixels (a flat wall under a
 # directional light) differ by ~1e-6 relative; differences below this are not bugs.
 RELATIVE_SE_FLOOR = 1e-4
@@ -64,6 +65,7 @@ class CrosscheckResult:
     z_critical: float
     min_share: float
     max_mean_relative_error: float
+    mean_relative_error_bound: float  # max_mean_relative_error + √(2/π)·noise_level
     share_accepted: float
     mean_relative_error: float
     noise_level: float
@@ -79,6 +81,13 @@ class CrosscheckResult:
     @property
     def passed(self) -> bool:
         return self.verdict == "pass"
+
+    def summary(self) -> str:
+        """One line: the verdict's numbers (used by ``validate --crosscheck``)."""
+        return (f"{100 * self.share_accepted:.2f} % of {self.pixels_compared} pixels accepted "
+                f"(≥ {100 * self.min_share:g} %), mean relative error {100 * self.mean_relative_error:.3g} % "
+                f"(≤ {100 * self.mean_relative_error_bound:.3g} %), noise {100 * self.noise_level:.3g} %, "
+                f"{self.variant}, {self.seeds}×{self.spp} spp, {self.seconds['total']:.1f} s")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -224,7 +233,7 @@ def compare(rt: np.ndarray, mi: np.ndarray, compared: np.ndarray, *, alpha: floa
     -------
     dict
         ``passed``, ``z_critical``, ``share_accepted``, ``mean_relative_error``,
-        ``noise_level``, ``mitsuba_noise``, ``pixels_compared``, ``pixels_rejected``, ``z`` (H, W).
+        ``mean_relative_error_bound``, ``noise_level``, ``mitsuba_noise``, ``pixels_compared``, ``pixels_rejected``, ``z`` (H, W).
     """
     k_rt, k_mi = rt.shape[0], mi.shape[0]
     mean_rt, mean_mi = rt.mean(axis=0), mi.mean(axis=0)
@@ -243,9 +252,10 @@ def compare(rt: np.ndarray, mi: np.ndarray, compared: np.ndarray, *, alpha: floa
     share = float(accepted.sum() / n) if n else 1.0
     mre = float(np.abs(diff[compared]).sum() / total) if total > 0 else float(np.abs(diff[compared]).sum() > 0)
     noise = float(np.sqrt(var)[compared].sum() / total) if total > 0 else 0.0
+    mre_bound = max_mre + math.sqrt(2 / math.pi) * noise  # |pure noise| averages √(2/π)·σ
     mi_noise = float((mi.std(axis=0, ddof=1) / math.sqrt(mi.shape[0]))[compared].sum() / total) if total > 0 else 0.0
     return {
-        "passed": share >= min_share and mre <= max_mre,
+        "passed": share >= min_share and mre <= mre_bound, "mean_relative_error_bound": mre_bound,
         "z_critical": z_crit, "share_accepted": share, "mean_relative_error": mre,
         "noise_level": noise, "mitsuba_noise": mi_noise,
         "pixels_compared": n, "pixels_rejected": n - int(accepted.sum()),
@@ -319,13 +329,14 @@ def crosscheck(scene: Scene, spp: int = DEFAULT_SPP, *, seeds: int = DEFAULT_SEE
         extra["seconds"] = time.perf_counter() - t4
     notes += [n for n in loaded.notes if not n.startswith("lights[")]  # light notes are covered above
     if stats["noise_level"] > MAX_MEAN_RELATIVE_ERROR / 2:
-        notes.append(f"noise level {stats['noise_level']:.2%} is high for the mean-relative-error bound; "
-                     "raise --spp")
+        notes.append(f"noise level {stats['noise_level']:.2%} hides small biases (the mean-relative-error "
+                     "bound grows with it); raise --spp or --seeds")
     return CrosscheckResult(
         scene=scene.name, verdict="pass" if stats["passed"] else "fail", variant=loaded.variant,
         width=phys.camera.width, height=phys.camera.height, spp=loaded.spp, raytrace_spp=raytrace_spp,
         seeds=seeds, alpha=ALPHA, z_critical=stats["z_critical"], min_share=MIN_SHARE,
-        max_mean_relative_error=MAX_MEAN_RELATIVE_ERROR, share_accepted=stats["share_accepted"],
+        max_mean_relative_error=MAX_MEAN_RELATIVE_ERROR,
+        mean_relative_error_bound=stats["mean_relative_error_bound"], share_accepted=stats["share_accepted"],
         mean_relative_error=stats["mean_relative_error"], noise_level=stats["noise_level"],
         mitsuba_noise=stats["mitsuba_noise"], pixels_compared=stats["pixels_compared"],
         pixels_rejected=stats["pixels_rejected"], pixels_excluded=int(excluded.sum()),

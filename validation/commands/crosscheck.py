@@ -38,10 +38,11 @@ def format_result(r) -> list[str]:
     lines = [
         f"crosscheck {r.scene}: {r.verdict.upper()}  (Mitsuba {r.variant}, {r.width}×{r.height}, "
         f"{r.seeds} renders × {r.spp} spp against the ray tracer's {r.seeds} × {r.raytrace_spp} spp)",
-        f"  pixels accepted      {_percent(r.share_accepted):>9}  (≥ {_percent(r.min_share)} needed; "
+        f"  pixels accepted      {100 * r.share_accepted:>7.2f} %  (≥ {_percent(r.min_share)} needed; "
         f"{r.pixels_rejected} of {r.pixels_compared} rejected by |z| > {r.z_critical:.2f}, "
         f"α = {r.alpha} Šidák-corrected)",
-        f"  mean relative error  {_percent(r.mean_relative_error):>9}  (≤ {_percent(r.max_mean_relative_error)} needed)",
+        f"  mean relative error  {_percent(r.mean_relative_error):>9}  (≤ {_percent(r.mean_relative_error_bound)} needed: "
+        f"{_percent(r.max_mean_relative_error)} + √(2/π) × noise level)",
         f"  noise level          {_percent(r.noise_level):>9}  (standard error of the difference; "
         f"Mitsuba alone {_percent(r.mitsuba_noise)})",
     ]
