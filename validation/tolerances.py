@@ -73,15 +73,17 @@ class Tolerances:
 
 # The documented defaults. Phong is what a correct per-pixel rasterizer must reach: it samples
 # the same pixel centres with the same equation as the reference, so only float rounding and
-# the odd coverage tie exactly on an edge remain. Gouraud interpolates lighting computed at
-# the vertices and flat uses one evaluation per triangle: both are expected to differ where
-# lighting varies inside a triangle (highlights, point lights over large triangles), so their
-# defaults only catch gross breakage; the built-in scenes state their measured envelopes in
-# their own [validation.gouraud] / [validation.flat] tables.
+# the odd coverage tie exactly on an edge remain (measured on the built-in library: 0 pixels
+# over 0.01 except at such ties). Gouraud interpolates lighting computed at the vertices and
+# flat uses one evaluation per triangle: both differ wherever lighting varies inside a
+# triangle (highlights, point and area lights over large triangles), so their defaults only
+# catch gross breakage, and the built-in scenes state their measured envelopes in their own
+# [validation.gouraud] / [validation.flat] tables. hardfail 1: no pixel may be off by more
+# than display white (100 % where the reference is HDR).
 DEFAULTS: dict[str, Tolerances] = {
-    "phong": Tolerances(fail=0.01, failpercent=0.2, hardfail=2.0),
-    "gouraud": Tolerances(fail=0.05, failpercent=5.0, hardfail=2.0),
-    "flat": Tolerances(fail=0.1, failpercent=20.0, hardfail=2.0),
+    "phong": Tolerances(fail=0.01, failpercent=0.2, hardfail=1.0),
+    "gouraud": Tolerances(fail=0.05, failpercent=5.0, hardfail=1.0),
+    "flat": Tolerances(fail=0.1, failpercent=10.0, hardfail=1.0),
 }
 
 
