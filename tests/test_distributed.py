@@ -374,3 +374,44 @@ radiance = 12.0
 samples = 1024
 shadows = false
 """
+
+
+# --- shadecheck validate --workers / --scheduler -----------------------------------------------
+
+def validate(*argv):
+    import contextlib
+    import io
+    import json
+
+    from validation.cli import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main(["validate", "spheres", "cornell", "--engines", "raster", "--shading", "flat,phong",
+                     *SMALL, "--no-report", "--json", *argv])
+    return code, json.loads(out.getvalue())
+
+
+def comparable(summary):
+    """The verdicts and numbers of every comparison, without timings and store paths."""
+    rows = []
+    for r in summary["results"]:
+        c = dict(r["comparison"] or {})
+        c.pop("seconds", None)
+        c.pop("labels", None)
+        rows.append((r["id"], r["status"], r["message"], c))
+    return rows
+
+
+def test_validate_on_workers_and_on_dask_gives_the_serial_summary(cluster, tmp_path):
+    code1, serial = validate("--workers", "1", "--store", str(tmp_path / "a"))
+    code2, pooled = validate("--workers", "2", "--store", str(tmp_path / "b"))
+    code3, dasked = validate("--scheduler", cluster.scheduler_address, "--store", str(tmp_path / "c"))
+    assert len(serial["results"]) == 4 and serial["counts"]["error"] == 0
+    assert code1 == code2 == code3
+    assert comparable(serial) == comparable(pooled) == comparable(dasked)
+    # Every reference was rendered once, up front, and stored where the tasks found it.
+    for store in ("a", "b", "c"):
+        assert len(list((tmp_path / store).rglob("*.exr"))) == 4  # 2 scenes × (local, shadows)
+    states = {ref["state"] for r in pooled["results"] for ref in r["references"]}
+    assert states == {"current"}

@@ -147,9 +147,13 @@ def _invoke(fn: Callable, args: tuple, kwargs: Mapping, threads: int | None) -> 
     return value, time.perf_counter() - t0
 
 
-def _ignore_sigint() -> None:
+def _worker_init(threads: int) -> None:
+    """Start of a local worker process."""
     # Ctrl-C reaches the whole process group; only the parent decides what to stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # OpenMP libraries (FLIP) read this when first loaded, after this point: N workers × all
+    # cores each would oversubscribe the machine. An explicit setting by the user wins.
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
 
 
 def describe(exc: BaseException) -> str:
@@ -253,24 +257,29 @@ def _spawn_context():
     # Not fork: the parent may hold threads (render pools, Dask's event loop) and Embree state.
     # The forkserver imports the renderer once, so each worker starts from a warm copy.
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["numpy", "raytrace.renderer", "validation.distributed"])
+    # (Not FLIP: its OpenMP runtime must load after _worker_init has set OMP_NUM_THREADS.)
+    ctx.set_forkserver_preload(["numpy", "raytrace.renderer", "raytrace.tiles", "raster.software",
+                                "validation.suite", "validation.distributed"])
     return ctx
 
 
 class LocalExecutor(Executor):
-    """``workers`` processes on this machine (``--workers N``)."""
+    """``workers`` processes on this machine (``--workers N``).
 
-    def __init__(self, workers: int | None = None):
+    ``threads``: threads per job (renders, OpenMP); default the cores divided among the workers.
+    """
+
+    def __init__(self, workers: int | None = None, *, threads: int | None = None):
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.name = f"local ({self.workers} worker{'s' if self.workers > 1 else ''})"
         # Each job's renders get this process's share of the cores: no oversubscription.
-        self._threads = max(1, (os.cpu_count() or 1) // self.workers)
+        self._threads = threads or max(1, (os.cpu_count() or 1) // self.workers)
         self._pool: cf.ProcessPoolExecutor | None = None
         self._start()
 
     def _start(self) -> None:
         self._pool = cf.ProcessPoolExecutor(self.workers, mp_context=_spawn_context(),
-                                            initializer=_ignore_sigint)
+                                            initializer=_worker_init, initargs=(self._threads,))
 
     def _capacity(self) -> int:
         return self.workers
@@ -508,3 +517,188 @@ def _gather(outcomes, by_key, counts, workers):
             result = assemble(request.scene, [o.value for o in done], local_only=request.local_only,
                               threads=workers, wall=seconds)
             yield request, Outcome(key, result, attempts=max(o.attempts for o in done), seconds=seconds)
+
+
+# --- the validation suite on an executor --------------------------------------------------------
+
+_run_cache: tuple[str, Any] | None = None
+
+
+def _cache_for(run_id: str):
+    """One :class:`validation.suite.SuiteCache` per run and worker process (scenes, references).
+
+    Keyed by the run so a long-lived Dask worker never serves a scene or reference from an
+    earlier run, whose files may have changed since; only the latest run's cache is kept.
+    """
+    global _run_cache
+    from .suite import SuiteCache
+
+    if _run_cache is None or _run_cache[0] != run_id:
+        _run_cache = (run_id, SuiteCache())
+    return _run_cache[1]
+
+
+def suite_job(task, options, run_id: str):
+    """Worker side: :func:`validation.suite.run_task` with this worker's share of the cores."""
+    from dataclasses import replace
+
+    from .suite import run_task
+
+    return run_task(task, replace(options, threads=options.threads or worker_threads()), _cache_for(run_id))
+
+
+def _reference_variants(scene, engines: set[str]) -> list[str]:
+    """The references the suite's tasks will ask for: like for like, plus the full one for rasterizers."""
+    from .suite import UNSHADED_ENGINES
+
+    shadowed = any(l.shadows for l in scene.lights)
+    wanted = set()
+    if engines - set(UNSHADED_ENGINES):  # rasterizers: the local reference, and the shadows line
+        wanted |= {"local", "shadows"} if shadowed else {"local"}
+    if engines & set(UNSHADED_ENGINES):  # ray tracers under test cast shadows where lights do
+        wanted.add("shadows" if shadowed else "local")
+    return [v for v in ("local", "shadows") if v in wanted]
+
+
+def run_suite_on(tasks: list, options, executor: Executor, *, log=None, show_progress: bool = True,
+                 on_result=None) -> list:
+    """:func:`validation.suite.run_suite` on ``executor``: same results, in task order.
+
+    First every reference the tasks need that the store lacks is rendered (tiled when large)
+    and stored, so no two workers render the same one; then one job per task. A task whose
+    worker died or raised on every attempt becomes an ``error`` result; the others still arrive.
+
+    Parameters
+    ----------
+    tasks : list of validation.suite.Task
+    options : validation.suite.SuiteOptions
+        ``threads=None`` gives each job its worker's share of the cores.
+    log, on_result : callable, optional
+        As for :func:`validation.suite.run_suite`; ``on_result`` sees completion order.
+    """
+    from .commands.references import fill_references
+    from .progress import progress_bar
+    from .store import ReferenceStore
+    from .suite import SuiteCache, TaskResult, task_pixels
+
+    log = log or (lambda line: None)
+    cache = SuiteCache()  # client side: scenes only, to size the jobs
+    sizes = [task_pixels(t, cache) for t in tasks]
+    if options.write:
+        scenes, engines = {}, {}
+        for t in tasks:
+            key = (t.scene, t.overrides)
+            try:
+                scenes.setdefault(key, cache.scene(t))
+            except Exception:  # noqa: BLE001 - the task itself reports a scene that cannot load
+                continue
+            engines.setdefault(key, set()).add(t.engine)
+
+        def on_row(row):
+            if row.state in ("rendered", "error"):
+                log(f"reference {row.scene}/{row.variant}: {row.message}")
+
+        fill_references([(k[0], s) for k, s in scenes.items()], ReferenceStore(options.store), executor,
+                        update=options.update, on_row=on_row,
+                        variants={k[0]: _reference_variants(s, engines[k]) for k, s in scenes.items()})
+    run_id = uuid.uuid4().hex
+    jobs = [Job(f"{i}:{t.id}", suite_job, (t, options, run_id)) for i, t in enumerate(tasks)]
+    order = sorted(range(len(jobs)), key=lambda i: -sizes[i])  # biggest renders first
+    results: list = [None] * len(tasks)
+    logged: set[str] = set()
+    with progress_bar(sum(sizes), "validate", enabled=show_progress) as advance:
+        with closing(executor.run([jobs[i] for i in order])) as outcomes:
+            for out in outcomes:
+                i = int(out.key.split(":", 1)[0])
+                if out.ok:
+                    result = out.value
+                    for record in result.references:
+                        if record.state != "current" and record.path not in logged:
+                            logged.add(record.path)
+                            log(record.message)
+                else:
+                    result = TaskResult(tasks[i], "error",
+                                        f"worker failed {out.attempts} time{'s' if out.attempts > 1 else ''}: "
+                                        f"{out.error}")
+                results[i] = result
+                advance(sizes[i])
+                if on_result is not None:
+                    on_result(result)
+    return results
+
+
+def run_tasks(tasks: list, options, args, *, log=None, show_progress: bool = True, on_result=None) -> list:
+    """What ``validate`` calls instead of :func:`validation.suite.run_suite`: same arguments plus ``args``.
+
+    ``--scheduler ADDRESS`` runs the suite on that Dask cluster; otherwise ``--workers N``
+    processes (default: the number of cores). One worker (or a single task) runs in this
+    process through :func:`validation.suite.run_suite` itself: nothing to gain from a pool.
+    """
+    from .suite import run_suite
+
+    scheduler = getattr(args, "scheduler", None)
+    workers = getattr(args, "workers", None) or os.cpu_count() or 1
+    if not scheduler and (workers == 1 or len(tasks) <= 1):
+        return run_suite(tasks, options, log=log, show_progress=show_progress, on_result=on_result)
+    with executor_from_args(args) as executor:
+        return run_suite_on(tasks, options, executor, log=log, show_progress=show_progress, on_result=on_result)
+
+
+def bench_workers(scenes: list[str] | None = None, *, engines: tuple[str, ...] = ("raster",),
+                  shadings: tuple[str, ...] = ("flat", "gouraud", "phong"),
+                  overrides: dict | None = None, workers: tuple[int, int] = (1, 2),
+                  repeats: int = 1, target: float = 1.7) -> dict:
+    """The ``shadecheck bench`` row: validation-suite wall time on 1 vs 2 local worker processes.
+
+    Each run starts from an empty temporary store (references are rendered too, tiled where
+    large), starts its pool inside the timing and pins every job to one thread (renders and
+    OpenMP), so the worker processes are the only parallelism being measured. The two runs
+    must agree task by task (status and message), or the row is not ``met``.
+
+    Parameters
+    ----------
+    scenes : list of str, default every built-in scene
+    overrides : dict, default 160×120 pixels (keeps a run near a minute on two cores)
+    repeats : int
+        Runs per worker count, alternating the order; the fastest counts (the least disturbed
+        by other load on a shared machine).
+
+    Returns
+    -------
+    dict
+        ``name``, ``value`` (speed-up, t₁ / t₂), ``target``, ``met`` and the details: ``seconds``
+        per worker count, ``tasks``, ``cores``, ``same_results``.
+    """
+    import tempfile
+
+    from scenes.loader import builtin_names
+
+    from .suite import SuiteOptions, make_tasks
+
+    tasks = make_tasks(scenes or builtin_names(), engines, shadings,
+                       {"width": 160, "height": 120} if overrides is None else overrides)
+    from multiprocessing import forkserver
+
+    _spawn_context()
+    forkserver.ensure_running()  # once per process: outside the timings, so neither run pays it
+    seconds: dict[int, list[float]] = {n: [] for n in workers}
+    outcomes = {}
+    for rep in range(repeats):
+        for n in workers if rep % 2 == 0 else workers[::-1]:
+            with tempfile.TemporaryDirectory(prefix="shadecheck-bench-") as store:
+                t0 = time.perf_counter()
+                with LocalExecutor(n, threads=1) as executor:
+                    results = run_suite_on(tasks, SuiteOptions(store=store, threads=1), executor,
+                                           show_progress=False)
+                seconds[n].append(time.perf_counter() - t0)
+            outcomes[n] = [(r.status, r.message) for r in results]
+    same = outcomes[workers[0]] == outcomes[workers[1]]
+    best = {n: min(s) for n, s in seconds.items()}
+    value = best[workers[0]] / best[workers[1]]
+    return {
+        "name": f"suite speed-up, {workers[1]} vs {workers[0]} local workers",
+        "value": round(value, 3), "target": target, "met": bool(same and value >= target),
+        "seconds": {str(n): round(s, 3) for n, s in best.items()},
+        "runs": {str(n): [round(x, 3) for x in s] for n, s in seconds.items()},
+        "tasks": len(tasks), "cores": os.cpu_count(), "same_results": same,
+    }

@@ -59,7 +59,8 @@ def variants_for(scene: Scene) -> list[str]:
 
 
 def fill_references(scenes: list[tuple[str, Scene]], store: ReferenceStore, executor, *, update: bool = False,
-                    on_row=None, progress=None) -> list[ReferenceRow]:
+                    variants: dict[str, list[str]] | None = None, on_row=None,
+                    progress=None) -> list[ReferenceRow]:
     """Render what the store lacks for ``scenes`` on ``executor`` and store each result as it arrives.
 
     Parameters
@@ -68,6 +69,8 @@ def fill_references(scenes: list[tuple[str, Scene]], store: ReferenceStore, exec
         Scenes with their overrides applied; the argument labels the rows.
     update : bool
         Also re-render and rewrite stale references.
+    variants : dict, optional
+        Argument → the variants it needs (default :func:`variants_for`).
     on_row : callable, optional
         Called with each :class:`ReferenceRow` as soon as it is known.
     progress : callable, optional
@@ -89,7 +92,7 @@ def fill_references(scenes: list[tuple[str, Scene]], store: ReferenceStore, exec
 
     requests, seen = [], set()
     for arg, scene in scenes:
-        for variant in variants_for(scene):
+        for variant in (variants or {}).get(arg) or variants_for(scene):
             status = store.status(scene, variant)
             if status.path in seen:  # the same scene twice on the command line
                 continue
@@ -137,7 +140,7 @@ def _store_result(store, arg, variant, scene, outcome, update) -> ReferenceRow:
                             outcome.attempts)
     how = f"{tiles} tiles" if tiles > 1 else "whole"
     return ReferenceRow(arg, variant, "rendered", record.path,
-                        f"rendered in {outcome.seconds:.2f} s ({how}) → {record.path}", outcome.seconds, tiles,
+                        f"rendered ({outcome.seconds:.2f} s of worker time, {how}) → {record.path}", outcome.seconds, tiles,
                         outcome.attempts)
 
 
@@ -196,7 +199,8 @@ def run(args) -> int:
 
     def show(row):
         if not quiet:
-            print(f"{row.state:>8}  {row.scene}/{row.variant}: {row.message}", flush=True)
+            what = row.scene if row.variant == "-" else f"{row.scene}/{row.variant}"
+            print(f"{row.state:>8}  {what}: {row.message}", flush=True)
 
     for row in rows:
         show(row)
@@ -213,6 +217,8 @@ def run(args) -> int:
         name = executor.name
     seconds = time.perf_counter() - start
     counts = {s: sum(r.state == s for r in rows) for s in ("rendered", "current", "stale", "error")}
+    if interrupted:  # what was asked for and never came back
+        counts["unfinished"] = sum(len(variants_for(s)) for _, s in scenes) - sum(r.variant != "-" for r in rows)
     summary = {"store": str(store.root), "executor": name, "seconds": seconds, "interrupted": interrupted,
                "counts": counts, "rows": [r.to_dict() for r in rows]}
     if args.json:
@@ -221,7 +227,7 @@ def run(args) -> int:
         line = ", ".join(f"{n} {s}" for s, n in counts.items() if n) or "nothing to do"
         print(f"references: {line} in {seconds:.2f} s on {name}; store {store.root}")
     if interrupted:
-        print(f"shadecheck: interrupted; the {counts['rendered']} references rendered so far are stored",
-              file=sys.stderr)
+        print(f"shadecheck: interrupted; the {counts['rendered']} references rendered so far are stored, "
+              f"{counts['unfinished']} unfinished (run the same command again to finish them)", file=sys.stderr)
         return 130
     return 1 if counts["error"] else 0
