@@ -76,27 +76,28 @@ def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.nda
     Smooth faces use the renormalized interpolated vertex normal; where that cancels to
     (nearly) zero length inside a triangle, the face normal is used instead.
     """
-    tri = geometry.faces[face]
+    # np.take: the same values as fancy indexing, several times faster for these row gathers.
+    tri = np.take(geometry.faces, face, axis=0)
     w = np.stack([1 - u.astype(np.float64) - v, u, v], axis=-1)  # (M, 3)
-    verts = geometry.vertices[tri].astype(np.float64)  # (M, 3, 3)
+    verts = np.take(geometry.vertices, tri, axis=0).astype(np.float64)  # (M, 3, 3)
     position = np.einsum("mk,mkc->mc", w, verts)
-    geometric = geometry.face_normals[face]
-    interp = np.einsum("mk,mkc->mc", w, geometry.vertex_normals[tri].astype(np.float64))
+    geometric = np.take(geometry.face_normals, face, axis=0)
+    interp = np.einsum("mk,mkc->mc", w, np.take(geometry.vertex_normals, tri, axis=0).astype(np.float64))
     length = np.linalg.norm(interp, axis=1)
-    usable = geometry.face_smooth[face] & (length > 1e-6)
+    usable = np.take(geometry.face_smooth, face) & (length > 1e-6)
     normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
     to_viewer = -ray_dirs
     facing = np.einsum("ij,ij->i", geometric, to_viewer) >= 0
     sign = np.where(facing, 1.0, -1.0)[:, None]
-    mat = geometry.face_material[face]
+    mat = np.take(geometry.face_material, face)
     m = geometry.materials
     return SurfacePoints(
         position=position,
         normal=(normal * sign).astype(np.float32),
         geometric=(geometric * sign).astype(np.float32),
         to_viewer=to_viewer.astype(np.float32),
-        ka=m.ka[mat], kd=m.kd[mat], ks=m.ks[mat], shininess=m.n[mat],
-        offset=offsets[face],
+        ka=np.take(m.ka, mat, axis=0), kd=np.take(m.kd, mat, axis=0), ks=np.take(m.ks, mat, axis=0),
+        shininess=np.take(m.n, mat), offset=np.take(offsets, face),
     )
 
 
@@ -234,6 +235,8 @@ class _Tracer:
         t2 = time.perf_counter()
 
         def per_pixel(x):
+            if spp == 1:  # the mean of one float32 sample is that sample, exactly
+                return x.reshape(n_pix, -1)
             return x.reshape(n_pix, spp, -1).mean(axis=1, dtype=np.float64).astype(np.float32)
 
         return ChunkOutput(
