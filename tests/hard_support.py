@@ -54,9 +54,9 @@ def plane_hits(scene: Scene, point, normal, half_size=None, axes=None):
     origin, d = pixel_rays(scene)
     point, normal = np.asarray(point, np.float64), np.asarray(normal, np.float64)
     denom = d @ normal
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # rays parallel to the plane: t = ±inf
         t = ((point - origin) @ normal) / denom
-    p = origin + t[..., None] * d
+        p = origin + t[..., None] * d
     inside = np.isfinite(t) & (t > 0)
     if half_size is not None:
         for axis, half in zip(axes, half_size):
