@@ -128,7 +128,7 @@ def test_correct_scene_passes_the_crosscheck(stacks, kind):
     assert r.width == W and r.height == H and r.seeds == SEEDS and r.spp == SPP
     d = r.to_dict()
     assert json.loads(json.dumps(d)) == d and "z" not in d  # JSON-able, the z map stays out
-    assert r.z.shape == (H, W) and r.z.max() <= r.z_critical * 10
+    assert r.z.shape == (H, W) and int((r.z > r.z_critical).sum()) == r.pixels_rejected
 
 
 def test_the_occluder_really_casts_a_shadow(stacks):

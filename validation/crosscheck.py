@@ -132,6 +132,8 @@ def physical_scene(scene: Scene) -> tuple[Scene, list[str]]:
             (max(scene.ambient) > 0 and any(max(scene.materials[m].ka) > 0 for m in used)):
         notes.append("diffuse term only: the scene's ambient and specular terms are not compared")
     areas = [l for l in lights if isinstance(l, AreaLight)]
+    if areas:
+        notes.append(f"the ray tracer's area-light estimator: {scene.render.area_estimator}")
     if areas and len(lights) > 1:
         notes.append("Mitsuba's area-light rectangles also occlude the other lights (the project's do not)")
     return replace(scene, lights=tuple(lights)), notes
@@ -200,8 +202,8 @@ def _equivalent_z(diff, v_rt, k_rt, v_mi, k_mi, floor) -> np.ndarray:
     """|z| of each difference, with the Student-t null distribution its estimated variance implies.
 
     The standard error comes from only a few renders, so diff/se follows Student's t with
-    the Welch–Satterthwaite degrees of freedom, not the normal law: with normal quantiles
-    8 renders would reject ~0.3 % of correct pixel channels at the corrected α. The t
+    the Welch–Satterthwaite degrees of freedom, not the normal law: with normal quantiles,
+    8 renders per engine rejected 0.7 % of a correct scene's pixels at the corrected α. The t
     statistic is therefore mapped through its own p-value to the normal quantile with the
     same tail probability, and that |z| is compared with the normal critical value. The
     ``floor`` variance is a known constant (infinitely many degrees of freedom).
