@@ -173,6 +173,8 @@ class Attribution:
     cause : str, one sentence for the report
     negative_pixels : dict, per term the test pixels with negative values
     significant : bool, whether any pixel is over ``fail``
+    worst : dict, the pixel with the largest error: ``x``, ``y`` (column, row), ``region``,
+        ``error``, ``test`` and ``reference`` beauty RGB, ``term`` (the layer that differs most there)
     """
 
     regions: dict[str, RegionError]
@@ -181,12 +183,15 @@ class Attribution:
     cause: str
     negative_pixels: dict[str, int] = field(default_factory=dict)
     significant: bool = False
+    worst: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {
             "regions": {k: v.to_dict() for k, v in self.regions.items()},
             "dominant": self.dominant, "term": self.term, "cause": self.cause,
             "negative_pixels": dict(self.negative_pixels), "significant": self.significant,
+            "worst": {k: json_number(v) if not isinstance(v, list) else [json_number(x) for x in v]
+                      for k, v in self.worst.items()},
         }
 
 
@@ -267,7 +272,19 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
     negative = {t: int(c) for t, c in (negative_pixels or {}).items() if c}
     return Attribution(regions, dominant, term,
                        _cause(dominant, term, shading, reference_has_shadows, negative),
-                       negative, n_failing > 0)
+                       negative, n_failing > 0, _worst_pixel(finite_err, test_beauty, ref_beauty, masks, term_errors))
+
+
+def _worst_pixel(err, test_beauty, ref_beauty, masks, term_errors) -> dict:
+    if err.size == 0:
+        return {}
+    y, x = (int(i) for i in np.unravel_index(int(np.argmax(err)), err.shape))
+    region = next((name for name, m in masks.items() if m[y, x]), "interior")
+    term = max(term_errors, key=lambda t: float(np.nan_to_num(term_errors[t][y, x], posinf=1e6))) \
+        if term_errors else None
+    return {"x": x, "y": y, "region": region, "error": float(err[y, x]),
+            "test": [float(v) for v in test_beauty[y, x]], "reference": [float(v) for v in ref_beauty[y, x]],
+            "term": term}
 
 
 def term_error_maps(test, reference, terms=TERMS) -> dict[str, np.ndarray]:

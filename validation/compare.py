@@ -188,9 +188,19 @@ class ComparisonResult:
             if r.pixels:
                 lines.append(f"  {name:<10} {r.pixels} px, {100 * r.error_share:.1f} % of the error, "
                              f"{r.failing_pixels} failing, RMSE {r.rmse:.3g}")
+        if self.attribution.worst.get("error"):
+            lines.append(f"  worst pixel: {describe_worst(self.attribution.worst)}")
         if self.shadow_effect is not None:
             lines.append(f"  shadows: {self.shadow_effect.describe()}")
         return "\n".join(lines)
+
+
+def describe_worst(w: dict) -> str:
+    """``x 12, y 30 (edge): test [0.1, 0.2, 0.3] vs reference [...], error 0.41, mostly specular``."""
+    rgb = lambda v: "[" + ", ".join(f"{c:.3g}" for c in v) + "]"  # noqa: E731
+    term = f", mostly {w['term']}" if w.get("term") else ""
+    return (f"x {w['x']}, y {w['y']} ({w['region']}): test {rgb(w['test'])} vs reference {rgb(w['reference'])}, "
+            f"error {w['error']:.3g}{term}")
 
 
 def verdict(metrics: ImageMetrics, tol: Tolerances, terms: dict[str, ImageMetrics] | None = None) -> list[str]:
@@ -224,7 +234,8 @@ def _settings_have_shadows(meta: dict) -> bool:
 
 
 def compare(test, reference, *, tolerances: Tolerances | dict | None = None, scene=None,
-            shading: str | None = None, shadow_reference=None, object_ids: np.ndarray | None = None,
+            shading: str | None = None, shadow_reference=None, local_reference=None,
+            object_ids: np.ndarray | None = None,
             depth: np.ndarray | None = None, reference_has_shadows: bool | None = None,
             with_flip: bool = True, flip_terms: bool = True, labels: dict | None = None) -> ComparisonResult:
     """Judge ``test`` against ``reference``.
@@ -243,6 +254,10 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     shadow_reference : optional, same kinds as ``reference``
         The reference *with* shadow rays, when ``reference`` is the local one: gives the
         shadowed region and the separate :class:`ShadowEffect` line.
+    local_reference : optional, same kinds as ``reference``
+        The reference *without* shadow rays, when ``reference`` is the full one (comparing a
+        rasterizer with it is not like for like; this names the shadowed region so the
+        attribution can say so).
     object_ids, depth : (H, W), optional
         From :func:`validation.attribution.pixel_center_hits` (computed from ``scene`` if absent).
     reference_has_shadows : bool, optional
@@ -264,9 +279,14 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         th, tw = t.image.shape
         rh, rw = r.image.shape
         raise ComparisonError(f"test is {tw}×{th} pixels but the reference is {rw}×{rh}")
+    if shadow_reference is not None and local_reference is not None:
+        raise ComparisonError("give shadow_reference (reference is the local one) or local_reference "
+                              "(reference has shadows), not both")
     s = as_inputs(shadow_reference, "shadow reference") if shadow_reference is not None else None
-    if s is not None and s.image.beauty.shape != r.image.beauty.shape:
-        raise ComparisonError("the shadow reference and the reference differ in size")
+    lo = as_inputs(local_reference, "local reference") if local_reference is not None else None
+    for extra in (s, lo):
+        if extra is not None and extra.image.beauty.shape != r.image.beauty.shape:
+            raise ComparisonError(f"the {extra.label} and the reference differ in size")
     if isinstance(tolerances, Tolerances):
         tol = tolerances
     else:
@@ -293,6 +313,9 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     edges = edge_mask(ref_alpha, test_alpha, object_ids, depth)
     shadowed = None
     effect = None
+    if lo is not None:
+        shadowed = shadow_mask(lo.image, r.image)
+        reference_has_shadows = True
     if s is not None:
         shadowed = shadow_mask(r.image, s.image)
         m, _, _ = image_metrics(s.image.beauty, r.image.beauty, tol.fail, with_flip=False)

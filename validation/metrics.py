@@ -113,7 +113,8 @@ def flip_mode(ref: np.ndarray) -> str:
     return "HDR" if float(np.nan_to_num(ref).max(initial=0.0)) > 1.0 else "LDR"
 
 
-def flip(test: np.ndarray, ref: np.ndarray, mode: str | None = None) -> tuple[np.ndarray, float, str]:
+def flip(test: np.ndarray, ref: np.ndarray, mode: str | None = None,
+         ppd: float | None = None) -> tuple[np.ndarray, float, str]:
     """NVIDIA FLIP between two linear images.
 
     Parameters
@@ -121,6 +122,9 @@ def flip(test: np.ndarray, ref: np.ndarray, mode: str | None = None) -> tuple[np
     test, ref : (H, W, 3) float32, linear
     mode : {"LDR", "HDR"}, optional
         Default: :func:`flip_mode` of the reference.
+    ppd : float, optional
+        Pixels per degree of visual angle (FLIP's default, 67, is a 0.7 m viewing distance
+        from a 24" 4K monitor); must be > 0.
 
     Returns
     -------
@@ -141,12 +145,14 @@ def flip(test: np.ndarray, ref: np.ndarray, mode: str | None = None) -> tuple[np
         raise FlipError(f"FLIP mode must be 'LDR' or 'HDR', got {mode!r}")
     if min(test.shape[:2]) < 2:
         raise FlipError(f"FLIP needs images of at least 2×2 pixels, got {test.shape[1]}×{test.shape[0]}")
+    parameters = {} if ppd is None else {"ppd": float(ppd)}
     said = io.StringIO()
     try:
         # flip_evaluator prints its complaint to stdout and exits; keep stdout clean for --json.
         with contextlib.redirect_stdout(said):
             error_map, mean, _params = flip_evaluator.evaluate(
-                to_flip_input(ref, mode), to_flip_input(test, mode), mode, applyMagma=False)
+                to_flip_input(ref, mode), to_flip_input(test, mode), mode, applyMagma=False,
+                parameters=parameters)
     except SystemExit:
         raise FlipError(f"FLIP refused its input: {said.getvalue().strip() or 'no reason given'}") from None
     except (RuntimeError, ValueError, TypeError) as exc:

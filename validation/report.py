@@ -213,6 +213,10 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
     if c.attribution.significant:
         parts.append(f'<p class="cause">Error mostly in <b>{c.attribution.dominant}</b> pixels: '
                      f'{_esc(c.attribution.cause)}</p>')
+    if c.attribution.worst.get("error"):
+        from .compare import describe_worst
+
+        parts.append(f'<p class="small">Worst pixel: {_esc(describe_worst(c.attribution.worst))}</p>')
     if c.failures:
         parts.append('<ul class="failures">' + "".join(f"<li>{_esc(f)}</li>" for f in c.failures) + "</ul>")
     width = _display_width(c)

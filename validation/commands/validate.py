@@ -129,7 +129,7 @@ def run(args) -> int:
             if not args.json:
                 print(f"{outcome.status.upper():<11} {outcome.scene:<10} crosscheck        {outcome.message}")
     seconds = time.perf_counter() - start
-    given = {k: v for k, v in vars(args).items() if k not in ("func", "command") and v not in (None, False)}
+    given = {k: v for k, v in vars(args).items() if k not in ("func", "command") and v not in (None, False, [])}
     data = summary(results, crosschecks, seconds=seconds, store=args.store, options=given)
     code = exit_code(results, crosschecks)
     index = None
