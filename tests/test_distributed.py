@@ -151,6 +151,72 @@ def test_dask_raising_job_is_retried_a_bounded_number_of_times(dask_executor, tm
     assert (tmp_path / "hopeless").read_text() == "3"  # ran exactly three times, then gave up
 
 
+# --- the store under concurrent writers -------------------------------------------------------
+
+def write_many(path: str, which: float, times: int):
+    """Write the same EXR path ``times`` times with an image and header that both say ``which``."""
+    import numpy as np
+
+    from shading.image_io import RenderImage, write_exr
+
+    layer = np.full((36, 48, 3), which, np.float32)
+    image = RenderImage(layer * 3, layer, layer, layer, np.full((36, 48), which, np.float32))
+    for _ in range(times):
+        write_exr(path, image, {"which": which})
+    return which
+
+
+def store_get(root: str, scene, variant: str):
+    """What a worker does for a reference it lacks: render it and store it (no coordination)."""
+    from validation.store import ReferenceStore
+
+    image, record = ReferenceStore(root).get(scene, variant, threads=1)
+    return record.state, record.stored, image.beauty.tobytes()
+
+
+def test_concurrent_writers_never_leave_a_mixed_or_corrupt_reference(tmp_path):
+    import threading
+
+    from shading.image_io import read_exr
+
+    target = tmp_path / "ref.exr"
+    write_many(str(target), 1.0, 1)
+    with LocalExecutor(2) as ex:
+        done = threading.Event()
+        outcomes = []
+
+        def consume():
+            outcomes.extend(ex.run([Job("a", write_many, (str(target), 1.0, 40)),
+                                    Job("b", write_many, (str(target), 2.0, 40))]))
+            done.set()
+
+        threading.Thread(target=consume, daemon=True).start()
+        reads = set()
+        while not done.is_set() or not reads:
+            image, meta = read_exr(target)  # must always parse: never half-written
+            which = meta["which"]
+            assert (image.beauty == 3 * which).all() and (image.alpha == which).all()  # never mixed
+            reads.add(which)
+    assert sorted(o.value for o in outcomes) == [1.0, 2.0]
+    assert not [p for p in tmp_path.iterdir() if p.name != "ref.exr"]  # no temporary file left
+
+
+def test_two_workers_storing_the_same_missing_reference(tmp_path):
+    from validation.store import ReferenceStore
+
+    scene = load_scene("spheres").with_overrides(width=48, height=36)
+    root = str(tmp_path / "store")
+    with LocalExecutor(2) as ex:
+        got = [o.value for o in ex.run([Job(f"w{i}", store_get, (root, scene, "local")) for i in range(2)])]
+    serial = render(scene, local_only=True).image.beauty.tobytes()
+    assert all(state in ("missing", "current") for state, _, _ in got) and any(stored for _, stored, _ in got)
+    assert all(pixels == serial for _, _, pixels in got)
+    store = ReferenceStore(root)
+    assert store.status(scene, "local").state == "current"  # the surviving file is whole, key intact
+    image, record = store.get(scene, "local")
+    assert record.state == "current" and image.beauty.tobytes() == serial
+
+
 # --- local process pool ----------------------------------------------------------------------
 
 @pytest.fixture(scope="module")

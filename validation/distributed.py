@@ -644,43 +644,50 @@ def run_tasks(tasks: list, options, args, *, log=None, show_progress: bool = Tru
         return run_suite_on(tasks, options, executor, log=log, show_progress=show_progress, on_result=on_result)
 
 
-def bench_workers(scenes: list[str] | None = None, *, engines: tuple[str, ...] = ("raster",),
-                  shadings: tuple[str, ...] = ("flat", "gouraud", "phong"),
-                  overrides: dict | None = None, workers: tuple[int, int] = (1, 2),
-                  repeats: int = 1, target: float = 1.7) -> dict:
+def bench_workers(quick: bool = False, *, scenes: list[str] | None = None,
+                  engines: tuple[str, ...] = ("raster",), shadings: tuple[str, ...] = ("flat", "gouraud", "phong"),
+                  overrides: dict | None = None, workers: tuple[int, int] = (1, 2), repeats: int | None = None,
+                  target: float = 1.7) -> dict:
     """The ``shadecheck bench`` row: validation-suite wall time on 1 vs 2 local worker processes.
 
-    Each run starts from an empty temporary store (references are rendered too, tiled where
-    large), starts its pool inside the timing and pins every job to one thread (renders and
-    OpenMP), so the worker processes are the only parallelism being measured. The two runs
-    must agree task by task (status and message), or the row is not ``met``.
+    Each run starts from an empty temporary store (so the references are rendered too), starts
+    its pool inside the timing and pins every job to one thread (renders and OpenMP), so the
+    worker processes are the only parallelism measured. The forkserver that every pool forks
+    from is started once beforehand, outside both timings. Runs alternate between the worker
+    counts, and the two must agree task by task (status and message) or the row is not met.
 
     Parameters
     ----------
-    scenes : list of str, default every built-in scene
-    overrides : dict, default 160×120 pixels (keeps a run near a minute on two cores)
-    repeats : int
-        Runs per worker count, alternating the order; the fastest counts (the least disturbed
-        by other load on a shared machine).
+    quick : bool
+        Two scenes at 64×48, one run each: shows the machinery works, says nothing about the target.
+    scenes : list of str, default every built-in scene (quick: spheres, cornell)
+    overrides : dict, default 160×120 pixels (a run is a few seconds per worker count here)
+    repeats : int, default 3 (quick: 1); the median counts
 
     Returns
     -------
     dict
-        ``name``, ``value`` (speed-up, t₁ / t₂), ``target``, ``met`` and the details: ``seconds``
-        per worker count, ``tasks``, ``cores``, ``same_results``.
+        The fields of :class:`validation.bench.Row`: ``name``, ``value`` (speed-up t₁/t₂ of the
+        medians), ``unit``, ``target``, ``met``, ``detail``, ``data`` (every run's seconds).
     """
+    import statistics
     import tempfile
+    from multiprocessing import forkserver
 
     from scenes.loader import builtin_names
 
     from .suite import SuiteOptions, make_tasks
 
+    if quick:
+        scenes, overrides, repeats = scenes or ["spheres", "cornell"], overrides or {"width": 64, "height": 48}, 1
     tasks = make_tasks(scenes or builtin_names(), engines, shadings,
                        {"width": 160, "height": 120} if overrides is None else overrides)
-    from multiprocessing import forkserver
-
+    repeats = repeats or 3
     _spawn_context()
     forkserver.ensure_running()  # once per process: outside the timings, so neither run pays it
+    with tempfile.TemporaryDirectory(prefix="shadecheck-bench-") as store, LocalExecutor(1, threads=1) as warm:
+        # Untimed: the first run would otherwise pay alone for cold caches (imports, page cache).
+        run_suite_on(tasks[:1], SuiteOptions(store=store, threads=1), warm, show_progress=False)
     seconds: dict[int, list[float]] = {n: [] for n in workers}
     outcomes = {}
     for rep in range(repeats):
@@ -692,13 +699,17 @@ def bench_workers(scenes: list[str] | None = None, *, engines: tuple[str, ...] =
                                            show_progress=False)
                 seconds[n].append(time.perf_counter() - t0)
             outcomes[n] = [(r.status, r.message) for r in results]
-    same = outcomes[workers[0]] == outcomes[workers[1]]
-    best = {n: min(s) for n, s in seconds.items()}
-    value = best[workers[0]] / best[workers[1]]
+    one, two = workers
+    same = outcomes[one] == outcomes[two]
+    median = {n: statistics.median(s) for n, s in seconds.items()}
+    value = median[one] / median[two]
+    cores = os.cpu_count() or 1
+    detail = (f"validate suite of {len(tasks)} comparisons ({', '.join(engines)}), empty store each run: "
+              f"{one} worker {median[one]:.2f} s, {two} workers {median[two]:.2f} s (median of {repeats}); "
+              f"results {'identical' if same else 'DIFFER'}; {cores} cores, shared with whatever else runs")
     return {
-        "name": f"suite speed-up, {workers[1]} vs {workers[0]} local workers",
-        "value": round(value, 3), "target": target, "met": bool(same and value >= target),
-        "seconds": {str(n): round(s, 3) for n, s in best.items()},
-        "runs": {str(n): [round(x, 3) for x in s] for n, s in seconds.items()},
-        "tasks": len(tasks), "cores": os.cpu_count(), "same_results": same,
+        "name": f"validate suite speed-up, {two} local workers vs {one}", "value": value, "unit": "x",
+        "target": f">= {target}", "met": bool(same and value >= target), "detail": detail,
+        "data": {"seconds": {str(n): s for n, s in seconds.items()}, "tasks": len(tasks), "cores": cores,
+                 "same_results": same, "best_ratio": min(seconds[one]) / min(seconds[two])},
     }
