@@ -201,11 +201,18 @@ def fragments(tris: ScreenTriangles, width: int, height: int,
     if len(tris) == 0:
         return
     tiles = make_tiles(tris)
+    state = classify_tiles(tris, tiles) if TRIVIAL_TILES else np.zeros(len(tiles.tri), np.int8)
+    keep = state != _EMPTY
+    if not keep.all():
+        tiles = Tiles(*(a[keep] for a in (tiles.tri, tiles.x0, tiles.y0, tiles.nx, tiles.ny)))
+        state = state[keep]
     # Bin each tile by the smallest padded size that holds it, columns and rows separately,
-    # then gather everything a tile needs once, in bin order, so each bin is a plain slice.
+    # and by whether it needs edge tests at all; then gather everything a tile needs once,
+    # in bin order, so that each bin is a plain slice.
     bx = np.searchsorted(BIN_SIZES, tiles.nx)
     by = np.searchsorted(BIN_SIZES, tiles.ny)
-    bin_id = by * len(BIN_SIZES) + bx
+    nb = len(BIN_SIZES)
+    bin_id = (state.astype(np.int64) * nb + by) * nb + bx
     order = np.argsort(bin_id, kind="stable")
     t = tiles.tri[order]
     blk = _Block(
@@ -217,11 +224,52 @@ def fragments(tris: ScreenTriangles, width: int, height: int,
     sorted_bins = bin_id[order]
     starts = np.concatenate([[0], np.flatnonzero(np.diff(sorted_bins)) + 1, [len(order)]])
     for a, b in zip(starts[:-1], starts[1:]):
-        sy = int(BIN_SIZES[sorted_bins[a] // len(BIN_SIZES)])
-        sx = int(BIN_SIZES[sorted_bins[a] % len(BIN_SIZES)])
+        full_tiles, rest = divmod(int(sorted_bins[a]), nb * nb)
+        sy, sx = (int(BIN_SIZES[i]) for i in divmod(rest, nb))
         step = max(1, CHUNK_CANDIDATES // (sx * sy))
         for c in range(a, b, step):
-            yield blk.evaluate(slice(c, min(c + step, b)), sx, sy, width)
+            yield blk.evaluate(slice(c, min(c + step, b)), sx, sy, width, full=full_tiles == _FULL)
+
+
+# Tiles of at least this many centres are first tested as a whole, at their four corners.
+TRIVIAL_MIN_CENTRES = 64
+TRIVIAL_TILES = True  # switch for tests: the result must not depend on it
+_PARTIAL, _FULL, _EMPTY = 0, 1, 2
+_EPS = np.finfo(np.float64).eps
+
+
+def classify_tiles(tris: ScreenTriangles, tiles: Tiles) -> np.ndarray:
+    """Which big tiles lie wholly inside (FULL) or wholly outside (EMPTY) their triangle: (N,) int8.
+
+    The edge function is affine, so over a tile it is bounded by its values at the four
+    corner centres. A tile is FULL when at every edge all four exceed a rounding margin,
+    EMPTY when at some edge all four are below minus the margin; the margin (8 ε times the
+    size of the products) exceeds any rounding of the per-centre test, so the verdict is
+    exactly the one the per-centre test would give, only cheaper. Other tiles are PARTIAL.
+    """
+    state = np.zeros(len(tiles.tri), np.int8)
+    big = np.flatnonzero(tiles.nx * tiles.ny >= TRIVIAL_MIN_CENTRES)
+    if big.size == 0:
+        return state
+    t = tiles.tri[big]
+    x0, y0 = tiles.x0[big] + 0.5, tiles.y0[big] + 0.5
+    cx = np.stack([x0, x0, x0 + tiles.nx[big] - 1, x0 + tiles.nx[big] - 1])  # (4, n) corner centres
+    cy = np.stack([y0, y0 + tiles.ny[big] - 1, y0, y0 + tiles.ny[big] - 1])
+    rx = [tris.x[k, t] - cx for k in range(3)]
+    ry = [tris.y[k, t] - cy for k in range(3)]
+    inside = np.ones(big.size, bool)
+    outside = np.zeros(big.size, bool)
+    for k in range(3):
+        k1 = (k + 1) % 3
+        e = rx[k] * ry[k1] - ry[k] * rx[k1]  # (4, n)
+        ax, ay = np.abs(rx[k]).max(axis=0), np.abs(ry[k]).max(axis=0)
+        bx, by = np.abs(rx[k1]).max(axis=0), np.abs(ry[k1]).max(axis=0)
+        margin = 8 * _EPS * (ax * by + ay * bx)
+        inside &= e.min(axis=0) > margin
+        outside |= e.max(axis=0) < -margin
+    state[big[inside]] = _FULL
+    state[big[outside]] = _EMPTY
+    return state
 
 
 @dataclass
@@ -238,15 +286,19 @@ class _Block:
     ny: np.ndarray
     planes: np.ndarray | None
 
-    def evaluate(self, s: slice, sx: int, sy: int, width: int) -> Fragments:
+    def evaluate(self, s: slice, sx: int, sy: int, width: int, full: bool = False) -> Fragments:
         """Edge functions of a (sy, sx, tiles) block of candidate centres, all tiles at once.
 
         The tile axis is last so that every broadcast operation runs long contiguous inner
-        loops; the row and column axes are only a few elements each.
+        loops; the row and column axes are only a few elements each. ``full`` tiles are
+        known to be covered everywhere (see :func:`classify_tiles`) and skip the edge tests.
         """
         n = s.stop - s.start
         cols = np.arange(sx)[:, None]
         rows = np.arange(sy)[:, None]
+        if full:
+            covered = (rows < self.ny[s])[:, None, :] & (cols < self.nx[s])[None]
+            return self._fragments(covered, s, sx, width)
         # Candidates past a tile's own width or height get NaN coordinates: every comparison
         # with NaN is False, so padding can never be covered and needs no separate mask.
         cx = np.where(cols < self.nx[s], self.x0[s] + cols + 0.5, np.nan)  # (sx, n)
@@ -260,6 +312,11 @@ class _Block:
             e -= ry[k] * rx[k1]
             inside = e > self.threshold[k, s]
             covered = inside if covered is None else np.logical_and(covered, inside, out=covered)
+        return self._fragments(covered, s, sx, width)
+
+    def _fragments(self, covered: np.ndarray, s: slice, sx: int, width: int) -> Fragments:
+        """Pixel indices and attribute values of the covered cells of a (sy, sx, tiles) block."""
+        n = s.stop - s.start
         flat = np.flatnonzero(covered)
         cell, tile = np.divmod(flat, n)  # flat = (row·sx + col)·n + tile
         r, c = np.divmod(cell, sx)

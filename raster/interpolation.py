@@ -26,15 +26,22 @@ def camera_rays(camera: PinholeCamera, px: np.ndarray, py: np.ndarray) -> tuple[
     return dx, dy
 
 
-def world_directions(camera: PinholeCamera, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-    """Unit world-space ray directions (M, 3) float64 — :meth:`PinholeCamera.directions` from (dx, dy)."""
-    d = np.stack([dx, dy, np.ones_like(dx)], axis=1) @ camera_rotation(camera)
-    return d / np.linalg.norm(d, axis=1, keepdims=True)
+def world_rays(camera: PinholeCamera, dx: np.ndarray, dy: np.ndarray) -> list[np.ndarray]:
+    """Unnormalized world-space directions ``f + dx·r + dy·u`` of camera rays, as three (M,) components.
+
+    A point at forward depth z on the ray is ``position + z·d``; normalized, d is what
+    :meth:`PinholeCamera.directions` computes (the same operations, one component at a time).
+    """
+    return [camera.forward[c] + dx * camera.right[c] + dy * camera.up[c] for c in range(3)]
 
 
-def camera_rotation(camera: PinholeCamera) -> np.ndarray:
-    """(3, 3) rows right, up, forward: camera-space row vectors @ this = world-space vectors."""
-    return np.stack([camera.right, camera.up, camera.forward])
+def toward_viewer(d: list[np.ndarray]) -> np.ndarray:
+    """Unit vectors (M, 3) float32 opposite to the ray directions ``d`` of :func:`world_rays`."""
+    inv = -1.0 / np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    out = np.empty((len(inv), 3), np.float32)
+    for c in range(3):
+        out[:, c] = d[c] * inv
+    return out
 
 
 def dot_ray(coeff: np.ndarray, rows: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:

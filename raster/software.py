@@ -42,7 +42,7 @@ from shading.result import RenderResult
 
 from .clipping import clip_near
 from .coverage import fragments, setup_triangles
-from .interpolation import RaySetup, camera_rays, camera_rotation, dot_ray, world_directions
+from .interpolation import RaySetup, camera_rays, dot_ray, toward_viewer, world_rays
 from .zbuffer import DepthBuffer, depth_planes
 
 SHADING_MODES = ("flat", "gouraud", "phong")
@@ -121,12 +121,13 @@ def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer
     m = len(ids)
     mats = frame.geometry.materials
     plan = frame.plan
-    ambient = (ambient_term(frame.ambient, mats.ka[material]) if plan.ambient
+    ambient = (ambient_term(frame.ambient, np.take(mats.ka, material, axis=0)) if plan.ambient
                else np.zeros((m, 3), np.float32))
     diffuse = np.zeros((m, 3), np.float32)
     specular = np.zeros((m, 3), np.float32)
-    kd, ks = mats.kd[material][:, None, :], mats.ks[material][:, None, :]
-    shininess = mats.n[material][:, None]
+    kd = np.take(mats.kd, material, axis=0)[:, None, :]
+    ks = np.take(mats.ks, material, axis=0)[:, None, :]
+    shininess = np.take(mats.n, material)[:, None]
     n, v = normal[:, None, :], to_viewer[:, None, :]
     for sampler in frame.samplers:  # a handful of light batches, not a loop over points
         s = sampler.sample(position, ids)
@@ -159,7 +160,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def two_sided(normal: np.ndarray, geometric: np.ndarray, to_viewer: np.ndarray) -> np.ndarray:
     """Flip shading normals (M, 3) whose geometric normal faces away from the viewer, as the ray tracer does."""
-    facing = np.einsum("ij,ij->i", geometric, to_viewer) >= 0
+    facing = np.einsum("ij,ij->i", geometric, to_viewer) >= 0  # the ray tracer's own expression
     return np.where(facing[:, None], normal, -normal).astype(np.float32)
 
 
@@ -215,15 +216,16 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     rows = vis.row[tri]
     dx, dy = camera_rays(cam, *pixel_centres(pixel, cam.width))
     denom = dot_ray(vis.rays.total, rows, dx, dy)
-    z = vis.rays.volume[rows] / denom
-    position = cam.position + np.stack([z * dx, z * dy, z], axis=1) @ camera_rotation(cam)
+    z = vis.rays.volume[rows] / denom  # forward depth of the ray–plane hit
+    d = world_rays(cam, dx, dy)
+    position = np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
     scaled = dot_ray(vis.normal_map, rows, dx, dy)  # (3, M): interpolated normal × denom
     scaled_len = np.sqrt(scaled[0] * scaled[0] + scaled[1] * scaled[1] + scaled[2] * scaled[2])
-    geometric = g.face_normals[tri]
+    geometric = np.take(g.face_normals, tri, axis=0)
     usable = g.face_smooth[tri] & (scaled_len > NORMAL_EPSILON * np.abs(denom))
     inv = np.where(usable, np.sign(denom) / np.where(usable, scaled_len, 1.0), 0.0)
     normal = np.where(usable[:, None], (scaled * inv).T, geometric)
-    to_viewer = -world_directions(cam, dx, dy).astype(np.float32)
+    to_viewer = toward_viewer(d)
     normal = two_sided(normal, geometric, to_viewer)
     return illuminate(frame, position, normal, to_viewer, g.face_material[tri], pixel)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import raster.coverage as coverage
 import raster.software as software
 import raytrace
 from raster.clipping import clip_near
@@ -523,6 +524,31 @@ def test_a_jittered_mesh_covering_the_image_covers_every_pixel_exactly_once():
     tris[flip] = tris[flip][:, [0, 2, 1]]
     count = _coverage_count(tris, w, h)
     assert (count == 1).all(), f"{int((count == 0).sum())} cracks, {int((count > 1).sum())} double covers"
+
+
+def test_whole_tile_tests_change_nothing_but_the_work(monkeypatch):
+    # Big triangles are first tested a whole tile at a time; that shortcut must give the
+    # very same fragments as testing every centre (cornell: big walls, a box, edges on
+    # pixel centres along the image diagonals).
+    scene = load_scene("cornell").with_overrides(width=80, height=80)
+    frame = software.Frame.build(scene)
+    owner, counts = software.rasterize(frame)
+    screen_tiles = []
+    real = coverage.classify_tiles
+
+    def spy(tris, tiles):
+        state = real(tris, tiles)
+        screen_tiles.append(state)
+        return state
+
+    monkeypatch.setattr(coverage, "classify_tiles", spy)
+    software.rasterize(frame)
+    state = screen_tiles[0]
+    assert (state == coverage._FULL).sum() > 0 and (state == coverage._EMPTY).sum() > 0
+    monkeypatch.setattr(coverage, "TRIVIAL_TILES", False)
+    owner_all, counts_all = software.rasterize(frame)
+    assert np.array_equal(owner, owner_all)
+    assert counts["fragments"] == counts_all["fragments"]
 
 
 def test_results_are_deterministic_and_report_what_was_done(scene_from_toml):
