@@ -96,6 +96,11 @@ def _frame(scene: Scene, local_only: bool, key: str) -> tuple[Frame, bool]:
         return frame, False
 
 
+def frame_notes(frame: Frame) -> list[str]:
+    """The notes a whole render of this frame reports: geometry, then the tracer's (estimators)."""
+    return list(frame.geometry.notes) + list(getattr(frame.tracer, "notes", []))
+
+
 def tile_chunks(n_chunks: int, index: int, count: int) -> tuple[int, int]:
     """Chunk indices ``[a, b)`` of tile ``index`` of ``count``: an even split of the grid."""
     if not 0 <= index < count:
@@ -136,7 +141,8 @@ def render_tile(scene: Scene, index: int, count: int, *, local_only: bool = Fals
                "bvh": 0.0 if cached else frame.seconds["bvh"],
                "trace": time.perf_counter() - t1, "setup": t1 - t0}
     return Tile(index, count, key, block, frame.plan.to_dict(), frame.geometry.triangle_count,
-                frame.samples_per_ray if frame.tracer.samplers else 0, list(frame.geometry.notes), seconds)
+                frame.samples_per_ray if frame.tracer.samplers else 0,
+                frame_notes(frame), seconds)
 
 
 def assemble(scene: Scene, tiles: list[Tile], *, local_only: bool = False, threads: int | None = None,

@@ -36,7 +36,7 @@ def assert_same_render(whole, tiled):
         assert a.tobytes() == b.tobytes(), name
     for key in COUNTS:
         assert whole.stats[key] == tiled.stats[key], key
-    assert whole.plan == tiled.plan and whole.settings == tiled.settings
+    assert whole.plan == tiled.plan and whole.settings == tiled.settings and whole.notes == tiled.notes
     assert (whole.scene, whole.scene_hash, whole.engine) == (tiled.scene, tiled.scene_hash, tiled.engine)
 
 
@@ -49,10 +49,13 @@ CASES = [
     ("sun", dict(width=48, height=36), False),
     # many unshadowed point lights, HDR overflow; local illumination only
     ("disco", dict(width=40, height=30, spp=2), True),
+    # the analytic area-light estimator: closed-form diffuse, ratio-estimated shadows
+    ("cornell", dict(width=48, height=36, spp=2, area_samples=6, area_estimator="analytic"), False),
 ]
 
 
-@pytest.mark.parametrize("name,overrides,local_only", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("name,overrides,local_only", CASES,
+                         ids=[c[0] + ("-" + c[1]["area_estimator"] if "area_estimator" in c[1] else "") for c in CASES])
 def test_tiles_assemble_bit_identical_to_the_whole_render(small_chunks, name, overrides, local_only):
     scene = load_scene(name).with_overrides(**overrides)
     whole = render(scene, threads=2, local_only=local_only)
