@@ -53,6 +53,7 @@ NEAR_FRACTION = 1e-6
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
 MIN_CHUNK_POINTS = 4096
 MAX_CHUNK_POINTS = 1 << 16
+TRIANGLE_CHUNK = 1 << 18  # triangles set up at once: bounds the per-triangle temporaries
 NORMAL_EPSILON = 1e-6  # interpolated normals shorter than this fall back to the face normal
 
 
@@ -302,7 +303,7 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
 
 
 def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
-    """Clip, project, cover and depth-test every triangle.
+    """Clip, project, cover and depth-test every triangle, a bounded chunk of triangles at a time.
 
     Returns
     -------
@@ -311,37 +312,43 @@ def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
     """
     cam = frame.camera
     w, h = cam.width, cam.height
-    t0 = time.perf_counter()
-    near = NEAR_FRACTION * frame.geometry.extent
-    clipped = clip_near(frame.cam, near)
-    v = clipped.vertices
-    px, py = cam.camera_to_pixels(v.reshape(3, -1).T)  # the camera's own projection, corner-major
-    n = v.shape[2]
-    screen = setup_triangles(px.reshape(3, n), py.reshape(3, n), w, h)
-    source = clipped.source[screen.index]  # original triangle of each screen triangle
-    planes = depth_planes(RaySetup.from_vertices(np.take(frame.cam, source, axis=2)), cam)
-    t1 = time.perf_counter()
     n_faces = len(frame.geometry.faces)
+    near = NEAR_FRACTION * frame.geometry.extent
     zbuffer = DepthBuffer(w * h, n_faces)
     drawn = np.zeros(n_faces, bool)
-    n_fragments = 0
-    for frag in fragments(screen, w, h, planes):
-        ids = source[frag.tri]
-        zbuffer.add(frag.pixel, frag.value, ids)
-        drawn[ids] = True
-        n_fragments += len(ids)
-    owner = zbuffer.owner()
-    t2 = time.perf_counter()
+    n_fragments = n_tests = 0
+    seconds = {"setup": 0.0, "coverage": 0.0}
+    # The depth test is a commutative minimum, so chunking changes no pixel.
+    for first in range(0, n_faces, TRIANGLE_CHUNK):
+        t0 = time.perf_counter()
+        part = frame.cam[:, :, first:first + TRIANGLE_CHUNK]
+        clipped = clip_near(part, near)
+        v = clipped.vertices
+        px, py = cam.camera_to_pixels(v.reshape(3, -1).T)  # the camera's own projection, corner-major
+        n = v.shape[2]
+        screen = setup_triangles(px.reshape(3, n), py.reshape(3, n), w, h)
+        source = clipped.source[screen.index]  # triangle of each screen triangle, within the chunk
+        planes = depth_planes(RaySetup.from_vertices(np.take(part, source, axis=2)), cam)
+        source = source + first
+        n_tests += int((screen.nx * screen.ny).sum())
+        t1 = time.perf_counter()
+        for frag in fragments(screen, w, h, planes):
+            ids = source[frag.tri]
+            zbuffer.add(frag.pixel, frag.value, ids)
+            drawn[ids] = True
+            n_fragments += len(ids)
+        seconds["setup"] += t1 - t0
+        seconds["coverage"] += time.perf_counter() - t1
     in_front = (frame.cam[2] >= near).sum(axis=0)
     counts = {
         "triangles_clipped": int(((in_front > 0) & (in_front < 3)).sum()),
         "triangles_behind": int((in_front == 0).sum()),
         "triangles_drawn": int(drawn.sum()),
         "fragments": n_fragments,
-        "coverage_tests": int((screen.nx * screen.ny).sum()),
-        "seconds": {"setup": t1 - t0, "coverage": t2 - t1},
+        "coverage_tests": n_tests,
+        "seconds": seconds,
     }
-    return owner, counts
+    return zbuffer.owner(), counts
 
 
 def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:

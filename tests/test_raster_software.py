@@ -526,7 +526,7 @@ def test_a_jittered_mesh_covering_the_image_covers_every_pixel_exactly_once():
     assert (count == 1).all(), f"{int((count == 0).sum())} cracks, {int((count > 1).sum())} double covers"
 
 
-def test_whole_tile_tests_change_nothing_but_the_work(monkeypatch):
+def test_whole_tile_tests_and_triangle_chunks_change_nothing_but_the_work(monkeypatch):
     # Big triangles are first tested a whole tile at a time; that shortcut must give the
     # very same fragments as testing every centre (cornell: big walls, a box, edges on
     # pixel centres along the image diagonals).
@@ -549,6 +549,11 @@ def test_whole_tile_tests_change_nothing_but_the_work(monkeypatch):
     owner_all, counts_all = software.rasterize(frame)
     assert np.array_equal(owner, owner_all)
     assert counts["fragments"] == counts_all["fragments"]
+    # Nor do the chunks of triangles (here 5 triangles each) that bound memory on big meshes.
+    monkeypatch.setattr(software, "TRIANGLE_CHUNK", 5)
+    owner_chunked, counts_chunked = software.rasterize(frame)
+    assert np.array_equal(owner, owner_chunked)
+    assert counts["fragments"] == counts_chunked["fragments"]
 
 
 def test_results_are_deterministic_and_report_what_was_done(scene_from_toml):
