@@ -83,7 +83,8 @@ def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.nda
     position = np.einsum("mk,mkc->mc", w, verts)
     geometric = np.take(geometry.face_normals, face, axis=0)
     interp = np.einsum("mk,mkc->mc", w, np.take(geometry.vertex_normals, tri, axis=0).astype(np.float64))
-    length = np.linalg.norm(interp, axis=1)
+    # |interp| with norm's own summation order, without its slow length-3 reduction
+    length = np.sqrt(interp[:, 0] * interp[:, 0] + interp[:, 1] * interp[:, 1] + interp[:, 2] * interp[:, 2])
     usable = np.take(geometry.face_smooth, face) & (length > 1e-6)
     normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
     to_viewer = -ray_dirs
@@ -153,7 +154,8 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
             lit_side = n_dot_l(normal, s.to_light) > 0
             # Behind the geometric plane, the shaded side cannot see the light: dark, no ray needed.
             above = n_dot_l(points.geometric[:, None, :], s.to_light) > 0
-            want = lit_side & casts[None, :] & (incident.max(axis=-1) > 0)
+            brightest = np.maximum(np.maximum(incident[..., 0], incident[..., 1]), incident[..., 2])
+            want = lit_side & casts[None, :] & (brightest > 0)
             need_ray = want & above
             pi, ki = np.nonzero(need_ray)
             origins = offset_origins(points.position[pi], points.geometric[pi], points.offset[pi])

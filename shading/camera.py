@@ -59,9 +59,14 @@ class PinholeCamera:
         """
         x = (2.0 * px / self.width - 1.0) * self.tan_half_fov * self.aspect
         y = (1.0 - 2.0 * py / self.height) * self.tan_half_fov
-        d = self.forward + x[:, None] * self.right + y[:, None] * self.up
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        return d.astype(np.float32)
+        # One component at a time: the same arithmetic as on (N, 3) arrays, without numpy's
+        # slow length-3 inner loops (this runs for every primary ray).
+        d = [self.forward[c] + x * self.right[c] + y * self.up[c] for c in range(3)]
+        length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        out = np.empty((len(x), 3), np.float32)
+        for c in range(3):
+            out[:, c] = d[c] / length
+        return out
 
     def sample_positions(self, first_pixel: int, stop_pixel: int, spp: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
         """Continuous pixel coordinates of the primary rays of pixels ``first_pixel … stop_pixel − 1``.

@@ -40,7 +40,8 @@ class LightSamples:
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    d = np.linalg.norm(v, axis=-1)
+    # |v| summed x² + y² + z² left to right, as np.linalg.norm does, without its slow length-3 reduction.
+    d = np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])
     safe = np.where(d > 0, d, 1.0)
     # A light exactly at the point has no direction: L = 0 gives N·L = 0, no contribution.
     return np.where((d > 0)[..., None], v / safe[..., None], 0.0), d
