@@ -217,7 +217,7 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     rows = vis.row[tri]
     dx, dy = camera_rays(cam, *pixel_centres(pixel, cam.width))
     denom = dot_ray(vis.rays.total, rows, dx, dy)
-    z = vis.rays.volume[rows] / denom  # forward depth of the ray–plane hit
+    z = vis.rays.depth(rows, denom)  # forward depth of the ray–plane hit
     d = world_rays(cam, dx, dy)
     position = np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
     scaled = dot_ray(vis.normal_map, rows, dx, dy)  # (3, M): interpolated normal × denom

@@ -2,8 +2,7 @@
 
 Depth and triangle index are packed into one int64 key per fragment, so the z-buffer is a
 single ``np.minimum.at`` scatter per chunk: independent of the order in which chunks
-arrive, and on an exact depth tie the lower triangle index wins (as in a ray tracer
-that reports the first of two coincident hits, the result is at least reproducible).
+arrive, and on a depth tie the lower triangle index wins, so the result is reproducible.
 """
 
 from __future__ import annotations
@@ -45,8 +44,9 @@ class DepthBuffer:
 
     def __init__(self, n_pixels: int, n_ids: int):
         self.key = np.full(n_pixels, EMPTY, np.int64)
-        # Low bits carry the triangle id; the high bits keep ≥ 40 of float64's 52 mantissa
-        # bits of depth for up to 4 million triangles — far finer than float32 geometry.
+        # Low bits carry the triangle id; the high bits keep 52 − log2(ids) of float64's
+        # mantissa bits of 1/depth (35 for 100k triangles, 30 for 4M): far finer than the
+        # float32 geometry (23) whose depth they order.
         self.shift = max(1, int(max(n_ids - 1, 1)).bit_length())
         self.mask = (1 << self.shift) - 1
 
