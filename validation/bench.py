@@ -105,6 +105,23 @@ def median_time(fn: Callable[[], object], repeats: int = REPEATS, warm: bool = T
     return statistics.median(runs), out
 
 
+def interleaved_times(fns: list[Callable[[], object]], repeats: int = 5) -> list[float]:
+    """Median seconds of each function, timed in turns (A B A B …) after one warm-up each.
+
+    Taking turns spreads the machine's background load over all of them alike, which
+    matters more than the number of runs on a shared machine.
+    """
+    for fn in fns:
+        fn()
+    runs: list[list[float]] = [[] for _ in fns]
+    for _ in range(max(REPEATS, repeats)):
+        for fn, out in zip(fns, runs):
+            t0 = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - t0)
+    return [statistics.median(r) for r in runs]
+
+
 class RecordingCaster:
     """Wraps a :class:`raytrace.caster.RayCaster` and keeps every batch of rays it casts, in order."""
 
@@ -170,10 +187,13 @@ def row_raytrace_vs_embree(quick: bool, threads: int) -> Row:
     size, subdiv = (128, 4) if quick else (512, 6)
     scene = bench_scene(size, size, subdiv)
     geometry, batches, stats = recorded_rays(scene)
-    end_to_end, result = median_time(lambda: render(scene, threads=threads))
-    raw, _ = median_time(lambda: cast_batches(geometry, batches, threads))
-    cast_only, _ = median_time(lambda: cast_batches(geometry, batches, threads, build=False,
-                                                    caster=_prebuilt(geometry)))
+    results = []
+    caster = _prebuilt(geometry)
+    end_to_end, raw, cast_only = interleaved_times([
+        lambda: results.append(render(scene, threads=threads)),
+        lambda: cast_batches(geometry, batches, threads),
+        lambda: cast_batches(geometry, batches, threads, build=False, caster=caster)])
+    result = results[-1]
     same = (result.stats["shadow_rays"] == stats["shadow_rays"]
             and ray_count(batches) == stats["primary_rays"] + stats["shadow_rays"])
     ratio = end_to_end / raw
@@ -206,14 +226,20 @@ def row_thread_scaling(quick: bool) -> Row:
     size, subdiv = (128, 4) if quick else (512, 6)
     geometry, batches, _ = recorded_rays(bench_scene(size, size, subdiv))
     caster = _prebuilt(geometry)
-    one, _ = median_time(lambda: cast_batches(geometry, batches, 1, build=False, caster=caster))
-    two, _ = median_time(lambda: cast_batches(geometry, batches, 2, build=False, caster=caster))
+    one, two = interleaved_times([lambda: cast_batches(geometry, batches, 1, build=False, caster=caster),
+                                  lambda: cast_batches(geometry, batches, 2, build=False, caster=caster)])
     speedup = one / two
     cores = os.cpu_count() or 1
-    detail = (f"embreex casting {ray_count(batches)} rays: 1 thread {one:.3f} s, 2 threads {two:.3f} s "
-              f"({cores} cores on this machine, shared with whatever else runs)")
+    # How many cores the 2-thread run actually got: CPU seconds per wall second (2 = both).
+    c0, w0 = time.process_time(), time.perf_counter()
+    cast_batches(geometry, batches, 2, build=False, caster=caster)
+    busy = (time.process_time() - c0) / (time.perf_counter() - w0)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    detail = (f"embreex casting {ray_count(batches)} rays: 1 thread {one:.3f} s, 2 threads {two:.3f} s; the "
+              f"2-thread run got {busy:.2f} CPU-s per s; {cores} cores, load average {load:.1f} "
+              "(other processes take cores from the second thread)")
     return Row("ray casting speed-up, 2 threads vs 1", speedup, "x", ">= 1.7", speedup >= 1.7, detail,
-               {"one_s": one, "two_s": two, "cores": cores})
+               {"one_s": one, "two_s": two, "cores": cores, "cpu_per_wall_2_threads": busy, "load_average": load})
 
 
 def trace_seconds(scene: Scene, threads: int) -> tuple[float, float, dict]:
@@ -384,17 +410,24 @@ def row_mitsuba(quick: bool, threads: int) -> Row:
     mask = ~me.emitter_pixels(scene)
     mi_ref, _ = mitsuba_diffuse(loaded, 7919, ref_n)
     ours_ref = render(scene.with_overrides(area_estimator="analytic", area_samples=ref_n), threads=threads).image.diffuse
-    mitsuba_pts, mitsuba_total, project_pts = [], {}, []
+    images: dict = {}
+    fns = []
     for spp in mitsuba_spp:
-        scene_spp = me.load(scene, spp)
-        t, (image, _) = median_time(lambda: mitsuba_diffuse(scene_spp, 1, spp))
-        t_load, _ = median_time(lambda: me.load(scene, spp), warm=False)
-        mitsuba_pts.append((t, relative_rmse(image, mi_ref, mask)))
-        mitsuba_total[spp] = t + t_load
+        loaded_spp = me.load(scene, spp)
+        fns.append(lambda spp=spp, l=loaded_spp: images.__setitem__(("mitsuba", spp), mitsuba_diffuse(l, 1, spp)[0]))
+        fns.append(lambda spp=spp: me.load(scene, spp))
     for n in project_samples:
         s = scene.with_overrides(area_estimator="analytic", area_samples=n)
-        t, result = median_time(lambda: render(s, threads=threads))
-        project_pts.append((t, relative_rmse(result.image.diffuse, ours_ref, mask)))
+        fns.append(lambda n=n, s=s: images.__setitem__(("project", n), render(s, threads=threads).image.diffuse))
+    # All settings of both engines take turns, so background load hits them alike.
+    times = interleaved_times(fns, repeats=REPEATS)
+    mitsuba_pts, mitsuba_total = [], {}
+    for i, spp in enumerate(mitsuba_spp):
+        t, t_load = times[2 * i], times[2 * i + 1]
+        mitsuba_pts.append((t, relative_rmse(images[("mitsuba", spp)], mi_ref, mask)))
+        mitsuba_total[spp] = t + t_load
+    project_pts = [(t, relative_rmse(images[("project", n)], ours_ref, mask))
+                   for t, n in zip(times[2 * len(mitsuba_spp):], project_samples)]
     t_mi, level = mitsuba_pts[mitsuba_spp.index(level_spp)]
     t_ours = time_at_error(project_pts, level)
     ratio = t_ours / t_mi
