@@ -180,8 +180,8 @@ class Fragments:
     value: np.ndarray | None
 
 
-def fragments(tris: ScreenTriangles, width: int, height: int,
-              planes: np.ndarray | None = None) -> Iterator[Fragments]:
+def fragments(tris: ScreenTriangles, width: int, height: int, planes: np.ndarray | None = None,
+              ids: np.ndarray | None = None) -> Iterator[Fragments]:
     """Yield the covered pixel centres of all triangles, bin by bin, chunk by chunk.
 
     Parameters
@@ -191,6 +191,8 @@ def fragments(tris: ScreenTriangles, width: int, height: int,
     planes : (3, T) float64, optional
         Coefficients (A, B, C) of an attribute affine in pixel coordinates (such as 1/depth),
         evaluated at every covered centre.
+    ids : (T,) int64, optional
+        Labels to report in ``Fragments.tri`` instead of the rows of ``tris``.
 
     Yields
     ------
@@ -215,11 +217,18 @@ def fragments(tris: ScreenTriangles, width: int, height: int,
     bin_id = (state.astype(np.int64) * nb + by) * nb + bx
     order = np.argsort(bin_id, kind="stable")
     t = tiles.tri[order]
+    x0, y0 = tiles.x0[order], tiles.y0[order]
+    if planes is None:
+        slope = base_value = None
+    else:
+        pl = np.take(planes, t, axis=1)
+        slope = pl[:2]
+        base_value = pl[0] * (x0 + 0.5) + pl[1] * (y0 + 0.5) + pl[2]  # at the tile's first centre
     blk = _Block(
-        tri=t, x=np.take(tris.x, t, axis=1), y=np.take(tris.y, t, axis=1),
+        tri=t if ids is None else ids[t], x=np.take(tris.x, t, axis=1), y=np.take(tris.y, t, axis=1),
         threshold=np.take(tris.threshold, t, axis=1),
-        x0=tiles.x0[order], y0=tiles.y0[order], nx=tiles.nx[order], ny=tiles.ny[order],
-        planes=None if planes is None else np.take(planes, t, axis=1),
+        x0=x0, y0=y0, nx=tiles.nx[order], ny=tiles.ny[order],
+        base_pixel=y0 * width + x0, base_value=base_value, slope=slope,
     )
     sorted_bins = bin_id[order]
     starts = np.concatenate([[0], np.flatnonzero(np.diff(sorted_bins)) + 1, [len(order)]])
@@ -274,7 +283,12 @@ def classify_tiles(tris: ScreenTriangles, tiles: Tiles) -> np.ndarray:
 
 @dataclass
 class _Block:
-    """Per-tile data in bin order: corner coordinates (3, N), thresholds (3, N), boxes, planes (3, N)."""
+    """Per-tile data in bin order.
+
+    tri (N,) labels; x, y, threshold (3, N) the triangle's corners and edge thresholds;
+    x0, y0, nx, ny (N,) the tile; base_pixel (N,) index of its first centre; base_value
+    (N,) and slope (2, N) the affine attribute there and its per-column and per-row steps.
+    """
 
     tri: np.ndarray
     x: np.ndarray
@@ -284,7 +298,9 @@ class _Block:
     y0: np.ndarray
     nx: np.ndarray
     ny: np.ndarray
-    planes: np.ndarray | None
+    base_pixel: np.ndarray
+    base_value: np.ndarray | None
+    slope: np.ndarray | None
 
     def evaluate(self, s: slice, sx: int, sy: int, width: int, full: bool = False) -> Fragments:
         """Edge functions of a (sy, sx, tiles) block of candidate centres, all tiles at once.
@@ -317,13 +333,13 @@ class _Block:
     def _fragments(self, covered: np.ndarray, s: slice, sx: int, width: int) -> Fragments:
         """Pixel indices and attribute values of the covered cells of a (sy, sx, tiles) block."""
         n = s.stop - s.start
+        sy = covered.shape[0]
         flat = np.flatnonzero(covered)
         cell, tile = np.divmod(flat, n)  # flat = (row·sx + col)·n + tile
-        r, c = np.divmod(cell, sx)
         tile += s.start
-        pixel = (self.y0[tile] + r) * width + self.x0[tile] + c
+        r, c = np.divmod(np.arange(sy * sx), sx)  # row and column of each cell: tiny tables
+        pixel = self.base_pixel[tile] + (r * width + c)[cell]
         value = None
-        if self.planes is not None:
-            a, b, const = self.planes[:, tile]
-            value = a * (self.x0[tile] + c + 0.5) + b * (self.y0[tile] + r + 0.5) + const
+        if self.slope is not None:
+            value = self.base_value[tile] + self.slope[0, tile] * c[cell] + self.slope[1, tile] * r[cell]
         return Fragments(self.tri[tile], pixel, value)

@@ -332,11 +332,10 @@ def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
         source = source + first
         n_tests += int((screen.nx * screen.ny).sum())
         t1 = time.perf_counter()
-        for frag in fragments(screen, w, h, planes):
-            ids = source[frag.tri]
-            zbuffer.add(frag.pixel, frag.value, ids)
-            drawn[ids] = True
-            n_fragments += len(ids)
+        for frag in fragments(screen, w, h, planes, ids=source):
+            zbuffer.add(frag.pixel, frag.value, frag.tri)
+            drawn[frag.tri] = True
+            n_fragments += len(frag.tri)
         seconds["setup"] += t1 - t0
         seconds["coverage"] += time.perf_counter() - t1
     in_front = (frame.cam[2] >= near).sum(axis=0)
