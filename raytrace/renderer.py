@@ -157,15 +157,19 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
             brightest = np.maximum(np.maximum(incident[..., 0], incident[..., 1]), incident[..., 2])
             want = lit_side & casts[None, :] & (brightest > 0)
             need_ray = want & above
-            pi, ki = np.nonzero(need_ray)
-            origins = offset_origins(points.position[pi], points.geometric[pi], points.offset[pi])
-            tfar = np.where(np.isfinite(s.distance[pi, ki]), s.distance[pi, ki] * SHADOW_TFAR_SHRINK, np.inf)
-            blocked = caster.occluded(origins, s.to_light[pi, ki], tfar.astype(np.float32))
-            visible = np.ones(need_ray.shape, bool)
-            visible[want & ~above] = False
-            visible[pi[blocked], ki[blocked]] = False
+            # Flat indices and np.take: the same rays as 2-D fancy indexing, gathered faster.
+            flat = np.flatnonzero(need_ray)
+            pi, ki = np.divmod(flat, need_ray.shape[1])
+            origins = offset_origins(np.take(points.position, pi, axis=0), np.take(points.geometric, pi, axis=0),
+                                     np.take(points.offset, pi))
+            dist = np.take(s.distance.reshape(-1), flat)
+            tfar = np.where(np.isfinite(dist), dist * SHADOW_TFAR_SHRINK, np.inf)
+            blocked = caster.occluded(origins, np.take(s.to_light.reshape(-1, 3), flat, axis=0),
+                                      tfar.astype(np.float32))
+            visible = ~(want & ~above)
+            visible.reshape(-1)[flat[blocked]] = False
             incident = np.where(visible[..., None], incident, np.float32(0))
-            np.add.at(counts, s.light_index[ki], 1)
+            counts += np.bincount(s.light_index[ki], minlength=n_lights)
             shadow_seconds += time.perf_counter() - t0
         if analytic:
             if irradiance is not None:
@@ -181,9 +185,10 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
         d, sp = direct_terms(normal, points.to_viewer[:, None, :], s.to_light, incident,
                              points.kd[:, None, :], points.ks[:, None, :], points.shininess[:, None],
                              specular=plan.specular)
-        diffuse += d.sum(axis=1, dtype=np.float32)
+        # One sample per point (delta lights): its value is the sum, exactly; no reduction needed.
+        diffuse += d[:, 0] if d.shape[1] == 1 else d.sum(axis=1, dtype=np.float32)
         if sp is not None:
-            specular += sp.sum(axis=1, dtype=np.float32)
+            specular += sp[:, 0] if sp.shape[1] == 1 else sp.sum(axis=1, dtype=np.float32)
     return diffuse, specular, counts, shadow_seconds
 
 
