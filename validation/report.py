@@ -316,10 +316,16 @@ def write_report(directory: str | Path, results: list, crosschecks: list = (), *
         details.append(_detail(i, slug, r, images))
     c = counts(results)
     code = exit_code(results, crosschecks)
-    verdict = ("PASS — every comparison that could run passed" if code == 0
-               else "FAIL — " + ", ".join(f"{n} {s}" for s, n in c.items() if n and s != "pass")
-               if c["fail"] or c["error"] or any(x.status in ("fail", "error") for x in crosschecks)
-               else "FAIL — no comparison could run")
+    problems = ", ".join(f"{n} {s}" for s, n in c.items() if n and s in ("fail", "error"))
+    problems += "".join(f", cross-check {x.scene}: {x.status}" for x in crosschecks if x.status in ("fail", "error"))
+    if code == 0:
+        verdict = "PASS — every comparison that could run passed"
+        if c["unavailable"]:
+            verdict += f" ({c['unavailable']} could not run here: engine unavailable)"
+    elif problems:
+        verdict = "FAIL — " + problems.lstrip(", ")
+    else:
+        verdict = "FAIL — no comparison could run (every engine is unavailable here)"
     meta = (f"{len(results)} comparisons: " + ", ".join(f"{n} {s}" for s, n in c.items())
             + f" · created {_esc(data.get('created', ''))} on {_esc(data.get('host', ''))}"
             + (f" · {data['seconds']:.1f} s" if data.get("seconds") else "")

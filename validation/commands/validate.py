@@ -16,7 +16,6 @@ from validation.suite import DEFAULT_ENGINES, DEFAULT_SHADINGS
 
 DEFAULT_REPORT = "report"
 DEFAULT_STORE = "references"
-DEFAULT_CROSSCHECK_SPP = 32
 
 
 def _names(text: str, option: str) -> list[str]:
@@ -54,8 +53,8 @@ def register(sub) -> None:
     p.add_argument("--hard", action="store_true", help="with no SCENE: include the hard-case library")
     p.add_argument("--crosscheck", action="store_true",
                    help="also cross-check each scene's diffuse term against Mitsuba (into the report)")
-    p.add_argument("--crosscheck-spp", type=positive_int, default=DEFAULT_CROSSCHECK_SPP, metavar="N",
-                   help=f"Mitsuba samples per pixel for --crosscheck (default {DEFAULT_CROSSCHECK_SPP})")
+    p.add_argument("--crosscheck-spp", type=positive_int, metavar="N",
+                   help="Mitsuba samples per pixel for --crosscheck (default: the cross-check's own)")
     p.add_argument("--threads", type=positive_int, help="render threads (default: all cores)")
     add_parallel_options(p)  # --workers N / --scheduler ADDRESS (validation.distributed)
     add_scene_overrides(p)
@@ -140,7 +139,7 @@ def run(args) -> int:
     else:
         c = data["counts"]
         tail = f"; report: {index}" if index else ""
-        print(f"{len(results)} comparisons: {c['pass']} pass, {c['fail']} fail, {c['unavailable']} unavailable, "
+        print(f"{len(results)} comparison{'' if len(results) == 1 else 's'}: {c['pass']} pass, {c['fail']} fail, {c['unavailable']} unavailable, "
               f"{c['error']} error in {seconds:.1f} s{tail}")
         if not c["pass"] and not c["fail"] and not c["error"]:
             print("no comparison could run (every engine is unavailable here): see `shadecheck doctor`")

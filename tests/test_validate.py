@@ -1,0 +1,208 @@
+"""``shadecheck validate``: the built-in library passes, a broken shader fails with the right attribution,
+missing engines are rows, bad input exits 2, references are reused or re-rendered saying so."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from scenes.loader import builtin_names, load_scene
+from validation.cli import main
+from validation.engines import ENGINES, EngineUnavailable, engine_names, render_with
+
+
+@pytest.fixture(autouse=True)
+def registered_engines():
+    """Import the optional engines now, so a test's stand-in for one is not re-registered over."""
+    engine_names()
+
+
+def validate(tmp_path, *args, store=None):
+    """Run validate in this process (one worker, so monkeypatches apply) into tmp_path/report."""
+    argv = ["validate", *args, "--report", str(tmp_path / "report"), "--store", str(store or tmp_path / "store"),
+            "--workers", "1"]
+    return main(argv)
+
+
+def summary(tmp_path) -> dict:
+    return json.loads((tmp_path / "report" / "summary.json").read_text())
+
+
+def need_raster():
+    try:
+        import raster.software  # noqa: F401
+    except ModuleNotFoundError as exc:
+        from tests.conftest import skip_optional
+
+        skip_optional(f"the software rasterizer is not installed: {exc}")
+
+
+def test_the_built_in_library_passes_with_the_software_rasterizer(tmp_path, capsys):
+    need_raster()
+    # a quarter of each scene's size in each direction (the tolerances were measured down to it)
+    code = validate(tmp_path, "--engines", "raster", "--json", "--width", "80", "--height", "60")
+    out = capsys.readouterr().out
+    data = json.loads(out)
+    assert code == 0, [r["message"] for r in data["results"] if r["status"] != "pass"]
+    assert data == summary(tmp_path)  # --json prints exactly what summary.json holds
+    rows = data["results"]
+    assert [(r["scene"], r["shading"]) for r in rows] == [
+        (s, m) for s in builtin_names() for m in ("flat", "gouraud", "phong")]
+    for r in rows:
+        b = r["comparison"]["beauty"]
+        if r["shading"] == "phong":  # tight: nothing but the odd coverage tie on an edge
+            assert b["percent_over_fail"] <= 0.6 and r["comparison"]["tolerances"]["fail"] == 0.01
+            assert r["comparison"]["terms"]["diffuse"]["negative_pixels"] == 0
+    by = {(r["scene"], r["shading"]): r["comparison"] for r in rows}
+    # Gouraud shows its known error (beyond the default 5 %) at the tolerance the scene documents
+    g = by[("lowpoly", "gouraud")]
+    assert 5.0 < g["beauty"]["percent_over_fail"] < g["tolerances"]["failpercent"]
+    assert g["tolerances"]["origin"]["failpercent"] == "scene [validation.gouraud]"
+    assert g["attribution"]["dominant"] == "interior" and g["attribution"]["cause"].startswith("Gouraud")
+    assert by[("lowpoly", "phong")]["beauty"]["max_error"] < 1e-3
+    # shadows are their own line: spheres casts them, its rows are judged without them
+    spheres = by[("spheres", "phong")]
+    assert not spheres["reference_has_shadows"] and spheres["shadow_effect"]["shadowed_pixels"] > 0
+
+
+def broken_direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True):
+    """The shared equation with the max(0, ·) on N·L dropped: light from behind the surface subtracts."""
+    from shading.illumination import direct_terms, n_dot_l
+
+    cos_theta = n_dot_l(normal, to_light)
+    diffuse = (incident * kd * cos_theta[..., None]).astype(np.float32)
+    _, spec = direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular)
+    return diffuse, spec
+
+
+def test_a_broken_shader_fails_validation_with_interior_diffuse_attribution(tmp_path, monkeypatch, capsys):
+    need_raster()
+    import raster.software
+
+    monkeypatch.setattr(raster.software, "direct_terms", broken_direct_terms)
+    code = validate(tmp_path, "spheres", "--engines", "raster", "--width", "96", "--height", "72")
+    out = capsys.readouterr().out
+    assert code == 1
+    rows = {r["shading"]: r for r in summary(tmp_path)["results"]}
+    assert {m: r["status"] for m, r in rows.items()} == {"flat": "fail", "gouraud": "fail", "phong": "fail"}
+    phong = rows["phong"]["comparison"]
+    a = phong["attribution"]
+    assert a["dominant"] == "interior" and a["term"] == "diffuse"
+    assert a["negative_pixels"]["diffuse"] > 50
+    assert "missing max(0, N·L)" in a["cause"]
+    assert phong["terms"]["specular"]["rmse"] < 1e-5  # the specular term is still right
+    assert any("negative diffuse values" in f for f in phong["failures"])
+    assert "FAIL        spheres    raster   phong" in out
+    assert "1 fail" not in out and "3 fail" in out
+
+
+def test_an_unavailable_engine_is_a_row_not_a_crash(tmp_path, monkeypatch, capsys):
+    need_raster()
+
+    def no_egl(scene, **kwargs):
+        raise EngineUnavailable("no EGL display (libEGL missing)")
+
+    monkeypatch.setitem(ENGINES, "gl", no_egl)
+    code = validate(tmp_path, "lowpoly", "--engines", "raster,gl", "--shading", "phong",
+                    "--width", "48", "--height", "48")
+    out = capsys.readouterr().out
+    assert code == 0
+    data = summary(tmp_path)
+    assert data["counts"] == {"pass": 1, "fail": 0, "unavailable": 1, "error": 0}
+    gl = data["results"][1]
+    assert gl["status"] == "unavailable" and gl["message"] == "engine gl unavailable: no EGL display (libEGL missing)"
+    assert "UNAVAILABLE lowpoly    gl" in out
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert '<tr class="unavailable"' in page and "no EGL display" in page
+
+    # nothing at all could run: that is not a pass
+    code = validate(tmp_path, "lowpoly", "--engines", "gl", "--shading", "phong", "--width", "48", "--height", "48")
+    assert code == 1 and "no comparison could run" in capsys.readouterr().out
+
+
+def test_a_crashing_engine_is_an_error_row(tmp_path, monkeypatch):
+    def crash(scene, **kwargs):
+        raise ZeroDivisionError("bug in the engine")
+
+    monkeypatch.setitem(ENGINES, "gl", crash)
+    code = validate(tmp_path, "lowpoly", "--engines", "gl,raytrace", "--shading", "phong",
+                    "--width", "32", "--height", "32")
+    assert code == 1
+    rows = summary(tmp_path)["results"]
+    assert [r["status"] for r in rows] == ["error", "pass"]
+    assert rows[0]["message"] == "gl render failed: ZeroDivisionError: bug in the engine"
+    assert "ZeroDivisionError" in rows[0]["traceback"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--engines", "raster,vulkan"], "--engines: unknown engine 'vulkan'"),
+    (["--shading", "phong,blinn"], "--shading: unknown shading mode 'blinn'"),
+    (["--engines", ","], "--engines: expected a comma-separated list"),
+    (["no-such-scene"], "no-such-scene: no such scene file or built-in scene"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, capsys, args, message):
+    code = validate(tmp_path, *args)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith(f"shadecheck: {message}") and err.count("\n") == 1
+    assert not (tmp_path / "report").exists()  # nothing rendered, nothing written
+
+
+def test_a_bad_validation_table_exits_2_naming_the_field(tmp_path, capsys, scene_file):
+    text = (load_scene("lowpoly").path.read_text() + "\n[validation.phong]\nfailpercent = 150\n")
+    path = scene_file(text, "lowpoly.toml")
+    code = validate(tmp_path, str(path))
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.strip() == (f"shadecheck: {path}: validation.phong.failpercent: "
+                           "expected a number in [0, 100], got 150")
+
+
+def test_references_are_reused_and_a_stale_one_is_re_rendered_saying_so(tmp_path, capsys, scene_file):
+    text = load_scene("lowpoly").path.read_text()
+    path = scene_file(text, "lowpoly.toml")
+    store = tmp_path / "refs"
+    args = (str(path), "--engines", "raytrace", "--width", "40", "--height", "40")
+    assert validate(tmp_path, *args, store=store) == 0
+    assert "reference lowpoly/local: missing, rendered" in capsys.readouterr().err
+    assert validate(tmp_path, *args, store=store) == 0
+    assert "reference" not in capsys.readouterr().err  # reused silently ...
+    refs = summary(tmp_path)["results"][0]["references"]
+    assert [(r["variant"], r["state"]) for r in refs] == [("local", "current")]  # ... but recorded
+    stored = next(store.rglob("*.exr")).read_bytes()
+
+    path.write_text(text.replace("intensity = 1.0", "intensity = 0.9"))
+    assert validate(tmp_path, *args, store=store) == 0
+    err = capsys.readouterr().err
+    assert "reference lowpoly/local: STALE (the scene file or its meshes changed" in err
+    assert "run with --update to rewrite it" in err
+    assert next(store.rglob("*.exr")).read_bytes() == stored
+    assert validate(tmp_path, *args, "--update", store=store) == 0
+    assert "re-rendered" in capsys.readouterr().err and "rewritten" in summary(tmp_path)["results"][0][
+        "references"][0]["message"]
+    assert next(store.rglob("*.exr")).read_bytes() != stored
+
+
+def test_crosscheck_missing_is_reported_not_fatal(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "validation.crosscheck", None)
+    code = validate(tmp_path, "lowpoly", "--engines", "raytrace", "--crosscheck", "--width", "32", "--height", "32")
+    out = capsys.readouterr().out
+    assert code == 0
+    xc = summary(tmp_path)["crosschecks"]
+    assert [(x["scene"], x["status"]) for x in xc] == [("lowpoly", "unavailable")]
+    assert "UNAVAILABLE lowpoly    crosscheck" in out
+    assert "Mitsuba cross-check" in (tmp_path / "report" / "index.html").read_text()
+
+
+@pytest.mark.parametrize("name", ["spheres", "cornell"])
+def test_raster_phong_equals_the_reference_through_the_plugin(shadecheck_compare, name):
+    need_raster()
+    scene = load_scene(name)
+    scene = scene.with_overrides(width=scene.camera.width // 4, height=scene.camera.height // 4)
+    result = shadecheck_compare(render_with("raster", scene, shading="phong"), reference=scene)
+    assert result.labels["shading"] == "phong" and result.tolerances.fail == 0.01
+    assert result.attribution.regions["interior"].failing_pixels == 0
