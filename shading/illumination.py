@@ -15,6 +15,7 @@ import numpy as np
 # A light closer than this fraction of the scene's extent is treated as at this distance:
 # it keeps 1/(c0 + c1·d + c2·d²) finite for a light on (or 1e-9 from) a surface.
 MIN_DISTANCE_FRACTION = 1e-6
+_TINY = np.finfo(np.float32).tiny
 
 
 def attenuation_factor(distance: np.ndarray, coefficients: np.ndarray, min_distance: float) -> np.ndarray:
@@ -32,7 +33,11 @@ def attenuation_factor(distance: np.ndarray, coefficients: np.ndarray, min_dista
     d = np.maximum(distance, np.float32(min_distance))
     c = np.asarray(coefficients, np.float32)
     # Horner form; c1·d and c2·d² are skipped when zero so that d = inf stays finite.
-    denom = c[..., 0] + np.where(c[..., 1] > 0, c[..., 1] * d, 0) + np.where(c[..., 2] > 0, c[..., 2] * d * d, 0)
+    with np.errstate(invalid="ignore", over="ignore"):  # 0·inf in the discarded branch; d² → inf gives f = 0
+        denom = c[..., 0] + np.where(c[..., 1] > 0, c[..., 1] * d, 0) + np.where(c[..., 2] > 0, c[..., 2] * d * d, 0)
+    # Tiny coefficients (c2 = 1e-40 at d = 1e-6) underflow the sum to a subnormal or 0, whose
+    # reciprocal is inf: stop at the smallest normal float32, so f_att ≤ 8.5e37 stays finite.
+    denom = np.maximum(denom, _TINY)
     return (np.float32(1.0) / denom).astype(np.float32)
 
 
