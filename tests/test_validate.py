@@ -206,3 +206,30 @@ def test_raster_phong_equals_the_reference_through_the_plugin(shadecheck_compare
     result = shadecheck_compare(render_with("raster", scene, shading="phong"), reference=scene)
     assert result.labels["shading"] == "phong" and result.tolerances.fail == 0.01
     assert result.attribution.regions["interior"].failing_pixels == 0
+
+
+def test_a_broken_gl_shader_fails_validation_too(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    import raster.gl
+
+    source = (Path(raster.gl.__file__).parent / "shaders" / "phong_lighting.glsl").read_text()
+    assert "max(cos_theta, 0.0)" in source
+    broken = {"phong_lighting.glsl": source.replace("max(cos_theta, 0.0)", "cos_theta")}
+
+    def gl_broken(scene, *, shading=None, progress=None, **kwargs):
+        return raster.gl.render(scene, shading=shading or "phong", progress=progress, shader_overrides=broken)
+
+    try:
+        gl_broken(load_scene("lowpoly").with_overrides(width=8, height=8))
+    except EngineUnavailable as exc:
+        from tests.conftest import skip_optional
+
+        skip_optional(f"OpenGL through EGL is unavailable: {exc}")
+    monkeypatch.setitem(ENGINES, "gl", gl_broken)
+    code = validate(tmp_path, "spheres", "--engines", "gl", "--shading", "phong", "--width", "96", "--height", "72")
+    assert code == 1
+    row = summary(tmp_path)["results"][0]
+    a = row["comparison"]["attribution"]
+    assert row["status"] == "fail" and a["dominant"] == "interior" and a["term"] == "diffuse"
+    assert "missing max(0, N·L)" in a["cause"]
