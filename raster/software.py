@@ -235,7 +235,8 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
 class VertexTerms:
     """Per-vertex illumination of the visible triangles, for Gouraud interpolation.
 
-    terms : (3, E, 3) float32, ambient/diffuse/specular of E evaluations;
+    terms : (9, E) float32, ambient, diffuse, specular (3 channels each) of E evaluations,
+    one contiguous row per channel so that gathering and weighting run along E;
     corner_row : (Tv, 3) int64, the evaluation each corner of each visible triangle uses;
     evaluations : int, E.
     """
@@ -273,7 +274,18 @@ def vertex_terms(frame: Frame, vis: VisibleTriangles) -> VertexTerms:
     to_viewer = _unit(frame.camera.position - frame.world[vert]).astype(np.float32)
     terms = illuminate_chunked(frame, frame.world[vert], normal, to_viewer, material[vert], vert.astype(np.int64))
     corner_row = np.where(facing, row[0, corners], row[1, corners])
-    return VertexTerms(np.stack(terms), corner_row, len(vert))
+    return VertexTerms(_term_table(terms), corner_row, len(vert))
+
+
+def _term_table(terms: Terms) -> np.ndarray:
+    """Three (E, 3) terms as one (9, E) table: row 3·t + c is channel c of term t."""
+    return np.ascontiguousarray(np.concatenate([t.T for t in terms]))
+
+
+def _table_terms(table: np.ndarray) -> Terms:
+    """(9, M) table back to three (M, 3) float32 terms."""
+    table = table.astype(np.float32, copy=False)
+    return tuple(table[3 * t:3 * t + 3].T for t in range(3))
 
 
 def shade_gouraud(frame: Frame, vis: VisibleTriangles, vterms: VertexTerms, pixel: np.ndarray,
@@ -281,8 +293,7 @@ def shade_gouraud(frame: Frame, vis: VisibleTriangles, vterms: VertexTerms, pixe
     """Each term interpolated perspective-correctly (in float64) from the three corner evaluations."""
     bary = barycentrics(frame, vis, tri, *pixel_centres(pixel, frame.camera.width))  # (3, M)
     rows = vterms.corner_row[vis.row[tri]]  # (M, 3)
-    out = sum(bary[k][None, :, None] * vterms.terms[:, rows[:, k]] for k in range(3))
-    return tuple(out.astype(np.float32))
+    return _table_terms(sum(np.take(vterms.terms, rows[:, k], axis=1) * bary[k] for k in range(3)))
 
 
 def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
@@ -290,7 +301,7 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
 
     Returns
     -------
-    (3, Tv, 3) float32, the three terms per row of ``vis``.
+    (9, Tv) float32, the three terms per row of ``vis`` (see :func:`_term_table`).
     """
     g = frame.geometry
     tris = vis.tris
@@ -298,8 +309,8 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
     to_viewer = _unit(frame.camera.position - centroid).astype(np.float32)
     geometric = g.face_normals[tris]
     normal = two_sided(geometric, geometric, to_viewer)
-    return np.stack(illuminate_chunked(frame, centroid, normal, to_viewer, g.face_material[tris],
-                                       tris.astype(np.int64)))
+    return _term_table(illuminate_chunked(frame, centroid, normal, to_viewer, g.face_material[tris],
+                                          tris.astype(np.int64)))
 
 
 def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
@@ -400,7 +411,7 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         elif shading == "gouraud":
             terms = shade_gouraud(frame, vis, vterms, pixel, tri)
         else:
-            terms = fterms[:, vis.row[tri]]
+            terms = _table_terms(np.take(fterms, vis.row[tri], axis=1))
         for layer, term in zip(layers, terms):
             layer[pixel] = term
         if progress is not None:
