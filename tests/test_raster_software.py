@@ -361,7 +361,7 @@ intensity = 0.0
     oc = camera.position - centre
     b = d @ oc
     inside = (b * b - (oc @ oc - inscribed**2) > 0).reshape(72, 96)
-    assert inside.sum() > 1500  # measured 1830 pixels
+    assert inside.sum() > 2000  # measured 2562 pixels
     red, blue = image.beauty[..., 0], image.beauty[..., 2]
     assert (blue[inside] == 0).all(), f"{int((blue[inside] > 0).sum())} background pixels inside the silhouette"
     assert (red[inside] == 1).all() and (image.alpha[inside] == 1).all()
