@@ -270,9 +270,13 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
     if region_terms and max(region_terms.values()) > 0:
         term = max(region_terms, key=region_terms.get)
     negative = {t: int(c) for t, c in (negative_pixels or {}).items() if c}
-    return Attribution(regions, dominant, term,
-                       _cause(dominant, term, shading, reference_has_shadows, negative),
-                       negative, n_failing > 0, _worst_pixel(finite_err, test_beauty, ref_beauty, masks, term_errors))
+    worst = _worst_pixel(finite_err, test_beauty, ref_beauty, masks, term_errors)
+    cause = _cause(dominant, term, shading, reference_has_shadows, negative)
+    if term and worst.get("term") and worst["term"] != term and worst["region"] == dominant:
+        # Spread-out error and peak error can come from different terms (Gouraud: the diffuse
+        # gradient everywhere, the missed highlight at one spot); say both.
+        cause += f"; the largest single error is in the {worst['term']} term"
+    return Attribution(regions, dominant, term, cause, negative, n_failing > 0, worst)
 
 
 def _worst_pixel(err, test_beauty, ref_beauty, masks, term_errors) -> dict:
