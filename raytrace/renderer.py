@@ -69,28 +69,56 @@ class SurfacePoints:
     offset: np.ndarray
 
 
+@dataclass(frozen=True)
+class FaceTable:
+    """Everything a hit needs from its triangle, one float32 row per face: (F, 24).
+
+    Columns: the three vertices (0:9), their normals (9:18), the face normal (18:21), the
+    shadow-ray offset (21), the material index (22, exact in float32 below 2^24) and
+    smooth (23, 0 or 1). A hit then reads one contiguous row instead of ten scattered
+    arrays, which is what time per ray grows with on large meshes (cache misses).
+    """
+
+    rows: np.ndarray
+
+    @classmethod
+    def build(cls, geometry: TriangleGeometry, offsets: np.ndarray) -> "FaceTable":
+        f = geometry.faces
+        rows = np.empty((len(f), 24), np.float32)
+        rows[:, 0:9] = np.take(geometry.vertices, f, axis=0).reshape(-1, 9)
+        rows[:, 9:18] = np.take(geometry.vertex_normals, f, axis=0).reshape(-1, 9)
+        rows[:, 18:21] = geometry.face_normals
+        rows[:, 21] = offsets
+        rows[:, 22] = geometry.face_material
+        rows[:, 23] = geometry.face_smooth
+        return cls(rows)
+
+
 def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.ndarray, u: np.ndarray,
-                   v: np.ndarray, ray_dirs: np.ndarray) -> SurfacePoints:
+                   v: np.ndarray, ray_dirs: np.ndarray, table: FaceTable | None = None) -> SurfacePoints:
     """Reconstruct hit points from barycentrics and orient normals two-sided, toward the viewer.
 
     Smooth faces use the renormalized interpolated vertex normal; where that cancels to
-    (nearly) zero length inside a triangle, the face normal is used instead.
+    (nearly) zero length inside a triangle, the face normal is used instead. ``table``
+    (built once per render) gives the same values as ``geometry`` and ``offsets``, faster.
     """
-    # np.take: the same values as fancy indexing, several times faster for these row gathers.
-    tri = np.take(geometry.faces, face, axis=0)
+    if table is None:
+        table = FaceTable.build(geometry, offsets)
+    # np.take of whole rows: the same values as fancy indexing of each array, far fewer cache misses.
+    rows = np.take(table.rows, face, axis=0)  # (M, 24)
     w = np.stack([1 - u.astype(np.float64) - v, u, v], axis=-1)  # (M, 3)
-    verts = np.take(geometry.vertices, tri, axis=0).astype(np.float64)  # (M, 3, 3)
+    verts = rows[:, 0:9].reshape(-1, 3, 3).astype(np.float64)  # (M, 3, 3)
     position = np.einsum("mk,mkc->mc", w, verts)
-    geometric = np.take(geometry.face_normals, face, axis=0)
-    interp = np.einsum("mk,mkc->mc", w, np.take(geometry.vertex_normals, tri, axis=0).astype(np.float64))
+    geometric = np.ascontiguousarray(rows[:, 18:21])
+    interp = np.einsum("mk,mkc->mc", w, rows[:, 9:18].reshape(-1, 3, 3).astype(np.float64))
     # |interp| with norm's own summation order, without its slow length-3 reduction
     length = np.sqrt(interp[:, 0] * interp[:, 0] + interp[:, 1] * interp[:, 1] + interp[:, 2] * interp[:, 2])
-    usable = np.take(geometry.face_smooth, face) & (length > 1e-6)
+    usable = (rows[:, 23] > 0) & (length > 1e-6)
     normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
     to_viewer = -ray_dirs
     facing = np.einsum("ij,ij->i", geometric, to_viewer) >= 0
     sign = np.where(facing, 1.0, -1.0)[:, None]
-    mat = np.take(geometry.face_material, face)
+    mat = rows[:, 22].astype(np.intp)
     m = geometry.materials
     return SurfacePoints(
         position=position,
@@ -98,7 +126,7 @@ def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.nda
         geometric=(geometric * sign).astype(np.float32),
         to_viewer=to_viewer.astype(np.float32),
         ka=np.take(m.ka, mat, axis=0), kd=np.take(m.kd, mat, axis=0), ks=np.take(m.ks, mat, axis=0),
-        shininess=np.take(m.n, mat), offset=np.take(offsets, face),
+        shininess=np.take(m.n, mat), offset=np.ascontiguousarray(rows[:, 21]),
     )
 
 
@@ -201,7 +229,11 @@ class _Tracer:
         self.plan = plan
         self.camera = PinholeCamera.from_scene(scene.camera)
         self.caster = RayCaster(geometry)
+        # Embree builds the BVH on the first query; do it here, once, so that the chunks'
+        # threads never race to build it and the "bvh" stage time is the build's.
+        self.caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
         self.offsets = face_offsets(geometry)
+        self.faces = FaceTable.build(geometry, self.offsets)
         planned = {lp.index for lp in plan.lights if lp.contributes}
         self.samplers = light_samplers(scene.lights, scene.render.seed,
                                        MIN_DISTANCE_FRACTION * geometry.extent, include=planned,
@@ -231,7 +263,8 @@ class _Tracer:
         counts = np.zeros(len(self.scene.lights), np.int64)
         shadow_s = 0.0
         if idx.size:
-            pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx])
+            pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx],
+                                 self.faces)
             if self.plan.ambient:
                 amb[idx] = ambient_term(self.ambient, pts.ka)
             if self.samplers:
