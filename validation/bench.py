@@ -243,13 +243,17 @@ def row_thread_scaling(quick: bool) -> Row:
 
 
 def trace_seconds(scene: Scene, threads: int) -> tuple[float, float, dict]:
-    """Median end-to-end and trace-stage (rays + shading, no geometry or BVH) seconds, and the stats."""
+    """Median end-to-end seconds, median seconds of tracing alone (rays + shading: the frame's
+    geometry and BVH built beforehand) and the render's stats."""
     from raytrace import render
+    from raytrace.renderer import prepare_frame, trace_pixels
 
-    render(scene, threads=threads)  # warm-up
-    runs = [render(scene, threads=threads) for _ in range(REPEATS)]
-    return (statistics.median(r.seconds for r in runs),
-            statistics.median(r.stats["seconds"]["trace"] for r in runs), runs[-1].stats)
+    frame = prepare_frame(scene)
+    n = scene.camera.width * scene.camera.height
+    results = []
+    total, trace = interleaved_times([lambda: results.append(render(scene, threads=threads)),
+                                      lambda: trace_pixels(frame, 0, n, threads)])
+    return total, trace, results[-1].stats
 
 
 def row_triangles(quick: bool, threads: int) -> Row:
@@ -270,7 +274,7 @@ def row_triangles(quick: bool, threads: int) -> Row:
     growth = per_ray[counts[-1]] / per_ray[counts[0]]
     detail = ("trace stage (casting + shading) per ray: "
               + ", ".join(f"{n} tris {per_ray[n] * 1e9:.0f} ns" for n in counts)
-              + f" ({size}², one sphere and the floor, geometry and BVH build excluded); embreex alone: "
+              + f" ({size}², one sphere and the floor, geometry and BVH built beforehand); embreex alone: "
               + ", ".join(f"{raw[n] * 1e9:.0f} ns" for n in counts)
               + f" (growth {raw[counts[-1]] / raw[counts[0]]:.2f}x)")
     return Row(f"time per ray, {counts[0]} → {counts[-1]} triangles", growth, "x growth", "<= 2", growth <= 2,
