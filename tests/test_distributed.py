@@ -60,6 +60,10 @@ def square(x):
     return x * x
 
 
+def job_threads():
+    return dist.worker_threads(), os.cpu_count()
+
+
 # --- fixtures --------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -149,6 +153,19 @@ def test_dask_raising_job_is_retried_a_bounded_number_of_times(dask_executor, tm
     assert not got["hopeless"].ok and got["hopeless"].attempts == 3
     assert got["hopeless"].error == "RuntimeError: flaky call 3"
     assert (tmp_path / "hopeless").read_text() == "3"  # ran exactly three times, then gave up
+
+
+def test_jobs_share_the_cores_of_their_machine(cluster, dask_executor, pool):
+    # Two single-threaded workers on one host: each job gets half the cores (at least one).
+    (out,) = dask_executor.run([Job("t", job_threads)])
+    threads, cores = out.value
+    assert threads == max(1, cores // 2)
+    (out,) = pool.run([Job("t", job_threads)])
+    assert out.value[0] == max(1, cores // 2)
+    workers = {"tcp://a:1": {"host": "a", "nthreads": 1}, "tcp://a:2": {"host": "a", "nthreads": 3},
+               "tcp://b:1": {"host": "b", "nthreads": 2}}
+    assert dist.host_shares(workers, {"tcp://a:1": 16, "tcp://a:2": 16, "tcp://b:1": 2}) == \
+        {"tcp://a:1": 4, "tcp://a:2": 4, "tcp://b:1": 1}
 
 
 # --- the store under concurrent writers -------------------------------------------------------

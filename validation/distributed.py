@@ -4,8 +4,8 @@ An :class:`Executor` runs :class:`Job` s — an importable function and its argu
 one :class:`Outcome` per job as soon as it finishes, in completion order, so the caller can store
 each result the moment it arrives. Two back ends, one behaviour:
 
-- :class:`LocalExecutor`: ``concurrent.futures.ProcessPoolExecutor`` with N spawned processes
-  (``--workers N``, default the number of cores). At most N jobs are in the pool at a time, so a
+- :class:`LocalExecutor`: ``concurrent.futures.ProcessPoolExecutor`` with N processes forked
+  from a forkserver that has the renderer imported (``--workers N``, default the number of cores). At most N jobs are in the pool at a time, so a
   worker that dies takes down only the jobs that were really running; the pool is rebuilt and
   those jobs retried.
 - :class:`DaskExecutor`: ``dask.distributed.Client(ADDRESS)`` (``--scheduler ADDRESS``). A worker
@@ -124,21 +124,41 @@ def worker_threads() -> int:
     return _worker_threads or os.cpu_count() or 1
 
 
-def _dask_share() -> int | None:
+def _dask_share(shares: Mapping[str, int]) -> int | None:
+    """Threads for a job on this Dask worker: its host's cores over the threads of all workers there."""
     try:
         from distributed import get_worker
 
         worker = get_worker()
     except (ImportError, ValueError):
         return None
+    if worker.address in shares:
+        return shares[worker.address]
+    # A worker that joined after the run started: assume it is alone on its machine.
     slots = getattr(getattr(worker, "state", None), "nthreads", None) or getattr(worker, "nthreads", 1)
     return max(1, (os.cpu_count() or 1) // max(1, slots))
 
 
-def _invoke(fn: Callable, args: tuple, kwargs: Mapping, threads: int | None) -> tuple[Any, float]:
-    """Run one job on the worker; returns ``(value, seconds)``."""
+def host_shares(workers: Mapping[str, dict], cores: Mapping[str, int]) -> dict[str, int]:
+    """Worker address → threads per job, sharing each machine's cores among all its workers' threads.
+
+    ``workers`` is the scheduler's ``{address: {"host": ..., "nthreads": ...}}``, ``cores`` the
+    ``os.cpu_count()`` each worker reported. ``dask worker --nworkers 4 --nthreads 1`` on 16
+    cores gives every job 4 threads; on 4 cores, 1.
+    """
+    per_host: dict[str, int] = {}
+    for info in workers.values():
+        per_host[info["host"]] = per_host.get(info["host"], 0) + max(1, info.get("nthreads", 1))
+    return {addr: max(1, cores.get(addr, 1) // per_host[info["host"]]) for addr, info in workers.items()}
+
+
+def _invoke(fn: Callable, args: tuple, kwargs: Mapping, threads: int | Mapping[str, int]) -> tuple[Any, float]:
+    """Run one job on the worker; returns ``(value, seconds)``.
+
+    ``threads``: the job's thread count, or for Dask the :func:`host_shares` map.
+    """
     global _worker_threads
-    _worker_threads = threads or _dask_share()
+    _worker_threads = _dask_share(threads) if isinstance(threads, Mapping) else threads
     t0 = time.perf_counter()
     try:
         value = fn(*args, **dict(kwargs))
@@ -346,6 +366,11 @@ class DaskExecutor(Executor):
             raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
         self.workers = max(1, sum(self._client.nthreads().values()))
         self.name = f"dask ({self._client.scheduler.address}, {self.workers} threads)"
+        try:
+            info = self._client.scheduler_info()["workers"]
+            self._shares = host_shares(info, self._client.run(os.cpu_count))
+        except Exception:  # noqa: BLE001 - no workers yet, or one left meanwhile: each job decides alone
+            self._shares = {}
 
     def _ensure(self) -> None:
         if self._client is None:
@@ -357,7 +382,7 @@ class DaskExecutor(Executor):
 
     def _submit(self, job: Job, attempt: int):
         key = f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', job.key)}-{attempt}-{uuid.uuid4().hex[:8]}"
-        return self._client.submit(_invoke, job.fn, job.args, job.kwargs, None, key=key, pure=False)
+        return self._client.submit(_invoke, job.fn, job.args, job.kwargs, self._shares, key=key, pure=False)
 
     def _wait(self, futures: list) -> list:
         from distributed import wait
