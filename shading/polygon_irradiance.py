@@ -34,8 +34,23 @@ def parallelogram(corner, edge1, edge2) -> np.ndarray:
     return np.stack([c, c + e1, c + e1 + e2, c + e2])
 
 
+def _length(v: np.ndarray) -> np.ndarray:
+    """|v| of rows (..., 3), x² + y² + z² summed left to right as np.linalg.norm does (same bits),
+    without numpy's slow reduction over a length-3 axis."""
+    return np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b of (M, 3) arrays with np.cross's arithmetic, without its generic-axis overhead."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def _unit_rows(v: np.ndarray) -> np.ndarray:
-    length = np.linalg.norm(v, axis=-1, keepdims=True)
+    length = _length(v)[..., None]
     return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
 
 
@@ -48,8 +63,8 @@ def _edge_term(a: np.ndarray, b: np.ndarray, n: np.ndarray) -> np.ndarray:
     contribute positively.
     """
     a, b = _unit_rows(a), _unit_rows(b)
-    cross = np.cross(b, a)
-    sin = np.linalg.norm(cross, axis=-1)
+    cross = _cross(b, a)
+    sin = _length(cross)
     cos = np.einsum("ij,ij->i", a, b)
     angle = np.arctan2(sin, cos)
     # Θ/sinΘ is smooth in sin for cos > 0; for cos < 0 with sin → 0 the point lies on the
