@@ -118,10 +118,11 @@ class AnalyticAreaLight(AreaLightSampler):
             n, g = normals[a:b], geometric[a:b]
             cos_light = -(d[0] * light_normal[0] + d[1] * light_normal[1] + d[2] * light_normal[2])
             cos_surface = d[0] * n[:, 0:1] + d[1] * n[:, 1:2] + d[2] * n[:, 2:3]
-            above = d[0] * g[:, 0:1] + d[1] * g[:, 1:2] + d[2] * g[:, 2:3] > 0
             length2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
             weight = np.maximum(cos_light, 0) * np.maximum(cos_surface, 0) / (length2 * length2)
-            need = (weight > 0) & above
+            need = weight > 0
+            if not np.array_equal(n, g):  # flat faces shade with the geometric normal: w > 0 is "above" then
+                need &= d[0] * g[:, 0:1] + d[1] * g[:, 1:2] + d[2] * g[:, 2:3] > 0
             flat = np.flatnonzero(need)
             if flat.size:
                 pi = a + flat // k
