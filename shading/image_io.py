@@ -6,8 +6,11 @@ so an interrupted write never leaves a half-written or mixed file.
 
 from __future__ import annotations
 
+import glob
 import json
 import os
+import re
+import socket
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,11 +46,50 @@ class RenderImage:
         return self.alpha.shape
 
 
+def temp_host() -> str:
+    """This machine's name as it appears in temporary file names (letters, digits, dashes)."""
+    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname()) or "host"
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. EPERM: it exists, it is someone else's
+        return True
+    return True
+
+
+def _sweep_dead_temporaries(path: Path) -> None:
+    """Remove the temporaries of ``path`` left by writers on this host that no longer run.
+
+    A writer killed by SIGKILL cannot clean up; its ``.NAME.HOST.PID.*.tmp*`` file would
+    stay forever. Temporaries of live processes, or of other hosts sharing the directory,
+    are left alone.
+    """
+    prefix = f".{path.name}.{temp_host()}."
+    for stale in path.parent.glob(glob.escape(prefix) + "*.tmp" + glob.escape(path.suffix)):
+        pid = stale.name[len(prefix):].split(".", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not _process_alive(int(pid)):
+            try:
+                stale.unlink()
+            except OSError:
+                pass
+
+
 def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
-    """Call ``write(tmp_path)`` and rename the result onto ``path``; on failure leave ``path`` alone."""
+    """Call ``write(tmp_path)`` and rename the result onto ``path``; on failure leave ``path`` alone.
+
+    The temporary ``.NAME.HOST.PID.XXXX.tmpSUFFIX`` sits beside ``path`` (so the rename is
+    atomic) and is removed on any exception; one left by a killed writer is swept by the next
+    write of the same path.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    _sweep_dead_temporaries(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{temp_host()}.{os.getpid()}.", suffix=".tmp" + path.suffix,
+                               dir=path.parent)
     os.close(fd)
     try:
         write(tmp)
