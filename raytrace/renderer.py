@@ -32,6 +32,7 @@ from .offset import face_offsets, offset_origins
 # Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
 MIN_CHUNK_RAYS = 4096
+MAX_CHUNK_SAMPLE_ELEMENTS = 1 << 23  # hard cap on rays × samples per chunk, whatever MIN_CHUNK_RAYS says
 MAX_CHUNK_RAYS = 1 << 15  # small enough that even a 320×240 image spreads over the threads
 SHADOW_TFAR_SHRINK = np.float32(1 - 2**-16)  # stop just short of the light's own position
 
@@ -290,6 +291,9 @@ class _Tracer:
 def chunk_ranges(n_pixels: int, spp: int, samples_per_ray: int) -> list[tuple[int, int]]:
     """Fixed pixel ranges, sized so a chunk's light-sample arrays stay within the budget."""
     rays = min(MAX_CHUNK_RAYS, max(MIN_CHUNK_RAYS, CHUNK_SAMPLE_ELEMENTS // max(1, samples_per_ray)))
+    # MIN_CHUNK_RAYS must not override memory: at 65,536 area samples per ray a 4,096-ray
+    # chunk would hold (4096, 65536, 3) arrays of gigabytes each.
+    rays = max(1, min(rays, MAX_CHUNK_SAMPLE_ELEMENTS // max(1, samples_per_ray)))
     pixels = max(1, rays // spp)
     return [(a, min(a + pixels, n_pixels)) for a in range(0, n_pixels, pixels)]
 
