@@ -104,3 +104,13 @@ def test_case5_no_leak_for_a_light_close_outside_a_wall(gap, where):
     image = trace(scene).image
     leaked = int((image.diffuse.max(axis=-1) > 0).sum())
     assert leaked == 0, f"{leaked} pixels lit through the wall by a light {gap} outside"
+
+
+@pytest.mark.xfail(strict=True, reason="known limit: shadow rays stop 2^-16·d short of a point light "
+                                       "(raytrace.renderer.SHADOW_TFAR_SHRINK), so a wall closer than that "
+                                       "to the light's outside is skipped")
+def test_case5_light_within_the_shadow_ray_shrink_of_a_wall_leaks():
+    scene = hard("leak_box")
+    scene = replace(scene, lights=(replace(scene.lights[0], position=(1.0 + 1e-5, 0.0, 0.0)),))
+    image = trace(scene).image
+    assert (image.diffuse.max(axis=-1) > 0).sum() == 0
