@@ -19,7 +19,14 @@ def face_offsets(geometry: TriangleGeometry) -> np.ndarray:
     """Per-triangle offset distance: (F,) float32, ``OFFSET_ULPS`` ulps of its largest coordinate."""
     if geometry.triangle_count == 0:
         return np.zeros(0, np.float32)
-    largest = np.abs(geometry.vertices[geometry.faces]).reshape(len(geometry.faces), -1).max(axis=1)
+    return offsets_from_corners(np.take(geometry.vertices, geometry.faces, axis=0).reshape(len(geometry.faces), -1))
+
+
+def offsets_from_corners(corners: np.ndarray) -> np.ndarray:
+    """:func:`face_offsets` from the triangles' corner coordinates (F, 9) float32 (v0, v1, v2)."""
+    largest = np.abs(corners[:, 0])
+    for c in range(1, corners.shape[1]):  # nine columns: a column-wise max beats a length-9 reduction
+        largest = np.maximum(largest, np.abs(corners[:, c]))
     return (OFFSET_ULPS * np.spacing(np.maximum(largest, np.float32(1e-30)))).astype(np.float32)
 
 

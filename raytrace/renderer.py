@@ -27,7 +27,7 @@ from shading.plan import RenderPlan, make_plan
 from shading.result import RenderResult
 
 from .caster import RayCaster
-from .offset import face_offsets, offset_origins
+from .offset import offset_origins, offsets_from_corners
 
 # Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
@@ -83,16 +83,22 @@ class FaceTable:
     rows: np.ndarray
 
     @classmethod
-    def build(cls, geometry: TriangleGeometry, offsets: np.ndarray) -> "FaceTable":
+    def build(cls, geometry: TriangleGeometry, offsets: np.ndarray | None = None) -> "FaceTable":
+        """Pack ``geometry``; ``offsets`` None computes :func:`face_offsets` from the packed corners."""
         f = geometry.faces
         rows = np.empty((len(f), 24), np.float32)
         rows[:, 0:9] = np.take(geometry.vertices, f, axis=0).reshape(-1, 9)
         rows[:, 9:18] = np.take(geometry.vertex_normals, f, axis=0).reshape(-1, 9)
         rows[:, 18:21] = geometry.face_normals
-        rows[:, 21] = offsets
+        rows[:, 21] = offsets if offsets is not None else offsets_from_corners(rows[:, 0:9])
         rows[:, 22] = geometry.face_material
         rows[:, 23] = geometry.face_smooth
         return cls(rows)
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(F,) float32 shadow-ray offsets (a copy)."""
+        return np.ascontiguousarray(self.rows[:, 21])
 
 
 def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.ndarray, u: np.ndarray,
@@ -233,8 +239,8 @@ class _Tracer:
         # Embree builds the BVH on the first query; do it here, once, so that the chunks'
         # threads never race to build it and the "bvh" stage time is the build's.
         self.caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
-        self.offsets = face_offsets(geometry)
-        self.faces = FaceTable.build(geometry, self.offsets)
+        self.faces = FaceTable.build(geometry)
+        self.offsets = self.faces.offsets  # = face_offsets(geometry), from the packed corners
         planned = {lp.index for lp in plan.lights if lp.contributes}
         self.samplers = light_samplers(scene.lights, scene.render.seed,
                                        MIN_DISTANCE_FRACTION * geometry.extent, include=planned,
