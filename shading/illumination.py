@@ -3,7 +3,9 @@
     I = Ia·ka + Σ_p f_att(d_p)·I_p·( kd·max(0, N·L_p) + ks·max(0, R_p·V)^n ),  R = 2(N·L)N − L
 
 The specular term is zero wherever N·L ≤ 0, so a light behind the surface never leaks a
-highlight. All functions take and return float32 arrays and broadcast over leading axes,
+highlight. A light closer to a point than ``MIN_DISTANCE_FRACTION`` × the scene's extent (the
+diagonal of its bounding box) is treated as being at that distance, so f_att stays finite for
+a light on, or 1e-9 from, a surface: f_att ≤ 1/(c0 + c1·d_min + c2·d_min²). All functions take and return float32 arrays and broadcast over leading axes,
 so they shade a whole batch of points against a whole batch of light samples at once.
 ``raster/shaders/phong.glsl`` mirrors these functions line for line.
 """
