@@ -43,7 +43,7 @@ def test_numbers_are_sane(bench):
     assert 0.2 < rows["ray casting speed-up"]["value"] < 4
     mem = next(r for r in bench["rows"] if r["name"].startswith("peak memory"))
     if mem["value"] is not None:
-        assert mem["data"]["imports_gib"] <= mem["value"] < 2
+        assert 0 < mem["data"]["imports_gib"] < mem["value"] < 2
     tri = next(r for r in bench["rows"] if r["name"].startswith("time per ray") and "triangles" in r["name"])
     assert 0.1 < tri["value"] < 20
     mi = next(r for r in bench["rows"] if r["name"].startswith("project / Mitsuba"))

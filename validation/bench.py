@@ -325,34 +325,51 @@ def row_raster_vs_gl(quick: bool) -> Row:
 
 MEMORY_SCRIPT = r"""
 import json, resource, sys, time
+
+def peaks():
+    # VmHWM: the peak resident set of this process's own address space. ru_maxrss survives
+    # execve on Linux, so in a child it can report the (larger) parent's resident set.
+    hwm = None
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                hwm = int(line.split()[1])
+    except OSError:
+        pass
+    return hwm, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
 from scenes.loader import load_scene
 from raytrace import render
 w, samples = int(sys.argv[1]), int(sys.argv[2])
 scene = load_scene("cornell").with_overrides(width=w, height=w, area_samples=samples)
+before = peaks()
 t0 = time.perf_counter()
 result = render(scene)
-print(json.dumps({"maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-                  "seconds": time.perf_counter() - t0, "shadow_rays": result.stats["shadow_rays"]}))
+seconds = time.perf_counter() - t0
+after = peaks()
+print(json.dumps({"hwm_kib": after[0], "maxrss_kib": after[1], "imports_hwm_kib": before[0],
+                  "seconds": seconds, "shadow_rays": result.stats["shadow_rays"]}))
 """
 
 
 def row_peak_memory(quick: bool) -> Row:
     size, samples = (256, 16) if quick else (1024, 64)
     name = f"peak memory, {size}² render with {samples} area samples"
-    base = subprocess.run([sys.executable, "-c", "import resource, scenes.loader, raytrace; "
-                           "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"],
-                          capture_output=True, text=True, timeout=300)
     proc = subprocess.run([sys.executable, "-c", MEMORY_SCRIPT, str(size), str(samples)],
                           capture_output=True, text=True, timeout=1800)
-    if proc.returncode != 0 or base.returncode != 0:
+    if proc.returncode != 0:
         return Row(name, None, "GiB", "<= 2 GiB", None, f"unavailable: the subprocess failed: {proc.stderr[-300:]}")
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    peak = out["maxrss_kib"] * 1024 / GIB
-    idle = int(base.stdout.strip()) * 1024 / GIB
-    detail = (f"cornell, {out['shadow_rays']} shadow rays, {out['seconds']:.1f} s; maxrss of a fresh process "
-              f"(imports only: {idle:.2f} GiB)")
+    kib = out["hwm_kib"] if out["hwm_kib"] is not None else out["maxrss_kib"]
+    peak = kib * 1024 / GIB
+    imports = (out["imports_hwm_kib"] or 0) * 1024 / GIB
+    detail = (f"cornell (sampled estimator), {out['shadow_rays']} shadow rays, {out['seconds']:.1f} s, in a "
+              f"subprocess: peak resident set {peak:.3f} GiB (VmHWM; {imports:.2f} GiB after the imports; "
+              f"getrusage ru_maxrss {out['maxrss_kib'] * 1024 / GIB:.3f} GiB, which on Linux can carry the "
+              "parent's peak across exec)")
     return Row(name, peak, "GiB", "<= 2 GiB", peak <= 2, detail,
-               {"maxrss_gib": peak, "imports_gib": idle, "seconds": out["seconds"]})
+               {"peak_gib": peak, "imports_gib": imports, "maxrss_gib": out["maxrss_kib"] * 1024 / GIB,
+                "seconds": out["seconds"]})
 
 
 def time_at_error(points: list[tuple[float, float]], error: float) -> float | None:
