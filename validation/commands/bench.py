@@ -6,13 +6,15 @@ import json
 
 
 def register(sub) -> None:
+    from validation.commands.render import positive_int
+
     p = sub.add_parser("bench", help="performance table: each row against its baseline and target",
                        description="Measure the ray tracer against raw embreex, thread scaling, time per ray "
                                    "against triangle count and resolution, the software rasterizer against "
                                    "GL, peak memory, and the project against Mitsuba at equal error.")
     p.add_argument("--quick", action="store_true", help="reduced sizes: seconds instead of minutes")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    p.add_argument("--threads", type=int, default=None, help="threads for the timed renders (default: 2 or fewer cores)")
+    p.add_argument("--threads", type=positive_int, default=None, help="threads for the timed renders (default: 2 or fewer cores)")
     p.set_defaults(func=run)
 
 
