@@ -1,9 +1,11 @@
-"""Shadow-ray origins that neither self-intersect (acne) nor tunnel through walls (leaks).
+"""Shadow-ray ends that neither self-intersect (acne) nor tunnel through walls (leaks).
 
 A hit point computed in float32 is off its triangle's plane by a few units in the last place
 (ulp) of the triangle's largest coordinate, whatever the scene's scale or position. So the
 origin moves along the geometric normal, on the side being shaded, by a fixed number of
 those ulps: scale-free (the same at 1e-4 and at 1e6) and far thinner than any wall.
+The far end stops a few ulps short of the light, so a surface the light sits
+on does not shadow it, while a wall just in front of the light still does.
 """
 
 from __future__ import annotations
@@ -13,6 +15,9 @@ import numpy as np
 from scenes.geometry import TriangleGeometry
 
 OFFSET_ULPS = 32  # hit-point error is a few ulps; 32 leaves a wide margin and is still ~4e-6 relative
+# The light's end needs less: its position is exact, only Embree's t (a few ulps) is uncertain.
+# A wall nearer the light than this is indistinguishable from a surface the light sits on.
+TFAR_ULPS = 8
 
 
 def face_offsets(geometry: TriangleGeometry) -> np.ndarray:
@@ -33,3 +38,20 @@ def offsets_from_corners(corners: np.ndarray) -> np.ndarray:
 def offset_origins(points: np.ndarray, geometric_normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Move points (M, 3) along unit geometric normals (M, 3), facing the shaded side, by offsets (M,)."""
     return (points + geometric_normals * offsets[:, None]).astype(np.float32)
+
+
+def shadow_tfar(origins: np.ndarray, distance: np.ndarray) -> np.ndarray:
+    """Shadow-ray lengths that stop ``TFAR_ULPS`` ulps short of the light: (N,) float32.
+
+    Parameters
+    ----------
+    origins : (N, 3) float32
+        Shadow-ray origins.
+    distance : (N,) float
+        Distance to the light sample along the (unit) ray direction; ``inf`` for directional lights.
+    """
+    distance = np.asarray(distance, np.float64)
+    finite = np.isfinite(distance)
+    reach = np.abs(origins).max(axis=1) + np.where(finite, distance, 0.0)  # bounds the light's coordinates
+    gap = TFAR_ULPS * np.spacing(reach.astype(np.float32)).astype(np.float64)
+    return np.where(finite, np.maximum(distance - gap, 0.0), np.inf).astype(np.float32)

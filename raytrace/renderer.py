@@ -27,14 +27,13 @@ from shading.plan import RenderPlan, make_plan
 from shading.result import RenderResult
 
 from .caster import RayCaster
-from .offset import offset_origins, offsets_from_corners
+from .offset import offset_origins, offsets_from_corners, shadow_tfar
 
 # Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
 MIN_CHUNK_RAYS = 4096
 MAX_CHUNK_SAMPLE_ELEMENTS = 1 << 23  # hard cap on rays × samples per chunk, whatever MIN_CHUNK_RAYS says
 MAX_CHUNK_RAYS = 1 << 15  # small enough that even a 320×240 image spreads over the threads
-SHADOW_TFAR_SHRINK = np.float32(1 - 2**-16)  # stop just short of the light's own position
 
 
 @dataclass
@@ -175,7 +174,7 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
                 t0 = time.perf_counter()
                 origins = offset_origins(points.position, points.geometric, points.offset)
                 ratio, rays = sampler.visible_fraction(points.position, points.normal, points.geometric, origins,
-                                                       ids, caster.occluded, SHADOW_TFAR_SHRINK)
+                                                       ids, caster.occluded, shadow_tfar)
                 diffuse += points.kd * (irradiance * ratio[:, None])
                 counts[sampler.index] += rays
                 shadow_seconds += time.perf_counter() - t0
@@ -198,9 +197,8 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
             origins = offset_origins(np.take(points.position, pi, axis=0), np.take(points.geometric, pi, axis=0),
                                      np.take(points.offset, pi))
             dist = np.take(s.distance.reshape(-1), flat)
-            tfar = np.where(np.isfinite(dist), dist * SHADOW_TFAR_SHRINK, np.inf)
             blocked = caster.occluded(origins, np.take(s.to_light.reshape(-1, 3), flat, axis=0),
-                                      tfar.astype(np.float32))
+                                      shadow_tfar(origins, dist))
             visible = ~(want & ~above)
             visible.reshape(-1)[flat[blocked]] = False
             incident = np.where(visible[..., None], incident, np.float32(0))

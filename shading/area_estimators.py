@@ -69,7 +69,7 @@ class AnalyticAreaLight(AreaLightSampler):
     def visible_fraction(self, points: np.ndarray, normals: np.ndarray, geometric: np.ndarray,
                          origins: np.ndarray, ids: np.ndarray,
                          occluded: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
-                         tfar_shrink: float) -> tuple[np.ndarray, int]:
+                         ray_length: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> tuple[np.ndarray, int]:
         """The ratio Σ w·V / Σ w of every point, from its own shadow rays: no intensities, no colours.
 
         The diffuse term needs nothing else from the samples, so this computes only what
@@ -78,7 +78,8 @@ class AnalyticAreaLight(AreaLightSampler):
         scale-free), weights w ∝ cos θ_light · cos θ / d², and shadow rays where w > 0 and
         the sample is above the geometric plane (below it: not visible, no ray needed, as
         in the sampled estimator). The rays run from ``origins`` along the unnormalized
-        direction, so the light sample is at t = scale and the ray stops at t·``tfar_shrink``.
+        direction, so the light sample is at t = scale; the ray stops short of it by what
+        ``ray_length`` says (the ray tracer's :func:`raytrace.offset.shadow_tfar`).
 
         Parameters
         ----------
@@ -87,7 +88,7 @@ class AnalyticAreaLight(AreaLightSampler):
         origins : (M, 3) float32 shadow-ray origins (offset off the surface)
         ids : (M,) int64 random streams (primary-ray indices)
         occluded : callable (origins (N, 3), directions (N, 3), tfar (N,)) → (N,) bool
-        tfar_shrink : float, ray length as a fraction of the distance to the sample
+        ray_length : callable (origins (N, 3), distance (N,)) → (N,) float32 tfar along unit directions
 
         Returns
         -------
@@ -127,8 +128,10 @@ class AnalyticAreaLight(AreaLightSampler):
             if flat.size:
                 pi = a + flat // k
                 dirs = np.stack([c.reshape(-1)[flat] for c in d], axis=1)
-                tfar = (scale[pi - a] * tfar_shrink).astype(np.float32)
-                blocked = occluded(origins[pi], dirs, tfar)
+                # ray_length works in world units along a unit direction; t runs in units of |dir|.
+                length = np.linalg.norm(dirs.astype(np.float64), axis=1)
+                tfar = ray_length(origins[pi], scale[pi - a] * length) / length
+                blocked = occluded(origins[pi], dirs, tfar.astype(np.float32))
                 need.reshape(-1)[flat[blocked]] = False
                 rays += flat.size
             ratio[a:b] = ratio_visibility(weight, need)

@@ -106,11 +106,11 @@ def test_case5_no_leak_for_a_light_close_outside_a_wall(gap, where):
     assert leaked == 0, f"{leaked} pixels lit through the wall by a light {gap} outside"
 
 
-@pytest.mark.xfail(strict=True, reason="known limit: shadow rays stop 2^-16·d short of a point light "
-                                       "(raytrace.renderer.SHADOW_TFAR_SHRINK), so a wall closer than that "
-                                       "to the light's outside is skipped")
-def test_case5_light_within_the_shadow_ray_shrink_of_a_wall_leaks():
+@pytest.mark.parametrize("gap", [1e-5, 3e-6])
+def test_case5_no_leak_for_a_light_a_hair_outside_a_wall(gap):
+    """Shadow rays stop TFAR_ULPS (8) ulps short of the light (raytrace.offset.shadow_tfar), not a
+    fraction of the distance, so even a wall 3e-6 in front of the light (13 ulps at 2) blocks it."""
     scene = hard("leak_box")
-    scene = replace(scene, lights=(replace(scene.lights[0], position=(1.0 + 1e-5, 0.0, 0.0)),))
+    scene = replace(scene, lights=(replace(scene.lights[0], position=(1.0 + gap, 0.0, 0.0)),))
     image = trace(scene).image
     assert (image.diffuse.max(axis=-1) > 0).sum() == 0

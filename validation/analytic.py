@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from raytrace.caster import RayCaster
-from raytrace.offset import face_offsets, offset_origins
-from raytrace.renderer import SHADOW_TFAR_SHRINK, surface_points
+from raytrace.offset import face_offsets, offset_origins, shadow_tfar
+from raytrace.renderer import surface_points
 from scenes.geometry import build_geometry
 from scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shading.camera import PinholeCamera
@@ -69,8 +69,7 @@ def _visible(caster: RayCaster, pts, to_light: np.ndarray, distance: np.ndarray)
     """
     above = np.einsum("ij,ij->i", pts.geometric, to_light) > 0
     origins = offset_origins(pts.position, pts.geometric, pts.offset)
-    tfar = np.where(np.isfinite(distance), distance * SHADOW_TFAR_SHRINK, np.inf).astype(np.float32)
-    blocked = caster.occluded(origins, to_light.astype(np.float32), tfar)
+    blocked = caster.occluded(origins, to_light.astype(np.float32), shadow_tfar(origins, distance))
     return above & ~blocked
 
 
