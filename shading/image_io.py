@@ -86,10 +86,13 @@ def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
     write of the same path.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _sweep_dead_temporaries(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{temp_host()}.{os.getpid()}.", suffix=".tmp" + path.suffix,
-                               dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _sweep_dead_temporaries(path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{temp_host()}.{os.getpid()}.",
+                                   suffix=".tmp" + path.suffix, dir=path.parent)
+    except OSError as exc:  # name the file the user asked for, not our temporary
+        raise OSError(exc.errno, f"cannot write here: {exc.strerror}", str(path)) from None
     os.close(fd)
     try:
         write(tmp)

@@ -7,6 +7,9 @@ from pathlib import Path
 
 from .image_io import RenderImage, write_exr, write_png
 
+# Stats that describe how a run went (wall-clock seconds, thread count), not the image.
+VOLATILE_STATS = ("seconds", "threads")
+
 
 @dataclass
 class RenderResult:
@@ -45,6 +48,13 @@ class RenderResult:
             "stats": self.stats,
         }
 
+    def header_metadata(self) -> dict:
+        """:meth:`metadata` less what measures the run rather than the image (timings, thread
+        count), so the same scene and settings give byte-identical EXR files."""
+        meta = self.metadata()
+        meta["stats"] = {k: v for k, v in self.stats.items() if k not in VOLATILE_STATS}
+        return meta
+
     def save(self, path: str | Path) -> dict:
         """Write an EXR (all layers, HDR) or, for ``.png``, a clamped sRGB preview of the beauty.
 
@@ -58,5 +68,5 @@ class RenderResult:
             overflow = write_png(path, self.image.beauty)
             self.stats["overflow_pixels"] = overflow
             return {"output": str(path), "overflow_pixels": overflow}
-        write_exr(path, self.image, self.metadata())
+        write_exr(path, self.image, self.header_metadata())
         return {"output": str(path)}

@@ -86,3 +86,15 @@ def test_doctor_reports_embree():
     info = json.loads(r.stdout)
     assert info["embree"]["ok"] is True
     assert {"opengl-egl", "mitsuba"} <= set(info)
+
+
+def test_bad_option_is_one_line_exit_2():
+    r = shadecheck("render", "spheres", "-o", "x.exr", "--width", "0")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "--width: expected a positive integer, got '0'" in r.stderr
+
+
+def test_unwritable_output_is_one_line_naming_the_file(tmp_path):
+    r = shadecheck("render", "spheres", "-o", "/proc/shadecheck-test.exr", "--width", "8", "--height", "6")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert "/proc/shadecheck-test.exr" in r.stderr

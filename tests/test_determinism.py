@@ -1,14 +1,11 @@
 """Determinism: the same scene and settings give bit-identical EXRs across runs and thread counts.
 
-The pixels of every layer are compared bit for bit. The EXR header also records how the
-render went — wall-clock seconds per stage and the thread count — which legitimately
-differ between runs; apart from those two fields the headers are identical, and with them
-fixed the files are byte-identical (the EXR encoding itself is deterministic).
+The pixels of every layer are compared bit for bit, and then the whole files: the EXR header
+keeps the plan and the ray counts but not what measures the run (wall-clock seconds, thread
+count), so the files themselves are byte-identical.
 """
 
 from __future__ import annotations
-
-import copy
 
 import numpy as np
 import pytest
@@ -30,14 +27,6 @@ CASES = {
     "many lights": ("hard/many_lights", dict(width=24, height=18)),
     "edge-on area": ("hard/edge_on_area", dict(area_samples=4)),
 }
-
-
-def volatile_free(metadata: dict) -> dict:
-    """The header without what measures the run rather than the image (timings, thread count)."""
-    meta = copy.deepcopy(metadata)
-    meta["stats"].pop("seconds", None)
-    meta["stats"].pop("threads", None)
-    return meta
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -63,12 +52,8 @@ def test_bit_identical_across_runs_and_thread_counts(case, tmp_path, monkeypatch
         for layer in LAYERS:
             a, b = reference_image.layer(layer), image.layer(layer)
             assert a.tobytes() == b.tobytes(), f"{case}: layer {layer} differs between threads=1 and {key}"
-        assert volatile_free(meta) == volatile_free(reference_meta)
-    # With the run-describing fields equal, the files themselves are byte for byte the same.
-    for key, result in runs.items():
-        result.stats["seconds"] = {}
-        result.stats["threads"] = 0
-        result.save(files[key])
+        assert meta == reference_meta
+        assert "seconds" not in meta["stats"] and meta["stats"]["shadow_rays"] == runs[1].stats["shadow_rays"]
     blobs = {key: path.read_bytes() for key, path in files.items()}
     assert len(set(blobs.values())) == 1
 

@@ -32,8 +32,15 @@ def _terminate(signum, frame):
     raise Terminated()
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a bad option is one line on stderr (exit 2), like every other bad input."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="shadecheck", description="Ray-traced reference images that validate rasterized Phong shading.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
@@ -53,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except (UsageError, EngineUnavailable) as exc:
         print(f"shadecheck: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an unwritable output folder, a full disk: the user's to fix, not a crash
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"shadecheck: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("shadecheck: interrupted", file=sys.stderr)

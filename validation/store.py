@@ -186,7 +186,7 @@ class ReferenceStore:
         note = ""
         if store_it:
             try:
-                write_exr(status.path, result.image, {**result.metadata(), "store": {"version": STORE_VERSION,
+                write_exr(status.path, result.image, {**result.header_metadata(), "store": {"version": STORE_VERSION,
                                                                                      "variant": variant}})
                 stored = True
             except OSError as exc:
