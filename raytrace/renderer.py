@@ -342,11 +342,12 @@ def prepare_frame(scene: Scene, local_only: bool = False) -> Frame:
     """Build the geometry, plan, BVH and chunk grid of ``scene`` (nothing traced yet)."""
     t0 = time.perf_counter()
     geometry = build_geometry(scene)
-    plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only)
+    plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only,
+                     area_estimator=scene.render.area_estimator)
     t1 = time.perf_counter()
     tracer = _Tracer(scene, geometry, plan)
     t2 = time.perf_counter()
-    samples_per_ray = sum(s.samples_per_point for s in tracer.samplers) or 1
+    samples_per_ray = sum(s.samples_per_point for s in tracer.samplers)  # 0: nothing sampled
     ranges = chunk_ranges(scene.camera.width * scene.camera.height, plan.spp, samples_per_ray)
     return Frame(geometry, plan, tracer, samples_per_ray, ranges, {"geometry": t1 - t0, "bvh": t2 - t1})
 

@@ -24,6 +24,9 @@ class SceneError(ValueError):
         self.message = message
         super().__init__(str(self))
 
+    def __reduce__(self):  # picklable, so a worker process can send it back as it is
+        return (type(self), (self.source, self.field, self.message))
+
     def __str__(self) -> str:
         parts = [self.source, self.field, self.message] if self.field else [self.source, self.message]
         return _one_line(": ".join(parts))

@@ -162,7 +162,7 @@ def _cross(a, b):
 
 
 def _norm(a) -> float:
-    return math.sqrt(sum(x * x for x in a))
+    return math.hypot(*a)  # no underflow to 0 for tiny components such as 1e-300
 
 
 def _camera(r: _Reader, doc: Any) -> Camera:

@@ -7,7 +7,7 @@ highlight. A light closer to a point than ``MIN_DISTANCE_FRACTION`` × the scene
 diagonal of its bounding box) is treated as being at that distance, so f_att stays finite for
 a light on, or 1e-9 from, a surface: f_att ≤ 1/(c0 + c1·d_min + c2·d_min²). All functions take and return float32 arrays and broadcast over leading axes,
 so they shade a whole batch of points against a whole batch of light samples at once.
-``raster/shaders/phong.glsl`` mirrors these functions line for line.
+``raster/shaders/phong_lighting.glsl`` mirrors these functions line for line.
 """
 
 from __future__ import annotations

@@ -44,14 +44,19 @@ class RenderPlan:
         return asdict(self)
 
 
-def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_supported: bool = True) -> RenderPlan:
+def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_supported: bool = True,
+              area_estimator: str = "sampled") -> RenderPlan:
     """Decide which terms and lights matter, from the materials actually used by triangles.
 
     Parameters
     ----------
     shadows_supported : bool
         False for rasterizers, which simulate local illumination only.
+    area_estimator : str
+        The area-light estimator this engine uses ("sampled" | "analytic"). With "analytic",
+        a light that Lambert's formula covers needs samples only for shadows or specular.
     """
+    from .area_estimators import analytic_supported  # lazy: area_estimators builds on lights
     used = np.unique(geometry.face_material)
     mats = geometry.materials
     any_ka = bool(used.size and mats.ka[used].max() > 0)
@@ -61,9 +66,12 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
     for i, light in enumerate(scene.lights):
         emission = light.radiance if isinstance(light, AreaLight) else light.intensity
         contributes = max(emission) > 0 and (any_kd or any_ks)
+        shadow_rays = contributes and light.shadows and shadows_supported
         samples = (light.samples if isinstance(light, AreaLight) else 1) if contributes else 0
-        lights.append(LightPlan(i, light.type, samples, contributes and light.shadows and shadows_supported,
-                                contributes))
+        if (isinstance(light, AreaLight) and area_estimator == "analytic" and analytic_supported(light)
+                and not shadow_rays and not any_ks):
+            samples = 0  # the diffuse term is Lambert's closed form: nothing to sample
+        lights.append(LightPlan(i, light.type, samples, shadow_rays, contributes))
     any_light = any(l.contributes for l in lights)
     return RenderPlan(
         engine=engine,
@@ -73,7 +81,7 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
         lights=tuple(lights),
         spp=scene.render.spp,
         seed=scene.render.seed,
-        area_estimator=scene.render.area_estimator,
+        area_estimator=area_estimator,
         width=scene.camera.width,
         height=scene.camera.height,
     )

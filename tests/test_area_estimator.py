@@ -156,3 +156,38 @@ def test_ratio_visibility_edge_cases():
 def test_local_only_casts_no_shadow_rays(scene_from_toml, estimator):
     result = render(scene_from_toml(scene_text(occluder=True, estimator=estimator)), local_only=True)
     assert result.stats["shadow_rays"] == 0
+
+
+def test_plan_and_stats_say_an_unshadowed_analytic_light_draws_no_samples(scene_from_toml):
+    from raytrace import render
+
+    scene = scene_from_toml("""
+[camera]
+position = [0, 2, 3]
+look_at = [0, 0, 0]
+width = 16
+height = 12
+[materials.m]
+kd = 0.5
+[[objects]]
+shape = "plane"
+size = [4, 4]
+material = "m"
+[[lights]]
+type = "area"
+corner = [-0.5, 1.5, -0.5]
+edge1 = [1, 0, 0]
+edge2 = [0, 0, 1]
+radiance = 2.0
+samples = 9
+shadows = false
+[render]
+area_estimator = "analytic"
+""")
+    result = render(scene)
+    assert result.plan["lights"][0]["samples"] == 0 and result.plan["area_estimator"] == "analytic"
+    assert result.stats["light_samples_per_hit"] == 0 and result.stats["shadow_rays"] == 0
+    sampled = render(scene.with_overrides(area_estimator="sampled"))
+    assert sampled.plan["lights"][0]["samples"] == 9 and sampled.stats["light_samples_per_hit"] == 9
+    with_shadows = render(scene.with_overrides(shadows=True))
+    assert with_shadows.plan["lights"][0]["samples"] == 9 and with_shadows.stats["shadow_rays"] > 0

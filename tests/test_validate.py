@@ -233,3 +233,18 @@ def test_a_broken_gl_shader_fails_validation_too(tmp_path, monkeypatch):
     a = row["comparison"]["attribution"]
     assert row["status"] == "fail" and a["dominant"] == "interior" and a["term"] == "diffuse"
     assert "missing max(0, N·L)" in a["cause"]
+
+
+def test_cost_sweep_goes_into_the_report_and_the_summary(tmp_path, capsys):
+    code = validate(tmp_path, "cornell", "--engines", "raytrace", "--shading", "phong", "--cost", "--cost-quick",
+                    "--width", "24", "--height", "24")
+    assert code == 0
+    costs = summary(tmp_path)["costs"]
+    assert [c["scene"] for c in costs] == ["cornell"]
+    methods = {m["method"] for m in costs[0]["measurements"]}
+    assert {"raytrace sampled", "raytrace analytic"} <= methods
+    assert all(m["seconds"] > 0 and np.isfinite(m["error"]) for m in costs[0]["measurements"])
+    assert costs[0]["slopes"]["raytrace sampled"] < -0.3  # converges
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert "What accuracy costs in time" in page and "cost/cornell/cost.png" in page
+    assert (tmp_path / "report" / "cost" / "cornell" / "cost.png").stat().st_size > 1000

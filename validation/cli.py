@@ -77,4 +77,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # Run the importable module, not this __main__ copy, so its exception classes are the ones
+    # the subcommands raise.
+    from validation.cli import main as _main
+
+    sys.exit(_main())

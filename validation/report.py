@@ -15,6 +15,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import os
 import re
 from pathlib import Path
 from string import Template
@@ -286,14 +287,38 @@ def _crosscheck_table(crosschecks) -> str:
             f"<th class='l'>status</th><th class='l'>result</th></tr>{rows}</table>")
 
 
+def _cost_section(costs, directory: Path) -> str:
+    """The accuracy-versus-time sweeps of ``validate --cost``: plot, slopes and frontier per scene."""
+    if not costs:
+        return ""
+    parts = ["<h2>What accuracy costs in time</h2>"]
+    for c in costs:
+        slopes = ", ".join(f"{_esc(m)} {v:+.2f}" for m, v in c.slopes.items()) or "none fitted"
+        frontier = ", ".join(f"{_esc(m.method)} {_esc(m.setting)}" for m in c.pareto())
+        below = c.analytic_below_sampled()
+        img = ""
+        if c.plot_path:
+            rel = os.path.relpath(c.plot_path, directory)
+            img = f"<img class='cost' src='{_esc(rel)}' alt='error against time, {_esc(c.scene)}'>"
+        parts.append(
+            f"<h3>{_esc(c.scene)} ({c.width}×{c.height})</h3>{img}"
+            f"<p class='small'>convergence slopes (d log error / d log samples): {slopes}<br>"
+            f"Pareto frontier: {frontier}"
+            + ("" if below is None else f"<br>analytic estimator below sampled at equal time: {'yes' if below else 'no'}")
+            + "</p>")
+    return "\n".join(parts)
+
+
 def write_report(directory: str | Path, results: list, crosschecks: list = (), *, data: dict | None = None,
-                 title: str = "shadecheck validate", notes: list[str] = ()) -> Path:
+                 title: str = "shadecheck validate", notes: list[str] = (), costs: list = ()) -> Path:
     """Write ``index.html``, ``images/`` and ``summary.json`` into ``directory``.
 
     Parameters
     ----------
     results : list of validation.suite.TaskResult
     crosschecks : list of validation.suite.CrosscheckOutcome
+    costs : list of validation.cost.CostResult
+        Sweeps of ``validate --cost``, their plots already written inside ``directory``.
     data : dict, optional
         What ``summary.json`` holds (default :func:`validation.suite.summary` of the results).
     notes : list of str
@@ -336,7 +361,7 @@ def write_report(directory: str | Path, results: list, crosschecks: list = (), *
     page = Template(TEMPLATE.read_text(encoding="utf-8")).substitute(
         title=_esc(title), verdict_class="pass" if code == 0 else "fail", verdict_text=_esc(verdict),
         meta=meta, notes=notes_html, summary_rows="\n".join(rows), crosscheck=_crosscheck_table(crosschecks),
-        defaults=_defaults_table(), details="\n".join(details))
+        cost=_cost_section(costs, directory), defaults=_defaults_table(), details="\n".join(details))
     index = directory / "index.html"
     atomic_write(index, lambda tmp: Path(tmp).write_text(page, encoding="utf-8"))
     text = json.dumps(data, indent=1, sort_keys=True, allow_nan=False)

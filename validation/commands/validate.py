@@ -55,6 +55,9 @@ def register(sub) -> None:
                    help="also cross-check each scene's diffuse term against Mitsuba (into the report)")
     p.add_argument("--crosscheck-spp", type=positive_int, metavar="N",
                    help="Mitsuba samples per pixel for --crosscheck (default: the cross-check's own)")
+    p.add_argument("--cost", action="store_true",
+                   help="also sweep each scene's accuracy-versus-time knobs (shadecheck cost) into the report")
+    p.add_argument("--cost-quick", action="store_true", help="with --cost: the short sweep on a tiny image")
     p.add_argument("--threads", type=positive_int, help="render threads (default: all cores)")
     add_parallel_options(p)  # --workers N / --scheduler ADDRESS (validation.distributed)
     add_scene_overrides(p)
@@ -127,13 +130,15 @@ def run(args) -> int:
             crosschecks.append(outcome)
             if not args.json:
                 print(f"{outcome.status.upper():<11} {outcome.scene:<10} crosscheck        {outcome.message}")
+    costs = run_costs(scene_args, args, log) if args.cost else []
     seconds = time.perf_counter() - start
     given = {k: v for k, v in vars(args).items() if k not in ("func", "command") and v not in (None, False, [])}
     data = summary(results, crosschecks, seconds=seconds, store=args.store, options=given)
+    data["costs"] = [c.to_dict() for c in costs]
     code = exit_code(results, crosschecks)
     index = None
     if not args.no_report:
-        index = write_report(args.report, results, crosschecks, data=data, notes=notes)
+        index = write_report(args.report, results, crosschecks, data=data, notes=notes, costs=costs)
     if args.json:
         print(json.dumps(data, sort_keys=True, allow_nan=False))
     else:
@@ -144,3 +149,31 @@ def run(args) -> int:
         if not c["pass"] and not c["fail"] and not c["error"]:
             print("no comparison could run (every engine is unavailable here): see `shadecheck doctor`")
     return code
+
+
+def run_costs(scene_args: list[str], args, log) -> list:
+    """``validate --cost``: one accuracy-versus-time sweep per scene, plots beside the report.
+
+    A sweep that cannot run is a note, not a failed validation: cost is information.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from scenes.loader import load_scene
+    from validation.commands.cost import format_table
+    from validation.cost import run_cost
+
+    base = Path(tempfile.mkdtemp(prefix="shadecheck-cost-")) if args.no_report else Path(args.report)
+    out = []
+    for arg in scene_args:
+        scene = load_scene(arg)
+        folder = base / "cost" / scene.name.replace("/", "_")
+        try:
+            result = run_cost(scene, quick=args.cost_quick, out_dir=folder, threads=args.threads)
+        except Exception as exc:  # a missing optional engine or a crash in one knob must not hide the rest
+            log(f"cost {scene.name}: not measured ({type(exc).__name__}: {exc})")
+            continue
+        if not args.json:
+            print(f"cost {scene.name}:\n{format_table(result)}")
+        out.append(result)
+    return out
