@@ -467,7 +467,14 @@ def row_mitsuba(quick: bool, threads: int) -> Row:
                 "agreement_of_converged_images": relative_rmse(ours_ref, mi_ref, mask)})
 
 
-ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba")
+ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers")
+
+
+def row_workers(quick: bool) -> Row:
+    """Validation-suite wall time on 1 vs 2 local worker processes (validation.distributed)."""
+    from validation.distributed import bench_workers
+
+    return Row(**bench_workers(quick))
 
 
 def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progress: bool = True) -> list[Row]:
@@ -483,6 +490,7 @@ def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progre
         "raster-gl": lambda: row_raster_vs_gl(quick),
         "memory": lambda: row_peak_memory(quick),
         "mitsuba": lambda: row_mitsuba(quick, threads),
+        "workers": lambda: row_workers(quick),
     }
     out = []
     for key in tqdm(rows, desc="bench", unit="row", leave=False, file=sys.stderr,
