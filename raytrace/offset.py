@@ -40,8 +40,16 @@ def offset_origins(points: np.ndarray, geometric_normals: np.ndarray, offsets: n
     return (points + geometric_normals * offsets[:, None]).astype(np.float32)
 
 
+def shadow_gap(reach: np.ndarray) -> np.ndarray:
+    """How far short of the light a shadow ray stops: ``TFAR_ULPS`` ulps of ``reach``, (N,) float64.
+
+    ``reach`` (N,) bounds the coordinates of the light sample (|origin|∞ + distance will do).
+    """
+    return TFAR_ULPS * np.spacing(np.asarray(reach, np.float64).astype(np.float32)).astype(np.float64)
+
+
 def shadow_tfar(origins: np.ndarray, distance: np.ndarray) -> np.ndarray:
-    """Shadow-ray lengths that stop ``TFAR_ULPS`` ulps short of the light: (N,) float32.
+    """Shadow-ray lengths that stop :func:`shadow_gap` short of the light: (N,) float32.
 
     Parameters
     ----------
@@ -52,6 +60,5 @@ def shadow_tfar(origins: np.ndarray, distance: np.ndarray) -> np.ndarray:
     """
     distance = np.asarray(distance, np.float64)
     finite = np.isfinite(distance)
-    reach = np.abs(origins).max(axis=1) + np.where(finite, distance, 0.0)  # bounds the light's coordinates
-    gap = TFAR_ULPS * np.spacing(reach.astype(np.float32)).astype(np.float64)
-    return np.where(finite, np.maximum(distance - gap, 0.0), np.inf).astype(np.float32)
+    reach = np.abs(origins).max(axis=1) + np.where(finite, distance, 0.0)
+    return np.where(finite, np.maximum(distance - shadow_gap(reach), 0.0), np.inf).astype(np.float32)

@@ -27,7 +27,7 @@ from shading.plan import RenderPlan, make_plan
 from shading.result import RenderResult
 
 from .caster import RayCaster
-from .offset import offset_origins, offsets_from_corners, shadow_tfar
+from .offset import offset_origins, offsets_from_corners, shadow_gap, shadow_tfar
 
 # Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
@@ -174,7 +174,7 @@ def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: R
                 t0 = time.perf_counter()
                 origins = offset_origins(points.position, points.geometric, points.offset)
                 ratio, rays = sampler.visible_fraction(points.position, points.normal, points.geometric, origins,
-                                                       ids, caster.occluded, shadow_tfar)
+                                                       ids, caster.occluded, shadow_gap)
                 diffuse += points.kd * (irradiance * ratio[:, None])
                 counts[sampler.index] += rays
                 shadow_seconds += time.perf_counter() - t0

@@ -69,7 +69,7 @@ class AnalyticAreaLight(AreaLightSampler):
     def visible_fraction(self, points: np.ndarray, normals: np.ndarray, geometric: np.ndarray,
                          origins: np.ndarray, ids: np.ndarray,
                          occluded: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
-                         ray_length: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> tuple[np.ndarray, int]:
+                         gap: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, int]:
         """The ratio Σ w·V / Σ w of every point, from its own shadow rays: no intensities, no colours.
 
         The diffuse term needs nothing else from the samples, so this computes only what
@@ -78,8 +78,8 @@ class AnalyticAreaLight(AreaLightSampler):
         scale-free), weights w ∝ cos θ_light · cos θ / d², and shadow rays where w > 0 and
         the sample is above the geometric plane (below it: not visible, no ray needed, as
         in the sampled estimator). The rays run from ``origins`` along the unnormalized
-        direction, so the light sample is at t = scale; the ray stops short of it by what
-        ``ray_length`` says (the ray tracer's :func:`raytrace.offset.shadow_tfar`).
+        direction, so the light sample is at t = scale; the ray stops short of it by the world
+        distance ``gap`` gives (the ray tracer's :func:`raytrace.offset.shadow_gap`).
 
         Parameters
         ----------
@@ -88,7 +88,8 @@ class AnalyticAreaLight(AreaLightSampler):
         origins : (M, 3) float32 shadow-ray origins (offset off the surface)
         ids : (M,) int64 random streams (primary-ray indices)
         occluded : callable (origins (N, 3), directions (N, 3), tfar (N,)) → (N,) bool
-        ray_length : callable (origins (N, 3), distance (N,)) → (N,) float32 tfar along unit directions
+        gap : callable (reach (N,)) → (N,) world distance a shadow ray stops short of the light,
+            where reach bounds the light sample's coordinates
 
         Returns
         -------
@@ -128,9 +129,11 @@ class AnalyticAreaLight(AreaLightSampler):
             if flat.size:
                 pi = a + flat // k
                 dirs = np.stack([c.reshape(-1)[flat] for c in d], axis=1)
-                # ray_length works in world units along a unit direction; t runs in units of |dir|.
-                length = np.linalg.norm(dirs.astype(np.float64), axis=1)
-                tfar = ray_length(origins[pi], scale[pi - a] * length) / length
+                # t runs in units of |dir|, so the world gap is gap/|dir| in t; per point, the
+                # reach |origin|∞ + scale bounds every sample's coordinates (scale ≥ distance).
+                point_gap = gap(np.abs(origins[a:b]).max(axis=1) + scale)
+                length = np.sqrt(length2.reshape(-1)[flat])
+                tfar = scale[pi - a] - point_gap[pi - a] / length
                 blocked = occluded(origins[pi], dirs, tfar.astype(np.float32))
                 need.reshape(-1)[flat[blocked]] = False
                 rays += flat.size
