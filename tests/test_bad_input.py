@@ -176,7 +176,7 @@ def _write(workdir, text, name="scene.toml"):
     return path
 
 
-def test_unreadable_mesh_file(workdir, capsys):
+def test_unreadable_mesh_file(workdir, capsys, monkeypatch):
     mesh = workdir / "tri.obj"
     os.chmod(mesh, 0)
     try:
@@ -184,8 +184,12 @@ def test_unreadable_mesh_file(workdir, capsys):
             mesh.read_bytes()
         except PermissionError:
             pass
-        else:
-            pytest.skip("running as a user who can read a mode-000 file (root): unreadable cannot be simulated")
+        else:  # root reads a mode-000 file: deny it the way the kernel would for anyone else
+            import scenes.loader
+
+            real_access = os.access
+            monkeypatch.setattr(scenes.loader.os, "access",
+                                lambda p, mode: False if os.path.samefile(p, mesh) else real_access(p, mode))
         path = _write(workdir, SCENE)
         output = workdir / "out.exr"
         code, _, err = run_cli(["render", path, "-o", output], capsys)
