@@ -448,9 +448,16 @@ def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit
     )
 
 
+# Bump whenever a change to the ray tracer changes its pixels: stored references made by an
+# older version then read as stale ("settings changed: renderer_version 1 → 2") instead of
+# being trusted.
+RENDERER_VERSION = 1
+
+
 def render_settings(scene: Scene, local_only: bool = False) -> dict:
     """Everything besides the scene file that determines the pixels (part of a reference's key)."""
     return {
+        "renderer_version": RENDERER_VERSION,
         "width": scene.camera.width, "height": scene.camera.height,
         "spp": scene.render.spp, "seed": scene.render.seed,
         "area_estimator": scene.render.area_estimator,

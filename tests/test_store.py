@@ -175,3 +175,20 @@ def test_writes_are_atomic(scene, scene_from_toml, tmp_path):
 def test_unknown_variant(scene, tmp_path):
     with pytest.raises(ValueError, match="unknown reference variant 'blurry'"):
         ReferenceStore(tmp_path).get(scene, "blurry")
+
+
+def test_a_reference_from_another_renderer_version_is_never_reused(tmp_path, monkeypatch):
+    import raytrace.renderer
+    from scenes.loader import load_scene
+    from validation.store import ReferenceStore
+
+    scene = load_scene("lowpoly").with_overrides(width=16, height=16)
+    store = ReferenceStore(tmp_path)
+    _, first = store.get(scene, "local")
+    assert first.state == "missing" and first.stored
+    assert store.status(scene, "local").state == "current"
+    monkeypatch.setattr(raytrace.renderer, "RENDERER_VERSION", raytrace.renderer.RENDERER_VERSION + 1)
+    status = store.status(scene, "local")
+    assert status.state == "missing" and str(status.path) != first.path
+    _, again = store.get(scene, "local")
+    assert again.state == "missing" and again.metadata["settings"]["renderer_version"] == first.metadata["settings"]["renderer_version"] + 1
