@@ -8,6 +8,7 @@ normal, so Gouraud and Phong interpolation of them is exactly flat.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -93,12 +94,27 @@ def _normalize(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unit, length[..., 0]
 
 
+@functools.lru_cache(maxsize=16)
+def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit icosphere vertices (V, 3) float64 — also its exact normals — and faces (F, 3).
+
+    Cached read-only: tessellation is most of a scene's set-up time, and validate builds
+    the same scene's geometry for every engine and reference.
+    """
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
+    v = np.asarray(m.vertices, dtype=np.float64)
+    v = v / np.linalg.norm(v, axis=1, keepdims=True)
+    f = np.asarray(m.faces, dtype=np.int64)
+    v.flags.writeable = False
+    f.flags.writeable = False
+    return v, f
+
+
 def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Vertices (V,3), faces (F,3) and optional vertex normals of an object in its own space."""
     if obj.shape == "sphere":
-        m = trimesh.creation.icosphere(subdivisions=obj.subdivisions, radius=obj.radius)
-        v = np.asarray(m.vertices, dtype=np.float64)
-        return v, np.asarray(m.faces, dtype=np.int64), v / obj.radius
+        unit, faces = _unit_icosphere(obj.subdivisions)
+        return unit * obj.radius, faces, unit
     if obj.shape == "plane":
         w, d = obj.size[0] / 2, obj.size[1] / 2
         v = np.array([[-w, 0, -d], [-w, 0, d], [w, 0, d], [w, 0, -d]], dtype=np.float64)
