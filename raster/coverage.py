@@ -309,7 +309,6 @@ class _Block:
         loops; the row and column axes are only a few elements each. ``full`` tiles are
         known to be covered everywhere (see :func:`classify_tiles`) and skip the edge tests.
         """
-        n = s.stop - s.start
         cols = np.arange(sx)[:, None]
         rows = np.arange(sy)[:, None]
         if full:

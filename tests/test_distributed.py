@@ -17,8 +17,9 @@ import pytest
 from raytrace import render
 from scenes.loader import load_scene
 from tests.test_tiles import assert_same_render
-from validation import distributed as dist
-from validation.distributed import DaskExecutor, Job, LocalExecutor, RenderRequest, render_all
+from validation import executors as dist
+from validation.distributed import RenderRequest, render_all
+from validation.executors import DaskExecutor, Job, LocalExecutor
 
 distributed = pytest.importorskip("distributed")
 

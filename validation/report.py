@@ -66,7 +66,7 @@ def colour_bar(cmap: str, vmax: float, fail: float | None = None) -> str:
                                        100 * i / (SCALE_STEPS - 1))
         for i in range(SCALE_STEPS))
     mark = ""
-    ticks = [f'<span class="first" style="left:0">0</span>', f'<span class="last" style="left:100%">{vmax:.3g}</span>']
+    ticks = ['<span class="first" style="left:0">0</span>', f'<span class="last" style="left:100%">{vmax:.3g}</span>']
     if fail is not None and 0 < fail < vmax:
         pos = 100 * fail / vmax
         mark = f'<div class="failmark" style="left:{pos:.1f}%" title="fail threshold {fail:g}"></div>'

@@ -168,7 +168,7 @@ def load_scenes(args) -> tuple[list[tuple[str, Scene]], list[ReferenceRow]]:
 
 
 def register(sub) -> None:
-    from validation.distributed import add_parallel_options
+    from validation.executors import add_parallel_options
 
     from .render import add_scene_overrides
 
@@ -188,7 +188,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from validation.distributed import executor_from_args
+    from validation.executors import executor_from_args
 
     from ..progress import progress_bar
 

@@ -28,7 +28,7 @@ def _names(text: str, option: str) -> list[str]:
 
 
 def register(sub) -> None:
-    from validation.distributed import add_parallel_options
+    from validation.executors import add_parallel_options
 
     from .render import add_scene_overrides, positive_int
 
@@ -106,7 +106,7 @@ def run(args) -> int:
 
     from validation.distributed import run_tasks
     from validation.report import write_report
-    from validation.suite import SuiteOptions, exit_code, make_tasks, run_crosscheck, run_suite, summary
+    from validation.suite import SuiteOptions, exit_code, make_tasks, run_crosscheck, summary
 
     start = time.perf_counter()
     scene_args, engines, shadings, overrides = _check_inputs(args)
