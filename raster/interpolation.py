@@ -16,27 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shading.camera import PinholeCamera
-
-
-def camera_rays(camera: PinholeCamera, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(dx, dy) float64 of the camera-space rays ``(dx, dy, 1)`` through pixel coordinates (M,)."""
-    dx = (2.0 * px / camera.width - 1.0) * (camera.tan_half_fov * camera.aspect)
-    dy = (1.0 - 2.0 * py / camera.height) * camera.tan_half_fov
-    return dx, dy
-
-
-def world_rays(camera: PinholeCamera, dx: np.ndarray, dy: np.ndarray) -> list[np.ndarray]:
-    """Unnormalized world-space directions ``f + dx·r + dy·u`` of camera rays, as three (M,) components.
-
-    A point at forward depth z on the ray is ``position + z·d``; normalized, d is what
-    :meth:`PinholeCamera.directions` computes (the same operations, one component at a time).
-    """
-    return [camera.forward[c] + dx * camera.right[c] + dy * camera.up[c] for c in range(3)]
-
 
 def toward_viewer(d: list[np.ndarray]) -> np.ndarray:
-    """Unit vectors (M, 3) float32 opposite to the ray directions ``d`` of :func:`world_rays`."""
+    """Unit vectors (M, 3) float32 opposite to ray directions ``d`` (:meth:`PinholeCamera.ray_components`)."""
     inv = -1.0 / np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     out = np.empty((len(inv), 3), np.float32)
     for c in range(3):

@@ -42,7 +42,7 @@ from shading.result import RenderResult
 
 from .clipping import clip_near
 from .coverage import fragments, setup_triangles
-from .interpolation import RaySetup, camera_rays, dot_ray, toward_viewer, world_rays
+from .interpolation import RaySetup, dot_ray, toward_viewer
 from .zbuffer import DepthBuffer, depth_planes
 
 SHADING_MODES = ("flat", "gouraud", "phong")
@@ -203,7 +203,7 @@ class VisibleTriangles:
 def barycentrics(frame: Frame, vis: VisibleTriangles, tri: np.ndarray, px: np.ndarray,
                  py: np.ndarray) -> np.ndarray:
     """Perspective-correct barycentrics (3, M) float64 of the original triangles at pixel coordinates."""
-    dx, dy = camera_rays(frame.camera, px, py)
+    dx, dy = frame.camera.image_plane(px, py)
     return vis.rays.weights(vis.row[tri], dx, dy)[0]
 
 
@@ -215,10 +215,10 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     """
     g, cam = frame.geometry, frame.camera
     rows = vis.row[tri]
-    dx, dy = camera_rays(cam, *pixel_centres(pixel, cam.width))
+    dx, dy = cam.image_plane(*pixel_centres(pixel, cam.width))
     denom = dot_ray(vis.rays.total, rows, dx, dy)
     z = vis.rays.depth(rows, denom)  # forward depth of the ray–plane hit
-    d = world_rays(cam, dx, dy)
+    d = cam.ray_components(dx, dy)
     position = np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
     scaled = dot_ray(vis.normal_map, rows, dx, dy)  # (3, M): interpolated normal × denom
     scaled_len = np.sqrt(scaled[0] * scaled[0] + scaled[1] * scaled[1] + scaled[2] * scaled[2])

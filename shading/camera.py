@@ -45,6 +45,25 @@ class PinholeCamera:
     def aspect(self) -> float:
         return self.width / self.height
 
+    def image_plane(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous pixel coordinates (N,) to image-plane coordinates (x, y) (N,) float64 at depth 1.
+
+        The one place where the pixel-centre convention lives: every renderer's rays go
+        through ``f + x·r + y·u``.
+        """
+        x = (2.0 * px / self.width - 1.0) * self.tan_half_fov * self.aspect
+        y = (1.0 - 2.0 * py / self.height) * self.tan_half_fov
+        return x, y
+
+    def ray_components(self, x: np.ndarray, y: np.ndarray) -> list[np.ndarray]:
+        """Unnormalized world directions ``f + x·r + y·u`` as three (N,) float64 components.
+
+        One component at a time: the same arithmetic as on (N, 3) arrays, without numpy's
+        slow length-3 inner loops (this runs for every primary ray). A point at forward depth
+        z on the ray is ``position + z·d``.
+        """
+        return [self.forward[c] + x * self.right[c] + y * self.up[c] for c in range(3)]
+
     def directions(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         """Unit ray directions through continuous pixel coordinates.
 
@@ -57,13 +76,9 @@ class PinholeCamera:
         -------
         (N, 3) float32
         """
-        x = (2.0 * px / self.width - 1.0) * self.tan_half_fov * self.aspect
-        y = (1.0 - 2.0 * py / self.height) * self.tan_half_fov
-        # One component at a time: the same arithmetic as on (N, 3) arrays, without numpy's
-        # slow length-3 inner loops (this runs for every primary ray).
-        d = [self.forward[c] + x * self.right[c] + y * self.up[c] for c in range(3)]
+        d = self.ray_components(*self.image_plane(px, py))
         length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        out = np.empty((len(x), 3), np.float32)
+        out = np.empty((len(length), 3), np.float32)
         for c in range(3):
             out[:, c] = d[c] / length
         return out

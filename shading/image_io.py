@@ -169,10 +169,15 @@ def png_preview(rgb: np.ndarray) -> tuple[np.ndarray, int]:
     return (srgb_encode(np.nan_to_num(rgb)) * 255 + 0.5).astype(np.uint8), overflow
 
 
-def write_png(path: str | Path, rgb: np.ndarray) -> int:
-    """Write a clamped sRGB PNG preview of linear (H, W, 3) values; return how many pixels overflowed 1."""
+def write_png_rgb8(path: str | Path, rgb8: np.ndarray) -> None:
+    """Write already encoded (H, W, 3) uint8 pixels as a PNG, atomically."""
     from PIL import Image
 
+    atomic_write(path, lambda tmp: Image.fromarray(np.ascontiguousarray(rgb8), "RGB").save(tmp, format="PNG"))
+
+
+def write_png(path: str | Path, rgb: np.ndarray) -> int:
+    """Write a clamped sRGB PNG preview of linear (H, W, 3) values; return how many pixels overflowed 1."""
     data, overflow = png_preview(rgb)
-    atomic_write(path, lambda tmp: Image.fromarray(data, "RGB").save(tmp, format="PNG"))
+    write_png_rgb8(path, data)
     return overflow

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from shading.image_io import atomic_write
+
 from .cost import EXACT_FLOOR, CostResult
 
 
@@ -47,5 +49,5 @@ def plot_cost(result: CostResult, path: Path) -> None:
     ax.grid(True, which="both", alpha=0.25)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    fig.savefig(path)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format="png"))  # never a half-written plot
     plt.close(fig)

@@ -22,7 +22,7 @@ from string import Template
 
 import numpy as np
 
-from shading.image_io import atomic_write, png_preview
+from shading.image_io import atomic_write, png_preview, write_png_rgb8
 
 TEMPLATE = Path(__file__).parent / "templates" / "report.html"
 HEAT_COLORMAP = "inferno"
@@ -84,12 +84,6 @@ def region_image(region_map: np.ndarray, error: np.ndarray, fail: float) -> np.n
     return img
 
 
-def _save_png(path: Path, rgb8: np.ndarray) -> None:
-    from PIL import Image
-
-    atomic_write(path, lambda tmp: Image.fromarray(np.ascontiguousarray(rgb8), "RGB").save(tmp, format="PNG"))
-
-
 def _slug(index: int, task) -> str:
     raw = f"{index:03d}-{task.scene}-{task.engine}-{task.shading or 'none'}"
     return re.sub(r"[^A-Za-z0-9._-]", "_", raw)
@@ -110,7 +104,7 @@ def _write_images(directory: Path, slug: str, result) -> dict[str, str]:
 
     def save(kind, rgb8):
         rel = f"images/{slug}-{kind}.png"
-        _save_png(directory / rel, rgb8)
+        write_png_rgb8(directory / rel, rgb8)
         out[kind] = rel
 
     if result.test_image is not None:
