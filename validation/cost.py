@@ -34,6 +34,7 @@ from typing import Callable
 import numpy as np
 
 from scenes.model import AreaLight, Scene
+from shading.image_io import atomic_write
 
 KNOBS = ("area-samples", "spp", "tessellation", "shading", "mitsuba-spp")
 MIN_REPEATS = 3
@@ -448,6 +449,7 @@ def write(result: CostResult, out_dir) -> tuple[Path, Path]:
     plot_cost(result, png)
     result.plot_path = str(png)
     path = out / "cost.json"
-    path.write_text(json.dumps(result.to_dict(), indent=2, sort_keys=True))
+    text = json.dumps(result.to_dict(), indent=2, sort_keys=True)
+    atomic_write(path, lambda tmp: Path(tmp).write_text(text))
     result.json_path = str(path)
     return path, png
