@@ -263,8 +263,8 @@ class ShadecheckCompare:
 
 def write_failure_images(directory: Path, result, test_image, ref_image) -> Path:
     """``test.png``, ``reference.png``, ``diff.png`` (heat map), ``flip.png`` and ``test.exr`` of a failure."""
-    from shading.image_io import write_exr, write_png
-    from validation.report import FLIP_COLORMAP, HEAT_COLORMAP, _save_png, colorize, heat_scale_max
+    from shading.image_io import write_exr, write_png, write_png_rgb8
+    from validation.report import FLIP_COLORMAP, HEAT_COLORMAP, colorize, heat_scale_max
 
     directory.mkdir(parents=True, exist_ok=True)
     write_png(directory / "test.png", test_image.beauty)
@@ -272,9 +272,9 @@ def write_failure_images(directory: Path, result, test_image, ref_image) -> Path
     write_exr(directory / "test.exr", test_image, {"comparison": result.to_dict()})
     if result.error_map is not None:
         vmax = heat_scale_max(result.error_map, result.tolerances.fail)
-        _save_png(directory / "diff.png", colorize(result.error_map, vmax, HEAT_COLORMAP))
+        write_png_rgb8(directory / "diff.png", colorize(result.error_map, vmax, HEAT_COLORMAP))
     if result.flip_map is not None:
-        _save_png(directory / "flip.png", colorize(result.flip_map, 1.0, FLIP_COLORMAP))
+        write_png_rgb8(directory / "flip.png", colorize(result.flip_map, 1.0, FLIP_COLORMAP))
     return directory
 
 
