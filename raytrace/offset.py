@@ -58,7 +58,12 @@ def shadow_tfar(origins: np.ndarray, distance: np.ndarray) -> np.ndarray:
     distance : (N,) float
         Distance to the light sample along the (unit) ray direction; ``inf`` for directional lights.
     """
-    distance = np.asarray(distance, np.float64)
+    distance = np.asarray(distance, np.float32)
     finite = np.isfinite(distance)
-    reach = np.abs(origins).max(axis=1) + np.where(finite, distance, 0.0)
-    return np.where(finite, np.maximum(distance - shadow_gap(reach), 0.0), np.inf).astype(np.float32)
+    if not finite.any():  # directional lights: rays to infinity
+        return np.full(len(distance), np.inf, np.float32)
+    o = np.abs(origins)
+    # Column-wise max and float32 throughout: this runs for every shadow ray.
+    reach = np.maximum(np.maximum(o[:, 0], o[:, 1]), o[:, 2]) + np.where(finite, distance, np.float32(0))
+    gap = np.float32(TFAR_ULPS) * np.spacing(reach)
+    return np.where(finite, np.maximum(distance - gap, np.float32(0)), np.float32(np.inf)).astype(np.float32)

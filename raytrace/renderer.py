@@ -112,13 +112,21 @@ def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.nda
         table = FaceTable.build(geometry, offsets)
     # np.take of whole rows: the same values as fancy indexing of each array, far fewer cache misses.
     rows = np.take(table.rows, face, axis=0)  # (M, 24)
-    w = np.stack([1 - u.astype(np.float64) - v, u, v], axis=-1)  # (M, 3)
-    verts = rows[:, 0:9].reshape(-1, 3, 3).astype(np.float64)  # (M, 3, 3)
-    position = np.einsum("mk,mkc->mc", w, verts)
+    wu = u.astype(np.float64)
+    wv = v.astype(np.float64)
+    w0 = 1 - wu - wv
+
+    def barycentric(first: int) -> list[np.ndarray]:
+        # (1−u−v)·a + u·b + v·c per component, in float64, straight from the packed float32
+        # columns: no (M, 3, 3) float64 copies, no einsum.
+        return [w0 * rows[:, first + c] + wu * rows[:, first + 3 + c] + wv * rows[:, first + 6 + c]
+                for c in range(3)]
+
+    position = np.stack(barycentric(0), axis=1)
     geometric = np.ascontiguousarray(rows[:, 18:21])
-    interp = np.einsum("mk,mkc->mc", w, rows[:, 9:18].reshape(-1, 3, 3).astype(np.float64))
-    # |interp| with norm's own summation order, without its slow length-3 reduction
-    length = np.sqrt(interp[:, 0] * interp[:, 0] + interp[:, 1] * interp[:, 1] + interp[:, 2] * interp[:, 2])
+    n = barycentric(9)
+    interp = np.stack(n, axis=1)
+    length = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
     usable = (rows[:, 23] > 0) & (length > 1e-6)
     normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
     to_viewer = -ray_dirs
