@@ -10,11 +10,7 @@ uniform int u_height;
 in vec3 v_position;
 in vec3 v_normal;
 
-layout(location = 0) out vec4 out_beauty;
-layout(location = 1) out vec4 out_ambient;
-layout(location = 2) out vec4 out_diffuse;
-layout(location = 3) out vec4 out_specular;
-layout(location = 4) out float out_coverage;
+#include "aov_outputs.glsl"
 
 void main()
 {
@@ -31,9 +27,5 @@ void main()
     uint pixel = row * uint(u_width) + uint(gl_FragCoord.x);
     vec3 ambient, diffuse, specular;
     shade(v_position, normal * side, to_viewer, materials[face.info.x], pixel, ambient, diffuse, specular);
-    out_beauty = vec4(ambient + diffuse + specular, 1.0);
-    out_ambient = vec4(ambient, 1.0);
-    out_diffuse = vec4(diffuse, 1.0);
-    out_specular = vec4(specular, 1.0);
-    out_coverage = 1.0;
+    write_terms(ambient, diffuse, specular);
 }
