@@ -1,21 +1,21 @@
-"""Registers the rasterizer engines ``raster`` (numpy) and ``gl`` (OpenGL) with the registry."""
+"""The rasterizer engines ``raster`` (numpy) and ``gl`` (OpenGL) as the registry calls them.
+
+:mod:`shadecheck.validation.engines` names these functions; this module imports nothing
+heavy until an engine is used.
+"""
 
 from __future__ import annotations
 
-from validation.engines import register
 
-
-def _software(scene, *, shading=None, local_only=False, threads=None, progress=None):
-    from .software import render
-
-    return render(scene, shading=shading or "phong", progress=progress)
-
-
-def _gl(scene, *, shading=None, local_only=False, threads=None, progress=None):
-    from .gl import render
+def software(scene, *, shading=None, local_only=False, threads=None, progress=None):
+    """The numpy z-buffer rasterizer (local illumination; ``threads`` is not used)."""
+    from shadecheck.raster.software import render
 
     return render(scene, shading=shading or "phong", progress=progress)
 
 
-register("raster", _software)
-register("gl", _gl)
+def gl(scene, *, shading=None, local_only=False, threads=None, progress=None):
+    """The OpenGL rasterizer running the GLSL shaders (local illumination)."""
+    from shadecheck.raster.gl import render
+
+    return render(scene, shading=shading or "phong", progress=progress)

@@ -26,19 +26,20 @@ from pathlib import Path
 
 import numpy as np
 
-from raytrace.renderer import render_settings
-from scenes.geometry import TriangleGeometry, build_geometry
-from scenes.model import Scene
-from shading.camera import PinholeCamera
-from shading.illumination import MIN_DISTANCE_FRACTION
-from shading.image_io import RenderImage
-from shading.lights import AreaLightSampler, DirectionalLights, PointLights, light_samplers
-from shading.plan import RenderPlan, make_plan
-from shading.result import RenderResult
-from shading.sampling import STREAM_AREA_LIGHT
-from validation.engines import SHADING_MODES, EngineUnavailable
+from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
+from shadecheck.scenes.model import Scene
+from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
+from shadecheck.shading.image_io import RenderImage
+from shadecheck.shading.lights import AreaLightSampler, DirectionalLights, PointLights
+from shadecheck.shading.samplers import light_samplers
+from shadecheck.shading.plan import RenderPlan, make_plan
+from shadecheck.shading.result import RenderResult
+from shadecheck.shading.settings import render_settings
+from shadecheck.shading.sampling import STREAM_AREA_LIGHT
+from shadecheck.shading.engine import SHADING_MODES, EngineUnavailable
 
-from .gl_context import (GL_DEPTH_COMPONENT32F, GL_LOWER_LEFT, GL_RENDERBUFFER, GL_ZERO_TO_ONE,
+from shadecheck.raster.gl_context import (GL_DEPTH_COMPONENT32F, GL_LOWER_LEFT, GL_RENDERBUFFER, GL_ZERO_TO_ONE,
                          ContextError, GLContext, get_context)
 
 SHADER_DIR = Path(__file__).parent / "shaders"

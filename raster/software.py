@@ -30,20 +30,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from raytrace.renderer import render_settings
-from scenes.geometry import TriangleGeometry, build_geometry
-from scenes.model import Scene
-from shading.camera import PinholeCamera
-from shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms
-from shading.image_io import RenderImage
-from shading.lights import light_samplers
-from shading.plan import RenderPlan, make_plan
-from shading.result import RenderResult
+from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
+from shadecheck.scenes.model import Scene
+from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms
+from shadecheck.shading.image_io import RenderImage
+from shadecheck.shading.samplers import light_samplers
+from shadecheck.shading.plan import RenderPlan, make_plan
+from shadecheck.shading.result import RenderResult
+from shadecheck.shading.settings import render_settings
 
-from .clipping import clip_near
-from .coverage import fragments, setup_triangles
-from .interpolation import RaySetup, dot_ray, toward_viewer
-from .zbuffer import DepthBuffer, depth_planes
+from shadecheck.raster.clipping import clip_near
+from shadecheck.raster.coverage import fragments, setup_triangles
+from shadecheck.raster.interpolation import RaySetup, dot_ray, toward_viewer
+from shadecheck.raster.zbuffer import DepthBuffer, depth_planes
 
 SHADING_MODES = ("flat", "gouraud", "phong")
 # The near plane, as a fraction of the scene's extent: far closer than any surface the ray

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from shading.camera import PinholeCamera
+from shadecheck.shading.camera import PinholeCamera
 
-from .interpolation import RaySetup
+from shadecheck.raster.interpolation import RaySetup
 
 EMPTY = np.iinfo(np.int64).max
 _INF_BITS = np.float64(np.inf).view(np.int64)  # bit patterns of positive floats sort like the floats

@@ -1,5 +1,5 @@
 """The ray-traced reference: Embree primary rays, the shared Phong equation, shadow rays."""
 
-from .renderer import render
+from shadecheck.raytrace.renderer import render
 
 __all__ = ["render"]

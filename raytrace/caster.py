@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.geometry import TriangleGeometry
+from shadecheck.scenes.geometry import TriangleGeometry
 
 
 @dataclass

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenes.geometry import TriangleGeometry
+from shadecheck.scenes.geometry import TriangleGeometry
 
 OFFSET_ULPS = 32  # hit-point error is a few ulps; 32 leaves a wide margin and is still ~4e-6 relative
 # The light's end needs less: its position is exact, only Embree's t (a few ulps) is uncertain.

@@ -16,18 +16,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.geometry import TriangleGeometry, build_geometry
-from scenes.model import Scene
-from shading.area_estimators import estimator_notes, ratio_visibility, sample_weights
-from shading.camera import PinholeCamera
-from shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms, n_dot_l
-from shading.image_io import RenderImage
-from shading.lights import light_samplers
-from shading.plan import RenderPlan, make_plan
-from shading.result import RenderResult
+from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
+from shadecheck.scenes.model import Scene
+from shadecheck.shading.area_estimators import estimator_notes, ratio_visibility, sample_weights
+from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms, n_dot_l
+from shadecheck.shading.image_io import RenderImage
+from shadecheck.shading.samplers import light_samplers
+from shadecheck.shading.plan import RenderPlan, make_plan
+from shadecheck.shading.result import RenderResult
+from shadecheck.shading.settings import render_settings as base_settings
 
-from .caster import RayCaster
-from .offset import offset_origins, offsets_from_corners, shadow_gap, shadow_tfar
+from shadecheck.raytrace.caster import RayCaster
+from shadecheck.raytrace.offset import offset_origins, offsets_from_corners, shadow_gap, shadow_tfar
 
 # Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
@@ -463,12 +464,6 @@ RENDERER_VERSION = 1
 
 
 def render_settings(scene: Scene, local_only: bool = False) -> dict:
-    """Everything besides the scene file that determines the pixels (part of a reference's key)."""
-    return {
-        "renderer_version": RENDERER_VERSION,
-        "width": scene.camera.width, "height": scene.camera.height,
-        "spp": scene.render.spp, "seed": scene.render.seed,
-        "area_estimator": scene.render.area_estimator,
-        "area_samples": [getattr(l, "samples", None) for l in scene.lights],
-        "shadows": [l.shadows and not local_only for l in scene.lights],
-    }
+    """The ray tracer's settings: :func:`shading.settings.render_settings` and its version
+    (part of a reference's key)."""
+    return {"renderer_version": RENDERER_VERSION, **base_settings(scene, local_only)}

@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.model import AreaLight, Scene
-from shading.result import RenderResult
+from shadecheck.scenes.model import AreaLight, Scene
+from shadecheck.shading.result import RenderResult
 
-from .renderer import MAX_CHUNK_RAYS, Frame, PixelBlock, frame_result, prepare_frame, trace_pixels
+from shadecheck.raytrace.renderer import MAX_CHUNK_RAYS, Frame, PixelBlock, frame_result, prepare_frame, trace_pixels
 
 # Primary rays × (1 + light samples per hit) per tile: big enough that a tile's scheduling and
 # transfer cost (a few ms, ~40 bytes per pixel back) is small next to its tracing time.

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from .errors import SceneError
-from .model import Scene, SceneObject
+from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.model import Scene, SceneObject
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 

@@ -14,8 +14,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from .errors import SceneError
-from .model import (
+from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.model import (
     AreaLight,
     Camera,
     DirectionalLight,

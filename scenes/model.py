@@ -114,7 +114,7 @@ class Scene:
 
     ``source_hash`` is the SHA-256 of the scene file and of every mesh file it names, so a
     stored reference can tell when it is stale. ``validation`` is the raw ``[validation]``
-    table; :mod:`validation.tolerances` interprets it.
+    table; :mod:`validation.comparison.tolerances` interprets it.
     """
 
     name: str

@@ -26,11 +26,11 @@ from typing import Callable
 
 import numpy as np
 
-from scenes.model import AreaLight
+from shadecheck.scenes.model import AreaLight
 
-from .lights import AreaLightSampler
-from .polygon_irradiance import parallelogram, polygon_irradiance
-from .sampling import STREAM_AREA_LIGHT, lattice_2d, uniform
+from shadecheck.shading.lights import AreaLightSampler
+from shadecheck.shading.polygon_irradiance import parallelogram, polygon_irradiance
+from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, uniform
 
 ESTIMATORS = ("sampled", "analytic")
 # Light samples per batch of the visibility pass: its (points, samples) float32 arrays stay in cache.

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.model import Camera
+from shadecheck.scenes.model import Camera
 
-from .sampling import pixel_sample_offsets
+from shadecheck.shading.sampling import pixel_sample_offsets
 
 
 @dataclass(frozen=True)

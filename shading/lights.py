@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.model import AreaLight, DirectionalLight, Light, PointLight
+from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight
 
-from .illumination import attenuation_factor
-from .sampling import STREAM_AREA_LIGHT, stratified_2d
+from shadecheck.shading.illumination import attenuation_factor
+from shadecheck.shading.sampling import STREAM_AREA_LIGHT, stratified_2d
 
 
 @dataclass
@@ -121,38 +121,3 @@ class AreaLightSampler:
         k = self.light.samples
         return LightSamples(to_light.astype(np.float32), dist, intensity.astype(np.float32),
                             np.full(k, self.index), np.full(k, self.light.shadows))
-
-
-def area_sampler(index: int, light: AreaLight, seed: int, min_distance: float, estimator: str = "sampled"):
-    """The sampler of one area light for the ``[render] area_estimator`` ("sampled" | "analytic").
-
-    "analytic" gives an :class:`shading.area_estimators.AnalyticAreaLight` where Lambert's
-    formula applies (inverse-square attenuation), else the plain sampler.
-    """
-    if estimator == "analytic":
-        from .area_estimators import AnalyticAreaLight, analytic_supported  # lazy: it builds on this module
-
-        if analytic_supported(light):
-            return AnalyticAreaLight(index, light, seed, min_distance)
-    return AreaLightSampler(index, light, seed, min_distance)
-
-
-def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
-                   include: set[int] | None = None, area_estimator: str = "sampled") -> list:
-    """Samplers for the lights whose indices are in ``include`` (default: all that emit).
-
-    Lights of zero intensity are always skipped; samplers keep the scene's light indices.
-    ``area_estimator`` picks the area lights' samplers (see :func:`area_sampler`).
-    """
-    bright = [(i, l) for i, l in enumerate(lights)
-              if (include is None or i in include)
-              and max(l.radiance if isinstance(l, AreaLight) else l.intensity) > 0]
-    samplers: list = []
-    points = [(i, l) for i, l in bright if isinstance(l, PointLight)]
-    if points:
-        samplers.append(PointLights(points, min_distance))
-    directional = [(i, l) for i, l in bright if isinstance(l, DirectionalLight)]
-    if directional:
-        samplers.append(DirectionalLights(directional))
-    samplers += [area_sampler(i, l, seed, min_distance, area_estimator) for i, l in bright if isinstance(l, AreaLight)]
-    return samplers

@@ -10,8 +10,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from scenes.geometry import TriangleGeometry
-from scenes.model import AreaLight, Scene
+from shadecheck.scenes.geometry import TriangleGeometry
+from shadecheck.scenes.model import AreaLight, Scene
+from shadecheck.shading.area_estimators import analytic_supported
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,6 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
         The area-light estimator this engine uses ("sampled" | "analytic"). With "analytic",
         a light that Lambert's formula covers needs samples only for shadows or specular.
     """
-    from .area_estimators import analytic_supported  # lazy: area_estimators builds on lights
     used = np.unique(geometry.face_material)
     mats = geometry.materials
     any_ka = bool(used.size and mats.ka[used].max() > 0)

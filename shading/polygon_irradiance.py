@@ -11,7 +11,7 @@ from its emitting side contributes positively. The formula holds only for the pa
 polygon above the receiver's tangent plane, so the polygon is clipped against that plane
 first (Sutherland–Hodgman against one plane: at most one extra vertex for a convex polygon).
 
-These are the ground truth for the ray tracer's estimators (:mod:`validation.analytic`) and
+These are the ground truth for the ray tracer's estimators (:mod:`validation.groundtruth.analytic`) and
 the basis of the analytic area-light estimator. All arithmetic is float64.
 """
 

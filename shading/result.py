@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .image_io import RenderImage, write_exr, write_png
+from shadecheck.shading.image_io import RenderImage, write_exr, write_png
 
 # Stats that describe how a run went (wall-clock seconds, thread count), not the image.
 VOLATILE_STATS = ("seconds", "threads")

@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from scenes.loader import loads_scene
+from shadecheck.scenes.loader import loads_scene
 
 REQUIRE_ALL = os.environ.get("SHADECHECK_REQUIRE_ALL") == "1"
 

@@ -12,15 +12,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from raytrace import render
-from scenes.loader import load_scene
-from scenes.model import AreaLight, DirectionalLight, PointLight, Scene
-from shading.camera import PinholeCamera
+from shadecheck.raytrace import render
+from shadecheck.scenes.loader import load_scene
+from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
+from shadecheck.shading.camera import PinholeCamera
 from tests.conftest import skip_optional
 
 # Rasterizer engines, the module that must exist for them, and the relative tolerance
 # issue 3 gives them against the ray tracer with shadows off (spp = 1).
-RASTER_ENGINES = {"raster": ("raster.software", 1e-4), "gl": ("raster.gl", 2e-3)}
+RASTER_ENGINES = {"raster": ("shadecheck.raster.software", 1e-4), "gl": ("shadecheck.raster.gl", 2e-3)}
 LAYERS = ("ambient", "diffuse", "specular", "beauty")
 
 
@@ -120,7 +120,7 @@ def rescale(scene: Scene, factor: float, shift=(0.0, 0.0, 0.0)) -> Scene:
 
 def raster_render(engine: str, scene: Scene):
     """Render with a rasterizer (Phong shading); skip when it has not landed or cannot run here."""
-    from validation.engines import EngineUnavailable, render_with
+    from shadecheck.validation.engines import EngineUnavailable, render_with
 
     module, _ = RASTER_ENGINES[engine]
     pytest.importorskip(module, reason=f"{module} does not exist yet")

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raytrace import render
-from shading.area_estimators import AnalyticAreaLight, ratio_visibility
-from shading.camera import PinholeCamera
-from shading.polygon_irradiance import parallelogram, polygon_irradiance
+from shadecheck.raytrace import render
+from shadecheck.shading.area_estimators import AnalyticAreaLight, ratio_visibility
+from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.polygon_irradiance import parallelogram, polygon_irradiance
 
 FLOOR = """
 [camera]
@@ -159,7 +159,7 @@ def test_local_only_casts_no_shadow_rays(scene_from_toml, estimator):
 
 
 def test_plan_and_stats_say_an_unshadowed_analytic_light_draws_no_samples(scene_from_toml):
-    from raytrace import render
+    from shadecheck.raytrace import render
 
     scene = scene_from_toml("""
 [camera]

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from raytrace import render
-from scenes.loader import load_scene
-from shading.image_io import read_exr, read_exr_metadata
+from shadecheck.raytrace import render
+from shadecheck.scenes.loader import load_scene
+from shadecheck.shading.image_io import read_exr, read_exr_metadata
 
 SCENE = """
 [camera]
@@ -134,7 +134,7 @@ CHILD = textwrap.dedent("""
     import sys, time
     from pathlib import Path
     import OpenEXR
-    from validation.cli import main
+    from shadecheck.validation.cli.main import main
 
     scene, output, marker = sys.argv[1:4]
     real_write = OpenEXR.File.write
@@ -199,7 +199,7 @@ def test_a_live_writers_temporary_is_not_swept(scene, tmp_path):
     """Only temporaries of dead processes on this host are removed, never a concurrent writer's."""
     out = tmp_path / "image.exr"
     render(scene).save(out)
-    from shading import image_io
+    from shadecheck.shading import image_io
 
     live = out.parent / f".image.exr.{image_io.temp_host()}.{os.getppid()}.abcd.tmp.exr"
     other_host = out.parent / ".image.exr.some-other-host.1.abcd.tmp.exr"
@@ -212,7 +212,7 @@ def test_a_live_writers_temporary_is_not_swept(scene, tmp_path):
 # --- a reference whose header does not match its scene is never used silently ---------------
 
 def test_reference_with_a_mismatching_header_is_never_used_silently(scene, scene_file, tmp_path):
-    store_module = pytest.importorskip("validation.store")
+    store_module = pytest.importorskip("shadecheck.validation.suite.store")
     store = store_module.ReferenceStore(tmp_path / "refs")
     image, record = store.get(scene, "local")
     assert record.state == "missing" and record.stored
@@ -221,7 +221,7 @@ def test_reference_with_a_mismatching_header_is_never_used_silently(scene, scene
     other = load_scene(scene_file(SCENE.replace("intensity = 1.0", "intensity = 2.0"), "other.toml"))
     fake = render(other, local_only=True)
     fake.image.beauty[:] = 123.0
-    from shading.image_io import write_exr
+    from shadecheck.shading.image_io import write_exr
 
     write_exr(path, fake.image, fake.metadata())
     assert store.status(scene, "local").state == "stale"

@@ -24,11 +24,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from raytrace import render
-from scenes.errors import SceneError
-from scenes.geometry import build_geometry
-from scenes.loader import load_scene
-from validation.cli import main
+from shadecheck.raytrace import render
+from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.geometry import build_geometry
+from shadecheck.scenes.loader import load_scene
+from shadecheck.validation.cli.main import main
 
 SCENE = """\
 [camera]
@@ -185,10 +185,10 @@ def test_unreadable_mesh_file(workdir, capsys, monkeypatch):
         except PermissionError:
             pass
         else:  # root reads a mode-000 file: deny it the way the kernel would for anyone else
-            import scenes.loader
+            import shadecheck.scenes.loader as scenes_loader
 
             real_access = os.access
-            monkeypatch.setattr(scenes.loader.os, "access",
+            monkeypatch.setattr(scenes_loader.os, "access",
                                 lambda p, mode: False if os.path.samefile(p, mesh) else real_access(p, mode))
         path = _write(workdir, SCENE)
         output = workdir / "out.exr"
@@ -224,7 +224,7 @@ def test_malformed_scene_in_a_real_subprocess(case, workdir):
 
 
 def cli_subprocess(args, cwd):
-    return subprocess.run([sys.executable, "-m", "validation.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "shadecheck", *map(str, args)], capture_output=True,
                           text=True, cwd=cwd, timeout=300)
 
 

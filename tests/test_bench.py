@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from validation.bench import ROWS, time_at_error
-from validation.cli import main
+from shadecheck.validation.performance.bench import ROWS, time_at_error
+from shadecheck.validation.cli.main import main
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_time_at_error_interpolates_in_log_log():
 
 
 def test_text_table_lists_every_row(capsys):
-    from validation.bench import Row, format_table
+    from shadecheck.validation.performance.bench import Row, format_table
 
     rows = [Row("a row", 1.25, "x", "<= 1.5", True, "detail a"),
             Row("b row", None, "x", "<= 5", None, "unavailable: no GL")]

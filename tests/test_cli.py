@@ -29,7 +29,7 @@ intensity = [1, 1, 1]
 
 
 def shadecheck(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "validation.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "shadecheck", *map(str, args)],
                           capture_output=True, text=True, cwd=cwd, timeout=300)
 
 

@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from scenes.errors import SceneError
-from validation.compare import ComparisonError, compare
-from validation.engines import render_with
-from validation.tolerances import DEFAULTS, Tolerances, tolerances_for
+from shadecheck.scenes.errors import SceneError
+from shadecheck.validation.comparison.compare import ComparisonError, compare
+from shadecheck.validation.engines import render_with
+from shadecheck.validation.comparison.tolerances import DEFAULTS, Tolerances, tolerances_for
 
 BALL = """
 name = "ball"

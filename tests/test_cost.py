@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from scenes.loader import LIBRARY, load_scene
-from validation.cli import main
-from validation.cost import CostResult, Measurement, relative_rmse, run_cost
+from shadecheck.scenes.loader import LIBRARY, load_scene
+from shadecheck.validation.cli.main import main
+from shadecheck.validation.performance.cost import CostResult, Measurement, relative_rmse, run_cost
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from scenes.model import AreaLight
-from shading.camera import PinholeCamera
+from shadecheck.scenes.model import AreaLight
+from shadecheck.shading.camera import PinholeCamera
 from tests.conftest import skip_optional
 
 W, H = 48, 36
@@ -73,7 +73,7 @@ samples = 16
 @pytest.fixture(scope="module")
 def mitsuba_ready():
     try:
-        from validation.mitsuba_variant import choose_variant
+        from shadecheck.validation.groundtruth.mitsuba_variant import choose_variant
 
         return choose_variant()
     except ImportError as exc:
@@ -81,7 +81,7 @@ def mitsuba_ready():
 
 
 def make_scene(kind: str):
-    from scenes.loader import loads_scene
+    from shadecheck.scenes.loader import loads_scene
 
     return loads_scene(f'name = "x{kind}"\n' + HEADER + LIGHTS[kind], source=f"{kind}.toml", base=".")
 
@@ -106,7 +106,7 @@ def shifted(scene, pixels=0.5):
 @pytest.fixture(scope="module")
 def stacks(mitsuba_ready):
     """Per light kind: the scene, the result of the full cross-check and the ray tracer's renders."""
-    from validation import crosscheck as cc
+    from shadecheck.validation.groundtruth import crosscheck as cc
 
     out = {}
     for kind in LIGHTS:
@@ -146,8 +146,8 @@ def test_area_light_in_view_is_left_out(stacks):
 
 
 def _verdict_against(stacks, kind, mitsuba_scene, monkeypatch=None):
-    from validation import crosscheck as cc
-    from validation.mitsuba_engine import backfacing_normal_pixels, emitter_pixels
+    from shadecheck.validation.groundtruth import crosscheck as cc
+    from shadecheck.validation.groundtruth.mitsuba_engine import backfacing_normal_pixels, emitter_pixels
 
     scene, _, rt, rt_alpha = stacks[kind]
     mi, mi_alpha, _ = cc._mitsuba_stack(mitsuba_scene, SPP, SEEDS)
@@ -171,7 +171,7 @@ def test_camera_shifted_by_half_a_pixel_fails(stacks, kind):
 
 @pytest.mark.parametrize("kind", list(LIGHTS))
 def test_dropping_the_pi_fails(stacks, kind, monkeypatch):
-    import validation.mitsuba_engine as me
+    import shadecheck.validation.groundtruth.mitsuba_engine as me
 
     monkeypatch.setattr(me, "DIFFUSE_SCALE", 1.0)  # Mitsuba's radiance ρ/π·E taken as the diffuse term
     v = _verdict_against(stacks, kind, stacks[kind][0])
@@ -180,7 +180,7 @@ def test_dropping_the_pi_fails(stacks, kind, monkeypatch):
 
 
 def test_crosscheck_of_a_wrong_mitsuba_scene_fails_end_to_end(stacks):
-    from validation.crosscheck import crosscheck
+    from shadecheck.validation.groundtruth.crosscheck import crosscheck
 
     scene = stacks["point"][0]
     r = crosscheck(scene, spp=SPP, seeds=SEEDS, raytrace_spp=RT_SPP, mitsuba_scene=halved(scene), analytic=False)
@@ -189,7 +189,7 @@ def test_crosscheck_of_a_wrong_mitsuba_scene_fails_end_to_end(stacks):
 
 
 def test_compare_accepts_pure_noise_and_rejects_a_small_bias():
-    from validation.crosscheck import compare
+    from shadecheck.validation.groundtruth.crosscheck import compare
 
     rng = np.random.default_rng(5)
     truth = rng.uniform(0.2, 1.0, size=(30, 40, 3))
@@ -207,7 +207,7 @@ def test_compare_accepts_pure_noise_and_rejects_a_small_bias():
 
 
 def test_physical_scene_forces_attenuation_and_shadows_and_says_so(scene_from_toml):
-    from validation.crosscheck import physical_scene
+    from shadecheck.validation.groundtruth.crosscheck import physical_scene
 
     scene = scene_from_toml('name = "p"\n' + HEADER.replace('kd = [0.7, 0.6, 0.5]', 'kd = 0.5\nks = 0.3') + """
 [[lights]]
@@ -232,7 +232,7 @@ shadows = false
 
 
 def test_area_light_diffuse_matches_lambert_and_converges_at_least_as_1_over_sqrt_samples():
-    from validation.analytic import convergence
+    from shadecheck.validation.groundtruth.analytic import convergence
 
     scene = make_scene("area").with_overrides(shadows=False)
     c = convergence(scene, samples=(4, 16, 64, 256))
@@ -243,8 +243,8 @@ def test_area_light_diffuse_matches_lambert_and_converges_at_least_as_1_over_sqr
 
 
 def test_delta_lights_match_the_closed_form_exactly_with_shadows():
-    from raytrace import render
-    from validation.analytic import analytic_diffuse
+    from shadecheck.raytrace import render
+    from shadecheck.validation.groundtruth.analytic import analytic_diffuse
 
     for kind in ("point", "directional"):
         scene = make_scene(kind)
@@ -256,7 +256,7 @@ def test_delta_lights_match_the_closed_form_exactly_with_shadows():
 
 
 def test_analytic_refuses_a_shadowed_or_non_inverse_square_area_light():
-    from validation.analytic import AnalyticUnavailable, analytic_diffuse
+    from shadecheck.validation.groundtruth.analytic import AnalyticUnavailable, analytic_diffuse
 
     scene = make_scene("area")
     with pytest.raises(AnalyticUnavailable, match="unshadowed"):
@@ -277,7 +277,7 @@ def test_crosscheck_reports_the_analytic_comparison(stacks):
 
 
 def test_rectangle_to_world_maps_the_corners_and_the_emitting_side():
-    from validation.mitsuba_engine import rectangle_to_world
+    from shadecheck.validation.groundtruth.mitsuba_engine import rectangle_to_world
 
     light = make_scene("area").lights[0]
     m = np.array(rectangle_to_world(light))
@@ -291,7 +291,7 @@ def test_rectangle_to_world_maps_the_corners_and_the_emitting_side():
 
 
 def test_mitsuba_engine_renders_the_diffuse_layer(mitsuba_ready):
-    from validation.engines import EngineUnavailable, render_with
+    from shadecheck.validation.engines import EngineUnavailable, render_with
 
     scene = make_scene("point").with_overrides(spp=64)
     result = render_with("mitsuba", scene)
@@ -307,8 +307,8 @@ def test_mitsuba_engine_renders_the_diffuse_layer(mitsuba_ready):
 
 
 def test_flat_scenes_have_no_backfacing_normal_pixels_and_a_coarse_sphere_has_some():
-    from scenes.loader import load_scene
-    from validation.mitsuba_engine import backfacing_normal_pixels
+    from shadecheck.scenes.loader import load_scene
+    from shadecheck.validation.groundtruth.mitsuba_engine import backfacing_normal_pixels
 
     assert not backfacing_normal_pixels(make_scene("point")).any()
     lowpoly = load_scene("lowpoly").with_overrides(width=W, height=W)
@@ -318,7 +318,7 @@ def test_flat_scenes_have_no_backfacing_normal_pixels_and_a_coarse_sphere_has_so
 
 
 def test_variant_probe_runs_with_an_empty_home_and_detects_an_abort():
-    from validation.mitsuba_variant import FALLBACK, decide, probe_variant
+    from shadecheck.validation.groundtruth.mitsuba_variant import FALLBACK, decide, probe_variant
 
     empty_home = "import os, sys; sys.exit(0 if os.listdir(os.environ['HOME']) == [] else 4)"
     assert probe_variant("llvm_ad_rgb", script=empty_home)[0]
@@ -335,7 +335,7 @@ def test_cli_crosscheck_with_the_scalar_fallback(mitsuba_ready, scene_file):
     # A separate process: the variant is chosen once per process, here forced to the fallback.
     path = scene_file('name = "cli"\n' + HEADER + LIGHTS["directional"])
     env = dict(os.environ, SHADECHECK_MITSUBA_VARIANT="scalar_rgb")
-    proc = subprocess.run([sys.executable, "-m", "validation.cli", "crosscheck", str(path), "--spp", "16",
+    proc = subprocess.run([sys.executable, "-m", "shadecheck", "crosscheck", str(path), "--spp", "16",
                            "--seeds", "8", "--raytrace-spp", "4", "--width", "32", "--height", "24", "--json"],
                           env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr + proc.stdout
@@ -345,8 +345,8 @@ def test_cli_crosscheck_with_the_scalar_fallback(mitsuba_ready, scene_file):
 
 
 def test_cli_exit_status_and_report(mitsuba_ready, scene_file, capsys, monkeypatch):
-    import validation.mitsuba_engine as me
-    from validation.cli import main
+    import shadecheck.validation.groundtruth.mitsuba_engine as me
+    from shadecheck.validation.cli.main import main
 
     path = scene_file('name = "cli"\n' + HEADER + LIGHTS["point"])
     args = ["crosscheck", str(path), "--spp", "16", "--seeds", "8", "--raytrace-spp", "4",
@@ -363,8 +363,8 @@ def test_cli_exit_status_and_report(mitsuba_ready, scene_file, capsys, monkeypat
 
 @pytest.mark.parametrize("name", ["cornell", "torus"])
 def test_physically_attenuated_library_scenes_pass(mitsuba_ready, name):
-    from scenes.loader import load_scene
-    from validation.crosscheck import crosscheck
+    from shadecheck.scenes.loader import load_scene
+    from shadecheck.validation.groundtruth.crosscheck import crosscheck
 
     r = crosscheck(load_scene(name), spp=16, seeds=12, raytrace_spp=4, max_pixels=40 * 30, analytic=False)
     assert r.verdict == "pass", r.summary()
@@ -374,6 +374,6 @@ def test_physically_attenuated_library_scenes_pass(mitsuba_ready, name):
 
 
 def test_mitsuba_sample_counts_are_even_square_grids():
-    from validation.mitsuba_engine import grid_spp
+    from shadecheck.validation.groundtruth.mitsuba_engine import grid_spp
 
     assert [grid_spp(n) for n in (1, 4, 5, 16, 32, 36, 49, 64, 65)] == [4, 4, 16, 16, 36, 36, 64, 64, 100]

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raytrace import render
-from scenes.loader import load_scene
-from shading.image_io import read_exr
+from shadecheck.raytrace import render
+from shadecheck.scenes.loader import load_scene
+from shadecheck.shading.image_io import read_exr
 from tests.hard_support import RASTER_ENGINES, raster_render
 
 LAYERS = ("beauty", "ambient", "diffuse", "specular", "alpha")
@@ -31,11 +31,11 @@ CASES = {
 
 @pytest.mark.parametrize("case", CASES)
 def test_bit_identical_across_runs_and_thread_counts(case, tmp_path, monkeypatch):
-    import raytrace.renderer
+    import shadecheck.raytrace.renderer as raytrace_renderer
 
     # Small chunks, so that even these tiny images are split over many chunks and threads.
-    monkeypatch.setattr(raytrace.renderer, "MAX_CHUNK_RAYS", 128)
-    monkeypatch.setattr(raytrace.renderer, "MIN_CHUNK_RAYS", 32)
+    monkeypatch.setattr(raytrace_renderer, "MAX_CHUNK_RAYS", 128)
+    monkeypatch.setattr(raytrace_renderer, "MIN_CHUNK_RAYS", 32)
     name, overrides = CASES[case]
     scene = load_scene(name).with_overrides(**overrides)
     runs = {threads: render(scene, threads=threads) for threads in (1, 2, 4)}
@@ -60,12 +60,12 @@ def test_bit_identical_across_runs_and_thread_counts(case, tmp_path, monkeypatch
 
 def test_chunk_size_does_not_change_any_pixel(monkeypatch):
     """Chunk size changes which pixels share a batch; it must not change any pixel."""
-    import raytrace.renderer
+    import shadecheck.raytrace.renderer as raytrace_renderer
 
     scene = load_scene("cornell").with_overrides(width=24, height=24, spp=2, area_samples=4)
     default = render(scene, threads=2).image
-    monkeypatch.setattr(raytrace.renderer, "MAX_CHUNK_RAYS", 96)
-    monkeypatch.setattr(raytrace.renderer, "MIN_CHUNK_RAYS", 16)
+    monkeypatch.setattr(raytrace_renderer, "MAX_CHUNK_RAYS", 96)
+    monkeypatch.setattr(raytrace_renderer, "MIN_CHUNK_RAYS", 16)
     small = render(scene, threads=2).image
     for layer in LAYERS:
         assert default.layer(layer).tobytes() == small.layer(layer).tobytes()

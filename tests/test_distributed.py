@@ -14,12 +14,12 @@ from pathlib import Path
 
 import pytest
 
-from raytrace import render
-from scenes.loader import load_scene
+from shadecheck.raytrace import render
+from shadecheck.scenes.loader import load_scene
 from tests.test_tiles import assert_same_render
-from validation import executors as dist
-from validation.distributed import RenderRequest, render_all
-from validation.executors import DaskExecutor, Job, LocalExecutor
+from shadecheck.validation.parallel import executors as dist
+from shadecheck.validation.parallel.distributed import RenderRequest, render_all
+from shadecheck.validation.parallel.executors import DaskExecutor, Job, LocalExecutor
 
 distributed = pytest.importorskip("distributed")
 
@@ -46,7 +46,7 @@ def fail_counting(counter: str, times: int, value):
 
 
 def bad_input(value):
-    from scenes.errors import SceneError
+    from shadecheck.scenes.errors import SceneError
 
     raise SceneError("scene.toml", "lights[0].intensity", f"expected a number, got {value!r}")
 
@@ -175,7 +175,7 @@ def write_many(path: str, which: float, times: int):
     """Write the same EXR path ``times`` times with an image and header that both say ``which``."""
     import numpy as np
 
-    from shading.image_io import RenderImage, write_exr
+    from shadecheck.shading.image_io import RenderImage, write_exr
 
     layer = np.full((36, 48, 3), which, np.float32)
     image = RenderImage(layer * 3, layer, layer, layer, np.full((36, 48), which, np.float32))
@@ -186,7 +186,7 @@ def write_many(path: str, which: float, times: int):
 
 def store_get(root: str, scene, variant: str):
     """What a worker does for a reference it lacks: render it and store it (no coordination)."""
-    from validation.store import ReferenceStore
+    from shadecheck.validation.suite.store import ReferenceStore
 
     image, record = ReferenceStore(root).get(scene, variant, threads=1)
     return record.state, record.stored, image.beauty.tobytes()
@@ -195,7 +195,7 @@ def store_get(root: str, scene, variant: str):
 def test_concurrent_writers_never_leave_a_mixed_or_corrupt_reference(tmp_path):
     import threading
 
-    from shading.image_io import read_exr
+    from shadecheck.shading.image_io import read_exr
 
     target = tmp_path / "ref.exr"
     write_many(str(target), 1.0, 1)
@@ -220,7 +220,7 @@ def test_concurrent_writers_never_leave_a_mixed_or_corrupt_reference(tmp_path):
 
 
 def test_two_workers_storing_the_same_missing_reference(tmp_path):
-    from validation.store import ReferenceStore
+    from shadecheck.validation.suite.store import ReferenceStore
 
     scene = load_scene("spheres").with_overrides(width=48, height=36)
     root = str(tmp_path / "store")
@@ -290,8 +290,10 @@ def test_ctrl_c_stops_the_local_workers_without_waiting(tmp_path):
 def test_parallel_options_pick_the_executor():
     import argparse
 
+    from shadecheck.validation.cli.options import add_parallel_options
+
     parser = argparse.ArgumentParser()
-    dist.add_parallel_options(parser)
+    add_parallel_options(parser)
     assert parser.parse_args([]).workers is None
     assert parser.parse_args(["--workers", "3"]).workers == 3
     assert parser.parse_args(["--scheduler", "tcp://127.0.0.1:1"]).scheduler == "tcp://127.0.0.1:1"
@@ -312,7 +314,7 @@ def references(*argv):
     import io
     import json
 
-    from validation.cli import main
+    from shadecheck.validation.cli.main import main
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
@@ -321,7 +323,7 @@ def references(*argv):
 
 
 def stored_image(path):
-    from shading.image_io import read_exr
+    from shadecheck.shading.image_io import read_exr
 
     return read_exr(path)
 
@@ -407,7 +409,7 @@ def test_ctrl_c_keeps_finished_references_and_stops_the_workers(tmp_path):
     slow = tmp_path / "slow.toml"
     slow.write_text(SLOW)
     store = tmp_path / "store"
-    cmd = [sys.executable, "-m", "validation.cli", "references", str(slow), "spheres", "--store", str(store),
+    cmd = [sys.executable, "-m", "shadecheck", "references", str(slow), "spheres", "--store", str(store),
            "--workers", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=Path(__file__).resolve().parents[1])
@@ -467,7 +469,7 @@ def validate(*argv):
     import io
     import json
 
-    from validation.cli import main
+    from shadecheck.validation.cli.main import main
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):

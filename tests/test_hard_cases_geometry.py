@@ -16,8 +16,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from scenes.geometry import build_geometry
-from scenes.loader import LIBRARY
+from shadecheck.scenes.geometry import build_geometry
+from shadecheck.scenes.loader import LIBRARY
 from tests.hard_support import (
     RASTER_ENGINES,
     compare_images,
@@ -154,7 +154,7 @@ def test_case9_broken_vertex_normals_are_repaired_from_face_normals(tmp_path):
 
 def test_case9_render_command_prints_the_repair_as_a_warning(tmp_path):
     out = tmp_path / "o.exr"
-    r = subprocess.run([sys.executable, "-m", "validation.cli", "render", "hard/bad_normals", "-o", str(out),
+    r = subprocess.run([sys.executable, "-m", "shadecheck", "render", "hard/bad_normals", "-o", str(out),
                         "--json"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     note = "objects[0]: repaired 3 zero-length or NaN vertex normals from face normals"
@@ -224,8 +224,8 @@ def test_case10_cancelling_normals_are_finite_and_fall_back_to_the_face_normal()
 
 def test_case10_surface_points_use_the_face_normal_where_the_interpolation_vanishes():
     """On the line w1 = 1/2 the interpolated normal is exactly 0: the documented fallback."""
-    from raytrace.offset import face_offsets
-    from raytrace.renderer import surface_points
+    from shadecheck.raytrace.offset import face_offsets
+    from shadecheck.raytrace.renderer import surface_points
 
     geometry = build_geometry(hard("cancel_normals"))
     u = np.array([0.5, 0.25, 0.75], np.float32)  # w1 = u: on the line, lit side, dark side

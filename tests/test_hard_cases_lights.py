@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from scenes.model import PointLight
-from shading.image_io import read_exr, srgb_encode
+from shadecheck.scenes.model import PointLight
+from shadecheck.shading.image_io import read_exr, srgb_encode
 from tests.hard_support import (
     RASTER_ENGINES,
     compare_images,
@@ -109,11 +109,11 @@ def test_case11_exr_keeps_hdr_png_clamps_and_counts_overflow(tmp_path):
 
 
 def test_case11_render_command_reports_the_overflow_count(tmp_path, capsys):
-    from validation.cli import main
+    from shadecheck.validation.cli.main import main
 
     expected = int(np.any(trace(hard("many_lights")).image.beauty > 1.0, axis=-1).sum())
     out = tmp_path / "o.png"
-    r = subprocess.run([sys.executable, "-m", "validation.cli", "render", "hard/many_lights", "-o", str(out),
+    r = subprocess.run([sys.executable, "-m", "shadecheck", "render", "hard/many_lights", "-o", str(out),
                         "--json"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["stats"]["overflow_pixels"] == expected
@@ -212,7 +212,7 @@ def edge_on_reference(scene):
     hit = wall | floor
     irradiance = np.zeros(hit.shape)
     try:
-        from shading.polygon_irradiance import parallelogram, polygon_irradiance
+        from shadecheck.shading.polygon_irradiance import parallelogram, polygon_irradiance
     except ImportError:
         irradiance[hit] = brute_force_irradiance(light, p[hit], n[hit], n=128)
     else:

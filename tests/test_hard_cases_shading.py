@@ -14,8 +14,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from scenes.geometry import build_geometry
-from shading.illumination import MIN_DISTANCE_FRACTION
+from shadecheck.scenes.geometry import build_geometry
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from tests.hard_support import (
     RASTER_ENGINES,
     compare_images,

@@ -11,9 +11,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import raytrace.offset
-from scenes.errors import SceneError
-from scenes.geometry import build_geometry
+import shadecheck.raytrace.offset as raytrace_offset
+from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.geometry import build_geometry
 from tests.hard_support import finite_nonnegative, hard, measured, rel_error, rescale, trace
 
 # --- case 4: shadow acne at 85°, at three scales and far from the origin ---------------------
@@ -66,7 +66,7 @@ def test_case4_unrepresentable_tiny_plane_far_away_is_a_clear_error():
 def test_case4_detects_acne_when_the_offset_is_removed(monkeypatch):
     """The case can fail: without the origin offset (or with 1 ulp) the plane shadows itself."""
     for ulps in (0, 1):
-        monkeypatch.setattr(raytrace.offset, "OFFSET_ULPS", ulps)
+        monkeypatch.setattr(raytrace_offset, "OFFSET_ULPS", ulps)
         scene, result, _ = acne_image(1.0, 0.0)
         visible = result.image.alpha == 1
         dark = int((result.image.diffuse[visible][:, 0] < 0.5 * result.image.diffuse.max()).sum())

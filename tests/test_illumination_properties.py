@@ -13,7 +13,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from shading.illumination import ambient_term, attenuation_factor, direct_terms, n_dot_l
+from shadecheck.shading.illumination import ambient_term, attenuation_factor, direct_terms, n_dot_l
 
 F32 = np.float32
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from raytrace import render
-from shading.image_io import RenderImage, read_exr, read_exr_metadata, write_exr, write_png
+from shadecheck.raytrace import render
+from shadecheck.shading.image_io import RenderImage, read_exr, read_exr_metadata, write_exr, write_png
 
 
 def random_image(rng, h=7, w=11) -> RenderImage:

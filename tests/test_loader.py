@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from scenes import SceneError, builtin_names, load_scene
-from scenes.geometry import build_geometry
+from shadecheck.scenes import SceneError, builtin_names, load_scene
+from shadecheck.scenes.geometry import build_geometry
 
 BASE = """
 [camera]
@@ -71,7 +71,7 @@ def test_builtin_library_has_the_required_scenes_and_all_load():
 def test_scene_hash_covers_mesh_files(tmp_path):
     import shutil
 
-    from scenes.loader import LIBRARY
+    from shadecheck.scenes.loader import LIBRARY
 
     shutil.copytree(LIBRARY / "meshes", tmp_path / "meshes")
     (tmp_path / "torus.toml").write_text((LIBRARY / "torus.toml").read_text())

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from validation import metrics
+from shadecheck.validation.comparison import metrics
 
 
 def flat(value, h=4, w=5):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shading.polygon_irradiance import (
+from shadecheck.shading.polygon_irradiance import (
     directional_irradiance,
     parallelogram,
     point_irradiance,

@@ -154,8 +154,8 @@ def test_scene_reference_is_like_for_like_and_attributes_the_error(pytester, tmp
     pytester.makepyfile(test_scene="""
         import dataclasses
         import numpy as np
-        from scenes.loader import loads_scene
-        from validation.engines import render_with
+        from shadecheck.scenes.loader import loads_scene
+        from shadecheck.validation.engines import render_with
 
         SCENE = '''
         [camera]

@@ -12,17 +12,17 @@ import re
 import numpy as np
 import pytest
 
-from raster import gl_context
-from raytrace.caster import RayCaster
-from raytrace.renderer import SurfacePoints, shade_direct
-from scenes.geometry import build_geometry
-from shading.camera import PinholeCamera
-from shading.illumination import MIN_DISTANCE_FRACTION, ambient_term
-from shading.image_io import read_exr
-from shading.lights import light_samplers
-from shading.plan import make_plan
+from shadecheck.raster import gl_context
+from shadecheck.raytrace.caster import RayCaster
+from shadecheck.raytrace.renderer import SurfacePoints, shade_direct
+from shadecheck.scenes.geometry import build_geometry
+from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term
+from shadecheck.shading.image_io import read_exr
+from shadecheck.shading.samplers import light_samplers
+from shadecheck.shading.plan import make_plan
 from tests.conftest import skip_optional
-from validation.engines import EngineUnavailable, render_with
+from shadecheck.validation.engines import EngineUnavailable, render_with
 
 REL = 2e-3  # the required agreement, relative, at every compared pixel and layer
 EDGE_BAND = 1e-3  # pixel centres this close to an edge may differ (widened to the driver's snapping)
@@ -34,13 +34,13 @@ def gl():
     ok, detail = gl_context.probe()
     if not ok:
         skip_optional(f"no headless OpenGL (EGL) context: {detail}")
-    from raster import gl as engine
+    from shadecheck.raster import gl as engine
 
     return engine
 
 
 def raytrace_local(scene):
-    from raytrace import render
+    from shadecheck.raytrace import render
 
     return render(scene, local_only=True)
 
@@ -180,7 +180,7 @@ def layers_of(result) -> dict:
 
 
 def test_probe_reports_the_renderer(gl):
-    from validation.commands.doctor import CHECKS
+    from shadecheck.validation.cli.doctor import CHECKS
 
     ok, detail = gl_context.probe()
     context = gl_context.get_context()
@@ -300,7 +300,7 @@ def test_vertex_and_face_shading_use_the_numpy_equation_and_streams(gl, scene_fr
 def test_agrees_with_the_numpy_rasterizer(gl, scene_from_toml, shading):
     # Two independent rasterizers of the same conventions (pixel-centre coverage, centroid /
     # vertex / pixel evaluation, stream ids): measured worst 1.6e-5, 3.6e-4 and 7.2e-5.
-    from raster import software
+    from shadecheck.raster import software
 
     scene = scene_from_toml(BASE.format(normals="") + LIGHTS)
     m = compare(scene, layers_of(software.render(scene, shading)), gl.render(scene, shading))
@@ -308,7 +308,7 @@ def test_agrees_with_the_numpy_rasterizer(gl, scene_from_toml, shading):
 
 
 def test_gouraud_misses_the_lowpoly_highlight_that_phong_keeps(gl):
-    from scenes.loader import load_scene
+    from shadecheck.scenes.loader import load_scene
 
     scene = load_scene("lowpoly").with_overrides(width=64, height=64)
     reference = raytrace_local(scene)
@@ -408,7 +408,7 @@ def test_result_stats_plan_settings_and_determinism(gl, scene_from_toml):
 def test_cli_renders_a_png_with_the_gl_engine(gl, tmp_path, capsys):
     from PIL import Image
 
-    from validation.cli import main
+    from shadecheck.validation.cli.main import main
 
     out = tmp_path / "gl.png"
     assert main(["render", "spheres", "--engine", "gl", "--shading", "phong", "-o", str(out),
@@ -424,8 +424,8 @@ def test_missing_egl_is_reported_not_crashed(monkeypatch, scene_from_toml, capsy
     monkeypatch.setattr(gl_context, "_cached", None)
     ok, detail = gl_context.probe()
     assert not ok and "/nonexistent/libEGL.so.1" in detail
-    from raster import gl as engine
-    from validation.cli import main
+    from shadecheck.raster import gl as engine
+    from shadecheck.validation.cli.main import main
 
     with pytest.raises(EngineUnavailable, match="libEGL"):
         engine.render(scene_from_toml(BASE.format(normals="") + SUN), "phong")
@@ -438,8 +438,8 @@ def test_the_glsl_mirrors_every_function_of_the_illumination_module():
     # same name, named in the header comment, so the two cannot silently drift apart.
     import inspect
 
-    import shading.illumination as illumination
-    from raster.gl import load_shader_sources
+    import shadecheck.shading.illumination as illumination
+    from shadecheck.raster.gl import load_shader_sources
 
     glsl = load_shader_sources()["phong_lighting.glsl"]
     header = glsl.split("// ---- scene-wide inputs")[0]

@@ -11,18 +11,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import raster.coverage as coverage
-import raster.software as software
-import raytrace
-from raster.clipping import clip_near
-from raster.coverage import fragments, setup_triangles
-from raytrace.caster import RayCaster
-from scenes.geometry import build_geometry
-from scenes.loader import load_scene
-from shading.camera import PinholeCamera
-from shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms
-from shading.lights import light_samplers
-from validation.cli import main as cli_main
+import shadecheck.raster.coverage as coverage
+import shadecheck.raster.software as software
+from shadecheck import raytrace
+from shadecheck.raster.clipping import clip_near
+from shadecheck.raster.coverage import fragments, setup_triangles
+from shadecheck.raytrace.caster import RayCaster
+from shadecheck.scenes.geometry import build_geometry
+from shadecheck.scenes.loader import load_scene
+from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms
+from shadecheck.shading.samplers import light_samplers
+from shadecheck.validation.cli.main import main as cli_main
 
 REL_TOL = 1e-4  # relative agreement with the ray tracer at pixels both cover
 EDGE_PX = 1e-3  # pixel centres closer than this to a projected edge may go either way

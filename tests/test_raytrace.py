@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from raytrace import render
-from shading.camera import PinholeCamera
+from shadecheck.raytrace import render
+from shadecheck.shading.camera import PinholeCamera
 
 PLANE = """
 [camera]
@@ -167,7 +167,7 @@ def test_spp_gives_coverage_fractions_at_silhouettes(scene_from_toml):
 
 @pytest.mark.parametrize("name", ["spheres", "cornell", "sun"])
 def test_builtin_scenes_render_finite_images(name):
-    from scenes import load_scene
+    from shadecheck.scenes import load_scene
 
     result = render(load_scene(name).with_overrides(width=40, height=30))
     for layer in ("beauty", "ambient", "diffuse", "specular"):
@@ -177,7 +177,7 @@ def test_builtin_scenes_render_finite_images(name):
 
 
 def test_area_light_diffuse_approaches_lambert_irradiance_as_samples_grow(scene_from_toml):
-    from shading.polygon_irradiance import parallelogram, polygon_irradiance
+    from shadecheck.shading.polygon_irradiance import parallelogram, polygon_irradiance
 
     area = """
 [[lights]]

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from tests.conftest import skip_optional
-from validation.cli import main
-from validation.engines import ENGINES, EngineUnavailable, engine_names
+from shadecheck.validation.cli.main import main
+from shadecheck.validation.engines import ENGINES, EngineUnavailable, engine_names
 
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -31,7 +31,7 @@ def report(tmp_path_factory):
 
     engines = ["raytrace", "gl"]
     try:
-        import raster.software  # noqa: F401
+        import shadecheck.raster.software as raster_software  # noqa: F401
 
         engines.insert(0, "raster")
     except ModuleNotFoundError:

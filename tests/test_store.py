@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shading.image_io import read_exr_metadata, write_exr
-from validation.engines import render_with
-from validation.store import ReferenceStore, reference_key
+from shadecheck.shading.image_io import read_exr_metadata, write_exr
+from shadecheck.validation.engines import render_with
+from shadecheck.validation.suite.store import ReferenceStore, reference_key
 
 SCENE = """
 name = "pair"
@@ -178,16 +178,16 @@ def test_unknown_variant(scene, tmp_path):
 
 
 def test_a_reference_from_another_renderer_version_is_never_reused(tmp_path, monkeypatch):
-    import raytrace.renderer
-    from scenes.loader import load_scene
-    from validation.store import ReferenceStore
+    import shadecheck.raytrace.renderer as raytrace_renderer
+    from shadecheck.scenes.loader import load_scene
+    from shadecheck.validation.suite.store import ReferenceStore
 
     scene = load_scene("lowpoly").with_overrides(width=16, height=16)
     store = ReferenceStore(tmp_path)
     _, first = store.get(scene, "local")
     assert first.state == "missing" and first.stored
     assert store.status(scene, "local").state == "current"
-    monkeypatch.setattr(raytrace.renderer, "RENDERER_VERSION", raytrace.renderer.RENDERER_VERSION + 1)
+    monkeypatch.setattr(raytrace_renderer, "RENDERER_VERSION", raytrace_renderer.RENDERER_VERSION + 1)
     status = store.status(scene, "local")
     assert status.state == "missing" and str(status.path) != first.path
     _, again = store.get(scene, "local")

@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-import raytrace.renderer as renderer
-import raytrace.tiles as tiles
-from raytrace import render
-from scenes.loader import load_scene
+import shadecheck.raytrace.renderer as renderer
+import shadecheck.raytrace.tiles as tiles
+from shadecheck.raytrace import render
+from shadecheck.scenes.loader import load_scene
 
 LAYERS = ("beauty", "ambient", "diffuse", "specular", "alpha")
 # Stats that are counts (identical by construction); timings and the thread count are not.

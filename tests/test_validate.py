@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from scenes.loader import builtin_names, load_scene
-from validation.cli import main
-from validation.engines import ENGINES, EngineUnavailable, engine_names, render_with
+from shadecheck.scenes.loader import builtin_names, load_scene
+from shadecheck.validation.cli.main import main
+from shadecheck.validation.engines import ENGINES, EngineUnavailable, engine_names, render_with
 
 
 @pytest.fixture(autouse=True)
@@ -32,7 +32,7 @@ def summary(tmp_path) -> dict:
 
 def need_raster():
     try:
-        import raster.software  # noqa: F401
+        import shadecheck.raster.software as raster_software  # noqa: F401
     except ModuleNotFoundError as exc:
         from tests.conftest import skip_optional
 
@@ -69,7 +69,7 @@ def test_the_built_in_library_passes_with_the_software_rasterizer(tmp_path, caps
 
 def broken_direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True):
     """The shared equation with the max(0, ·) on N·L dropped: light from behind the surface subtracts."""
-    from shading.illumination import direct_terms, n_dot_l
+    from shadecheck.shading.illumination import direct_terms, n_dot_l
 
     cos_theta = n_dot_l(normal, to_light)
     diffuse = (incident * kd * cos_theta[..., None]).astype(np.float32)
@@ -79,9 +79,9 @@ def broken_direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess
 
 def test_a_broken_shader_fails_validation_with_interior_diffuse_attribution(tmp_path, monkeypatch, capsys):
     need_raster()
-    import raster.software
+    import shadecheck.raster.software as raster_software
 
-    monkeypatch.setattr(raster.software, "direct_terms", broken_direct_terms)
+    monkeypatch.setattr(raster_software, "direct_terms", broken_direct_terms)
     code = validate(tmp_path, "spheres", "--engines", "raster", "--width", "96", "--height", "72")
     out = capsys.readouterr().out
     assert code == 1
@@ -188,7 +188,7 @@ def test_references_are_reused_and_a_stale_one_is_re_rendered_saying_so(tmp_path
 def test_crosscheck_missing_is_reported_not_fatal(tmp_path, monkeypatch, capsys):
     import sys
 
-    monkeypatch.setitem(sys.modules, "validation.crosscheck", None)
+    monkeypatch.setitem(sys.modules, "shadecheck.validation.groundtruth.crosscheck", None)
     code = validate(tmp_path, "lowpoly", "--engines", "raytrace", "--crosscheck", "--width", "32", "--height", "32")
     out = capsys.readouterr().out
     assert code == 0
@@ -211,14 +211,14 @@ def test_raster_phong_equals_the_reference_through_the_plugin(shadecheck_compare
 def test_a_broken_gl_shader_fails_validation_too(tmp_path, monkeypatch):
     from pathlib import Path
 
-    import raster.gl
+    import shadecheck.raster.gl as raster_gl
 
-    source = (Path(raster.gl.__file__).parent / "shaders" / "phong_lighting.glsl").read_text()
+    source = (Path(raster_gl.__file__).parent / "shaders" / "phong_lighting.glsl").read_text()
     assert "max(cos_theta, 0.0)" in source
     broken = {"phong_lighting.glsl": source.replace("max(cos_theta, 0.0)", "cos_theta")}
 
     def gl_broken(scene, *, shading=None, progress=None, **kwargs):
-        return raster.gl.render(scene, shading=shading or "phong", progress=progress, shader_overrides=broken)
+        return raster_gl.render(scene, shading=shading or "phong", progress=progress, shader_overrides=broken)
 
     try:
         gl_broken(load_scene("lowpoly").with_overrides(width=8, height=8))

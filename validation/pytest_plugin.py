@@ -5,7 +5,7 @@ comparison, tolerances and attribution as ``shadecheck validate``, and fails the
 the metrics in the message::
 
     def test_phong(shadecheck_compare):
-        result = render_with("raster", scene, shading="phong")
+        result = shadecheck.render(scene, engine="raster", shading="phong")
         shadecheck_compare(result, reference=scene)            # the ray-traced reference
         shadecheck_compare(result.image, reference="ref.exr")  # or an EXR / image / array
         shadecheck_compare(result)                             # or a stored baseline (below)
@@ -45,7 +45,10 @@ def pytest_addoption(parser):
                     help="write test, reference and diff images of every failing comparison here")
     group.addoption("--shadecheck-report", metavar="DIR", default=None,
                     help="write an HTML summary (index.html, summary.json) of every comparison")
+    group.addoption("--shadecheck-store", metavar="DIR", default=None,
+                    help="reference store for scene references (default: BASELINE/references, else pytest's cache)")
     parser.addini("shadecheck_baseline", "default for --shadecheck-baseline", default=None)
+    parser.addini("shadecheck_store", "default for --shadecheck-store", default=None)
 
 
 def pytest_configure(config):
@@ -61,8 +64,10 @@ class _Session:
     """What the plugin keeps over a test session."""
 
     config: object
-    records: list = field(default_factory=list)  # validation.suite.TaskResult, for the HTML summary
+    records: list = field(default_factory=list)  # validation.suite.runner.TaskResult, for the HTML summary
     report_index: Path | None = None
+    store_origin: str = ""
+    _store: Path | None = None
 
     def option(self, name):
         return self.config.getoption(name)
@@ -73,10 +78,23 @@ class _Session:
         return Path(value) if value else None
 
     def store_root(self) -> Path:
-        base = self.baseline_dir
-        if base is not None:
-            return base / "references"
-        return Path(self.config.cache.mkdir("shadecheck-references"))
+        """Where scene references are kept: ``--shadecheck-store``, else ``BASELINE/references``,
+        else pytest's cache folder, else (``-p no:cacheprovider``) a temporary folder for this
+        session — said in the terminal summary and the report."""
+        if self._store is None:
+            configured = self.option("shadecheck_store") or self.config.getini("shadecheck_store")
+            if configured:
+                self._store, self.store_origin = Path(configured), "--shadecheck-store"
+            elif self.baseline_dir is not None:
+                self._store, self.store_origin = self.baseline_dir / "references", "the baseline folder"
+            elif getattr(self.config, "cache", None) is not None:
+                self._store, self.store_origin = Path(self.config.cache.mkdir("shadecheck-references")), "pytest's cache"
+            else:
+                import tempfile
+
+                self._store = Path(tempfile.mkdtemp(prefix="shadecheck-references-"))
+                self.store_origin = "a temporary folder (no cache provider; set --shadecheck-store to keep them)"
+        return self._store
 
 
 _SESSION_KEY = pytest.StashKey[_Session]()
@@ -87,15 +105,18 @@ def pytest_sessionfinish(session, exitstatus):
     target = session.config.getoption("shadecheck_report", None)
     if state is None or not target or not state.records:
         return
-    from validation.report import write_report
+    from shadecheck.validation.report.html import write_report
 
-    state.report_index = write_report(target, state.records, title="shadecheck: pytest comparisons")
+    notes = [f"scene references: {state._store} ({state.store_origin})"] if state._store is not None else []
+    state.report_index = write_report(target, state.records, title="shadecheck: pytest comparisons", notes=notes)
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
     # Runs after pytest_sessionfinish wrote the report (the terminal reporter prints its
     # summary at the end of its own sessionfinish wrapper).
     state = config.stash.get(_SESSION_KEY, None)
+    if state is not None and state._store is not None:
+        terminalreporter.write_line(f"shadecheck references: {state._store} ({state.store_origin})")
     if state is not None and state.report_index is not None:
         terminalreporter.write_line(f"shadecheck report: {state.report_index}")
 
@@ -105,19 +126,6 @@ def _test_name(nodeid: str) -> str:
     path, _, rest = nodeid.partition("::")
     stem = Path(path).stem
     return re.sub(r"[^A-Za-z0-9._\[\]-]", "_", f"{stem}.{rest.replace('::', '.')}")
-
-
-def _load_scene_arg(x):
-    """A Scene, or a built-in scene name / ``.toml`` path as a Scene; None for anything else."""
-    from scenes.model import Scene
-
-    if isinstance(x, Scene):
-        return x
-    if isinstance(x, (str, Path)) and not str(x).lower().endswith(".exr"):
-        from scenes.loader import load_scene
-
-        return load_scene(x)
-    return None
 
 
 class ShadecheckCompare:
@@ -153,8 +161,8 @@ class ShadecheckCompare:
         **tolerances
             ``fail``, ``failpercent``, ``hardfail``, ``flip``, ``nonnegative`` (over the marker's).
         """
-        from shading.result import RenderResult
-        from validation.compare import as_inputs
+        from shadecheck.shading.result import RenderResult
+        from shadecheck.validation.comparison.compare import as_inputs
 
         unknown = set(tolerances) - set(TOLERANCE_KEYS)
         if unknown:
@@ -168,7 +176,9 @@ class ShadecheckCompare:
             shading = shading or (image_or_exr.settings or {}).get("shading")
         test = as_inputs(image_or_exr, "test")
         overrides = {**self.marker_tolerances, **tolerances}
-        scene_ref = _load_scene_arg(reference) if reference is not None else None
+        from shadecheck.validation.api import as_scene
+
+        scene_ref = as_scene(reference) if reference is not None else None
         if scene_ref is not None:
             result, ref_image, records = self._against_scene(image_or_exr, test, scene_ref, shading, overrides,
                                                              engine, label)
@@ -179,7 +189,7 @@ class ShadecheckCompare:
                 return None  # a baseline was generated
             result, ref_image, records = outcome
         else:
-            from validation.compare import compare
+            from shadecheck.validation.comparison.compare import compare
 
             ref = as_inputs(reference, "reference")
             result = compare(test, ref, scene=scene, shading=shading, tolerances=overrides or None,
@@ -191,29 +201,15 @@ class ShadecheckCompare:
         return result
 
     def _against_scene(self, raw, test, scene, shading, overrides, engine, label):
-        from validation.compare import compare
-        from validation.store import ReferenceStore
-        from validation.suite import _plan_casts_shadows
+        from shadecheck.validation.api import compare_detailed
 
-        store = ReferenceStore(self.state.store_root())
-        has_shadows = _plan_casts_shadows(test.metadata.get("plan"))
-        variant = "shadows" if has_shadows else "local"
-        update = bool(self.state.option("shadecheck_update"))
-        ref_image, record = store.get(scene, variant, update=update)
-        records = [record]
-        shadow_image = None
-        if not has_shadows and any(l.shadows for l in scene.lights):
-            shadow_image, shadow_record = store.get(scene, "shadows", update=update)
-            records.append(shadow_record)
-        result = compare(test, ref_image, scene=scene, shading=shading, tolerances=overrides or None,
-                         shadow_reference=shadow_image, reference_has_shadows=has_shadows,
-                         labels={"test_name": label, "engine": engine, "shading": shading,
-                                 "reference": record.path})
-        return result, ref_image, records
+        return compare_detailed(test, scene, shading=shading, tolerances=overrides or None,
+                                store=self.state.store_root(), update=bool(self.state.option("shadecheck_update")),
+                                labels={"test_name": label, "engine": engine})
 
     def _against_baseline(self, test, scene, shading, overrides, engine, label):
-        from shading.image_io import write_exr
-        from validation.compare import as_inputs, compare
+        from shadecheck.shading.image_io import write_exr
+        from shadecheck.validation.comparison.compare import as_inputs, compare
 
         base = self.state.baseline_dir
         if base is None:
@@ -245,7 +241,7 @@ class ShadecheckCompare:
         warnings.warn(line, UserWarning, stacklevel=3)
 
     def _record(self, label, engine, shading, result, test_image, ref_image, records):
-        from validation.suite import Task, TaskResult
+        from shadecheck.validation.suite.runner import Task, TaskResult
 
         task = Task(label, engine or "image", shading)
         self.state.records.append(TaskResult(
@@ -263,8 +259,8 @@ class ShadecheckCompare:
 
 def write_failure_images(directory: Path, result, test_image, ref_image) -> Path:
     """``test.png``, ``reference.png``, ``diff.png`` (heat map), ``flip.png`` and ``test.exr`` of a failure."""
-    from shading.image_io import write_exr, write_png, write_png_rgb8
-    from validation.report import FLIP_COLORMAP, HEAT_COLORMAP, colorize, heat_scale_max
+    from shadecheck.shading.image_io import write_exr, write_png, write_png_rgb8
+    from shadecheck.validation.report.html import FLIP_COLORMAP, HEAT_COLORMAP, colorize, heat_scale_max
 
     directory.mkdir(parents=True, exist_ok=True)
     write_png(directory / "test.png", test_image.beauty)

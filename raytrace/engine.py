@@ -1,0 +1,10 @@
+"""The ray tracer as the engine registry calls it."""
+
+from __future__ import annotations
+
+
+def raytrace(scene, *, shading=None, local_only=False, threads=None, progress=None):
+    """The ray-traced reference (``shading`` is not used: it shades every pixel per hit)."""
+    from shadecheck.raytrace.renderer import render
+
+    return render(scene, threads=threads, local_only=local_only, progress=progress)

@@ -1,0 +1,44 @@
+"""Which sampler each light of a scene gets: the one place that knows every kind of light.
+
+:mod:`shading.lights` has the samplers of point, directional and (sampled) area lights,
+:mod:`shading.area_estimators` the analytic area-light estimator built on them; the renderers
+ask this module for a scene's samplers and never which kind a light is.
+"""
+
+from __future__ import annotations
+
+from shadecheck.scenes.model import AreaLight, DirectionalLight, Light, PointLight
+from shadecheck.shading.area_estimators import AnalyticAreaLight, analytic_supported
+from shadecheck.shading.lights import AreaLightSampler, DirectionalLights, PointLights
+
+
+def area_sampler(index: int, light: AreaLight, seed: int, min_distance: float, estimator: str = "sampled"):
+    """The sampler of one area light for the ``[render] area_estimator`` ("sampled" | "analytic").
+
+    "analytic" gives an :class:`shading.area_estimators.AnalyticAreaLight` where Lambert's
+    formula applies (inverse-square attenuation), else the plain sampler.
+    """
+    if estimator == "analytic" and analytic_supported(light):
+        return AnalyticAreaLight(index, light, seed, min_distance)
+    return AreaLightSampler(index, light, seed, min_distance)
+
+
+def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
+                   include: set[int] | None = None, area_estimator: str = "sampled") -> list:
+    """Samplers for the lights whose indices are in ``include`` (default: all that emit).
+
+    Lights of zero intensity are always skipped; samplers keep the scene's light indices.
+    ``area_estimator`` picks the area lights' samplers (see :func:`area_sampler`).
+    """
+    bright = [(i, l) for i, l in enumerate(lights)
+              if (include is None or i in include)
+              and max(l.radiance if isinstance(l, AreaLight) else l.intensity) > 0]
+    samplers: list = []
+    points = [(i, l) for i, l in bright if isinstance(l, PointLight)]
+    if points:
+        samplers.append(PointLights(points, min_distance))
+    directional = [(i, l) for i, l in bright if isinstance(l, DirectionalLight)]
+    if directional:
+        samplers.append(DirectionalLights(directional))
+    samplers += [area_sampler(i, l, seed, min_distance, area_estimator) for i, l in bright if isinstance(l, AreaLight)]
+    return samplers

@@ -1,0 +1,274 @@
+"""The public API, exported as ``shadecheck.*``: load a scene, render it, judge an image, run a suite.
+
+The CLI and the pytest plugin are thin layers on these functions.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+from shadecheck.scenes.model import Scene
+from shadecheck.shading.engine import SHADING_MODES
+from shadecheck.shading.result import RenderResult
+from shadecheck.validation.comparison.compare import ComparisonResult
+from shadecheck.validation.suite.runner import DEFAULT_ENGINES, TaskResult
+
+DEFAULT_STORE = "references"
+
+
+def load_scene(source: str | Path | Scene, **overrides) -> Scene:
+    """A scene from a ``.toml`` path or a built-in name (``"spheres"``, ``"hard/grazing"``).
+
+    Parameters
+    ----------
+    source : str, Path or Scene
+    **overrides
+        Keyword arguments of :meth:`Scene.with_overrides`: ``width``, ``height``, ``spp``,
+        ``seed``, ``area_samples``, ``area_estimator``, ``shadows``.
+
+    Raises
+    ------
+    SceneError
+        Bad input, one line naming the file, the field and what was expected.
+    """
+    from shadecheck.scenes.loader import check_resolution
+    from shadecheck.scenes.loader import load_scene as load
+
+    scene = source if isinstance(source, Scene) else load(source)
+    if overrides:
+        scene = scene.with_overrides(**overrides)
+        check_resolution("overrides", "width", scene.camera.width, scene.camera.height)
+    return scene
+
+
+def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str | None = None,
+           local_only: bool = False, threads: int | None = None, progress: Callable[[int], None] | None = None,
+           **options) -> RenderResult:
+    """Render ``scene`` with an engine of :func:`shadecheck.engine_names` (default the ray tracer).
+
+    Parameters
+    ----------
+    shading : {"flat", "gouraud", "phong"}, optional
+        The rasterizers' shading mode (default phong).
+    local_only : bool
+        Ray tracer: no shadow rays.
+    threads : int, optional
+        Render threads (default: every core); the pixels do not depend on it.
+    progress : callable, optional
+        ``progress(pixels)`` as pixels finish.
+    **options
+        Engine options (pipeline conventions), passed to engines that take them.
+
+    Raises
+    ------
+    KeyError
+        Unknown engine.
+    EngineUnavailable
+        The engine cannot run on this machine (the message says why).
+    """
+    from shadecheck.validation.engines import render_with
+
+    if shading is not None and shading not in SHADING_MODES:
+        raise ValueError(f"shading: expected one of {', '.join(SHADING_MODES)}, got {shading!r}")
+    return render_with(engine, load_scene(scene), shading=shading, local_only=local_only, threads=threads,
+                       progress=progress, **options)
+
+
+def as_scene(x) -> Scene | None:
+    """A Scene, or a built-in scene name / ``.toml`` path loaded as one; None for images and EXR paths."""
+    if isinstance(x, Scene):
+        return x
+    if isinstance(x, (str, Path)) and not str(x).lower().endswith(".exr"):
+        return load_scene(x)
+    return None
+
+
+def compare(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
+            store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
+            with_flip: bool = True) -> ComparisonResult:
+    """Judge ``test`` against ``reference``: the verdict, the metrics and where the error is, as data.
+
+    Parameters
+    ----------
+    test : RenderResult, RenderImage, EXR path or (H, W, 3) linear float array
+    reference : Scene, scene name or ``.toml`` path, or an image of the same kinds as ``test``
+        A scene means its ray-traced reference, like for like (without shadow rays when the
+        test casts none), from the reference store ``store`` (rendered and stored when missing).
+    shading : str, optional
+        The test's shading mode (tolerances, attribution); read from a RenderResult by default.
+    scene : Scene, optional
+        When ``reference`` is an image: its ``[validation]`` tolerances and edge attribution.
+    tolerances : Tolerances or dict, optional
+        Over the scene's and the defaults (``fail``, ``failpercent``, ``hardfail``, ``flip``,
+        ``nonnegative``).
+    update : bool
+        Re-render and rewrite a stale stored reference.
+    """
+    return compare_detailed(test, reference, shading=shading, scene=scene, tolerances=tolerances, store=store,
+                            update=update, labels=labels, with_flip=with_flip)[0]
+
+
+def compare_detailed(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
+                     store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
+                     with_flip: bool = True):
+    """:func:`compare`, also returning the reference image and how each reference was obtained.
+
+    Returns
+    -------
+    comparison : ComparisonResult
+    reference : RenderImage
+    records : list of ReferenceRecord (empty when ``reference`` was an image)
+    """
+    from shadecheck.validation.comparison.compare import as_inputs
+    from shadecheck.validation.comparison.compare import compare as compare_images
+    from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
+
+    if isinstance(test, RenderResult):
+        shading = shading or (test.settings or {}).get("shading")
+    target = as_scene(reference)
+    labels = {"shading": shading, **(labels or {})}
+    if target is not None:
+        options = SuiteOptions(store=str(store), update=update, with_flip=with_flip)
+        return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
+                                  labels=labels)
+    ref = as_inputs(reference, "reference")
+    result = compare_images(test, ref, scene=scene, shading=shading, tolerances=tolerances, labels=labels,
+                            with_flip=with_flip)
+    return result, ref.image, []
+
+
+@dataclass
+class ValidationRun:
+    """The outcome of :func:`validate`.
+
+    Attributes
+    ----------
+    results : list of TaskResult, one per (scene, engine, shading), in task order
+    crosschecks : list of CrosscheckOutcome (``crosscheck=True``)
+    costs : list of CostResult (``cost=True``)
+    summary : dict, what ``summary.json`` and ``validate --json`` hold
+    report : Path or None, the report's ``index.html``
+    notes : list of str, what the run said about its references and sweeps
+    """
+
+    results: list[TaskResult]
+    crosschecks: list = field(default_factory=list)
+    costs: list = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+    report: Path | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every comparison that could run passed (and one ran), else 1."""
+        from shadecheck.validation.suite.runner import exit_code
+
+        return exit_code(self.results, self.crosschecks)
+
+    @property
+    def passed(self) -> bool:
+        return self.exit_code == 0
+
+
+def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[str] = DEFAULT_ENGINES,
+             shadings: Iterable[str] = SHADING_MODES, overrides: dict | None = None, hard: bool = False,
+             store: str | Path = DEFAULT_STORE, update: bool = False, report: str | Path | None = None,
+             workers: int | None = 1, scheduler: str | None = None, threads: int | None = None,
+             crosscheck: bool = False, crosscheck_spp: int | None = None, cost: bool = False,
+             cost_quick: bool = False, show_progress: bool = False, log: Callable[[str], None] | None = None,
+             on_result: Callable[[TaskResult], None] | None = None, on_crosscheck=None, on_cost=None,
+             options: dict | None = None) -> ValidationRun:
+    """Judge every (scene, engine, shading) against its ray-traced reference; optionally write the report.
+
+    Parameters
+    ----------
+    scenes : scene paths or built-in names (default: the built-in library; ``hard`` adds hard cases)
+    engines, shadings : the engines under test and their modes
+    overrides : dict, keyword arguments of :meth:`Scene.with_overrides` for every scene
+    store : the reference store folder; ``update`` rewrites stale references
+    report : folder for ``index.html``, ``summary.json`` and images (None: no report)
+    workers, scheduler : local worker processes (1: this process) or a Dask scheduler address
+    crosscheck, cost : also cross-check each scene against Mitsuba / sweep its accuracy-versus-time knobs
+    log, on_result, on_crosscheck, on_cost : callbacks as lines, results, cross-checks and sweeps arrive
+    options : dict, recorded in the summary as the options the run was given
+
+    Raises
+    ------
+    SceneError
+        A scene file or its ``[validation]`` table is bad (before anything renders).
+    ValueError
+        An unknown engine or shading mode.
+    ExecutorError
+        The scheduler cannot be reached.
+    """
+    from shadecheck.scenes.loader import builtin_names
+    from shadecheck.validation.comparison.tolerances import scene_tables
+    from shadecheck.validation.engines import engine_names
+    from shadecheck.validation.parallel.distributed import run_tasks
+    from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
+
+    start = time.perf_counter()
+    engines, shadings = list(engines), list(shadings)
+    known = engine_names()
+    for e in engines:
+        if e not in known:
+            raise ValueError(f"unknown engine {e!r} (expected one of: {', '.join(known)})")
+    for s in shadings:
+        if s not in SHADING_MODES:
+            raise ValueError(f"unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
+    scene_args = [str(s) for s in scenes] if scenes else builtin_names(include_hard=hard)
+    overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
+    for arg in scene_args:  # bad input fails here, before anything is rendered
+        scene_tables(load_scene(arg, **overrides))
+    notes: list[str] = []
+
+    def say(line: str) -> None:
+        notes.append(line)
+        if log is not None:
+            log(line)
+
+    tasks = make_tasks(scene_args, engines, shadings, overrides)
+    suite_options = SuiteOptions(store=str(store), update=update, threads=threads)
+    results = run_tasks(tasks, suite_options, workers=workers, scheduler=scheduler, log=say,
+                        show_progress=show_progress, on_result=on_result)
+    crosschecks = []
+    for arg in scene_args if crosscheck else ():
+        outcome = run_crosscheck(arg, spp=crosscheck_spp, overrides=overrides)
+        crosschecks.append(outcome)
+        if on_crosscheck is not None:
+            on_crosscheck(outcome)
+    costs = _cost_sweeps(scene_args, report, cost_quick, threads, say, on_cost) if cost else []
+    seconds = time.perf_counter() - start
+    data = summary(results, crosschecks, seconds=seconds, store=store, options=options)
+    data["costs"] = [c.to_dict() for c in costs]
+    run = ValidationRun(results, crosschecks, costs, data, None, notes)
+    if report is not None:
+        from shadecheck.validation.report.html import write_report
+
+        run.report = write_report(report, results, crosschecks, data=data, notes=notes, costs=costs)
+    return run
+
+
+def _cost_sweeps(scene_args, report, quick, threads, say, on_cost) -> list:
+    """One accuracy-versus-time sweep per scene, plots beside the report; one that cannot run is a note."""
+    import tempfile
+
+    from shadecheck.validation.performance.cost import run_cost
+
+    base = Path(report) if report is not None else Path(tempfile.mkdtemp(prefix="shadecheck-cost-"))
+    out = []
+    for arg in scene_args:
+        scene = load_scene(arg)
+        folder = base / "cost" / scene.name.replace("/", "_")
+        try:
+            result = run_cost(scene, quick=quick, out_dir=folder, threads=threads)
+        except Exception as exc:  # a missing optional engine or a crash in one knob must not hide the rest
+            say(f"cost {scene.name}: not measured ({type(exc).__name__}: {exc})")
+            continue
+        if on_cost is not None:
+            on_cost(result)
+        out.append(result)
+    return out

@@ -1,0 +1,29 @@
+"""``shadecheck bench``: the performance table, every row a ratio against a baseline measured in the same run."""
+
+from __future__ import annotations
+
+import json
+
+
+def register(sub) -> None:
+    from shadecheck.validation.cli.options import positive_int
+
+    p = sub.add_parser("bench", help="performance table: each row against its baseline and target",
+                       description="Measure the ray tracer against raw embreex, thread scaling, time per ray "
+                                   "against triangle count and resolution, the software rasterizer against "
+                                   "GL, peak memory, and the project against Mitsuba at equal error.")
+    p.add_argument("--quick", action="store_true", help="reduced sizes: seconds instead of minutes")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--threads", type=positive_int, default=None, help="threads for the timed renders (default: 2 or fewer cores)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from shadecheck.validation.performance.bench import format_table, run_bench, to_dict
+
+    rows = run_bench(quick=args.quick, threads=args.threads)
+    if args.json:
+        print(json.dumps(to_dict(rows, args.quick), sort_keys=True))
+    else:
+        print(format_table(rows, args.quick))
+    return 0

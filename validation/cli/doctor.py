@@ -1,0 +1,66 @@
+"""``shadecheck doctor``: which optional parts work on this machine.
+
+Each check is a function returning ``(ok, detail)``; optional modules add theirs to
+``CHECKS``. A check never crashes the command: an exception becomes a failed line.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Callable
+
+
+def check_embree() -> tuple[bool, str]:
+    import numpy as np
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+
+    scene = rtcore_scene.EmbreeScene()
+    TriangleMesh(scene, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32), np.array([[0, 1, 2]], np.int32))
+    hit = scene.run(np.array([[0.2, 0.2, 1]], np.float32), np.array([[0, 0, -1]], np.float32))
+    import embreex
+
+    return bool(hit[0] == 0), f"embreex {getattr(embreex, '__version__', '?')}: a test ray hit its triangle"
+
+
+def _optional(module: str, func: str) -> Callable[[], tuple[bool, str]]:
+    def check():
+        import importlib
+
+        return getattr(importlib.import_module(module), func)()
+
+    return check
+
+
+CHECKS: dict[str, Callable[[], tuple[bool, str]]] = {
+    "embree": check_embree,
+    "opengl-egl": _optional("shadecheck.raster.gl_context", "probe"),
+    "mitsuba": _optional("shadecheck.validation.groundtruth.mitsuba_variant", "probe"),
+}
+
+
+def run_checks() -> dict[str, dict]:
+    out = {}
+    for name, check in CHECKS.items():
+        try:
+            ok, detail = check()
+        except Exception as exc:  # a probe's failure is information, not a crash
+            ok, detail = False, f"{type(exc).__name__}: {exc}"
+        out[name] = {"ok": bool(ok), "detail": detail}
+    return out
+
+
+def register(sub) -> None:
+    p = sub.add_parser("doctor", help="say which optional parts (Embree, EGL/OpenGL, Mitsuba) work here")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    results = run_checks()
+    if args.json:
+        print(json.dumps(results, sort_keys=True))
+    else:
+        for name, r in results.items():
+            print(f"{'ok  ' if r['ok'] else 'MISSING'} {name:<11} {r['detail']}")
+    return 0 if results["embree"]["ok"] else 1

@@ -1,0 +1,74 @@
+"""The ``shadecheck`` command line: one module per subcommand beside this one.
+
+Bad input exits with status 2 and one line ``FILE: FIELD: MESSAGE`` on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+import threading
+
+from shadecheck.scenes.errors import SceneError
+
+from shadecheck.shading.engine import EngineUnavailable
+from shadecheck.validation.cli.options import UsageError
+
+# Subcommand modules, each with ``register(subparsers)`` setting ``func(args) -> int``.
+COMMANDS = ["render", "scenes", "doctor", "crosscheck", "references", "cost", "validate", "bench"]
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C: every atomic
+    write in progress removes its temporary file and no partial output is left."""
+
+
+def _terminate(signum, frame):
+    raise Terminated()
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a bad option is one line on stderr (exit 2), like every other bad input."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(
+        prog="shadecheck", description="Ray-traced reference images that validate rasterized Phong shading.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"shadecheck.validation.cli.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if in_main_thread else None
+    try:
+        return int(args.func(args) or 0)
+    except SceneError as exc:
+        print(f"shadecheck: {exc}", file=sys.stderr)
+        return 2
+    except (UsageError, EngineUnavailable) as exc:
+        print(f"shadecheck: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an unwritable output folder, a full disk: the user's to fix, not a crash
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"shadecheck: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("shadecheck: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print("shadecheck: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
+

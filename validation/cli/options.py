@@ -1,0 +1,77 @@
+"""Command-line options that several subcommands share, and the one-line usage error.
+
+Kept free of heavy imports: every subcommand's parser is built from it at start-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+class UsageError(Exception):
+    """A bad command-line value; printed as one line, exit status 2."""
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer ≥ 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def add_scene_overrides(p) -> None:
+    """The options that override a scene's render settings (shared by several commands)."""
+    p.add_argument("--spp", type=positive_int, help="primary rays per pixel (1 = exactly the pixel centre)")
+    p.add_argument("--area-samples", type=positive_int, help="samples per shaded point for every area light")
+    p.add_argument("--area-estimator", choices=("sampled", "analytic"), help="area-light diffuse estimator")
+    p.add_argument("--seed", type=int, help="random seed")
+    p.add_argument("--width", type=positive_int, help="image width in pixels")
+    p.add_argument("--height", type=positive_int, help="image height in pixels")
+    p.add_argument("--no-shadows", action="store_true", help="cast no shadow rays (local illumination)")
+
+
+def scene_overrides(args) -> dict:
+    """The override options that were given, as keyword arguments of :meth:`Scene.with_overrides`."""
+    values = {
+        "width": args.width, "height": args.height, "spp": args.spp, "seed": args.seed,
+        "area_samples": args.area_samples, "area_estimator": args.area_estimator,
+        "shadows": False if args.no_shadows else None,
+    }
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def load_overridden(arg: str, overrides: dict):
+    """Load the scene ``arg`` with ``overrides`` applied and its resolution checked."""
+    from shadecheck.scenes.loader import check_resolution, load_scene
+
+    scene = load_scene(arg).with_overrides(**overrides)
+    check_resolution("command line", "--width/--height", scene.camera.width, scene.camera.height)
+    return scene
+
+
+def scene_from_args(args):
+    """Load ``args.scene`` and apply the override options."""
+    return load_overridden(args.scene, scene_overrides(args))
+
+
+def add_parallel_options(parser: argparse.ArgumentParser) -> None:
+    """``--workers N`` / ``--scheduler ADDRESS`` (mutually exclusive) for any command that runs a suite."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=positive_int, metavar="N",
+                       help="local worker processes (default: the number of cores)")
+    group.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
+
+
+def executor_from_args(args):
+    """The executor ``--workers`` / ``--scheduler`` ask for; a bad scheduler is a usage error."""
+    from shadecheck.validation.parallel.executors import ExecutorError, make_executor
+
+    try:
+        return make_executor(getattr(args, "workers", None), getattr(args, "scheduler", None))
+    except ExecutorError as exc:
+        raise UsageError(f"--scheduler: {exc}") from None

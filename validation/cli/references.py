@@ -1,0 +1,108 @@
+"""``shadecheck references``: render every missing (with ``--update`` also every stale) reference into the store.
+
+The work is spread over a local process pool (``--workers N``) or a Dask cluster
+(``--scheduler ADDRESS``): one job per (scene, variant), big references cut into tiles. Each
+reference is written to the store (atomically, by this process) the moment it is complete, so
+Ctrl-C or a failing scene never costs the references that already finished.
+
+The work itself is :func:`shadecheck.validation.parallel.references.fill_references`, which
+``validate`` also runs first.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from shadecheck.scenes.model import Scene
+from shadecheck.validation.parallel.references import ReferenceRow, fill_references, variants_for
+from shadecheck.validation.suite.store import ReferenceStore
+
+DEFAULT_STORE = "references"
+
+
+def load_scenes(args) -> tuple[list[tuple[str, Scene]], list[ReferenceRow]]:
+    """The scenes named on the command line (default: every built-in one) with the overrides applied.
+
+    A scene that cannot be loaded becomes an error row instead of stopping the others.
+    """
+    from shadecheck.scenes.errors import SceneError
+    from shadecheck.scenes.loader import builtin_names, check_resolution, load_scene
+
+    scenes, errors = [], []
+    for arg in args.scenes or builtin_names():
+        try:
+            scene = load_scene(arg).with_overrides(
+                width=args.width, height=args.height, spp=args.spp, seed=args.seed,
+                area_samples=args.area_samples, area_estimator=args.area_estimator,
+                shadows=False if args.no_shadows else None)
+            check_resolution("command line", "--width/--height", scene.camera.width, scene.camera.height)
+        except SceneError as exc:
+            errors.append(ReferenceRow(arg, "-", "error", message=str(exc)))
+            continue
+        scenes.append((arg, scene))
+    return scenes, errors
+
+
+def register(sub) -> None:
+    from shadecheck.validation.cli.options import add_parallel_options, add_scene_overrides
+
+    p = sub.add_parser(
+        "references", help="render every missing (or, with --update, stale) reference into the store",
+        description="Render the ray-traced references of SCENE ... (default: every built-in scene) that the "
+                    "store lacks, on local worker processes or a Dask cluster. Finished references are "
+                    "stored as they arrive, so an interrupted run loses none of them.")
+    p.add_argument("scenes", nargs="*", metavar="SCENE", help="scene files or built-in scene names")
+    p.add_argument("--store", default=DEFAULT_STORE, metavar="DIR",
+                   help=f"reference store folder (default: ./{DEFAULT_STORE})")
+    p.add_argument("--update", action="store_true", help="also re-render and rewrite stale references")
+    add_parallel_options(p)
+    add_scene_overrides(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object with every row")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from shadecheck.validation.cli.options import executor_from_args
+    from shadecheck.validation.progress import progress_bar
+
+    start = time.perf_counter()
+    store = ReferenceStore(args.store)
+    scenes, rows = load_scenes(args)
+    quiet = args.json
+
+    def show(row):
+        if not quiet:
+            what = row.scene if row.variant == "-" else f"{row.scene}/{row.variant}"
+            print(f"{row.state:>8}  {what}: {row.message}", flush=True)
+
+    for row in rows:
+        show(row)
+    interrupted = False
+    with executor_from_args(args) as executor:
+        total = sum(s.camera.width * s.camera.height * len(variants_for(s)) for _, s in scenes)
+        try:
+            with progress_bar(total, "references") as advance:
+                rows += fill_references(scenes, store, executor, update=args.update, on_row=show,
+                                        progress=advance)
+        except KeyboardInterrupt as exc:
+            rows += getattr(exc, "rows", [])
+            interrupted = True
+        name = executor.name
+    seconds = time.perf_counter() - start
+    counts = {s: sum(r.state == s for r in rows) for s in ("rendered", "current", "stale", "error")}
+    if interrupted:  # what was asked for and never came back
+        counts["unfinished"] = sum(len(variants_for(s)) for _, s in scenes) - sum(r.variant != "-" for r in rows)
+    summary = {"store": str(store.root), "executor": name, "seconds": seconds, "interrupted": interrupted,
+               "counts": counts, "rows": [r.to_dict() for r in rows]}
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+    else:
+        line = ", ".join(f"{n} {s}" for s, n in counts.items() if n) or "nothing to do"
+        print(f"references: {line} in {seconds:.2f} s on {name}; store {store.root}")
+    if interrupted:
+        print(f"shadecheck: interrupted; the {counts['rendered']} references rendered so far are stored, "
+              f"{counts['unfinished']} unfinished (run the same command again to finish them)", file=sys.stderr)
+        return 130
+    return 1 if counts["error"] else 0

@@ -1,0 +1,57 @@
+"""``shadecheck render``: render one scene with one engine to EXR (all layers) or PNG."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from shadecheck.validation.engines import SHADING_MODES, engine_names, render_with
+from shadecheck.validation.cli.options import UsageError, add_scene_overrides, positive_int, scene_from_args
+from shadecheck.validation.progress import progress_bar
+
+
+def register(sub) -> None:
+    p = sub.add_parser("render", help="render a scene to EXR (all layers, HDR) or a PNG preview",
+                       description="Render SCENE (a .toml path or a built-in scene name).")
+    p.add_argument("scene", help="scene file or built-in scene name")
+    p.add_argument("-o", "--output", required=True, help="output path ending in .exr or .png")
+    p.add_argument("--engine", default="raytrace", help="raytrace (default), raster, gl or mitsuba")
+    p.add_argument("--shading", choices=SHADING_MODES, help="rasterizer shading mode (default phong)")
+    p.add_argument("--threads", type=positive_int, help="worker threads (default: all cores)")
+    add_scene_overrides(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object describing the render")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    out = Path(args.output)
+    if out.suffix.lower() not in (".exr", ".png"):
+        raise UsageError(f"--output: expected a path ending in .exr or .png, got {args.output!r}")
+    if args.engine not in engine_names():
+        raise UsageError(f"--engine: expected one of {', '.join(engine_names())}, got {args.engine!r}")
+    scene = scene_from_args(args)
+    start = time.perf_counter()
+    with progress_bar(scene.camera.width * scene.camera.height, f"render {scene.name}") as advance:
+        result = render_with(args.engine, scene, shading=args.shading, threads=args.threads, progress=advance)
+    saved = result.save(out)
+    seconds = time.perf_counter() - start
+    summary = {
+        "output": saved["output"], "engine": result.engine, "scene": result.scene,
+        "seconds": seconds, "plan": result.plan, "stats": result.stats, "settings": result.settings,
+        "notes": result.notes,
+    }
+    if args.json:
+        print(json.dumps(summary, indent=None, sort_keys=True))
+    else:
+        msg = (f"{result.engine}: {scene.name} → {saved['output']} in {seconds:.2f} s "
+               f"({result.stats.get('primary_rays', 0)} primary rays, {result.stats.get('shadow_rays', 0)} shadow rays)")
+        if "overflow_pixels" in saved:
+            msg += f"; {saved['overflow_pixels']} pixels overflowed 1.0 and were clamped in the PNG"
+        print(msg)
+    # Notes say what was repaired or approximated (dropped triangles, fixed normals): warnings,
+    # on stderr so that --json output stays one clean JSON object.
+    for note in result.notes:
+        print(f"shadecheck: warning: {note}", file=sys.stderr)
+    return 0

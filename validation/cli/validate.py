@@ -1,0 +1,141 @@
+"""``shadecheck validate``: judge the rasterizers against the ray-traced reference and write the report.
+
+With no scene it runs the whole built-in library with the engines ``raster`` and ``gl`` in
+every shading mode. Exit status: 0 when every comparison that could run passed, 1 when any
+failed or crashed (or none could run at all), 2 on bad input (unknown engine or mode, a bad
+scene file or ``[validation]`` value) — before anything is rendered.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from shadecheck.validation.suite.runner import DEFAULT_ENGINES, DEFAULT_SHADINGS
+
+DEFAULT_REPORT = "report"
+DEFAULT_STORE = "references"
+
+
+def _names(text: str, option: str) -> list[str]:
+    from shadecheck.validation.cli.options import UsageError
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise UsageError(f"{option}: expected a comma-separated list, got {text!r}")
+    return list(dict.fromkeys(names))  # keep order, drop repeats
+
+
+def register(sub) -> None:
+    from shadecheck.validation.cli.options import add_parallel_options, add_scene_overrides, positive_int
+
+    p = sub.add_parser(
+        "validate", help="compare the rasterizers with the ray-traced reference; write an HTML report",
+        description="Render SCENE ... (default: every built-in scene) with each engine and shading mode, "
+                    "compare with the ray-traced reference rendered with the effects the engine simulates "
+                    "(no shadow rays for a rasterizer) and write DIR/index.html and DIR/summary.json. "
+                    "Exit 0 when every comparison passes, 1 when any fails, 2 on bad input.")
+    p.add_argument("scenes", nargs="*", metavar="SCENE", help="scene files or built-in scene names")
+    p.add_argument("--engines", default=",".join(DEFAULT_ENGINES),
+                   help=f"comma-separated engines under test (default: {','.join(DEFAULT_ENGINES)})")
+    p.add_argument("--shading", default=",".join(DEFAULT_SHADINGS),
+                   help=f"comma-separated shading modes (default: {','.join(DEFAULT_SHADINGS)})")
+    p.add_argument("--report", default=DEFAULT_REPORT, metavar="DIR",
+                   help=f"report folder: index.html, summary.json, images/ (default: ./{DEFAULT_REPORT})")
+    p.add_argument("--no-report", action="store_true", help="write no report folder")
+    p.add_argument("--store", default=DEFAULT_STORE, metavar="DIR",
+                   help=f"reference store folder (default: ./{DEFAULT_STORE})")
+    p.add_argument("--update", action="store_true",
+                   help="rewrite stale references in the store (missing ones are always stored)")
+    p.add_argument("--hard", action="store_true", help="with no SCENE: include the hard-case library")
+    p.add_argument("--crosscheck", action="store_true",
+                   help="also cross-check each scene's diffuse term against Mitsuba (into the report)")
+    p.add_argument("--crosscheck-spp", type=positive_int, metavar="N",
+                   help="Mitsuba samples per pixel for --crosscheck (default: the cross-check's own)")
+    p.add_argument("--cost", action="store_true",
+                   help="also sweep each scene's accuracy-versus-time knobs (shadecheck cost) into the report")
+    p.add_argument("--cost-quick", action="store_true", help="with --cost: the short sweep on a tiny image")
+    p.add_argument("--threads", type=positive_int, help="render threads (default: all cores)")
+    add_parallel_options(p)  # --workers N / --scheduler ADDRESS (validation.parallel.distributed)
+    add_scene_overrides(p)
+    p.add_argument("--json", action="store_true", help="print the summary (as in summary.json) on stdout")
+    p.set_defaults(func=run)
+
+
+def _check_inputs(args):
+    """Everything that makes the run bad input, checked before anything renders."""
+    from shadecheck.scenes.loader import builtin_names
+    from shadecheck.validation.cli.options import UsageError, load_overridden, scene_overrides
+    from shadecheck.validation.comparison.tolerances import scene_tables
+    from shadecheck.validation.engines import SHADING_MODES, engine_names
+
+    engines = _names(args.engines, "--engines")
+    known = engine_names()
+    for e in engines:
+        if e not in known:
+            raise UsageError(f"--engines: unknown engine {e!r} (expected one of: {', '.join(known)})")
+    shadings = _names(args.shading, "--shading")
+    for s in shadings:
+        if s not in SHADING_MODES:
+            raise UsageError(f"--shading: unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
+    scene_args = list(args.scenes) or builtin_names(include_hard=args.hard)
+    overrides = scene_overrides(args)
+    for arg in scene_args:
+        scene_tables(load_overridden(arg, overrides))  # a bad scene or [validation] value → exit 2, naming the field
+    return scene_args, engines, shadings, overrides
+
+
+def _line(r) -> str:
+    t = r.task
+    head = f"{r.status.upper():<11} {r.scene_name or t.scene:<10} {t.engine:<8} {t.shading or '-':<8}"
+    return f"{head} {r.message}"
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from shadecheck.validation.api import validate
+    from shadecheck.validation.cli.cost import format_table
+    from shadecheck.validation.cli.options import UsageError
+    from shadecheck.validation.parallel.executors import ExecutorError
+
+    scene_args, engines, shadings, overrides = _check_inputs(args)
+
+    def log(line: str) -> None:
+        tqdm.write(line, file=sys.stderr)  # above the progress bar, never on stdout
+
+    def show(result) -> None:
+        if not args.json:
+            tqdm.write(_line(result), file=sys.stdout)
+
+    def show_crosscheck(outcome) -> None:
+        if not args.json:
+            print(f"{outcome.status.upper():<11} {outcome.scene:<10} crosscheck        {outcome.message}")
+
+    def show_cost(result) -> None:
+        if not args.json:
+            print(f"cost {result.scene}:\n{format_table(result)}")
+
+    given = {k: v for k, v in vars(args).items() if k not in ("func", "command") and v not in (None, False, [])}
+    try:
+        run = validate(scene_args, engines=engines, shadings=shadings, overrides=overrides, store=args.store,
+                       update=args.update, report=None if args.no_report else args.report, workers=args.workers,
+                       scheduler=args.scheduler, threads=args.threads, crosscheck=args.crosscheck,
+                       crosscheck_spp=args.crosscheck_spp, cost=args.cost, cost_quick=args.cost_quick,
+                       show_progress=True, log=log, on_result=show, on_crosscheck=show_crosscheck,
+                       on_cost=show_cost, options=given)
+    except ExecutorError as exc:
+        raise UsageError(f"--scheduler: {exc}") from None
+    data = run.summary
+    if args.json:
+        print(json.dumps(data, sort_keys=True, allow_nan=False))
+    else:
+        c = data["counts"]
+        n = len(run.results)
+        tail = f"; report: {run.report}" if run.report else ""
+        print(f"{n} comparison{'' if n == 1 else 's'}: {c['pass']} pass, {c['fail']} fail, {c['unavailable']} "
+              f"unavailable, {c['error']} error in {data['seconds']:.1f} s{tail}")
+        if not c["pass"] and not c["fail"] and not c["error"]:
+            print("no comparison could run (every engine is unavailable here): see `shadecheck doctor`")
+    return run.exit_code

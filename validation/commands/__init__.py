@@ -1,1 +1,0 @@
-"""Subcommands of the ``shadecheck`` CLI, one module each."""

@@ -1,0 +1,1 @@
+"""The comparison core: metrics, two-stage tolerances, error attribution and ``compare``."""

@@ -1,0 +1,338 @@
+"""``compare(test, reference)``: one test image judged against its reference, as data.
+
+The result holds every metric for the beauty and for each term layer (ambient, diffuse,
+specular), the verdict under two-stage tolerances with the reasons, the attribution of
+the error to interior / silhouette-edge / shadowed pixels, and — when the full reference
+with shadows is given too — the error that missing shadows *would* cause, as its own line
+that never enters the verdict. Nothing here prints: reports, the CLI and the pytest
+plugin present the result.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from shadecheck.shading.image_io import RenderImage, read_exr
+
+from shadecheck.validation.comparison.attribution import (
+    REGIONS,
+    TERMS,
+    Attribution,
+    attribute,
+    edge_mask,
+    pixel_center_hits,
+    region_masks,
+    shadow_mask,
+    term_error_maps,
+)
+from shadecheck.validation.comparison.metrics import ImageMetrics, image_metrics, json_number
+from shadecheck.validation.comparison.tolerances import Tolerances, tolerances_for
+
+# Region codes of ComparisonResult.region_map (the report colours them).
+REGION_CODES = {name: code for code, name in enumerate(("background", "interior", "edge", "shadowed"))}
+
+
+class ComparisonError(ValueError):
+    """The two images cannot be compared (different sizes, unreadable file, wrong shape)."""
+
+
+@dataclass
+class Inputs:
+    """A test or reference image as compare() sees it."""
+
+    image: RenderImage
+    alpha: np.ndarray | None  # None: coverage unknown (a bare RGB array)
+    has_layers: bool  # False: only the beauty is meaningful
+    metadata: dict
+    label: str
+
+
+def as_inputs(x, what: str) -> Inputs:
+    """Accept a RenderResult, a RenderImage, an EXR path or an (H, W, 3) array (or Inputs, unchanged)."""
+    from shadecheck.shading.result import RenderResult
+
+    if isinstance(x, Inputs):
+        return x
+    if isinstance(x, RenderResult):
+        return Inputs(x.image, x.image.alpha, True, x.metadata(), f"{x.engine} render of {x.scene}")
+    if isinstance(x, RenderImage):
+        return Inputs(x, x.alpha, True, {}, what)
+    if isinstance(x, (str, Path)):
+        try:
+            image, meta = read_exr(x)
+        except Exception as exc:  # OpenEXR raises plain exceptions for missing/corrupt files
+            raise ComparisonError(f"{what}: cannot read {x}: {exc}") from None
+        # Layers are only trustworthy in files this project wrote (others read back as zeros),
+        # and not in a baseline written from a bare RGB array ("layers": false).
+        return Inputs(image, image.alpha, bool(meta) and bool(meta.get("layers", True)), meta, str(x))
+    arr = np.asarray(x)
+    if arr.ndim != 3 or arr.shape[-1] != 3:
+        raise ComparisonError(f"{what}: expected a RenderResult, RenderImage, EXR path or (H, W, 3) array, "
+                              f"got {type(x).__name__} of shape {getattr(arr, 'shape', '?')}")
+    arr = arr.astype(np.float32)
+    zeros = np.zeros_like(arr)
+    image = RenderImage(arr, zeros, zeros, zeros, np.ones(arr.shape[:2], np.float32))
+    return Inputs(image, None, False, {}, what)
+
+
+@dataclass
+class ShadowEffect:
+    """What the shadows a rasterizer does not simulate would cost: full reference vs local one.
+
+    Reported beside the verdict, never in it.
+
+    Attributes
+    ----------
+    shadowed_pixels : int, pixels the shadow rays darkened
+    shadowed_percent : float
+    rmse, max_abs : float, between the two references
+    pixels_over_fail, percent_over_fail : int, float, at the comparison's ``fail`` threshold
+    """
+
+    shadowed_pixels: int
+    shadowed_percent: float
+    rmse: float
+    max_abs: float
+    pixels_over_fail: int
+    percent_over_fail: float
+
+    def to_dict(self) -> dict:
+        return {k: json_number(v) for k, v in asdict(self).items()}
+
+    def describe(self) -> str:
+        if not self.shadowed_pixels:
+            return "no pixel is in shadow: missing shadows cost nothing here"
+        return (f"missing shadows would add: {self.shadowed_percent:.2f} % of pixels shadowed, "
+                f"{self.percent_over_fail:.2f} % over fail, RMSE {self.rmse:.4g}, max {self.max_abs:.3g} "
+                f"(not part of the verdict: the rasterizer is judged against the reference without shadows)")
+
+
+@dataclass
+class ComparisonResult:
+    """One test image against its reference.
+
+    Attributes
+    ----------
+    passed : bool
+    failures : list of str, why it failed (empty when it passed)
+    beauty : ImageMetrics
+    terms : dict, term → ImageMetrics (only when both inputs have the layers)
+    tolerances : Tolerances
+    attribution : Attribution
+    shadow_effect : ShadowEffect or None, when a full reference was given
+    reference_has_shadows : bool, whether the reference itself was rendered with shadow rays
+    width, height : int
+    seconds : float, time the comparison took
+    labels : dict, free-form context (scene, engine, shading, reference path)
+    error_map : (H, W) float32, beauty threshold error (not in ``to_dict``)
+    flip_map : (H, W) float32 or None, FLIP error (not in ``to_dict``)
+    region_map : (H, W) uint8, :data:`REGION_CODES` (not in ``to_dict``)
+    """
+
+    passed: bool
+    failures: list[str]
+    beauty: ImageMetrics
+    terms: dict[str, ImageMetrics]
+    tolerances: Tolerances
+    attribution: Attribution
+    shadow_effect: ShadowEffect | None
+    reference_has_shadows: bool
+    width: int
+    height: int
+    seconds: float
+    labels: dict = field(default_factory=dict)
+    error_map: np.ndarray | None = field(default=None, repr=False)
+    flip_map: np.ndarray | None = field(default=None, repr=False)
+    region_map: np.ndarray | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        """Everything but the arrays, JSON-ready."""
+        return {
+            "passed": self.passed, "failures": list(self.failures),
+            "beauty": self.beauty.to_dict(),
+            "terms": {k: v.to_dict() for k, v in self.terms.items()},
+            "tolerances": self.tolerances.to_dict(),
+            "attribution": self.attribution.to_dict(),
+            "shadow_effect": self.shadow_effect.to_dict() if self.shadow_effect else None,
+            "reference_has_shadows": self.reference_has_shadows,
+            "width": self.width, "height": self.height, "seconds": self.seconds,
+            "labels": dict(self.labels),
+        }
+
+    def summary(self, with_cause: bool = True) -> str:
+        """One line: verdict, the numbers that decided it, and (``with_cause``) the attributed cause."""
+        b = self.beauty
+        head = "PASS" if self.passed else "FAIL"
+        flip = f", FLIP {b.flip_mean:.4f}" if b.flip_mean is not None else ""
+        psnr = "∞" if b.psnr == float("inf") else f"{b.psnr:.1f}"
+        line = (f"{head}: {b.percent_over_fail:.3g} % of pixels over fail {self.tolerances.fail:g} "
+                f"(allowed {self.tolerances.failpercent:g} %), max error {b.max_error:.3g} "
+                f"(hardfail {self.tolerances.hardfail:g}), RMSE {b.rmse:.3g}, PSNR {psnr} dB{flip}")
+        if with_cause and self.attribution.significant:
+            line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
+        return line
+
+    def message(self) -> str:
+        """Several lines for a test failure: verdict reasons, metrics, per-term and per-region error."""
+        lines = [self.summary()]
+        lines += [f"  - {f}" for f in self.failures]
+        lines.append(f"  tolerances: {self.tolerances.describe()}")
+        for name, m in self.terms.items():
+            lines.append(f"  {name:<9} RMSE {m.rmse:.3g}, max {m.max_abs:.3g}, {m.percent_over_fail:.3g} % over fail"
+                         + (f", {m.negative_pixels} negative pixels" if m.negative_pixels else ""))
+        for name, r in self.attribution.regions.items():
+            if r.pixels:
+                lines.append(f"  {name:<10} {r.pixels} px, {100 * r.error_share:.1f} % of the error, "
+                             f"{r.failing_pixels} failing, RMSE {r.rmse:.3g}")
+        if self.attribution.worst.get("error"):
+            lines.append(f"  worst pixel: {describe_worst(self.attribution.worst)}")
+        if self.shadow_effect is not None:
+            lines.append(f"  shadows: {self.shadow_effect.describe()}")
+        return "\n".join(lines)
+
+
+def describe_worst(w: dict) -> str:
+    """``x 12, y 30 (edge): test [0.1, 0.2, 0.3] vs reference [...], error 0.41, mostly specular``."""
+    rgb = lambda v: "[" + ", ".join(f"{c:.3g}" for c in v) + "]"  # noqa: E731
+    term = f", mostly {w['term']}" if w.get("term") else ""
+    return (f"x {w['x']}, y {w['y']} ({w['region']}): test {rgb(w['test'])} vs reference {rgb(w['reference'])}, "
+            f"error {w['error']:.3g}{term}")
+
+
+def verdict(metrics: ImageMetrics, tol: Tolerances, terms: dict[str, ImageMetrics] | None = None) -> list[str]:
+    """The reasons a comparison fails under ``tol`` (empty: it passes).
+
+    ``metrics`` is the beauty's; ``terms`` the per-term metrics (checked for negative values).
+    """
+    reasons = []
+    if metrics.nonfinite_pixels:
+        reasons.append(f"{metrics.nonfinite_pixels} test pixels are NaN or inf")
+    if metrics.percent_over_fail > tol.failpercent:
+        reasons.append(f"{metrics.percent_over_fail:.3g} % of pixels ({metrics.pixels_over_fail}) have error "
+                       f"> fail {tol.fail:g}; at most {tol.failpercent:g} % allowed")
+    if metrics.max_error > tol.hardfail:
+        reasons.append(f"max error {metrics.max_error:.3g} > hardfail {tol.hardfail:g}")
+    if tol.flip is not None and metrics.flip_mean is not None and metrics.flip_mean > tol.flip:
+        reasons.append(f"mean FLIP {metrics.flip_mean:.4f} > {tol.flip:g}")
+    if tol.nonnegative:
+        for name, m in (terms or {}).items():
+            if m.negative_pixels:
+                reasons.append(f"{m.negative_pixels} pixels have negative {name} values "
+                               f"(no term of the Phong model can be negative)")
+        if not terms and metrics.negative_pixels:
+            reasons.append(f"{metrics.negative_pixels} pixels have negative values")
+    return reasons
+
+
+def _settings_have_shadows(meta: dict) -> bool:
+    shadows = (meta.get("settings") or {}).get("shadows")
+    return bool(shadows) and any(shadows)
+
+
+def compare(test, reference, *, tolerances: Tolerances | dict | None = None, scene=None,
+            shading: str | None = None, shadow_reference=None, local_reference=None,
+            object_ids: np.ndarray | None = None,
+            depth: np.ndarray | None = None, reference_has_shadows: bool | None = None,
+            with_flip: bool = True, flip_terms: bool = True, labels: dict | None = None) -> ComparisonResult:
+    """Judge ``test`` against ``reference``.
+
+    Parameters
+    ----------
+    test, reference : RenderResult, RenderImage, str or Path (EXR), or (H, W, 3) float array
+    tolerances : Tolerances or dict, optional
+        Default: :func:`validation.comparison.tolerances.tolerances_for` of ``scene`` and ``shading``
+        (a dict overrides individual fields of that).
+    scene : Scene, optional
+        Gives the tolerances its ``[validation]`` table sets and, when its camera matches
+        the image size, the objects at the pixel centres for the edge attribution.
+    shading : str, optional
+        The test's shading mode (tolerances, and the name of the interior cause).
+    shadow_reference : optional, same kinds as ``reference``
+        The reference *with* shadow rays, when ``reference`` is the local one: gives the
+        shadowed region and the separate :class:`ShadowEffect` line.
+    local_reference : optional, same kinds as ``reference``
+        The reference *without* shadow rays, when ``reference`` is the full one (comparing a
+        rasterizer with it is not like for like; this names the shadowed region so the
+        attribution can say so).
+    object_ids, depth : (H, W), optional
+        From :func:`validation.comparison.attribution.pixel_center_hits` (computed from ``scene`` if absent).
+    reference_has_shadows : bool, optional
+        Default: read from the reference's metadata (its settings' ``shadows``).
+    with_flip, flip_terms : bool
+        Compute FLIP for the beauty, and also for each term.
+    labels : dict, optional
+        Context copied into the result (scene, engine, shading, …).
+
+    Raises
+    ------
+    ComparisonError
+        Different image sizes, an unreadable file, an array of the wrong shape.
+    """
+    t0 = time.perf_counter()
+    t = as_inputs(test, "test")
+    r = as_inputs(reference, "reference")
+    if t.image.beauty.shape != r.image.beauty.shape:
+        th, tw = t.image.shape
+        rh, rw = r.image.shape
+        raise ComparisonError(f"test is {tw}×{th} pixels but the reference is {rw}×{rh}")
+    if shadow_reference is not None and local_reference is not None:
+        raise ComparisonError("give shadow_reference (reference is the local one) or local_reference "
+                              "(reference has shadows), not both")
+    s = as_inputs(shadow_reference, "shadow reference") if shadow_reference is not None else None
+    lo = as_inputs(local_reference, "local reference") if local_reference is not None else None
+    for extra in (s, lo):
+        if extra is not None and extra.image.beauty.shape != r.image.beauty.shape:
+            raise ComparisonError(f"the {extra.label} and the reference differ in size")
+    if isinstance(tolerances, Tolerances):
+        tol = tolerances
+    else:
+        tol = tolerances_for(scene, shading, overrides=tolerances)
+    if reference_has_shadows is None:
+        reference_has_shadows = _settings_have_shadows(r.metadata)
+
+    beauty, error, flip_map = image_metrics(t.image.beauty, r.image.beauty, tol.fail, with_flip=with_flip)
+    terms: dict[str, ImageMetrics] = {}
+    term_maps: dict[str, np.ndarray] = {}
+    negative = {}
+    if t.has_layers and r.has_layers:
+        term_maps = term_error_maps(t.image, r.image)
+        for name in TERMS:
+            terms[name], _, _ = image_metrics(t.image.layer(name), r.image.layer(name), tol.fail,
+                                              with_flip=with_flip and flip_terms, error=term_maps[name])
+            negative[name] = terms[name].negative_pixels
+
+    h, w = r.image.shape
+    if object_ids is None and scene is not None and (scene.camera.height, scene.camera.width) == (h, w):
+        object_ids, depth = pixel_center_hits(scene)
+    ref_alpha = r.alpha if r.alpha is not None else (t.alpha if t.alpha is not None else np.ones((h, w), np.float32))
+    test_alpha = t.alpha if r.alpha is not None else None
+    edges = edge_mask(ref_alpha, test_alpha, object_ids, depth)
+    shadowed = None
+    effect = None
+    if lo is not None:
+        shadowed = shadow_mask(lo.image, r.image)
+        reference_has_shadows = True
+    if s is not None:
+        shadowed = shadow_mask(r.image, s.image)
+        m, _, _ = image_metrics(s.image.beauty, r.image.beauty, tol.fail, with_flip=False)
+        effect = ShadowEffect(int(shadowed.sum()), 100.0 * float(shadowed.mean()), m.rmse, m.max_abs,
+                              m.pixels_over_fail, m.percent_over_fail)
+    masks = region_masks(ref_alpha, test_alpha, edges, shadowed)
+    attribution: Attribution = attribute(error, t.image.beauty, r.image.beauty, masks, tol.fail,
+                                         term_errors=term_maps, negative_pixels=negative, shading=shading,
+                                         reference_has_shadows=reference_has_shadows)
+    region_map = np.zeros((h, w), np.uint8)
+    for name in REGIONS:
+        region_map[masks[name]] = REGION_CODES[name]
+    failures = verdict(beauty, tol, terms)
+    return ComparisonResult(
+        passed=not failures, failures=failures, beauty=beauty, terms=terms, tolerances=tol,
+        attribution=attribution, shadow_effect=effect, reference_has_shadows=bool(reference_has_shadows),
+        width=w, height=h, seconds=time.perf_counter() - t0,
+        labels={"test": t.label, "reference": r.label, **(labels or {})},
+        error_map=error, flip_map=flip_map, region_map=region_map,
+    )

@@ -1,0 +1,249 @@
+"""Shadecheck's renders and validation suites as jobs on an :mod:`validation.parallel.executors` back end.
+
+:func:`render_all` makes one job per (scene, engine, setting), and ray-traced references big
+enough to matter are split into tiles (:mod:`raytrace.tiles`) that are assembled
+bit-identically; :func:`run_suite_on` / :func:`run_tasks` run ``validate``'s comparisons;
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import uuid
+from contextlib import closing
+from dataclasses import dataclass
+from typing import Any, Iterable, Iterator
+
+from shadecheck.scenes.model import AreaLight, Scene
+
+from shadecheck.validation.parallel.executors import MAX_ATTEMPTS, Executor, Job, Outcome, make_executor, worker_threads
+
+
+@dataclass(frozen=True, eq=False)  # hashable by identity: a Scene holds dicts
+class RenderRequest:
+    """One image to make: (scene with its settings applied, engine, shading, local_only)."""
+
+    key: str
+    scene: Scene
+    engine: str = "raytrace"
+    shading: str | None = None
+    local_only: bool = False
+
+
+def render_job(scene: Scene, engine: str, shading: str | None, local_only: bool):
+    """Worker side: one whole render with the named engine → RenderResult."""
+    from shadecheck.validation.engines import render_with
+
+    return render_with(engine, scene, shading=shading, local_only=local_only, threads=worker_threads())
+
+
+def tile_job(scene: Scene, index: int, count: int, local_only: bool):
+    """Worker side: one tile of a ray-traced reference → :class:`raytrace.tiles.Tile`."""
+    from shadecheck.raytrace.tiles import render_tile
+
+    return render_tile(scene, index, count, local_only=local_only, threads=worker_threads())
+
+
+def work_estimate(scene: Scene) -> int:
+    """Rays a render costs, roughly: W·H·spp·(1 + light samples per hit); orders the jobs, longest first."""
+    samples = sum(l.samples if isinstance(l, AreaLight) else 1 for l in scene.lights)
+    return scene.camera.width * scene.camera.height * scene.render.spp * (1 + samples)
+
+
+def render_jobs(requests: list[RenderRequest], *, tiles: bool = True,
+                tile_work: int | None = None) -> tuple[list[Job], dict[str, int]]:
+    """Jobs for the requests, longest first, and the number of tiles of each tiled request.
+
+    ``tile_work`` overrides :data:`raytrace.tiles.TILE_WORK` (rays per tile).
+    """
+    from shadecheck.raytrace.tiles import TILE_WORK, tile_count
+
+    jobs: list[tuple[float, Job]] = []
+    counts: dict[str, int] = {}
+    for r in requests:
+        work = work_estimate(r.scene)
+        n = tile_count(r.scene, tile_work or TILE_WORK) if tiles and r.engine == "raytrace" else 1
+        if n > 1:
+            counts[r.key] = n
+            jobs += [(work / n, Job(f"{r.key}#tile{k}", tile_job, (r.scene, k, n, r.local_only)))
+                     for k in range(n)]
+        else:
+            jobs.append((work, Job(r.key, render_job, (r.scene, r.engine, r.shading, r.local_only))))
+    jobs.sort(key=lambda wj: -wj[0])  # stable: equal work keeps the request order
+    return [j for _, j in jobs], counts
+
+
+def render_all(requests: Iterable[RenderRequest], executor: Executor, *, tiles: bool = True,
+               tile_work: int | None = None,
+               max_attempts: int = MAX_ATTEMPTS) -> Iterator[tuple[RenderRequest, Outcome]]:
+    """Render every request on ``executor``; yield ``(request, outcome)`` as each image is complete.
+
+    ``outcome.value`` is the :class:`shading.result.RenderResult` — for tiled references the
+    assembled one (bit-identical to a single-process render, ``stats["tiles"]`` set). A request
+    whose tile fails after all attempts yields one error outcome; its other tiles are dropped.
+    """
+    requests = list(requests)
+    by_key = {r.key: r for r in requests}
+    if len(by_key) != len(requests) or any("#tile" in k for k in by_key):
+        raise ValueError("request keys must be unique and free of '#tile'")
+    jobs, counts = render_jobs(requests, tiles=tiles, tile_work=tile_work)
+    with closing(executor.run(jobs, max_attempts=max_attempts)) as outcomes:  # closing us stops it
+        yield from _gather(outcomes, by_key, counts, executor.workers)
+
+
+def _gather(outcomes, by_key, counts, workers):
+    """Pass whole renders through; collect the tiles of each tiled request and assemble them."""
+    from shadecheck.raytrace.tiles import assemble
+
+    parts: dict[str, list] = {k: [] for k in counts}
+    failed: set[str] = set()
+    for out in outcomes:
+        key, _, _ = out.key.partition("#tile")
+        request = by_key[key]
+        if key not in counts:
+            yield request, out
+            continue
+        if key in failed:
+            continue
+        if not out.ok:
+            failed.add(key)
+            parts.pop(key, None)
+            yield request, Outcome(key, error=f"{out.key}: {out.error}", attempts=out.attempts)
+            continue
+        parts[key].append(out)
+        if len(parts[key]) == counts[key]:
+            done = parts.pop(key)
+            seconds = sum(o.seconds for o in done)
+            result = assemble(request.scene, [o.value for o in done], local_only=request.local_only,
+                              threads=workers, wall=seconds)
+            yield request, Outcome(key, result, attempts=max(o.attempts for o in done), seconds=seconds)
+
+
+# --- the validation suite on an executor --------------------------------------------------------
+
+_run_cache: tuple[str, Any] | None = None
+
+
+def _cache_for(run_id: str):
+    """One :class:`validation.suite.runner.SuiteCache` per run and worker process (scenes, references).
+
+    Keyed by the run so a long-lived Dask worker never serves a scene or reference from an
+    earlier run, whose files may have changed since; only the latest run's cache is kept.
+    """
+    global _run_cache
+    from shadecheck.validation.suite.runner import SuiteCache
+
+    if _run_cache is None or _run_cache[0] != run_id:
+        _run_cache = (run_id, SuiteCache())
+    return _run_cache[1]
+
+
+def suite_job(task, options, run_id: str):
+    """Worker side: :func:`validation.suite.runner.run_task` with this worker's share of the cores."""
+    from dataclasses import replace
+
+    from shadecheck.validation.suite.runner import run_task
+
+    return run_task(task, replace(options, threads=options.threads or worker_threads()), _cache_for(run_id))
+
+
+def _reference_variants(scene, engines: set[str]) -> list[str]:
+    """The references the suite's tasks will ask for: like for like, plus the full one for rasterizers."""
+    from shadecheck.validation.suite.runner import UNSHADED_ENGINES
+
+    shadowed = any(l.shadows for l in scene.lights)
+    wanted = set()
+    if engines - set(UNSHADED_ENGINES):  # rasterizers: the local reference, and the shadows line
+        wanted |= {"local", "shadows"} if shadowed else {"local"}
+    if engines & set(UNSHADED_ENGINES):  # ray tracers under test cast shadows where lights do
+        wanted.add("shadows" if shadowed else "local")
+    return [v for v in ("local", "shadows") if v in wanted]
+
+
+def run_suite_on(tasks: list, options, executor: Executor, *, log=None, show_progress: bool = True,
+                 on_result=None) -> list:
+    """:func:`validation.suite.runner.run_suite` on ``executor``: same results, in task order.
+
+    First every reference the tasks need that the store lacks is rendered (tiled when large)
+    and stored, so no two workers render the same one; then one job per task. A task whose
+    worker died or raised on every attempt becomes an ``error`` result; the others still arrive.
+
+    Parameters
+    ----------
+    tasks : list of validation.suite.runner.Task
+    options : validation.suite.runner.SuiteOptions
+        ``threads=None`` gives each job its worker's share of the cores.
+    log, on_result : callable, optional
+        As for :func:`validation.suite.runner.run_suite`; ``on_result`` sees completion order.
+    """
+    from shadecheck.validation.parallel.references import fill_references
+    from shadecheck.validation.progress import progress_bar
+    from shadecheck.validation.suite.store import ReferenceStore
+    from shadecheck.validation.suite.runner import SuiteCache, TaskResult, task_pixels
+
+    log = log or (lambda line: None)
+    cache = SuiteCache()  # client side: scenes only, to size the jobs
+    sizes = [task_pixels(t, cache) for t in tasks]
+    if options.write:
+        scenes, engines = {}, {}
+        for t in tasks:
+            key = (t.scene, t.overrides)
+            try:
+                scenes.setdefault(key, cache.scene(t))
+            except Exception:  # noqa: BLE001 - the task itself reports a scene that cannot load
+                continue
+            engines.setdefault(key, set()).add(t.engine)
+
+        def on_row(row):
+            if row.state in ("rendered", "error"):
+                log(f"reference {row.scene}/{row.variant}: {row.message}")
+
+        fill_references([(k[0], s) for k, s in scenes.items()], ReferenceStore(options.store), executor,
+                        update=options.update, on_row=on_row,
+                        variants={k[0]: _reference_variants(s, engines[k]) for k, s in scenes.items()})
+    run_id = uuid.uuid4().hex
+    jobs = [Job(f"{i}:{t.id}", suite_job, (t, options, run_id)) for i, t in enumerate(tasks)]
+    order = sorted(range(len(jobs)), key=lambda i: -sizes[i])  # biggest renders first
+    results: list = [None] * len(tasks)
+    logged: set[str] = set()
+    with progress_bar(sum(sizes), "validate", enabled=show_progress) as advance:
+        with closing(executor.run([jobs[i] for i in order])) as outcomes:
+            for out in outcomes:
+                i = int(out.key.split(":", 1)[0])
+                if out.ok:
+                    result = out.value
+                    for record in result.references:
+                        if record.state != "current" and record.path not in logged:
+                            logged.add(record.path)
+                            log(record.message)
+                else:
+                    result = TaskResult(tasks[i], "error",
+                                        f"worker failed {out.attempts} time{'s' if out.attempts > 1 else ''}: "
+                                        f"{out.error}")
+                results[i] = result
+                advance(sizes[i])
+                if on_result is not None:
+                    on_result(result)
+    return results
+
+
+def run_tasks(tasks: list, options, *, workers: int | None = None, scheduler: str | None = None, log=None,
+              show_progress: bool = True, on_result=None) -> list:
+    """What ``validate`` calls instead of :func:`validation.suite.runner.run_suite`: the same, in parallel.
+
+    ``scheduler`` (a Dask address) runs the suite on that cluster; otherwise ``workers``
+    processes (default: the number of cores). One worker (or a single task) runs in this
+    process through :func:`run_suite` itself: nothing to gain from a pool.
+
+    Raises
+    ------
+    ExecutorError
+        The scheduler cannot be reached, or its address is malformed.
+    """
+    from shadecheck.validation.suite.runner import run_suite
+
+    workers = workers or os.cpu_count() or 1
+    if not scheduler and (workers == 1 or len(tasks) <= 1):
+        return run_suite(tasks, options, log=log, show_progress=show_progress, on_result=on_result)
+    with make_executor(workers=workers, scheduler=scheduler) as executor:
+        return run_suite_on(tasks, options, executor, log=log, show_progress=show_progress, on_result=on_result)

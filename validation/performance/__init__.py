@@ -1,0 +1,1 @@
+"""What accuracy costs in time (``cost``) and the performance table (``bench``)."""

@@ -1,0 +1,1 @@
+"""The reference store and the validation suite (tasks in, results out)."""

@@ -1,0 +1,420 @@
+"""The validation suite: a list of tasks (scene, engine, shading) in, a list of results out.
+
+:func:`run_task` is a plain function of one picklable :class:`Task` and picklable
+:class:`SuiteOptions`, returning a picklable :class:`TaskResult`, so the same tasks can be
+run in a loop (:func:`run_suite`), a process pool or a Dask cluster. Each task renders the
+test image, fetches the like-for-like reference from the store (the reference *without*
+shadow rays when the engine casts none, plus the full one for the separate "missing
+shadows" line) and compares them. An engine this machine cannot run becomes an
+``unavailable`` result, a crash an ``error`` result — never an exception out of the suite.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from shadecheck.shading.image_io import RenderImage
+
+from shadecheck.validation.comparison.compare import ComparisonResult, compare
+from shadecheck.validation.suite.store import ReferenceRecord, ReferenceStore
+
+# Engines that have no shading modes (they are references themselves): one task each.
+UNSHADED_ENGINES = ("raytrace", "mitsuba")
+DEFAULT_ENGINES = ("raster", "gl")
+DEFAULT_SHADINGS = ("flat", "gouraud", "phong")
+STATUSES = ("pass", "fail", "unavailable", "error")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One comparison to run.
+
+    Attributes
+    ----------
+    scene : str, a scene file path or built-in scene name
+    engine : str, the engine under test
+    shading : str or None, its shading mode (None for engines without modes)
+    overrides : tuple of (name, value), keyword arguments for :meth:`Scene.with_overrides`
+    """
+
+    scene: str
+    engine: str
+    shading: str | None = None
+    overrides: tuple[tuple[str, object], ...] = ()
+
+    @property
+    def id(self) -> str:
+        return f"{self.scene}/{self.engine}/{self.shading or '-'}"
+
+    def to_dict(self) -> dict:
+        return {"scene": self.scene, "engine": self.engine, "shading": self.shading,
+                "overrides": dict(self.overrides)}
+
+
+def make_tasks(scenes, engines=DEFAULT_ENGINES, shadings=DEFAULT_SHADINGS, overrides: dict | None = None) -> list[Task]:
+    """Every (scene, engine, shading) combination, in that nesting order."""
+    over = tuple(sorted((k, v) for k, v in (overrides or {}).items() if v is not None))
+    tasks = []
+    for scene in scenes:
+        for engine in engines:
+            modes = (None,) if engine in UNSHADED_ENGINES else tuple(shadings)
+            tasks.extend(Task(str(scene), engine, mode, over) for mode in modes)
+    return tasks
+
+
+@dataclass(frozen=True)
+class SuiteOptions:
+    """How tasks run (picklable, shared by every task).
+
+    Attributes
+    ----------
+    store : str, the reference store's root folder
+    update : bool, rewrite stale references (``--update``)
+    write : bool, store missing references (False: a read-only store)
+    threads : int or None, render threads per task
+    with_flip, flip_terms : bool, compute FLIP for the beauty / also per term
+    """
+
+    store: str
+    update: bool = False
+    write: bool = True
+    threads: int | None = None
+    with_flip: bool = True
+    flip_terms: bool = True
+
+
+@dataclass
+class TaskResult:
+    """The outcome of one task; ``status`` is one of :data:`STATUSES`.
+
+    ``test`` describes the test render (engine, plan, stats, settings, seconds, notes),
+    ``references`` how each reference was obtained, ``timings`` the seconds per step.
+    The images are kept for the report but left out of :meth:`to_dict`.
+    """
+
+    task: Task
+    status: str
+    message: str
+    scene_name: str = ""
+    description: str = ""
+    comparison: ComparisonResult | None = None
+    references: list[ReferenceRecord] = field(default_factory=list)
+    test: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    traceback: str = ""
+    test_image: RenderImage | None = field(default=None, repr=False)
+    reference_image: RenderImage | None = field(default=None, repr=False)
+
+    @property
+    def passed(self) -> bool:
+        return self.status == "pass"
+
+    def to_dict(self) -> dict:
+        return {
+            "id": self.task.id, **self.task.to_dict(), "scene_name": self.scene_name,
+            "description": self.description, "status": self.status, "message": self.message,
+            "comparison": self.comparison.to_dict() if self.comparison else None,
+            "references": [r.to_dict() for r in self.references],
+            "test": self.test, "timings": self.timings, "traceback": self.traceback,
+        }
+
+
+class SuiteCache:
+    """What tasks of one process share: loaded scenes, references, pixel-centre hits."""
+
+    def __init__(self):
+        self.scenes: dict = {}
+        self.references: dict = {}
+        self.hits: dict = {}
+        self.logged: set = set()  # reference messages already shown (several tasks share one)
+
+    def scene(self, task: Task):
+        key = (task.scene, task.overrides)
+        if key not in self.scenes:
+            from shadecheck.scenes.loader import load_scene
+
+            self.scenes[key] = load_scene(task.scene).with_overrides(**dict(task.overrides))
+        return self.scenes[key]
+
+    def reference(self, task: Task, scene, variant: str, options: SuiteOptions):
+        key = (task.scene, task.overrides, variant)
+        if key not in self.references:
+            store = ReferenceStore(options.store)
+            self.references[key] = store.get(scene, variant, update=options.update, write=options.write,
+                                             threads=options.threads)
+        return self.references[key]
+
+    def pixel_hits(self, task: Task, scene):
+        key = (task.scene, task.overrides)
+        if key not in self.hits:
+            from shadecheck.validation.comparison.attribution import pixel_center_hits
+
+            self.hits[key] = pixel_center_hits(scene)
+        return self.hits[key]
+
+
+# Modules whose absence means "this engine is not installed here", not a bug. Any other
+# ImportError (a broken import inside an engine) is an error row, so it cannot pass silently.
+OPTIONAL_MODULES = ("shadecheck.raster.software", "shadecheck.raster.gl", "shadecheck.raster.gl_context", "moderngl", "glcontext",
+                    "mitsuba", "drjit", "shadecheck.validation.groundtruth.mitsuba_engine", "shadecheck.validation.groundtruth.crosscheck")
+
+
+def _unavailable_reason(exc: BaseException, engine: str) -> str | None:
+    from shadecheck.validation.engines import EngineUnavailable
+
+    if isinstance(exc, EngineUnavailable):
+        return f"engine {engine} unavailable: {exc}"
+    if isinstance(exc, ModuleNotFoundError) and exc.name in OPTIONAL_MODULES:
+        return f"engine {engine} unavailable: module {exc.name} is not installed here"
+    return None
+
+
+def _plan_casts_shadows(plan: dict) -> bool:
+    return any(l.get("shadow_rays") for l in (plan or {}).get("lights", []))
+
+
+def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOptions,
+                       cache: "SuiteCache | None" = None, task: "Task | None" = None,
+                       tolerances=None, labels: dict | None = None, log=None):
+    """Judge ``test`` against the ray-traced reference of ``scene`` that matches it, from the store.
+
+    Like for like: a test image without shadow rays (a rasterizer) is judged against the
+    reference without them, and the full reference gives the separate "missing shadows" line.
+
+    Parameters
+    ----------
+    test : RenderResult, RenderImage, EXR path or (H, W, 3) array (see :func:`compare`)
+    scene : Scene, with its overrides applied
+    options : SuiteOptions, the store and its policy
+    cache : SuiteCache, optional, shares references and pixel-centre hits between calls
+    task : Task, optional, the cache key (default: one made from the scene)
+    tolerances : Tolerances or dict, optional, over the scene's and the defaults
+    log : callable, optional, ``log(line)`` for references that were not simply reused
+
+    Returns
+    -------
+    comparison : ComparisonResult
+    reference : RenderImage, the reference it was judged against
+    records : list of ReferenceRecord, how each reference was obtained
+    """
+    from shadecheck.validation.comparison.compare import as_inputs
+
+    cache = cache or SuiteCache()
+    if task is None:
+        task = Task(str(scene.path or scene.name), "image", shading)
+        cache.scenes.setdefault((task.scene, task.overrides), scene)
+    inputs = as_inputs(test, "test")
+    test_has_shadows = _plan_casts_shadows(inputs.metadata.get("plan"))
+    variant = "shadows" if test_has_shadows else "local"
+    reference, record = cache.reference(task, scene, variant, options)
+    records = [record]
+    shadow_reference = None
+    if not test_has_shadows and any(l.shadows for l in scene.lights):
+        shadow_reference, shadow_record = cache.reference(task, scene, "shadows", options)
+        records.append(shadow_record)
+    if log is not None:
+        for r in records:
+            if r.state != "current" and r.path not in cache.logged:
+                log(r.message)
+                cache.logged.add(r.path)
+    ids, depth = cache.pixel_hits(task, scene)
+    comparison = compare(
+        inputs, reference, scene=scene, shading=shading, tolerances=tolerances, shadow_reference=shadow_reference,
+        object_ids=ids, depth=depth, reference_has_shadows=test_has_shadows,
+        with_flip=options.with_flip, flip_terms=options.flip_terms,
+        labels={**(labels or {}), "reference": record.path},
+    )
+    return comparison, reference, records
+
+
+def run_task(task: Task, options: SuiteOptions, cache: SuiteCache | None = None, progress=None,
+             log=None) -> TaskResult:
+    """Render, fetch the reference, compare: one :class:`TaskResult`, whatever happens.
+
+    Parameters
+    ----------
+    progress : callable, optional
+        ``progress(pixels)`` during the test render.
+    log : callable, optional
+        ``log(line)`` for what the user should see (references re-rendered, stale files).
+    """
+    from shadecheck.validation.engines import render_with
+
+    cache = cache or SuiteCache()
+    timings: dict[str, float] = {}
+    t_start = time.perf_counter()
+    try:
+        scene = cache.scene(task)
+    except Exception as exc:
+        return TaskResult(task, "error", f"cannot load scene {task.scene}: {exc}", traceback=traceback.format_exc())
+    base = dict(scene_name=scene.name, description=scene.description)
+    try:
+        t0 = time.perf_counter()
+        result = render_with(task.engine, scene, shading=task.shading, threads=options.threads, progress=progress)
+        timings["test_render"] = time.perf_counter() - t0
+    except Exception as exc:
+        reason = _unavailable_reason(exc, task.engine)
+        if reason is not None:
+            return TaskResult(task, "unavailable", reason, **base)
+        return TaskResult(task, "error", f"{task.engine} render failed: {type(exc).__name__}: {exc}", **base,
+                          traceback=traceback.format_exc())
+    test = {"engine": result.engine, "plan": result.plan, "stats": result.stats, "settings": result.settings,
+            "seconds": result.seconds, "notes": list(result.notes)}
+    try:
+        t0 = time.perf_counter()
+        comparison, reference, records = compare_with_scene(
+            result, scene, shading=task.shading, options=options, cache=cache, task=task,
+            labels={"scene": scene.name, "engine": task.engine, "shading": task.shading}, log=log)
+        timings["compare"] = comparison.seconds
+        timings["references"] = time.perf_counter() - t0 - comparison.seconds
+    except Exception as exc:
+        return TaskResult(task, "error", f"comparison failed: {type(exc).__name__}: {exc}", **base, test=test,
+                          timings=timings, traceback=traceback.format_exc(), test_image=result.image)
+    timings["total"] = time.perf_counter() - t_start
+    status = "pass" if comparison.passed else "fail"
+    return TaskResult(task, status, comparison.summary(), **base, comparison=comparison, references=records,
+                      test=test, timings=timings, test_image=result.image, reference_image=reference)
+
+
+def task_pixels(task: Task, cache: SuiteCache) -> int:
+    """Pixels of the task's test render (the progress bar's unit); 0 if its scene cannot load."""
+    try:
+        cam = cache.scene(task).camera
+    except Exception:
+        return 0
+    return cam.width * cam.height
+
+
+def run_suite(tasks: list[Task], options: SuiteOptions, *, log=None, show_progress: bool = True,
+              on_result=None) -> list[TaskResult]:
+    """Run every task in order in this process (one shared cache), with a progress bar on stderr.
+
+    Parameters
+    ----------
+    log : callable, optional, ``log(line)`` for reference messages
+    on_result : callable, optional, called with each :class:`TaskResult` as it arrives
+    """
+    from shadecheck.validation.progress import progress_bar
+
+    cache = SuiteCache()
+    sizes = [task_pixels(t, cache) for t in tasks]
+    results = []
+    with progress_bar(sum(sizes), "validate", enabled=show_progress) as advance:
+        for task, size in zip(tasks, sizes):
+            done = [0]
+
+            def step(n, done=done):
+                done[0] += n
+                advance(n)
+
+            result = run_task(task, options, cache, progress=step, log=log)
+            advance(max(0, size - done[0]))  # tasks that rendered nothing still finish their share
+            results.append(result)
+            if on_result is not None:
+                on_result(result)
+    return results
+
+
+@dataclass
+class CrosscheckOutcome:
+    """``validate --crosscheck``: one scene's Mitsuba cross-check, as reported beside the comparisons."""
+
+    scene: str
+    status: str  # pass | fail | unavailable | error
+    message: str
+    result: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"scene": self.scene, "status": self.status, "message": self.message, "result": self.result}
+
+
+def _as_plain(obj) -> dict:
+    import dataclasses
+
+    if hasattr(obj, "to_dict"):
+        return obj.to_dict()
+    if dataclasses.is_dataclass(obj):
+        return dataclasses.asdict(obj)
+    if isinstance(obj, dict):
+        return dict(obj)
+    return {"value": repr(obj)}
+
+
+def run_crosscheck(scene_arg: str, spp: int | None = None, overrides: dict | None = None) -> CrosscheckOutcome:
+    """Call ``validation.groundtruth.crosscheck.crosscheck(scene, spp=...)`` if that module exists here."""
+    from shadecheck.scenes.loader import load_scene
+
+    try:
+        from shadecheck.validation.groundtruth.crosscheck import crosscheck
+    except ModuleNotFoundError as exc:
+        if exc.name not in OPTIONAL_MODULES:
+            return CrosscheckOutcome(str(scene_arg), "error", f"cross-check cannot be imported: {exc}")
+        return CrosscheckOutcome(str(scene_arg), "unavailable", f"cross-check not installed here: {exc}")
+    scene = load_scene(scene_arg).with_overrides(**(overrides or {}))
+    try:
+        out = crosscheck(scene, spp=spp) if spp is not None else crosscheck(scene)
+    except Exception as exc:
+        reason = _unavailable_reason(exc, "mitsuba")
+        if reason is not None:
+            return CrosscheckOutcome(scene.name, "unavailable", reason)
+        return CrosscheckOutcome(scene.name, "error", f"{type(exc).__name__}: {exc}")
+    data = _as_plain(out)
+    passed = getattr(out, "passed", data.get("passed"))
+    status = "pass" if passed else ("fail" if passed is not None else "error")
+    message = getattr(out, "summary", None)
+    message = message() if callable(message) else (message or data.get("verdict") or status)
+    return CrosscheckOutcome(scene.name, status, str(message), _json_safe(data))
+
+
+def _json_safe(x):
+    """Replace inf/nan by None and unknown objects by their repr, recursively."""
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, (int, str, bool)) or x is None:
+        return x
+    if hasattr(x, "tolist"):
+        return _json_safe(x.tolist())
+    return repr(x)
+
+
+def counts(results: list[TaskResult]) -> dict[str, int]:
+    return {s: sum(r.status == s for r in results) for s in STATUSES}
+
+
+def exit_code(results: list[TaskResult], crosschecks: list[CrosscheckOutcome] = ()) -> int:
+    """0 when every comparison that could run passed (and at least one ran), else 1."""
+    c = counts(results)
+    bad = c["fail"] + c["error"] + sum(x.status in ("fail", "error") for x in crosschecks)
+    if bad:
+        return 1
+    return 0 if c["pass"] or any(x.status == "pass" for x in crosschecks) else 1
+
+
+def summary(results: list[TaskResult], crosschecks: list[CrosscheckOutcome] = (), *, seconds: float = 0.0,
+            store: str | Path | None = None, options: dict | None = None) -> dict:
+    """The whole run as data: what ``summary.json`` and ``validate --json`` hold."""
+    import datetime
+    import platform
+
+    from shadecheck.validation.comparison.tolerances import DEFAULTS
+
+    code = exit_code(results, crosschecks)
+    return _json_safe({
+        "tool": "shadecheck validate",
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "host": platform.node(), "python": platform.python_version(),
+        "options": dict(options or {}),
+        "store": str(store) if store is not None else None,
+        "passed": code == 0, "exit_code": code, "counts": counts(results), "seconds": seconds,
+        "default_tolerances": {k: v.to_dict() for k, v in DEFAULTS.items()},
+        "results": [r.to_dict() for r in results],
+        "crosschecks": [c.to_dict() for c in crosschecks],
+    })

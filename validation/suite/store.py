@@ -1,0 +1,213 @@
+"""The reference store: ray-traced reference EXRs on disk, keyed by what determines their pixels.
+
+A reference is ``ROOT/SCENE/VARIANT-DIGEST.exr``: ``VARIANT`` is ``local`` (no shadow rays —
+what a rasterizer is judged against) or ``shadows`` (the full reference), ``DIGEST`` a short
+hash of the render settings. The key that decides whether a stored file may be reused is
+read back from the EXR header that :func:`shading.image_io.write_exr` wrote: the scene's
+SHA-256 (scene file and meshes), the engine and the settings. A file whose key does not
+match is **stale**: it is never used; the reference is re-rendered and the caller is told.
+
+Policy: a missing reference is rendered and stored (filling the store never overwrites
+anything); a stale one is re-rendered for the run and only rewritten with ``update=True``
+(``validate --update``), so a reference someone keeps on purpose is never silently
+replaced. Writes are atomic (temporary file + rename), so concurrent workers writing the
+same reference never leave a half-written or mixed file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from shadecheck.shading.image_io import RenderImage, read_exr, read_exr_metadata, write_exr
+
+REFERENCE_ENGINE = "raytrace"
+VARIANTS = {"local": True, "shadows": False}  # variant → local_only
+STORE_VERSION = 1
+
+
+def _normal(x):
+    """JSON round trip, so a key built here compares equal to one read from a header."""
+    return json.loads(json.dumps(x, sort_keys=True))
+
+
+def reference_settings(scene, variant: str) -> dict:
+    """The settings part of a reference's key (``raytrace.renderer.render_settings``)."""
+    from shadecheck.raytrace.renderer import render_settings
+
+    return _normal(render_settings(scene, local_only=VARIANTS[variant]))
+
+
+def reference_key(scene, variant: str) -> dict:
+    """Everything that must match for a stored reference to be reused."""
+    return {"scene_hash": scene.source_hash, "engine": REFERENCE_ENGINE,
+            "settings": reference_settings(scene, variant)}
+
+
+def key_of(metadata: dict) -> dict:
+    """The key part of an EXR's ``shadecheck`` metadata."""
+    return {"scene_hash": metadata.get("scene_hash"), "engine": metadata.get("engine"),
+            "settings": _normal(metadata.get("settings"))}
+
+
+def key_mismatch(stored: dict, wanted: dict) -> str | None:
+    """Why ``stored`` is not ``wanted`` in words, or None when they match."""
+    if stored == wanted:
+        return None
+    reasons = []
+    if stored.get("scene_hash") != wanted["scene_hash"]:
+        old, new = (stored.get("scene_hash") or "none")[:12], wanted["scene_hash"][:12]
+        reasons.append(f"the scene file or its meshes changed (hash {old}… → {new}…)")
+    if stored.get("engine") != wanted["engine"]:
+        reasons.append(f"engine {stored.get('engine')!r} ≠ {wanted['engine']!r}")
+    s_old, s_new = stored.get("settings") or {}, wanted["settings"]
+    changed = sorted(k for k in set(s_old) | set(s_new) if s_old.get(k) != s_new.get(k))
+    if changed:
+        reasons.append("settings changed: " + ", ".join(f"{k} {s_old.get(k)!r} → {s_new.get(k)!r}" for k in changed))
+    return "; ".join(reasons) or "the key differs"
+
+
+@dataclass
+class StoreStatus:
+    """What the store holds for one reference: ``state`` is ``current``, ``missing`` or ``stale``."""
+
+    state: str
+    path: Path
+    reason: str = ""
+
+
+@dataclass
+class ReferenceRecord:
+    """How a reference was obtained for one run.
+
+    Attributes
+    ----------
+    scene, variant : str
+    path : str, its place in the store
+    state : str, ``current`` (reused), ``missing`` or ``stale`` (both rendered)
+    stored : bool, whether this run wrote the file
+    reason : str, why it was stale
+    seconds : float, time to read or render it
+    message : str, one line for the user
+    metadata : dict, the reference's header (plan, stats, settings)
+    """
+
+    scene: str
+    variant: str
+    path: str
+    state: str
+    stored: bool
+    reason: str
+    seconds: float
+    message: str
+    metadata: dict = field(default_factory=dict, repr=False)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name) or "_"
+
+
+class ReferenceStore:
+    """Reference EXRs under ``root`` (created on first write)."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+
+    def path_for(self, scene, variant: str) -> Path:
+        digest = hashlib.sha256(json.dumps(reference_settings(scene, variant), sort_keys=True).encode()).hexdigest()
+        return self.root / _safe(scene.name) / f"{variant}-{digest[:12]}.exr"
+
+    def status(self, scene, variant: str) -> StoreStatus:
+        """Whether the stored reference can be reused, without reading its pixels."""
+        path = self.path_for(scene, variant)
+        if not scene.source_hash:
+            return StoreStatus("stale", path, "the scene has no source hash, so no stored file can be trusted")
+        if not path.is_file():
+            return StoreStatus("missing", path)
+        try:
+            meta = read_exr_metadata(path)
+        except Exception as exc:  # a truncated or foreign file
+            return StoreStatus("stale", path, f"unreadable header ({exc})")
+        reason = key_mismatch(key_of(meta), reference_key(scene, variant))
+        return StoreStatus("stale", path, reason) if reason else StoreStatus("current", path)
+
+    def get(self, scene, variant: str, *, update: bool = False, write: bool = True,
+            render: Callable | None = None, threads: int | None = None,
+            progress=None) -> tuple[RenderImage, ReferenceRecord]:
+        """The reference image of ``scene``: reused when current, otherwise rendered.
+
+        Parameters
+        ----------
+        variant : {"local", "shadows"}
+        update : bool
+            Rewrite a stale stored file (``--update``); without it a stale file is left alone.
+        write : bool
+            False never writes (a read-only store): missing references are rendered for the run only.
+        render : callable, optional
+            ``render(scene, local_only=..., threads=..., progress=...) -> RenderResult``;
+            default: the ``raytrace`` engine.
+
+        Returns
+        -------
+        image : RenderImage
+        record : ReferenceRecord
+        """
+        if variant not in VARIANTS:
+            raise ValueError(f"unknown reference variant {variant!r} (expected one of {', '.join(VARIANTS)})")
+        label = f"reference {scene.name}/{variant}"
+        status = self.status(scene, variant)
+        t0 = time.perf_counter()
+        if status.state == "current":
+            try:
+                image, meta = read_exr(status.path)
+            except Exception as exc:
+                status = StoreStatus("stale", status.path, f"unreadable pixels ({exc})")
+            else:
+                # Check the key again on the data actually read: another process may have
+                # replaced the file between the header check and the read.
+                reason = key_mismatch(key_of(meta), reference_key(scene, variant))
+                if reason is None:
+                    seconds = time.perf_counter() - t0
+                    return image, ReferenceRecord(scene.name, variant, str(status.path), "current", False, "",
+                                                  seconds, f"{label}: reused {status.path}", meta)
+                status = StoreStatus("stale", status.path, reason)
+        result = self._render(scene, variant, render, threads, progress)
+        seconds = time.perf_counter() - t0
+        store_it = write and (status.state == "missing" or update) and bool(scene.source_hash)
+        stored = False
+        note = ""
+        if store_it:
+            try:
+                write_exr(status.path, result.image, {**result.header_metadata(), "store": {"version": STORE_VERSION,
+                                                                                     "variant": variant}})
+                stored = True
+            except OSError as exc:
+                note = f"; could not store it ({exc.strerror or exc})"
+        if status.state == "missing":
+            where = f" and stored at {status.path}" if stored else " for this run (not stored)"
+            message = f"{label}: missing, rendered in {seconds:.2f} s{where}{note}"
+        elif stored:
+            message = f"{label}: STALE ({status.reason}); re-rendered in {seconds:.2f} s and rewritten {status.path}"
+        else:
+            hint = "; run with --update to rewrite it" if write and scene.source_hash else ""
+            message = (f"{label}: STALE ({status.reason}); re-rendered in {seconds:.2f} s for this run, "
+                       f"the stored file was left alone{hint}{note}")
+        return result.image, ReferenceRecord(scene.name, variant, str(status.path), status.state, stored,
+                                             status.reason, seconds, message, result.metadata())
+
+    @staticmethod
+    def _render(scene, variant, render, threads, progress):
+        if render is None:
+            from shadecheck.validation.engines import render_with
+
+            return render_with(REFERENCE_ENGINE, scene, local_only=VARIANTS[variant], threads=threads,
+                               progress=progress)
+        return render(scene, local_only=VARIANTS[variant], threads=threads, progress=progress)
