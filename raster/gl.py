@@ -11,8 +11,8 @@ tracer uses; this module only packs them into GL buffers:
 * depth: reversed float32 depth (depth = near / z with ``glClipControl(ZERO_TO_ONE)``), whose
   relative precision is the same at every distance, so the near plane can sit at a millionth
   of the scene's size and the far plane at infinity; GL clips at the near plane;
-* output: five float32 draw buffers (beauty, ambient, diffuse, specular, coverage), so HDR
-  values and the AOV layers survive unclamped.
+* output: six float32 draw buffers (beauty, ambient, diffuse, specular, depth cue, coverage),
+  so HDR values and the AOV layers survive unclamped.
 
 It renders local illumination only (no shadows), like ``raytrace.render(local_only=True)``.
 """
@@ -49,7 +49,8 @@ GL_NEGATIVE_ONE_TO_ONE = 0x935E  # GL's default depth mode, restored after each 
 # The near plane as a fraction of the scene's size (reversed float depth keeps ~7 significant
 # digits of depth at any distance, so it only decides how close to the eye geometry may be).
 NEAR_FRACTION = 1e-6
-LAYERS = ("beauty", "ambient", "diffuse", "specular")
+LAYERS = ("beauty", "ambient", "diffuse", "specular", "depth_cue")
+DEPTH_CUE_MODES = {"linear": 1, "exponential": 2, "exponential2": 3}  # u_depth_cue_mode; 0 = off
 
 
 class ShaderError(RuntimeError):
@@ -156,34 +157,37 @@ def pack_lights(samplers: list) -> dict[str, tuple[np.ndarray, int]]:
     if point:
         p = point[0]
         n = len(p.index)
-        out["point"] = (np.hstack([_vec4(p.position.astype(np.float32), n), _vec4(p.intensity, n),
-                                   _vec4(p.coefficients, n)]), n)
+        att = _vec4(p.coefficients, n)
+        att[:, 3] = p.viewer  # 1: f_att of the viewer distance
+        out["point"] = (np.hstack([_vec4(p.position.astype(np.float32), n), _vec4(p.intensity, n), att]), n)
     else:
         out["point"] = (np.zeros((1, 12), np.float32), 0)
     if directional:
         d = directional[0]
         n = len(d.index)
-        out["directional"] = (np.hstack([_vec4(d.to_light, n), _vec4(d.intensity, n)]), n)
+        att = _vec4(d.coefficients, n)
+        att[:, 3] = d.viewer
+        out["directional"] = (np.hstack([_vec4(d.to_light, n), _vec4(d.intensity, n), att]), n)
     else:
-        out["directional"] = (np.zeros((1, 8), np.float32), 0)
+        out["directional"] = (np.zeros((1, 12), np.float32), 0)
     rows = np.zeros((max(1, len(area)), 28), np.float32)
     info = rows.view(np.uint32)
     for r, s in enumerate(area):  # one row per area light (a handful), not per sample
         rows[r, 0:3], rows[r, 4:7], rows[r, 8:11] = s.corner, s.edge1, s.edge2
         rows[r, 12:15], rows[r, 15] = s.normal, s.area / s.light.samples
-        rows[r, 16:19], rows[r, 20:23] = s.radiance, s.coefficients
+        rows[r, 16:19], rows[r, 20:23], rows[r, 23] = s.radiance, s.coefficients, s.viewer_attenuated
         info[r, 24], info[r, 25] = s.light.samples, STREAM_AREA_LIGHT + 2 * s.index
     out["area"] = (rows, len(area))
     return out
 
 
 def pack_materials(geometry: TriangleGeometry) -> np.ndarray:
-    """(Mt, 16) float32: ka, kd, ks, (n, 0, 0, 0) per material."""
+    """(Mt, 16) float32: ka, kd, ks, (n, blinn, 0, 0) per material (blinn 1 for Blinn-Phong)."""
     m = geometry.materials
     count = max(1, len(m.names))
     out = np.zeros((count, 16), np.float32)
     out[: len(m.names), 0:3], out[: len(m.names), 4:7], out[: len(m.names), 8:11] = m.ka, m.kd, m.ks
-    out[: len(m.names), 12] = m.n
+    out[: len(m.names), 12], out[: len(m.names), 13] = m.n, m.blinn
     return out
 
 
@@ -207,7 +211,7 @@ def _set_uniforms(program, values: dict) -> None:
 
 
 class _Frame:
-    """The framebuffer of one render: four RGBA32F layers, R32F coverage, float32 depth."""
+    """The framebuffer of one render: five RGBA32F layers, R32F coverage, float32 depth."""
 
     def __init__(self, gl: GLContext, width: int, height: int):
         ctx = gl.ctx
@@ -318,7 +322,8 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
         progress(width * height)
 
     image = RenderImage(beauty=layers["beauty"], ambient=layers["ambient"], diffuse=layers["diffuse"],
-                        specular=layers["specular"], alpha=layers["alpha"])
+                        specular=layers["specular"], alpha=layers["alpha"],
+                        depth_cue=layers["depth_cue"] if plan.depth_cue else None)
     stats = {
         "triangles": geometry.triangle_count,
         "primary_rays": 0,
@@ -341,6 +346,17 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="gl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings,
                         seconds=t_end - t_start, notes=notes)
+
+
+def _depth_cue_uniforms(plan: RenderPlan) -> dict:
+    """The ``u_depth_cue_*`` uniforms of the plan's depth cue (mode 0 when there is none)."""
+    cue = plan.depth_cue
+    if cue is None:
+        return {"u_depth_cue_mode": 0}
+    return {"u_depth_cue_mode": DEPTH_CUE_MODES[cue["mode"]],
+            "u_depth_cue_color": tuple(float(c) for c in np.asarray(cue["color"], np.float32)),
+            "u_depth_cue_near": float(cue.get("near", 0.0)), "u_depth_cue_far": float(cue.get("far", 1.0)),
+            "u_depth_cue_density": float(cue.get("density", 0.0))}
 
 
 def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, camera: PinholeCamera,
@@ -376,6 +392,7 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
             "u_point_count": lights["point"][1], "u_directional_count": lights["directional"][1],
             "u_area_count": lights["area"][1],
             "u_width": camera.width, "u_height": camera.height,
+            **_depth_cue_uniforms(plan),
         })
         if geometry.triangle_count:
             vao, mesh_buffers = _mesh_buffers(ctx, program, shading, geometry,

@@ -8,9 +8,9 @@ top-left rule (:mod:`raster.coverage`). The depth test keeps the nearest fragmen
 winning triangle, with perspective-correct weights of the *original* triangle
 (:mod:`raster.interpolation`: exact ray–plane weights, so clipping never distorts them).
 
-The illumination equation is the shared one (``direct_terms`` and ``ambient_term`` from
-:mod:`shading.illumination`, looked up in this module's namespace at call time), local
-illumination only: no shadows. Shading modes:
+The illumination equation is the shared one (:class:`shading.shade.Shader`, which sums
+:mod:`shading.illumination`'s terms over the light samples), local illumination only: no
+shadows. Shading modes:
 
 * ``flat``: the face normal, evaluated once per triangle at its centroid;
 * ``gouraud``: evaluated per vertex with the vertex normal, each term interpolated;
@@ -33,12 +33,13 @@ import numpy as np
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.camera import PinholeCamera
-from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
-from shadecheck.shading.samplers import light_samplers
 from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
+from shadecheck.shading.samplers import light_samplers
 from shadecheck.shading.settings import render_settings
+from shadecheck.shading.shade import Shader, SurfacePoints
 
 from shadecheck.raster.clipping import clip_near
 from shadecheck.raster.coverage import fragments, setup_triangles
@@ -70,7 +71,8 @@ class Frame:
     plan: RenderPlan
     camera: PinholeCamera
     samplers: list
-    ambient: np.ndarray
+    shader: Shader
+    layers: tuple[str, ...]  # the term layers: ambient, diffuse, specular (and depth_cue)
     world: np.ndarray
     corners: np.ndarray
     cam: np.ndarray
@@ -86,7 +88,9 @@ class Frame:
         world = geometry.vertices.astype(np.float64)
         corners = np.ascontiguousarray(geometry.faces.T, dtype=np.int64)
         cam_vertices = np.ascontiguousarray(camera.to_camera_space(world).T)  # (3, V)
-        return cls(scene, geometry, plan, camera, samplers, np.asarray(scene.ambient, np.float32), world,
+        shader = Shader(scene, geometry, plan, samplers, camera.position)
+        layers = ("ambient", "diffuse", "specular") + (("depth_cue",) if plan.depth_cue else ())
+        return cls(scene, geometry, plan, camera, samplers, shader, layers, world,
                    corners, np.take(cam_vertices, corners, axis=1))
 
     @property
@@ -99,12 +103,12 @@ class Frame:
         return int(min(MAX_CHUNK_POINTS, max(MIN_CHUNK_POINTS, per)))
 
 
-Terms = tuple[np.ndarray, np.ndarray, np.ndarray]  # ambient, diffuse, specular, each (M, 3) float32
+Terms = tuple[np.ndarray, ...]  # one (M, 3) float32 array per layer of Frame.layers
 
 
 def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer: np.ndarray,
                material: np.ndarray, ids: np.ndarray) -> Terms:
-    """The shared Phong equation at M points, local illumination (every light sample visible).
+    """The shared equation at M points, local illumination (every light sample visible).
 
     Parameters
     ----------
@@ -117,36 +121,16 @@ def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer
 
     Returns
     -------
-    ambient, diffuse, specular : (M, 3) float32
+    One (M, 3) float32 array per layer of ``frame.layers``.
     """
-    m = len(ids)
-    mats = frame.geometry.materials
-    plan = frame.plan
-    ambient = (ambient_term(frame.ambient, np.take(mats.ka, material, axis=0)) if plan.ambient
-               else np.zeros((m, 3), np.float32))
-    diffuse = np.zeros((m, 3), np.float32)
-    specular = np.zeros((m, 3), np.float32)
-    kd = np.take(mats.kd, material, axis=0)[:, None, :]
-    ks = np.take(mats.ks, material, axis=0)[:, None, :]
-    shininess = np.take(mats.n, material)[:, None]
-    n, v = normal[:, None, :], to_viewer[:, None, :]
-    for sampler in frame.samplers:  # a handful of light batches, not a loop over points
-        s = sampler.sample(position, ids)
-        d, sp = direct_terms(n, v, s.to_light, s.intensity, kd, ks, shininess, specular=plan.specular)
-        diffuse += _sum_samples(d)
-        if sp is not None:
-            specular += _sum_samples(sp)
-    return ambient, diffuse, specular
-
-
-def _sum_samples(x: np.ndarray) -> np.ndarray:
-    """Sum (M, K, 3) over the K light samples in float32 (a plain view when K = 1: same value)."""
-    return x[:, 0] if x.shape[1] == 1 else x.sum(axis=1, dtype=np.float32)
+    points = SurfacePoints(position, normal, normal, to_viewer, np.asarray(material, np.intp))
+    shaded = frame.shader.shade(points, ids)
+    return tuple(getattr(shaded, name) for name in frame.layers)
 
 
 def illuminate_chunked(frame: Frame, position, normal, to_viewer, material, ids) -> Terms:
     """:func:`illuminate` over bounded chunks of points."""
-    out = [np.zeros((len(ids), 3), np.float32) for _ in range(3)]
+    out = [np.zeros((len(ids), 3), np.float32) for _ in frame.layers]
     step = frame.chunk_points()
     for a in range(0, len(ids), step):
         s = slice(a, a + step)
@@ -235,7 +219,7 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
 class VertexTerms:
     """Per-vertex illumination of the visible triangles, for Gouraud interpolation.
 
-    terms : (9, E) float32, ambient, diffuse, specular (3 channels each) of E evaluations,
+    terms : (3·T, E) float32, the T layers (3 channels each) of E evaluations,
     one contiguous row per channel so that gathering and weighting run along E;
     corner_row : (Tv, 3) int64, the evaluation each corner of each visible triangle uses;
     evaluations : int, E.
@@ -278,14 +262,14 @@ def vertex_terms(frame: Frame, vis: VisibleTriangles) -> VertexTerms:
 
 
 def _term_table(terms: Terms) -> np.ndarray:
-    """Three (E, 3) terms as one (9, E) table: row 3·t + c is channel c of term t."""
+    """T (E, 3) terms as one (3·T, E) table: row 3·t + c is channel c of term t."""
     return np.ascontiguousarray(np.concatenate([t.T for t in terms]))
 
 
 def _table_terms(table: np.ndarray) -> Terms:
-    """(9, M) table back to three (M, 3) float32 terms."""
+    """(3·T, M) table back to T (M, 3) float32 terms."""
     table = table.astype(np.float32, copy=False)
-    return tuple(table[3 * t:3 * t + 3].T for t in range(3))
+    return tuple(table[3 * t:3 * t + 3].T for t in range(len(table) // 3))
 
 
 def shade_gouraud(frame: Frame, vis: VisibleTriangles, vterms: VertexTerms, pixel: np.ndarray,
@@ -301,7 +285,7 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
 
     Returns
     -------
-    (9, Tv) float32, the three terms per row of ``vis`` (see :func:`_term_table`).
+    (3·T, Tv) float32, the layers per row of ``vis`` (see :func:`_term_table`).
     """
     g = frame.geometry
     tris = vis.tris
@@ -400,7 +384,7 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         evaluations = len(covered)
     t_prepare = time.perf_counter()
 
-    layers = [np.zeros((w * h, 3), np.float32) for _ in range(3)]  # ambient, diffuse, specular
+    layers = [np.zeros((w * h, 3), np.float32) for _ in frame.layers]
     step = frame.chunk_points()
     done = 0
     for a in range(0, len(covered), step):
@@ -422,10 +406,8 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         progress(w * h - done)
     t_end = time.perf_counter()
 
-    ambient, diffuse, specular = (x.reshape(h, w, 3) for x in layers)
     alpha = (owner >= 0).astype(np.float32).reshape(h, w)
-    image = RenderImage(beauty=ambient + diffuse + specular, ambient=ambient, diffuse=diffuse,
-                        specular=specular, alpha=alpha)
+    image = RenderImage.from_layers({name: x.reshape(h, w, 3) for name, x in zip(frame.layers, layers)}, alpha)
     stage = counts.pop("seconds")
     stats = {
         "triangles": geometry.triangle_count,

@@ -18,13 +18,14 @@ import numpy as np
 
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import Scene
-from shadecheck.shading.area_estimators import estimator_notes, ratio_visibility, sample_weights
+from shadecheck.shading.area_estimators import estimator_notes
 from shadecheck.shading.camera import PinholeCamera
-from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms, n_dot_l
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
-from shadecheck.shading.samplers import light_samplers
 from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
+from shadecheck.shading.samplers import light_samplers
+from shadecheck.shading.shade import Shader, SurfacePoints
 from shadecheck.shading.settings import render_settings as base_settings
 
 from shadecheck.raytrace.caster import RayCaster
@@ -39,35 +40,13 @@ MAX_CHUNK_RAYS = 1 << 15  # small enough that even a 320×240 image spreads over
 
 @dataclass
 class ChunkOutput:
-    """Per-pixel layers and counts of one chunk of pixels."""
+    """Per-pixel layers (name → (P, 3) float32, :func:`layer_names`) and counts of one chunk of pixels."""
 
-    ambient: np.ndarray
-    diffuse: np.ndarray
-    specular: np.ndarray
+    layers: dict
     alpha: np.ndarray
     hits: int
     shadow_rays: np.ndarray  # (n_lights,) int64
     seconds: dict = field(default_factory=dict)
-
-
-@dataclass
-class SurfacePoints:
-    """Everything the shading needs at M hit points (float32 unless noted).
-
-    position (M, 3) float64, normal (M, 3) shading normal facing the viewer,
-    geometric (M, 3) face normal facing the viewer, to_viewer (M, 3), ka/kd/ks (M, 3),
-    shininess (M,), offset (M,) shadow-ray offset distance.
-    """
-
-    position: np.ndarray
-    normal: np.ndarray
-    geometric: np.ndarray
-    to_viewer: np.ndarray
-    ka: np.ndarray
-    kd: np.ndarray
-    ks: np.ndarray
-    shininess: np.ndarray
-    offset: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -133,105 +112,32 @@ def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.nda
     to_viewer = -ray_dirs
     facing = np.einsum("ij,ij->i", geometric, to_viewer) >= 0
     sign = np.where(facing, 1.0, -1.0)[:, None]
-    mat = rows[:, 22].astype(np.intp)
-    m = geometry.materials
     return SurfacePoints(
         position=position,
         normal=(normal * sign).astype(np.float32),
         geometric=(geometric * sign).astype(np.float32),
         to_viewer=to_viewer.astype(np.float32),
-        ka=np.take(m.ka, mat, axis=0), kd=np.take(m.kd, mat, axis=0), ks=np.take(m.ks, mat, axis=0),
-        shininess=np.take(m.n, mat), offset=np.ascontiguousarray(rows[:, 21]),
+        material=rows[:, 22].astype(np.intp),
+        offset=np.ascontiguousarray(rows[:, 21]),
     )
 
 
-def shade_direct(points: SurfacePoints, samplers: list, ids: np.ndarray, plan: RenderPlan,
-                 caster: RayCaster | None, n_lights: int):
-    """Diffuse and specular sums over every light sample, with shadow rays where planned.
+class RayVisibility:
+    """Shadow rays for :meth:`shading.shade.Shader.shade`: scale-free offsets, Embree occlusion."""
 
-    Parameters
-    ----------
-    ids : (M,) int64
-        Global primary-ray indices: the random streams of the light samples.
-    caster : RayCaster or None
-        None renders local illumination only (no shadow rays at all).
+    def __init__(self, caster: RayCaster):
+        self.caster = caster
 
-    Returns
-    -------
-    diffuse, specular : (M, 3) float32
-    shadow_rays : (n_lights,) int64, shadow rays cast toward each scene light
-    shadow_seconds : float
-    """
-    m = len(ids)
-    diffuse = np.zeros((m, 3), np.float32)
-    specular = np.zeros((m, 3), np.float32)
-    counts = np.zeros(n_lights, np.int64)
-    shadow_seconds = 0.0
-    normal = points.normal[:, None, :]
-    shadow_lights = {lp.index for lp in plan.lights if lp.shadow_rays}
-    for sampler in samplers:
-        analytic = getattr(sampler, "analytic", False)
-        if analytic:
-            # Lambert's closed form for the unshadowed diffuse term (shading.area_estimators).
-            irradiance = sampler.irradiance(points.position, points.normal) if plan.diffuse else None
-            if sampler.samples_per_point == 0:  # no shadows, no specular: nothing to sample
-                if irradiance is not None:
-                    diffuse += points.kd * irradiance
-                continue
-            if irradiance is not None and not plan.specular and caster is not None and sampler.index in shadow_lights:
-                # Only the shadow ratio is needed: the lean visibility pass, no sampled intensities.
-                t0 = time.perf_counter()
-                origins = offset_origins(points.position, points.geometric, points.offset)
-                ratio, rays = sampler.visible_fraction(points.position, points.normal, points.geometric, origins,
-                                                       ids, caster.occluded, shadow_gap)
-                diffuse += points.kd * (irradiance * ratio[:, None])
-                counts[sampler.index] += rays
-                shadow_seconds += time.perf_counter() - t0
-                continue
-        s = sampler.sample(points.position, ids)
-        incident = s.intensity
-        visible = None
-        casts = np.array([i in shadow_lights for i in s.light_index]) & s.shadows
-        if caster is not None and casts.any():
-            t0 = time.perf_counter()
-            lit_side = n_dot_l(normal, s.to_light) > 0
-            # Behind the geometric plane, the shaded side cannot see the light: dark, no ray needed.
-            above = n_dot_l(points.geometric[:, None, :], s.to_light) > 0
-            brightest = np.maximum(np.maximum(incident[..., 0], incident[..., 1]), incident[..., 2])
-            want = lit_side & casts[None, :] & (brightest > 0)
-            need_ray = want & above
-            # Flat indices and np.take: the same rays as 2-D fancy indexing, gathered faster.
-            flat = np.flatnonzero(need_ray)
-            pi, ki = np.divmod(flat, need_ray.shape[1])
-            origins = offset_origins(np.take(points.position, pi, axis=0), np.take(points.geometric, pi, axis=0),
-                                     np.take(points.offset, pi))
-            dist = np.take(s.distance.reshape(-1), flat)
-            blocked = caster.occluded(origins, np.take(s.to_light.reshape(-1, 3), flat, axis=0),
-                                      shadow_tfar(origins, dist))
-            visible = ~(want & ~above)
-            visible.reshape(-1)[flat[blocked]] = False
-            incident = np.where(visible[..., None], incident, np.float32(0))
-            counts += np.bincount(s.light_index[ki], minlength=n_lights)
-            shadow_seconds += time.perf_counter() - t0
-        if analytic:
-            if irradiance is not None:
-                if visible is not None:  # the ratio estimator: E · Σ w·V / Σ w
-                    weight = sample_weights(s.intensity, n_dot_l(normal, s.to_light))
-                    irradiance = irradiance * ratio_visibility(weight, visible)[:, None]
-                diffuse += points.kd * irradiance
-            if plan.specular:  # no closed form for the Phong lobe: it stays sampled
-                _, sp = direct_terms(normal, points.to_viewer[:, None, :], s.to_light, incident,
-                                     points.kd[:, None, :], points.ks[:, None, :], points.shininess[:, None])
-                specular += sp.sum(axis=1, dtype=np.float32)
-            continue
-        d, sp = direct_terms(normal, points.to_viewer[:, None, :], s.to_light, incident,
-                             points.kd[:, None, :], points.ks[:, None, :], points.shininess[:, None],
-                             specular=plan.specular)
-        # One sample per point (delta lights): its value is the sum, exactly; no reduction needed.
-        diffuse += d[:, 0] if d.shape[1] == 1 else d.sum(axis=1, dtype=np.float32)
-        if sp is not None:
-            specular += sp[:, 0] if sp.shape[1] == 1 else sp.sum(axis=1, dtype=np.float32)
-    return diffuse, specular, counts, shadow_seconds
+    def occluded(self, points: SurfacePoints, point: np.ndarray, to_light: np.ndarray,
+                 distance: np.ndarray) -> np.ndarray:
+        origins = offset_origins(np.take(points.position, point, axis=0), np.take(points.geometric, point, axis=0),
+                                 np.take(points.offset, point))
+        return self.caster.occluded(origins, to_light, shadow_tfar(origins, distance))
+
+    def visible_fraction(self, sampler, points: SurfacePoints, ids: np.ndarray) -> tuple[np.ndarray, int]:
+        origins = offset_origins(points.position, points.geometric, points.offset)
+        return sampler.visible_fraction(points.position, points.normal, points.geometric, origins, ids,
+                                        self.caster.occluded, shadow_gap)
 
 
 class _Tracer:
@@ -257,7 +163,8 @@ class _Tracer:
             if getattr(sampler, "analytic", False):  # it samples only for shadows or highlights
                 sampler.samples_per_point = sampler.samples_needed(sampler.index in shadowed, plan.specular)
         self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
-        self.ambient = np.asarray(scene.ambient, np.float32)
+        self.shader = Shader(scene, geometry, plan, self.samplers, self.camera.position)
+        self.layers = layer_names(plan)
 
     def chunk(self, first: int, stop: int) -> ChunkOutput:
         spp = self.plan.spp
@@ -271,21 +178,17 @@ class _Tracer:
         hit = hits.face >= 0
         idx = np.nonzero(hit)[0]
         rays = n_pix * spp
-        amb = np.zeros((rays, 3), np.float32)
-        dif = np.zeros((rays, 3), np.float32)
-        spe = np.zeros((rays, 3), np.float32)
+        layers = {name: np.zeros((rays, 3), np.float32) for name in self.layers}
         counts = np.zeros(len(self.scene.lights), np.int64)
         shadow_s = 0.0
         if idx.size:
             pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx],
                                  self.faces)
-            if self.plan.ambient:
-                amb[idx] = ambient_term(self.ambient, pts.ka)
-            if self.samplers:
-                ids = first * spp + idx.astype(np.int64)
-                d, s, counts, shadow_s = shade_direct(pts, self.samplers, ids, self.plan, self.caster,
-                                                      len(self.scene.lights))
-                dif[idx], spe[idx] = d, s
+            ids = first * spp + idx.astype(np.int64)
+            shaded = self.shader.shade(pts, ids, RayVisibility(self.caster))
+            for name in self.layers:
+                layers[name][idx] = getattr(shaded, name)
+            counts, shadow_s = shaded.shadow_rays, shaded.shadow_seconds
         t2 = time.perf_counter()
 
         def per_pixel(x):
@@ -294,11 +197,16 @@ class _Tracer:
             return x.reshape(n_pix, spp, -1).mean(axis=1, dtype=np.float64).astype(np.float32)
 
         return ChunkOutput(
-            per_pixel(amb), per_pixel(dif), per_pixel(spe),
+            {name: per_pixel(x) for name, x in layers.items()},
             hit.reshape(n_pix, spp).mean(axis=1).astype(np.float32),
             int(idx.size), counts,
             {"intersect": t1 - t0, "shade": t2 - t1 - shadow_s, "shadow": shadow_s},
         )
+
+
+def layer_names(plan: RenderPlan) -> tuple[str, ...]:
+    """The term layers a render has: ambient, diffuse, specular, and depth_cue when the plan has fog."""
+    return ("ambient", "diffuse", "specular") + (("depth_cue",) if plan.depth_cue else ())
 
 
 def chunk_ranges(n_pixels: int, spp: int, samples_per_ray: int) -> list[tuple[int, int]]:
@@ -331,15 +239,13 @@ class Frame:
 class PixelBlock:
     """The traced layers of the pixels ``first … stop − 1`` (row-major) and their counts.
 
-    ambient, diffuse, specular (P, 3) float32, alpha (P,) float32 with P = stop − first;
-    shadow_rays (n_lights,) int64; seconds sums the per-chunk stage times.
+    layers: name → (P, 3) float32 (:func:`layer_names`), alpha (P,) float32 with
+    P = stop − first; shadow_rays (n_lights,) int64; seconds sums the per-chunk stage times.
     """
 
     first: int
     stop: int
-    ambient: np.ndarray
-    diffuse: np.ndarray
-    specular: np.ndarray
+    layers: dict
     alpha: np.ndarray
     hits: int
     shadow_rays: np.ndarray
@@ -365,7 +271,7 @@ def trace_pixels(frame: Frame, first: int, stop: int, threads: int, progress=Non
     """Trace pixels ``first … stop − 1`` in the frame's chunks (clipped to the range) on ``threads`` threads."""
     ranges = [(max(a, first), min(b, stop)) for a, b in frame.ranges if a < stop and b > first]
     n_pix = stop - first
-    layers = {name: np.zeros((n_pix, 3), np.float32) for name in ("ambient", "diffuse", "specular")}
+    layers = {name: np.zeros((n_pix, 3), np.float32) for name in frame.tracer.layers}
     alpha = np.zeros(n_pix, np.float32)
     shadow_counts = np.zeros(len(frame.tracer.scene.lights), np.int64)
     stage = {"intersect": 0.0, "shade": 0.0, "shadow": 0.0}
@@ -373,7 +279,8 @@ def trace_pixels(frame: Frame, first: int, stop: int, threads: int, progress=Non
     with ThreadPoolExecutor(max_workers=threads) as pool:
         for (a, b), out in zip(ranges, pool.map(lambda r: frame.tracer.chunk(*r), ranges)):
             a, b = a - first, b - first
-            layers["ambient"][a:b], layers["diffuse"][a:b], layers["specular"][a:b] = out.ambient, out.diffuse, out.specular
+            for name, layer in layers.items():
+                layer[a:b] = out.layers[name]
             alpha[a:b] = out.alpha
             shadow_counts += out.shadow_rays
             hits += out.hits
@@ -381,8 +288,7 @@ def trace_pixels(frame: Frame, first: int, stop: int, threads: int, progress=Non
                 stage[k] += out.seconds[k]
             if progress is not None:
                 progress(b - a)
-    return PixelBlock(first, stop, layers["ambient"], layers["diffuse"], layers["specular"], alpha,
-                      hits, shadow_counts, len(ranges), stage)
+    return PixelBlock(first, stop, layers, alpha, hits, shadow_counts, len(ranges), stage)
 
 
 def render(scene: Scene, *, threads: int | None = None, local_only: bool = False,
@@ -426,13 +332,8 @@ def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit
     ``seconds`` holds the wall-clock ``geometry``, ``bvh`` and ``trace`` stage times.
     """
     w, h = scene.camera.width, scene.camera.height
-    layers = {"ambient": block.ambient, "diffuse": block.diffuse, "specular": block.specular}
-    beauty = layers["ambient"] + layers["diffuse"] + layers["specular"]
-    image = RenderImage(
-        beauty=beauty.reshape(h, w, 3), ambient=layers["ambient"].reshape(h, w, 3),
-        diffuse=layers["diffuse"].reshape(h, w, 3), specular=layers["specular"].reshape(h, w, 3),
-        alpha=block.alpha.reshape(h, w),
-    )
+    image = RenderImage.from_layers({k: v.reshape(h, w, 3) for k, v in block.layers.items()},
+                                    block.alpha.reshape(h, w))
     shadow_counts, stage = block.shadow_rays, block.seconds
     stats = {
         "primary_rays": w * h * plan["spp"],

@@ -188,8 +188,8 @@ def assemble(scene: Scene, tiles: list[Tile], *, local_only: bool = False, threa
         raise ValueError("tiles do not cover the image exactly once")
     whole = PixelBlock(
         0, n_pix,
-        np.concatenate([b.ambient for b in blocks]), np.concatenate([b.diffuse for b in blocks]),
-        np.concatenate([b.specular for b in blocks]), np.concatenate([b.alpha for b in blocks]),
+        {name: np.concatenate([b.layers[name] for b in blocks]) for name in blocks[0].layers},
+        np.concatenate([b.alpha for b in blocks]),
         sum(b.hits for b in blocks), np.sum([b.shadow_rays for b in blocks], axis=0).astype(np.int64),
         sum(b.chunks for b in blocks),
         {k: sum(b.seconds[k] for b in blocks) for k in ("intersect", "shade", "shadow")},

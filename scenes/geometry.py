@@ -31,6 +31,7 @@ class MaterialTable:
     names : tuple of str
     ka, kd, ks : (Mt, 3) float32
     n : (Mt,) float32
+    blinn : (Mt,) bool, True where the highlight is Blinn-Phong's (``specular_model``)
     """
 
     names: tuple[str, ...]
@@ -38,6 +39,7 @@ class MaterialTable:
     kd: np.ndarray
     ks: np.ndarray
     n: np.ndarray
+    blinn: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -271,6 +273,7 @@ def build_geometry(scene: Scene) -> TriangleGeometry:
         kd=np.array([m.kd for m in mats], np.float32).reshape(-1, 3),
         ks=np.array([m.ks for m in mats], np.float32).reshape(-1, 3),
         n=np.array([m.n for m in mats], np.float32).reshape(-1),
+        blinn=np.array([m.specular_model == "blinn-phong" for m in mats], bool).reshape(-1),
     )
     return TriangleGeometry(
         vertices=vertices.astype(np.float32),

@@ -16,8 +16,12 @@ from typing import Any
 
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.model import (
+    ATTENUATION_DISTANCES,
+    DEPTH_CUE_MODES,
+    SPECULAR_MODELS,
     AreaLight,
     Camera,
+    DepthCue,
     DirectionalLight,
     Material,
     PointLight,
@@ -210,13 +214,14 @@ def _materials(r: _Reader, doc: Any) -> dict[str, Material]:
     out = {}
     for name, body in t.items():
         f = f"materials.{name}"
-        m = r.table(body, f, {"ka", "kd", "ks", "n"})
+        m = r.table(body, f, {"ka", "kd", "ks", "n", "specular_model"})
         out[name] = Material(
             name=name,
             ka=r.vector(m.get("ka", 0.0), f"{f}.ka", 3, minimum=0.0, scalar_ok=True),
             kd=r.vector(m.get("kd", 0.0), f"{f}.kd", 3, minimum=0.0, scalar_ok=True),
             ks=r.vector(m.get("ks", 0.0), f"{f}.ks", 3, minimum=0.0, scalar_ok=True),
             n=r.number(m.get("n", 1.0), f"{f}.n", minimum=0.0),
+            specular_model=r.choice(m.get("specular_model", "phong"), f"{f}.specular_model", SPECULAR_MODELS),
         )
     return out
 
@@ -286,24 +291,38 @@ def _light(r: _Reader, doc: Any, f: str):
             raise r.fail(f"{f}.{key}", f"missing (expected {what})")
         return t[key]
 
+    def distance(t) -> str:
+        return r.choice(t.get("attenuation_distance", "light"), f"{f}.attenuation_distance", ATTENUATION_DISTANCES)
+
     if kind == "point":
-        t = r.table(doc, f, {"type", "position", "intensity", "attenuation", "shadows"})
+        t = r.table(doc, f, {"type", "position", "intensity", "attenuation", "shadows", "attenuation_distance"})
         return PointLight(
             position=r.vector(need(t, "position", "3 numbers"), f"{f}.position", 3),
             intensity=r.vector(t.get("intensity", 1.0), f"{f}.intensity", 3, minimum=0.0, scalar_ok=True),
             attenuation=r.attenuation(t.get("attenuation", "none"), f"{f}.attenuation"),
             shadows=r.boolean(t.get("shadows", True), f"{f}.shadows"),
+            attenuation_distance=distance(t),
         )
     if kind == "directional":
-        t = r.table(doc, f, {"type", "direction", "intensity", "shadows"})
+        t = r.table(doc, f, {"type", "direction", "intensity", "shadows", "attenuation", "attenuation_distance"})
         d = r.vector(need(t, "direction", "3 numbers"), f"{f}.direction", 3, nonzero=True)
         n = _norm(d)
+        att_distance = distance(t)
+        attenuation = r.attenuation(t.get("attenuation", "none"), f"{f}.attenuation")
+        if att_distance == "light" and attenuation != (1.0, 0.0, 0.0):
+            # The light is infinitely far away: an attenuation of its distance would be 0 or 1/c0.
+            raise r.fail(f"{f}.attenuation", "expected 'none' for a directional light (its distance is infinite) "
+                                            "unless attenuation_distance = 'viewer', "
+                                            f"got {_fmt(t.get('attenuation'))}")
         return DirectionalLight(
             direction=tuple(x / n for x in d),
             intensity=r.vector(t.get("intensity", 1.0), f"{f}.intensity", 3, minimum=0.0, scalar_ok=True),
             shadows=r.boolean(t.get("shadows", True), f"{f}.shadows"),
+            attenuation=attenuation,
+            attenuation_distance=att_distance,
         )
-    t = r.table(doc, f, {"type", "corner", "edge1", "edge2", "radiance", "samples", "attenuation", "shadows"})
+    t = r.table(doc, f, {"type", "corner", "edge1", "edge2", "radiance", "samples", "attenuation", "shadows",
+                         "attenuation_distance"})
     e1 = r.vector(need(t, "edge1", "3 numbers"), f"{f}.edge1", 3, nonzero=True)
     e2 = r.vector(need(t, "edge2", "3 numbers"), f"{f}.edge2", 3, nonzero=True)
     if _norm(_cross(e1, e2)) <= 1e-12 * _norm(e1) * _norm(e2):
@@ -316,7 +335,35 @@ def _light(r: _Reader, doc: Any, f: str):
         samples=r.integer(t.get("samples", 16), f"{f}.samples", minimum=1, maximum=MAX_SAMPLES),
         attenuation=r.attenuation(t.get("attenuation", "quadratic"), f"{f}.attenuation"),
         shadows=r.boolean(t.get("shadows", True), f"{f}.shadows"),
+        attenuation_distance=distance(t),
     )
+
+
+_DEPTH_CUE_FIELDS = {"linear": {"near", "far"}, "exponential": {"density"}, "exponential2": {"density"}}
+
+
+def _depth_cue(r: _Reader, doc: Any) -> DepthCue | None:
+    if doc is None:
+        return None
+    t = r.table(doc, "depth_cue", {"mode", "color", "near", "far", "density"})
+    mode = r.choice(t.get("mode", "linear"), "depth_cue.mode", DEPTH_CUE_MODES)
+    for key in ("near", "far", "density"):
+        if key in t and key not in _DEPTH_CUE_FIELDS[mode]:
+            raise r.fail(f"depth_cue.{key}", f"not used by mode {mode!r} (expected "
+                                             f"{' and '.join(sorted(_DEPTH_CUE_FIELDS[mode]))})")
+    color = r.vector(t.get("color", 0.0), "depth_cue.color", 3, minimum=0.0, scalar_ok=True)
+    if mode == "linear":
+        for key in ("near", "far"):
+            if key not in t:
+                raise r.fail(f"depth_cue.{key}", "missing (expected a distance from the eye ≥ 0)")
+        near = r.number(t["near"], "depth_cue.near", minimum=0.0)
+        far = r.number(t["far"], "depth_cue.far", minimum=0.0)
+        if far <= near:
+            raise r.fail("depth_cue.far", f"expected a number > depth_cue.near ({near:g}), got {_fmt(t['far'])}")
+        return DepthCue(mode, color, near=near, far=far)
+    if "density" not in t:
+        raise r.fail("depth_cue.density", "missing (expected a number ≥ 0, per unit of distance)")
+    return DepthCue(mode, color, density=r.number(t["density"], "depth_cue.density", minimum=0.0))
 
 
 def _render(r: _Reader, doc: Any) -> RenderSettings:
@@ -352,7 +399,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     """
     r = _Reader(source)
     top = r.table(doc, "", {"name", "description", "camera", "ambient", "materials", "objects",
-                            "lights", "render", "validation"})
+                            "lights", "render", "depth_cue", "validation"})
     if "camera" not in top:
         raise r.fail("camera", "missing (expected a [camera] table)")
     camera = _camera(r, top["camera"])
@@ -372,7 +419,8 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
         raise r.fail("description", f"expected a string, got {_fmt(description)}")
     return Scene(
         name=scene_name, camera=camera, ambient=ambient, materials=materials, objects=objects,
-        lights=lights, render=_render(r, top.get("render", {})), validation=validation,
+        lights=lights, render=_render(r, top.get("render", {})), depth_cue=_depth_cue(r, top.get("depth_cue")),
+        validation=validation,
         path=None, source_hash=source_hash, description=description,
     )
 

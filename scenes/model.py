@@ -26,15 +26,24 @@ class Camera:
     height: int = 240
 
 
+SPECULAR_MODELS = ("phong", "blinn-phong")
+ATTENUATION_DISTANCES = ("light", "viewer")
+
+
 @dataclass(frozen=True)
 class Material:
-    """Phong coefficients: ``ka``, ``kd``, ``ks`` per RGB channel and the exponent ``n``."""
+    """Phong coefficients: ``ka``, ``kd``, ``ks`` per RGB channel and the exponent ``n``.
+
+    ``specular_model`` is the highlight: ``"phong"`` ks·max(0, R·V)^n or ``"blinn-phong"``
+    ks·max(0, N·H)^n with H = normalize(L + V); both zero where N·L ≤ 0.
+    """
 
     name: str
     ka: Vec3 = (0.0, 0.0, 0.0)
     kd: Vec3 = (0.0, 0.0, 0.0)
     ks: Vec3 = (0.0, 0.0, 0.0)
     n: float = 1.0
+    specular_model: str = "phong"
 
 
 @dataclass(frozen=True)
@@ -59,22 +68,33 @@ class SceneObject:
 
 @dataclass(frozen=True)
 class PointLight:
-    """Isotropic point light; ``attenuation`` holds (c0, c1, c2) of 1/(c0 + c1·d + c2·d²)."""
+    """Isotropic point light; ``attenuation`` holds (c0, c1, c2) of 1/(c0 + c1·d + c2·d²).
+
+    ``attenuation_distance``: d is the distance to the light (``"light"``) or, the lecture's
+    atmospheric heuristic, to the viewer (``"viewer"``).
+    """
 
     position: Vec3
     intensity: Vec3
     attenuation: Vec3 = (1.0, 0.0, 0.0)
     shadows: bool = True
+    attenuation_distance: str = "light"
     type: str = field(default="point", init=False)
 
 
 @dataclass(frozen=True)
 class DirectionalLight:
-    """Light from infinitely far away; ``direction`` is the unit vector the light travels along."""
+    """Light from infinitely far away; ``direction`` is the unit vector the light travels along.
+
+    Its light distance is infinite, so it has no attenuation unless ``attenuation_distance``
+    is ``"viewer"``: then ``attenuation`` applies to the distance from the point to the viewer.
+    """
 
     direction: Vec3
     intensity: Vec3
     shadows: bool = True
+    attenuation: Vec3 = (1.0, 0.0, 0.0)
+    attenuation_distance: str = "light"
     type: str = field(default="directional", init=False)
 
 
@@ -93,10 +113,29 @@ class AreaLight:
     samples: int = 16
     attenuation: Vec3 = (0.0, 0.0, 1.0)
     shadows: bool = True
+    attenuation_distance: str = "light"  # "viewer": every sample attenuated by the viewer distance
     type: str = field(default="area", init=False)
 
 
 Light = PointLight | DirectionalLight | AreaLight
+
+
+DEPTH_CUE_MODES = ("linear", "exponential", "exponential2")
+
+
+@dataclass(frozen=True)
+class DepthCue:
+    """Depth cueing (OpenGL's fog): beauty = f·(ambient + diffuse + specular) + (1 − f)·color.
+
+    With d the distance from the eye to the shaded point, ``linear`` f = clamp((far − d) /
+    (far − near), 0, 1), ``exponential`` f = e^(−density·d), ``exponential2`` f = e^(−(density·d)²).
+    """
+
+    mode: str
+    color: Vec3 = (0.0, 0.0, 0.0)
+    near: float = 0.0
+    far: float = 1.0
+    density: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -124,6 +163,7 @@ class Scene:
     objects: tuple[SceneObject, ...]
     lights: tuple[Light, ...]
     render: RenderSettings = RenderSettings()
+    depth_cue: DepthCue | None = None
     validation: Mapping[str, object] = field(default_factory=dict)
     path: Path | None = None
     source_hash: str = ""

@@ -38,9 +38,9 @@ VISIBILITY_BATCH = 1 << 15
 
 
 def analytic_supported(light: AreaLight) -> bool:
-    """Whether Lambert's formula is exact for ``light``: attenuation 1/(c2·d²) with c2 > 0."""
+    """Whether Lambert's formula is exact for ``light``: attenuation 1/(c2·d²) of the light distance, c2 > 0."""
     c0, c1, c2 = light.attenuation
-    return c0 == 0 and c1 == 0 and c2 > 0
+    return c0 == 0 and c1 == 0 and c2 > 0 and light.attenuation_distance == "light"
 
 
 class AnalyticAreaLight(AreaLightSampler):
@@ -178,6 +178,10 @@ def estimator_notes(lights, estimator: str) -> list[str]:
     """Why an area light of ``lights`` (scene lights) cannot use the requested estimator."""
     if estimator != "analytic":
         return []
-    return [f"light {i}: attenuation {tuple(light.attenuation)} is not 1/(c2·d²), so Lambert's formula "
-            "does not apply; its diffuse term stays sampled"
+    def why(light) -> str:
+        if light.attenuation_distance != "light":
+            return "is attenuated by the viewer distance"
+        return f"has attenuation {tuple(light.attenuation)}, not 1/(c2·d²)"
+
+    return [f"light {i}: {why(light)}, so Lambert's formula does not apply; its diffuse term stays sampled"
             for i, light in enumerate(lights) if isinstance(light, AreaLight) and not analytic_supported(light)]

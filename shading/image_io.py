@@ -18,18 +18,21 @@ from typing import Callable
 
 import numpy as np
 
-LAYERS = ("ambient", "diffuse", "specular")
+LAYERS = ("ambient", "diffuse", "specular")  # the three Phong terms every render has
+OPTIONAL_LAYERS = ("depth_cue",)  # layers only a scene that asks for them has
 HEADER_KEY = "shadecheck"  # one EXR string attribute holding the metadata as JSON
 
 
 @dataclass
 class RenderImage:
-    """The layers of one render.
+    """The layers of one render; beauty is their sum.
 
     Attributes
     ----------
     beauty, ambient, diffuse, specular : (H, W, 3) float32, linear radiometry
     alpha : (H, W) float32, the fraction of the pixel's primary rays that hit a surface
+    depth_cue : (H, W, 3) float32 or None, (1 − f)·color of depth cueing (None: no fog); the
+        three terms are then already multiplied by f
     """
 
     beauty: np.ndarray
@@ -37,9 +40,27 @@ class RenderImage:
     diffuse: np.ndarray
     specular: np.ndarray
     alpha: np.ndarray
+    depth_cue: np.ndarray | None = None
+
+    @classmethod
+    def from_layers(cls, layers: dict[str, np.ndarray], alpha: np.ndarray) -> "RenderImage":
+        """From the term layers (``ambient``, ``diffuse``, ``specular``, optionally ``depth_cue``),
+        adding them up left to right into the beauty."""
+        beauty = layers["ambient"] + layers["diffuse"] + layers["specular"]
+        cue = layers.get("depth_cue")
+        if cue is not None:
+            beauty = beauty + cue
+        return cls(beauty, layers["ambient"], layers["diffuse"], layers["specular"], alpha, cue)
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        """The term layers this image has: the three Phong terms, then any optional ones present."""
+        return LAYERS + tuple(n for n in OPTIONAL_LAYERS if getattr(self, n) is not None)
 
     def layer(self, name: str) -> np.ndarray:
-        return getattr(self, name)
+        """A layer by name; an optional layer this image lacks reads as zeros."""
+        value = getattr(self, name)
+        return np.zeros_like(self.beauty) if value is None else value
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -106,14 +127,15 @@ def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
 
 
 def write_exr(path: str | Path, image: RenderImage, metadata: dict) -> None:
-    """Write R, G, B, A and the ``ambient``/``diffuse``/``specular`` layers as float32 EXR.
+    """Write R, G, B, A and the term layers (``ambient``, ``diffuse``, ``specular``, and
+    ``depth_cue`` when present) as float32 EXR.
 
     ``metadata`` (JSON-serialisable) is stored in the header attribute ``shadecheck``.
     """
     import OpenEXR
 
     channels = {}
-    for prefix, rgb in [("", image.beauty)] + [(f"{n}.", image.layer(n)) for n in LAYERS]:
+    for prefix, rgb in [("", image.beauty)] + [(f"{n}.", image.layer(n)) for n in image.term_names]:
         for c, name in enumerate("RGB"):
             channels[prefix + name] = np.ascontiguousarray(rgb[..., c], dtype=np.float32)
     channels["A"] = np.ascontiguousarray(image.alpha, dtype=np.float32)
@@ -152,6 +174,7 @@ def read_exr(path: str | Path) -> tuple[RenderImage, dict]:
     image = RenderImage(
         beauty=rgb(""), ambient=rgb("ambient."), diffuse=rgb("diffuse."), specular=rgb("specular."),
         alpha=ch.get("A", np.ones(shape, np.float32)),
+        depth_cue=rgb("depth_cue.") if "depth_cue.R" in ch else None,
     )
     raw = f.header().get(HEADER_KEY)
     return image, (json.loads(raw) if isinstance(raw, str) else {})

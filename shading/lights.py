@@ -5,6 +5,10 @@ per point — directions, distances and incident intensity (attenuation included
 shading code never asks which kind of light it is. Point lights and directional lights are
 delta lights (one sample each, grouped so that 1,000 point lights are one batch); an area
 light contributes ``samples`` stratified points with intensity L_e·A·cos θ_light / samples.
+
+A light with ``attenuation_distance = "viewer"`` is attenuated by f_att of the distance from
+the point to the viewer (``eye_distance``) instead of its own distance; samplers with such a
+light have ``viewer_attenuated`` set, so the shader computes that distance only when needed.
 """
 
 from __future__ import annotations
@@ -56,13 +60,17 @@ class PointLights:
         self.intensity = np.array([l.intensity for _, l in lights], np.float32)
         self.coefficients = np.array([l.attenuation for _, l in lights], np.float32)
         self.shadows = np.array([l.shadows for _, l in lights], bool)
+        self.viewer = np.array([l.attenuation_distance == "viewer" for _, l in lights], bool)
+        self.viewer_attenuated = bool(self.viewer.any())
         self.min_distance = min_distance
         self.samples_per_point = len(lights)
 
-    def sample(self, points: np.ndarray, ids: np.ndarray) -> LightSamples:
+    def sample(self, points: np.ndarray, ids: np.ndarray, eye_distance: np.ndarray | None = None) -> LightSamples:
+        """K = P samples per point; ``eye_distance`` (M,) float32 is needed when ``viewer_attenuated``."""
         to_light, dist = _unit(self.position[None] - points.astype(np.float64)[:, None])
         dist = dist.astype(np.float32)
-        att = attenuation_factor(dist, self.coefficients[None], self.min_distance)
+        att_distance = np.where(self.viewer[None], eye_distance[:, None], dist) if self.viewer_attenuated else dist
+        att = attenuation_factor(att_distance, self.coefficients[None], self.min_distance)
         return LightSamples(to_light.astype(np.float32), dist, att[..., None] * self.intensity[None],
                             self.index, self.shadows)
 
@@ -70,19 +78,29 @@ class PointLights:
 class DirectionalLights:
     """All directional lights as one batch; L = −direction, no attenuation."""
 
-    def __init__(self, lights: list[tuple[int, DirectionalLight]]):
+    def __init__(self, lights: list[tuple[int, DirectionalLight]], min_distance: float = 0.0):
         self.index = np.array([i for i, _ in lights])
         self.to_light = -np.array([l.direction for _, l in lights], np.float32)  # (D, 3)
         self.intensity = np.array([l.intensity for _, l in lights], np.float32)
         self.shadows = np.array([l.shadows for _, l in lights], bool)
+        # Only viewer-distance attenuation applies to a light at infinity (the loader allows no other).
+        self.coefficients = np.array([l.attenuation for _, l in lights], np.float32)
+        self.viewer = np.array([l.attenuation_distance == "viewer" for _, l in lights], bool)
+        self.viewer_attenuated = bool(self.viewer.any())
+        self.min_distance = min_distance
         self.samples_per_point = len(lights)
 
-    def sample(self, points: np.ndarray, ids: np.ndarray) -> LightSamples:
+    def sample(self, points: np.ndarray, ids: np.ndarray, eye_distance: np.ndarray | None = None) -> LightSamples:
         m, k = len(points), len(self.index)
+        intensity = np.broadcast_to(self.intensity, (m, k, 3))
+        if self.viewer_attenuated:
+            att = attenuation_factor(eye_distance[:, None], self.coefficients[None], self.min_distance)
+            intensity = np.where(self.viewer[None, :, None], att[..., None] * self.intensity[None],
+                                 intensity).astype(np.float32)
         return LightSamples(
             np.broadcast_to(self.to_light, (m, k, 3)),
             np.full((m, k), np.inf, np.float32),
-            np.broadcast_to(self.intensity, (m, k, 3)),
+            intensity,
             self.index, self.shadows,
         )
 
@@ -101,6 +119,7 @@ class AreaLightSampler:
         self.normal = cross / self.area
         self.radiance = np.asarray(light.radiance, np.float32)
         self.coefficients = np.asarray(light.attenuation, np.float32)
+        self.viewer_attenuated = light.attenuation_distance == "viewer"
         self.seed = seed
         self.min_distance = min_distance
         self.samples_per_point = light.samples
@@ -110,13 +129,15 @@ class AreaLightSampler:
         st = stratified_2d(self.light.samples, self.seed, STREAM_AREA_LIGHT + 2 * self.index, ids)
         return self.corner + st[..., :1] * self.edge1 + st[..., 1:] * self.edge2
 
-    def sample(self, points: np.ndarray, ids: np.ndarray) -> LightSamples:
+    def sample(self, points: np.ndarray, ids: np.ndarray, eye_distance: np.ndarray | None = None) -> LightSamples:
         to_light, dist = _unit(self.sample_points(ids) - points.astype(np.float64)[:, None])
         # Lambertian emitter, one-sided: cos θ at the light, zero behind it.
         cos_light = np.maximum(0.0, -(to_light @ self.normal))
         weight = (self.area / self.light.samples) * cos_light  # (M, K)
         dist = dist.astype(np.float32)
-        att = attenuation_factor(dist, self.coefficients, self.min_distance)
+        # Viewer distance: the same for every sample of a point (its (M, 1) column broadcasts).
+        att = attenuation_factor(eye_distance[:, None] if self.viewer_attenuated else dist, self.coefficients,
+                                 self.min_distance)
         intensity = (weight * att)[..., None].astype(np.float32) * self.radiance
         k = self.light.samples
         return LightSamples(to_light.astype(np.float32), dist, intensity.astype(np.float32),

@@ -24,6 +24,7 @@ class LightPlan:
     samples: int  # light samples per shaded point (1 for delta lights, 0 when skipped)
     shadow_rays: bool  # whether shadow rays are cast toward it
     contributes: bool  # False when its intensity is zero or no term can use it
+    attenuation_distance: str = "light"  # the d of f_att(d): "light" or "viewer"
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,8 @@ class RenderPlan:
     diffuse: bool
     specular: bool
     lights: tuple[LightPlan, ...]
+    specular_models: tuple[str, ...]  # the highlight models of the materials in use ("phong", "blinn-phong")
+    depth_cue: dict | None  # the [depth_cue] table (mode, color, near/far or density), None when off
     spp: int
     seed: int
     area_estimator: str
@@ -71,14 +74,21 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
         if (isinstance(light, AreaLight) and area_estimator == "analytic" and analytic_supported(light)
                 and not shadow_rays and not any_ks):
             samples = 0  # the diffuse term is Lambert's closed form: nothing to sample
-        lights.append(LightPlan(i, light.type, samples, shadow_rays, contributes))
+        lights.append(LightPlan(i, light.type, samples, shadow_rays, contributes, light.attenuation_distance))
     any_light = any(l.contributes for l in lights)
+    specular = any_ks and any_light
+    shiny = used[mats.ks[used].max(axis=1) > 0] if specular else used[:0]
+    models = sorted({"blinn-phong" if mats.blinn[i] else "phong" for i in shiny})
+    cue = scene.depth_cue
     return RenderPlan(
         engine=engine,
         ambient=any_ka and max(scene.ambient) > 0,
         diffuse=any_kd and any_light,
-        specular=any_ks and any_light,
+        specular=specular,
         lights=tuple(lights),
+        specular_models=tuple(models),
+        depth_cue=None if cue is None else {"mode": cue.mode, "color": list(cue.color), **(
+            {"near": cue.near, "far": cue.far} if cue.mode == "linear" else {"density": cue.density})},
         spp=scene.render.spp,
         seed=scene.render.seed,
         area_estimator=area_estimator,

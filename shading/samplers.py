@@ -39,6 +39,6 @@ def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
         samplers.append(PointLights(points, min_distance))
     directional = [(i, l) for i, l in bright if isinstance(l, DirectionalLight)]
     if directional:
-        samplers.append(DirectionalLights(directional))
+        samplers.append(DirectionalLights(directional, min_distance))
     samplers += [area_sampler(i, l, seed, min_distance, area_estimator) for i, l in bright if isinstance(l, AreaLight)]
     return samplers

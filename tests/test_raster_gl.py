@@ -14,7 +14,7 @@ import pytest
 
 from shadecheck.raster import gl_context
 from shadecheck.raytrace.caster import RayCaster
-from shadecheck.raytrace.renderer import SurfacePoints, shade_direct
+from shadecheck.shading.shade import Shader, SurfacePoints
 from shadecheck.scenes.geometry import build_geometry
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term
@@ -239,17 +239,16 @@ def vertex_and_face_reference(scene, shading: str) -> dict:
     plan = make_plan(scene, geometry, "gl", shadows_supported=False)
     samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
                               include={lp.index for lp in plan.lights if lp.contributes})
-    m = geometry.materials
+    shader = Shader(scene, geometry, plan, samplers, camera.position)
     w, h = camera.width, camera.height
 
     def terms(position, normal, material, ids):
         to_viewer = camera.position - position
         to_viewer = (to_viewer / np.linalg.norm(to_viewer, axis=1, keepdims=True)).astype(np.float32)
         pts = SurfacePoints(position, normal.astype(np.float32), normal.astype(np.float32), to_viewer,
-                            m.ka[material], m.kd[material], m.ks[material], m.n[material], np.zeros(len(ids)))
-        amb = ambient_term(np.asarray(scene.ambient, np.float32), pts.ka) if plan.ambient else 0 * pts.ka
-        dif, spe, _, _ = shade_direct(pts, samplers, ids, plan, None, len(scene.lights))
-        return np.stack([amb, dif, spe])  # (3, N, 3)
+                            np.asarray(material, np.intp))
+        shaded = shader.shade(pts, ids)
+        return np.stack([shaded.ambient, shaded.diffuse, shaded.specular])  # (3, N, 3)
 
     px, py = camera.sample_positions(0, w * h, 1, 0)
     dirs = camera.directions(px, py)

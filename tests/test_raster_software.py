@@ -582,17 +582,21 @@ def test_results_are_deterministic_and_report_what_was_done(scene_from_toml):
         software.render(scene, shading="toon")
 
 
-def test_the_illumination_equation_is_looked_up_in_this_module(scene_from_toml, monkeypatch):
-    # The validation suite injects broken shaders this way; it must reach every mode.
+def test_the_shader_is_looked_up_in_this_module(scene_from_toml, monkeypatch):
+    # The mutation tests plant broken equations this way; it must reach every mode.
+    from shadecheck.shading.shade import Shader
+
     scene = scene_from_toml(SPHERES_TOML)
     base = {m: software.render(scene, shading=m).image for m in ("flat", "gouraud", "phong")}
-    original = software.direct_terms
 
     def doubled(*args, **kwargs):
-        d, s = original(*args, **kwargs)
+        d, s = direct_terms(*args, **kwargs)
         return 2 * d, s
 
-    monkeypatch.setattr(software, "direct_terms", doubled)
+    class Doubled(Shader):
+        direct_terms = staticmethod(doubled)
+
+    monkeypatch.setattr(software, "Shader", Doubled)
     for mode, image in base.items():
         broken = software.render(scene, shading=mode).image
         np.testing.assert_allclose(broken.diffuse, 2 * image.diffuse, rtol=1e-6)

@@ -89,7 +89,7 @@ def test_each_tile_is_a_contiguous_band_and_tiles_partition_the_image(small_chun
     assert all(a in grid and b in grid for a, b in bounds)
     # The same tile traced again (from the cached frame, other thread count) is the same bytes.
     again = tiles.render_tile(scene, 2, 4, threads=2)
-    assert again.block.diffuse.tobytes() == parts[2].block.diffuse.tobytes()
+    assert again.block.layers["diffuse"].tobytes() == parts[2].block.layers["diffuse"].tobytes()
     assert again.seconds["bvh"] == 0.0  # came from the per-process frame cache
 
 

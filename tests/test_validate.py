@@ -67,21 +67,31 @@ def test_the_built_in_library_passes_with_the_software_rasterizer(tmp_path, caps
     assert not spheres["reference_has_shadows"] and spheres["shadow_effect"]["shadowed_pixels"] > 0
 
 
-def broken_direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True):
+def broken_direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
     """The shared equation with the max(0, ·) on N·L dropped: light from behind the surface subtracts."""
     from shadecheck.shading.illumination import direct_terms, n_dot_l
 
     cos_theta = n_dot_l(normal, to_light)
     diffuse = (incident * kd * cos_theta[..., None]).astype(np.float32)
-    _, spec = direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular)
+    _, spec = direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular, blinn=blinn)
     return diffuse, spec
+
+
+def broken_shader():
+    """The numpy rasterizer's Shader with :func:`broken_direct_terms` (the reference keeps the real one)."""
+    from shadecheck.shading.shade import Shader
+
+    class BrokenShader(Shader):
+        direct_terms = staticmethod(broken_direct_terms)
+
+    return BrokenShader
 
 
 def test_a_broken_shader_fails_validation_with_interior_diffuse_attribution(tmp_path, monkeypatch, capsys):
     need_raster()
     import shadecheck.raster.software as raster_software
 
-    monkeypatch.setattr(raster_software, "direct_terms", broken_direct_terms)
+    monkeypatch.setattr(raster_software, "Shader", broken_shader())
     code = validate(tmp_path, "spheres", "--engines", "raster", "--width", "96", "--height", "72")
     out = capsys.readouterr().out
     assert code == 1

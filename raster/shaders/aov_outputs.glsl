@@ -1,16 +1,19 @@
 // The float32 draw buffers every fragment shader writes (raster/gl.py reads them back in this
-// order): the beauty and the three Phong terms unclamped (HDR), and coverage.
+// order): the beauty, the three Phong terms and the depth-cue term unclamped (HDR), and coverage.
 layout(location = 0) out vec4 out_beauty;
 layout(location = 1) out vec4 out_ambient;
 layout(location = 2) out vec4 out_diffuse;
 layout(location = 3) out vec4 out_specular;
-layout(location = 4) out float out_coverage;
+layout(location = 4) out vec4 out_depth_cue;
+layout(location = 5) out float out_coverage;
 
-void write_terms(vec3 ambient, vec3 diffuse, vec3 specular)
+void write_terms(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
 {
-    out_beauty = vec4(ambient + diffuse + specular, 1.0);
+    // RenderImage.from_layers' order: ((ambient + diffuse) + specular) + depth cue
+    out_beauty = vec4(ambient + diffuse + specular + cue, 1.0);
     out_ambient = vec4(ambient, 1.0);
     out_diffuse = vec4(diffuse, 1.0);
     out_specular = vec4(specular, 1.0);
+    out_depth_cue = vec4(cue, 1.0);
     out_coverage = 1.0;
 }

@@ -3,10 +3,11 @@
 flat in vec3 v_ambient;
 flat in vec3 v_diffuse;
 flat in vec3 v_specular;
+flat in vec3 v_cue;
 
 #include "aov_outputs.glsl"
 
 void main()
 {
-    write_terms(v_ambient, v_diffuse, v_specular);
+    write_terms(v_ambient, v_diffuse, v_specular, v_cue);
 }

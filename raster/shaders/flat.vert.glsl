@@ -10,6 +10,7 @@ in vec4 in_clip;  // clip-space position, computed in float64 by raster/gl.py
 flat out vec3 v_ambient;
 flat out vec3 v_diffuse;
 flat out vec3 v_specular;
+flat out vec3 v_cue;
 
 void main()
 {
@@ -19,5 +20,5 @@ void main()
     vec3 centre = face.centre.xyz;
     vec3 to_viewer = normalize(u_camera - centre);
     vec3 normal = face.normal.xyz * facing_sign(face.normal.xyz, to_viewer);
-    shade(centre, normal, to_viewer, materials[face.info.x], tri, v_ambient, v_diffuse, v_specular);
+    shade(centre, normal, to_viewer, materials[face.info.x], tri, v_ambient, v_diffuse, v_specular, v_cue);
 }

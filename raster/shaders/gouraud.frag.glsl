@@ -8,6 +8,7 @@ in vec3 v_diffuse_front;
 in vec3 v_specular_front;
 in vec3 v_diffuse_back;
 in vec3 v_specular_back;
+in vec3 v_cue;
 
 #include "aov_outputs.glsl"
 
@@ -17,5 +18,5 @@ void main()
     bool front = facing_sign(geometric, normalize(u_camera - v_position)) > 0.0;
     vec3 diffuse = front ? v_diffuse_front : v_diffuse_back;
     vec3 specular = front ? v_specular_front : v_specular_back;
-    write_terms(v_ambient, diffuse, specular);
+    write_terms(v_ambient, diffuse, specular, v_cue);
 }

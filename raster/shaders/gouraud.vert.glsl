@@ -17,6 +17,7 @@ out vec3 v_diffuse_front;
 out vec3 v_specular_front;
 out vec3 v_diffuse_back;
 out vec3 v_specular_back;
+out vec3 v_cue;
 
 void main()
 {
@@ -25,7 +26,7 @@ void main()
     vec3 to_viewer = normalize(u_camera - in_position);
     Material m = materials[in_material];
     uint id = uint(gl_VertexID);
-    shade(in_position, in_normal, to_viewer, m, id, v_ambient, v_diffuse_front, v_specular_front);
-    vec3 same_ambient;
-    shade(in_position, -in_normal, to_viewer, m, id, same_ambient, v_diffuse_back, v_specular_back);
+    shade(in_position, in_normal, to_viewer, m, id, v_ambient, v_diffuse_front, v_specular_front, v_cue);
+    vec3 same_ambient, same_cue;  // neither depends on the normal's side
+    shade(in_position, -in_normal, to_viewer, m, id, same_ambient, v_diffuse_back, v_specular_back, same_cue);
 }

@@ -25,7 +25,7 @@ void main()
     // at one sample per pixel; shadecheck's row 0 is the top row, GL's the bottom one.
     uint row = uint(u_height) - 1u - uint(gl_FragCoord.y);
     uint pixel = row * uint(u_width) + uint(gl_FragCoord.x);
-    vec3 ambient, diffuse, specular;
-    shade(v_position, normal * side, to_viewer, materials[face.info.x], pixel, ambient, diffuse, specular);
-    write_terms(ambient, diffuse, specular);
+    vec3 ambient, diffuse, specular, cue;
+    shade(v_position, normal * side, to_viewer, materials[face.info.x], pixel, ambient, diffuse, specular, cue);
+    write_terms(ambient, diffuse, specular, cue);
 }

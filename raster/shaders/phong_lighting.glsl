@@ -8,15 +8,20 @@
 //   lattice_2d          shading/sampling.py      lattice_2d     (one point k, float64 as in numpy)
 //   stratified_2d       shading/sampling.py      stratified_2d  (one point k of one id)
 //   attenuation_factor  shading/illumination.py  attenuation_factor
+//   viewer_distance     shading/illumination.py  viewer_distance
 //   ambient_term        shading/illumination.py  ambient_term
 //   n_dot_l             shading/illumination.py  n_dot_l
 //   direct_terms        shading/illumination.py  direct_terms   (one point, one light sample)
+//   reflection_cosine   shading/illumination.py  reflection_cosine   (Phong's R.V)
+//   half_vector_cosine  shading/illumination.py  half_vector_cosine  (Blinn-Phong's N.H)
+//   depth_cue_factor    shading/illumination.py  depth_cue_factor
+//   apply_depth_cue     shading/illumination.py  apply_depth_cue
 //   unit_vector         shading/lights.py        _unit
 //   point_light_sample  shading/lights.py        PointLights.sample        (one light of the batch)
 //   directional_sample  shading/lights.py        DirectionalLights.sample  (one light of the batch)
 //   area_light_sample   shading/lights.py        AreaLightSampler.sample_points + .sample (sample k)
-//   shade               raytrace/renderer.py     shade_direct with caster=None (local illumination,
-//                                                no shadow rays) plus _Tracer.chunk's ambient term
+//   shade               shading/shade.py         Shader.shade without a Visibility (local
+//                                                illumination, no shadow rays)
 //
 // The lights arrive exactly as shading.lights.light_samplers() builds them (same selection,
 // same order: point lights, directional lights, then each area light), packed by raster/gl.py.
@@ -31,16 +36,22 @@ uniform uint u_seed;          // scene.render.seed & 0xFFFFFFFF
 uniform int u_point_count;
 uniform int u_directional_count;
 uniform int u_area_count;
+uniform int u_depth_cue_mode;    // 0 off (plan.depth_cue is None), 1 linear, 2 exponential, 3 exponential2
+uniform vec3 u_depth_cue_color;
+uniform float u_depth_cue_near;
+uniform float u_depth_cue_far;
+uniform float u_depth_cue_density;
 
-struct PointLight { vec4 position; vec4 intensity; vec4 attenuation; };  // .w unused
-struct DirectionalLight { vec4 to_light; vec4 intensity; };               // to_light = -direction
+// attenuation.xyz = (c0, c1, c2); attenuation.w = 1 where d is the distance to the viewer
+struct PointLight { vec4 position; vec4 intensity; vec4 attenuation; };
+struct DirectionalLight { vec4 to_light; vec4 intensity; vec4 attenuation; };  // to_light = -direction
 struct AreaLight {
     vec4 corner; vec4 edge1; vec4 edge2;
     vec4 normal;      // .xyz unit normal (edge1 x edge2), .w = area / samples
     vec4 radiance; vec4 attenuation;
     uvec4 info;       // .x samples, .y random stream STREAM_AREA_LIGHT + 2 * scene light index
 };
-struct Material { vec4 ka; vec4 kd; vec4 ks; vec4 shininess; };            // shininess.x = n
+struct Material { vec4 ka; vec4 kd; vec4 ks; vec4 shininess; };  // shininess.x = n, .y = 1 for Blinn-Phong
 struct Face {
     vec4 normal;      // geometry.face_normals (oriented with the vertex normals)
     vec4 centre;      // the centroid ("centroid" is a GLSL keyword): flat shading evaluates here
@@ -94,6 +105,13 @@ float attenuation_factor(float distance, vec3 coefficients, float min_distance)
     return 1.0 / denom;
 }
 
+float viewer_distance(vec3 point, vec3 eye)
+{
+    // float64 like numpy's, then rounded to float32
+    dvec3 d = dvec3(point) - dvec3(eye);
+    return float(sqrt(d.x * d.x + d.y * d.y + d.z * d.z));
+}
+
 vec3 ambient_term(vec3 ambient_intensity, vec3 ka)
 {
     return ambient_intensity * ka;
@@ -104,8 +122,23 @@ float n_dot_l(vec3 normal, vec3 to_light)
     return dot(normal, to_light);
 }
 
+float reflection_cosine(vec3 normal, vec3 to_viewer, vec3 to_light, float cos_theta)
+{
+    vec3 reflected = 2.0 * cos_theta * normal - to_light;
+    // Clipped to [0, 1]: rounding can push R.V a hair above 1, and x^1e7 would then overflow.
+    return clamp(dot(reflected, to_viewer), 0.0, 1.0);
+}
+
+float half_vector_cosine(vec3 normal, vec3 to_viewer, vec3 to_light)
+{
+    vec3 half_vector = to_light + to_viewer;
+    float len = length(half_vector);
+    // L = -V exactly: H has no direction, N.H is taken as 0
+    return clamp(len > 0.0 ? dot(normal, half_vector) / len : 0.0, 0.0, 1.0);
+}
+
 void direct_terms(vec3 normal, vec3 to_viewer, vec3 to_light, vec3 incident, vec3 kd, vec3 ks,
-                  float shininess, bool specular, out vec3 diffuse, out vec3 spec)
+                  float shininess, bool specular, bool blinn, out vec3 diffuse, out vec3 spec)
 {
     float cos_theta = n_dot_l(normal, to_light);
     bool lit = cos_theta > 0.0;
@@ -114,12 +147,34 @@ void direct_terms(vec3 normal, vec3 to_viewer, vec3 to_light, vec3 incident, vec
         spec = vec3(0.0);
         return;
     }
-    vec3 reflected = 2.0 * cos_theta * normal - to_light;
-    // Clipped to [0, 1]: rounding can push R.V a hair above 1, and x^1e7 would then overflow.
-    float r_dot_v = clamp(dot(reflected, to_viewer), 0.0, 1.0);
+    float cosine = blinn ? half_vector_cosine(normal, to_viewer, to_light)
+                         : reflection_cosine(normal, to_viewer, to_light, cos_theta);
     // numpy's 0**0 = 1 and 0**n = 0; GLSL leaves pow(0, y) undefined for y <= 0, so spell it out.
-    float lobe = shininess == 0.0 ? 1.0 : (r_dot_v > 0.0 ? pow(r_dot_v, shininess) : 0.0);
+    float lobe = shininess == 0.0 ? 1.0 : (cosine > 0.0 ? pow(cosine, shininess) : 0.0);
     spec = lit ? incident * ks * lobe : vec3(0.0);
+}
+
+float depth_cue_factor(float distance, int mode, float near, float far, float density)
+{
+    float f;
+    if (mode == 1) {
+        f = (far - distance) / (far - near);
+    } else if (mode == 2) {
+        f = exp(-density * distance);
+    } else {
+        float x = density * distance;
+        f = exp(-(x * x));
+    }
+    return clamp(f, 0.0, 1.0);
+}
+
+void apply_depth_cue(inout vec3 ambient, inout vec3 diffuse, inout vec3 specular, float factor, vec3 color,
+                     out vec3 cue)
+{
+    ambient *= factor;
+    diffuse *= factor;
+    specular *= factor;
+    cue = (1.0 - factor) * color;
 }
 
 // ---- shading/lights.py ---------------------------------------------------------------------
@@ -130,21 +185,26 @@ vec3 unit_vector(vec3 v, out float d)
     return d > 0.0 ? v / d : vec3(0.0);
 }
 
-void point_light_sample(PointLight light, vec3 point, out vec3 to_light, out vec3 intensity)
+void point_light_sample(PointLight light, vec3 point, float eye_distance, out vec3 to_light, out vec3 intensity)
 {
     float dist;
     to_light = unit_vector(light.position.xyz - point, dist);
-    float att = attenuation_factor(dist, light.attenuation.xyz, u_min_distance);
+    float att_distance = light.attenuation.w != 0.0 ? eye_distance : dist;
+    float att = attenuation_factor(att_distance, light.attenuation.xyz, u_min_distance);
     intensity = att * light.intensity.rgb;
 }
 
-void directional_sample(DirectionalLight light, out vec3 to_light, out vec3 intensity)
+void directional_sample(DirectionalLight light, float eye_distance, out vec3 to_light, out vec3 intensity)
 {
     to_light = light.to_light.xyz;
-    intensity = light.intensity.rgb;
+    // A light at infinity is attenuated only by the viewer distance (when asked for).
+    float att = light.attenuation.w != 0.0 ? attenuation_factor(eye_distance, light.attenuation.xyz, u_min_distance)
+                                           : 1.0;
+    intensity = light.attenuation.w != 0.0 ? att * light.intensity.rgb : light.intensity.rgb;
 }
 
-void area_light_sample(AreaLight light, uint k, vec3 point, uint id, out vec3 to_light, out vec3 intensity)
+void area_light_sample(AreaLight light, uint k, vec3 point, uint id, float eye_distance, out vec3 to_light,
+                       out vec3 intensity)
 {
     vec2 st = stratified_2d(k, light.info.x, u_seed, light.info.y, id);
     vec3 sample_point = light.corner.xyz + st.x * light.edge1.xyz + st.y * light.edge2.xyz;
@@ -153,40 +213,52 @@ void area_light_sample(AreaLight light, uint k, vec3 point, uint id, out vec3 to
     // Lambertian emitter, one-sided: cos theta at the light, zero behind it.
     float cos_light = max(0.0, -dot(to_light, light.normal.xyz));
     float weight = light.normal.w * cos_light;  // (area / samples) * cos_light
-    float att = attenuation_factor(dist, light.attenuation.xyz, u_min_distance);
+    float att = attenuation_factor(light.attenuation.w != 0.0 ? eye_distance : dist, light.attenuation.xyz,
+                                   u_min_distance);
     intensity = (weight * att) * light.radiance.rgb;
 }
 
-// ---- raytrace/renderer.py ------------------------------------------------------------------
-// Ambient, diffuse and specular at one point: N already faces the viewer, V is unit, id picks
-// the area-light random streams (pixel index, vertex index or triangle index).
+// ---- shading/shade.py ----------------------------------------------------------------------
+// Ambient, diffuse, specular and depth cue at one point: N already faces the viewer, V is unit,
+// id picks the area-light random streams (pixel index, vertex index or triangle index).
 void shade(vec3 position, vec3 normal, vec3 to_viewer, Material m, uint id,
-           out vec3 ambient, out vec3 diffuse, out vec3 specular)
+           out vec3 ambient, out vec3 diffuse, out vec3 specular, out vec3 cue)
 {
     ambient = u_ambient_on ? ambient_term(u_ambient, m.ka.rgb) : vec3(0.0);
     diffuse = vec3(0.0);
     specular = vec3(0.0);
+    cue = vec3(0.0);
+    float eye_distance = viewer_distance(position, u_camera);
+    bool blinn = m.shininess.y != 0.0;
     vec3 to_light, incident, d, s;
     for (int i = 0; i < u_point_count; ++i) {
-        point_light_sample(point_lights[i], position, to_light, incident);
-        direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, d, s);
+        point_light_sample(point_lights[i], position, eye_distance, to_light, incident);
+        direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, blinn,
+                     d, s);
         diffuse += d;
         specular += s;
     }
     for (int i = 0; i < u_directional_count; ++i) {
-        directional_sample(directional_lights[i], to_light, incident);
-        direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, d, s);
+        directional_sample(directional_lights[i], eye_distance, to_light, incident);
+        direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, blinn,
+                     d, s);
         diffuse += d;
         specular += s;
     }
     for (int i = 0; i < u_area_count; ++i) {
         AreaLight light = area_lights[i];
         for (uint k = 0u; k < light.info.x; ++k) {
-            area_light_sample(light, k, position, id, to_light, incident);
-            direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, d, s);
+            area_light_sample(light, k, position, id, eye_distance, to_light, incident);
+            direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on,
+                         blinn, d, s);
             diffuse += d;
             specular += s;
         }
+    }
+    if (u_depth_cue_mode != 0) {
+        float f = depth_cue_factor(eye_distance, u_depth_cue_mode, u_depth_cue_near, u_depth_cue_far,
+                                   u_depth_cue_density);
+        apply_depth_cue(ambient, diffuse, specular, f, u_depth_cue_color, cue);
     }
 }
 

@@ -113,7 +113,7 @@ def analytic_diffuse(scene: Scene) -> AnalyticImage:
                 poly = parallelogram(light.corner, light.edge1, light.edge2)
                 e = polygon_irradiance(x, n, poly, light.radiance) / light.attenuation[2]
             irradiance += e
-        out[hit] = pts.kd.astype(np.float64) * irradiance
+        out[hit] = np.take(geometry.materials.kd, pts.material, axis=0).astype(np.float64) * irradiance
     alpha = np.zeros(cam.width * cam.height, bool)
     alpha[hit] = True
     return AnalyticImage(out.reshape(cam.height, cam.width, 3), alpha.reshape(cam.height, cam.width), notes)

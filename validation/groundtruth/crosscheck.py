@@ -114,7 +114,14 @@ def physical_scene(scene: Scene) -> tuple[Scene, list[str]]:
     lights = []
     forced_att: dict[tuple, list[int]] = {}
     forced_shadow = []
+    forced_distance = []
     for i, light in enumerate(scene.lights):
+        if light.attenuation_distance != "light":
+            # Viewer-distance attenuation is a heuristic, not light transport: compare physics.
+            forced_distance.append(i)
+            light = replace(light, attenuation_distance="light")
+            if isinstance(light, DirectionalLight):
+                light = replace(light, attenuation=(1.0, 0.0, 0.0))
         if not isinstance(light, DirectionalLight) and tuple(light.attenuation) != QUADRATIC:
             forced_att.setdefault(tuple(light.attenuation), []).append(i)
             light = replace(light, attenuation=QUADRATIC)
@@ -124,6 +131,9 @@ def physical_scene(scene: Scene) -> tuple[Scene, list[str]]:
         lights.append(light)
     notes = [f"quadratic attenuation forced on both sides for {_lights(idx, len(lights))} (was {list(att)})"
              for att, idx in forced_att.items()]
+    if forced_distance:
+        notes.append(f"attenuation by the light distance forced on both sides for {_lights(forced_distance, len(lights))} "
+                     "(the scene attenuates by the viewer distance, a heuristic Mitsuba does not model)")
     if forced_shadow:
         notes.append(f"shadows forced on both sides for {_lights(forced_shadow, len(lights))} "
                      "(Mitsuba always traces shadows)")
@@ -131,12 +141,17 @@ def physical_scene(scene: Scene) -> tuple[Scene, list[str]]:
     if any(max(scene.materials[m].ks) > 0 for m in used) or \
             (max(scene.ambient) > 0 and any(max(scene.materials[m].ka) > 0 for m in used)):
         notes.append("diffuse term only: the scene's ambient and specular terms are not compared")
+    if any(scene.materials[m].specular_model != "phong" and max(scene.materials[m].ks) > 0 for m in used):
+        notes.append("the Blinn-Phong highlights are specular: not part of the diffuse comparison")
+    if scene.depth_cue is not None:
+        notes.append(f"depth cue ({scene.depth_cue.mode}) forced off on both sides: the diffuse term is "
+                     "compared before fog")
     areas = [l for l in lights if isinstance(l, AreaLight)]
     if areas:
         notes.append(f"the ray tracer's area-light estimator: {scene.render.area_estimator}")
     if areas and len(lights) > 1:
         notes.append("Mitsuba's area-light rectangles also occlude the other lights (the project's do not)")
-    return replace(scene, lights=tuple(lights)), notes
+    return replace(scene, lights=tuple(lights), depth_cue=None), notes
 
 
 def reduced_resolution(scene: Scene, max_pixels: int) -> tuple[Scene, list[str]]:

@@ -116,7 +116,10 @@ def _emitters(scene: Scene) -> tuple[dict, list[str]]:
 
             out[f"light{i}"] = {"type": "rectangle", "to_world": mi.ScalarTransform4f(rectangle_to_world(light)),
                                 "emitter": {"type": "area", "radiance": _rgb(light.radiance)}}
-        if not isinstance(light, DirectionalLight) and tuple(light.attenuation) != QUADRATIC:
+        if light.attenuation_distance != "light":
+            notes.append(f"lights[{i}]: attenuation by the viewer distance is a heuristic; Mitsuba attenuates "
+                         "by the light distance" + ("" if isinstance(light, DirectionalLight) else " with 1/d²"))
+        elif not isinstance(light, DirectionalLight) and tuple(light.attenuation) != QUADRATIC:
             notes.append(f"lights[{i}]: attenuation {list(light.attenuation)} is not physical; "
                          "Mitsuba always attenuates with 1/d²")
         if not light.shadows:
@@ -337,6 +340,8 @@ def render(scene: Scene, *, shading=None, local_only=False, threads=None, progre
         progress(scene.camera.width * scene.camera.height)
     zero = np.zeros_like(diffuse)
     notes = list(geometry.notes) + loaded.notes + ["mitsuba renders the diffuse term only (ambient and specular are 0)"]
+    if scene.depth_cue is not None:
+        notes.append("mitsuba renders no depth cue (the scene's [depth_cue] is not applied)")
     if scene.render.spp < MIN_ENGINE_SPP:
         notes.append(f"mitsuba used {spp} samples per pixel (the scene asks for {scene.render.spp}; "
                      f"Mitsuba renders at least {MIN_ENGINE_SPP})")
