@@ -69,12 +69,16 @@ def to_viewer(scene: Scene) -> np.ndarray:
     return -pixel_rays(scene)[1]
 
 
-def phong_direct(normal, view, to_light, incident, kd, ks, n):
-    """Float64 Phong diffuse and specular of one light: arrays broadcast over (..., 3)."""
+def phong_direct(normal, view, to_light, incident, kd, ks, n, blinn=False):
+    """Float64 Phong (or Blinn-Phong) diffuse and specular of one light: arrays broadcast over (..., 3)."""
     cos = np.sum(normal * to_light, axis=-1)
     diffuse = np.asarray(kd) * np.asarray(incident) * np.maximum(cos, 0)[..., None]
-    r = 2 * cos[..., None] * normal - to_light
-    rv = np.clip(np.sum(r * view, axis=-1), 0, 1)
+    if blinn:
+        h = to_light + view
+        rv = np.clip(np.sum(normal * h, axis=-1) / np.linalg.norm(h, axis=-1), 0, 1)
+    else:
+        r = 2 * cos[..., None] * normal - to_light
+        rv = np.clip(np.sum(r * view, axis=-1), 0, 1)
     with np.errstate(divide="ignore"):
         lobe = np.power(rv, n)
     specular = np.where((cos > 0)[..., None], np.asarray(ks) * np.asarray(incident) * lobe[..., None], 0.0)

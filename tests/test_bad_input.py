@@ -140,6 +140,26 @@ CATALOGUE = {
                                  "camera.up"),
     "lights not an array of tables": ("lights = 3\n" + SCENE.split("[[lights]]")[0], "lights"),
     "key with a line break": (SCENE.replace("[ambient]\n", '[ambient]\n"a\\nb" = 1\n'), "ambient.a\\nb"),
+    # The lecture's remaining options (Blinn-Phong, viewer attenuation, depth cue).
+    "unknown highlight model": (patched("n = 10.0", 'n = 10.0\nspecular_model = "cook-torrance"'),
+                                "materials.m.specular_model"),
+    "highlight model of the wrong type": (patched("n = 10.0", "n = 10.0\nspecular_model = 2"),
+                                          "materials.m.specular_model"),
+    "unknown attenuation distance": (patched('intensity = [1.0, 1.0, 1.0]',
+                                             'intensity = [1.0, 1.0, 1.0]\nattenuation_distance = "camera"'),
+                                     "lights[0].attenuation_distance"),
+    "attenuated directional light by its own distance": (
+        patched("intensity = 0.5", 'intensity = 0.5\nattenuation = "quadratic"'), "lights[1].attenuation"),
+    "depth cue far = near": (SCENE + '[depth_cue]\nmode = "linear"\nnear = 2.0\nfar = 2.0\n', "depth_cue.far"),
+    "depth cue far < near": (SCENE + '[depth_cue]\nmode = "linear"\nnear = 3.0\nfar = 2.0\n', "depth_cue.far"),
+    "depth cue without far": (SCENE + '[depth_cue]\nnear = 1.0\n', "depth_cue.far"),
+    "negative fog density": (SCENE + '[depth_cue]\nmode = "exponential"\ndensity = -0.1\n', "depth_cue.density"),
+    "unknown depth cue mode": (SCENE + '[depth_cue]\nmode = "cubic"\ndensity = 0.1\n', "depth_cue.mode"),
+    "depth cue field of another mode": (SCENE + '[depth_cue]\nmode = "exponential2"\ndensity = 0.1\nnear = 1.0\n',
+                                        "depth_cue.near"),
+    "depth cue colour of the wrong type": (SCENE + '[depth_cue]\nmode = "exponential"\ndensity = 0.1\ncolor = "grey"\n',
+                                           "depth_cue.color"),
+    "depth cue not a table": (SCENE.replace("[camera]", "depth_cue = 3\n[camera]", 1), "depth_cue"),
 }
 
 

@@ -306,3 +306,113 @@ def test_case16_tiny_and_huge_scenes_give_the_same_image():
 def test_case16_tiny_and_huge_scenes_in_rasterizers(engine):
     images = [raster_render(engine, s).image for s in scale_triplet()]
     check_scales(images, f"16 {engine}", max(1e-4, RASTER_ENGINES[engine][1]))
+
+
+# --- case 17: attenuation by the viewer distance, and depth cue, at the eye -------------------------
+
+EYE_SCENE = """
+[camera]
+position = [0.0, 0.0, 0.0]
+look_at = [0.0, -0.2, -1.0]
+width = 40
+height = 30
+[materials.m]
+ka = 0.2
+kd = 0.6
+ks = 0.4
+n = 12.0
+[[objects]]   # a floor, 10 wide: the scene's extent sets the clamp distance
+shape = "plane"
+size = [10.0, 10.0]
+translate = [0.0, -1.0, -5.0]
+material = "m"
+[[objects]]   # a speck 1e-9 in front of the eye, facing it: well inside the clamp distance
+shape = "plane"
+size = [1e-10, 1e-10]
+rotate = [90.0, 0.0, 0.0]
+translate = [0.0, -2e-10, -1e-9]
+material = "m"
+[ambient]
+intensity = 0.1
+[[lights]]
+type = "point"
+position = [0.0, 0.0, 1.0]
+intensity = 1.0
+attenuation = "quadratic"
+attenuation_distance = "viewer"
+[[lights]]
+type = "directional"
+direction = [0.0, 0.0, -1.0]
+intensity = 0.5
+attenuation = [0.0, 1.0, 0.0]
+attenuation_distance = "viewer"
+[[lights]]
+type = "area"
+corner = [-0.5, 0.5, 0.5]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, -0.2, -0.5]
+radiance = 2.0
+samples = 4
+attenuation = [0.0, 0.0, 2.0]
+attenuation_distance = "viewer"
+[depth_cue]
+mode = "linear"
+near = 0.0
+far = 20.0
+color = 0.5
+"""
+
+
+def eye_shading(scene, offsets):
+    """The shared Shader at points ``offsets`` in front of the eye (normal and V toward it)."""
+    from shadecheck.scenes.geometry import build_geometry
+    from shadecheck.shading.camera import PinholeCamera
+    from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
+    from shadecheck.shading.plan import make_plan
+    from shadecheck.shading.samplers import light_samplers
+    from shadecheck.shading.shade import Shader, SurfacePoints
+
+    geometry = build_geometry(scene)
+    plan = make_plan(scene, geometry, "raster", shadows_supported=False)
+    d_min = MIN_DISTANCE_FRACTION * geometry.extent
+    eye = PinholeCamera.from_scene(scene.camera).position
+    shader = Shader(scene, geometry, plan, light_samplers(scene.lights, 0, d_min), eye)
+    offsets = np.asarray(offsets, np.float64) * d_min
+    position = np.stack([np.zeros_like(offsets), np.zeros_like(offsets), -offsets], axis=1)
+    normal = np.tile(np.float32([0, 0, 1]), (len(offsets), 1))
+    points = SurfacePoints(position, normal, normal, normal, np.zeros(len(offsets), np.intp))
+    return shader.shade(points, np.zeros(len(offsets), np.int64)), d_min
+
+
+def test_case17_the_eye_distance_is_clamped_like_the_light_distance(scene_from_toml):
+    """d = 0 (a point on the eye) and d = 1e-9 stay finite: below d_min = 1e-6 × the scene's extent
+    every distance gives f_att(d_min) ≤ 1/(c1·d_min + c2·d_min²), for every kind of light."""
+    scene = scene_from_toml(EYE_SCENE)
+    inside = [0.0, 1e-6, 1e-3, 0.5, 0.99]  # × d_min: the eye itself, 1e-9 and closer, up to the clamp
+    shaded, d_min = eye_shading(scene, inside + [1.0])
+    for name in ("ambient", "diffuse", "specular"):
+        layer = getattr(shaded, name).astype(np.float64)
+        assert np.isfinite(layer).all() and (layer >= 0).all(), name
+        # The same as at the clamp distance itself (the light directions move by ~1e-5 there at most).
+        np.testing.assert_allclose(layer[:-1], np.broadcast_to(layer[-1], layer[:-1].shape), rtol=1e-4, err_msg=name)
+    # Depth cue needs no clamp: f(0) = 1 exactly, no fog on the eye.
+    assert (shaded.depth_cue[0] == 0).all() and (shaded.depth_cue <= 0.5).all()
+    # Exactly the caps, without the area light: a quadratic point light straight above (cos 1, R·V 1)
+    # and a linearly attenuated directional light along the normal.
+    no_area = replace(scene, lights=scene.lights[:2])
+    shaded, _ = eye_shading(no_area, inside)
+    cap = 1.0 / (d_min * d_min) + 0.5 / d_min
+    f = 1 - 0.0 / 20.0  # depth cue at d ≤ d_min: (20 − d)/20 ≈ 1
+    np.testing.assert_allclose(shaded.diffuse[:, 0], 0.6 * cap * f, rtol=1e-5)
+    np.testing.assert_allclose(shaded.specular[:, 0], 0.4 * cap * f, rtol=1e-5)
+
+
+def test_case17_a_surface_inside_the_clamp_renders_finite(scene_from_toml):
+    """The ray tracer hits the speck 1e-9 from the eye (rasterizers clip it at their near plane)."""
+    scene = scene_from_toml(EYE_SCENE)
+    image = trace(scene, local_only=True).image
+    assert finite_nonnegative(image)
+    centre = image.beauty[15, 20]
+    assert centre.max() > 1e6  # the speck: lit at the clamped (huge, finite) factor
+    floor = image.beauty[-3, 20]
+    assert 0 < floor.max() < 10

@@ -293,7 +293,8 @@ def check_exponents(image, scene, label, rtol):
         _, _, inside = plane_hits(scene, (x, 0, 0), UP, half_size=(0.48, 0.48), axes=((1, 0, 0), (0, 0, 1)))
         quad = inside & (image.alpha == 1)
         assert quad.sum() > 20
-        _, expected = phong_direct(UP, V, L, sun.intensity, m.kd, m.ks, m.n)
+        blinn = m.specular_model == "blinn-phong"
+        _, expected = phong_direct(UP, V, L, sun.intensity, m.kd, m.ks, m.n, blinn=blinn)
         got = image.specular[quad]
         bound = np.float32(m.ks[0]) * np.float32(sun.intensity[0])
         assert got.max() <= bound
@@ -304,7 +305,7 @@ def check_exponents(image, scene, label, rtol):
             measured(label, f"n = {m.n:g}, relative", err)
             assert err < max(rtol, 1e-5)
         else:
-            # x^n amplifies the float32 rounding of R·V (≈ 6e-8) n-fold: judge with that sensitivity.
+            # x^n amplifies the float32 rounding of R·V or N·H (≈ 6e-8) n-fold: judge with that sensitivity.
             err = np.abs(got - expected[quad]).max()
             measured(label, f"n = {m.n:g}, absolute (highlight peak {expected[quad].max():.3g})", err)
             rv = (expected[quad] / m.ks[0]) ** (1 / m.n)
@@ -324,12 +325,14 @@ def check_exponents(image, scene, label, rtol):
     assert (image.specular[on_sphere & ~lit] == 0).all()
 
 
-def test_case7_extreme_specular_exponents():
-    scene = hard("exponents")
-    check_exponents(trace(scene).image, scene, "7 raytrace", 1e-5)
+@pytest.mark.parametrize("case", ["exponents", "exponents_blinn"])
+def test_case7_extreme_specular_exponents(case):
+    scene = hard(case)
+    check_exponents(trace(scene).image, scene, f"7 raytrace {case}", 1e-5)
 
 
+@pytest.mark.parametrize("case", ["exponents", "exponents_blinn"])
 @pytest.mark.parametrize("engine", RASTER_ENGINES)
-def test_case7_extreme_specular_exponents_in_rasterizers(engine):
-    scene = hard("exponents")
-    check_exponents(raster_render(engine, scene).image, scene, f"7 {engine}", RASTER_ENGINES[engine][1])
+def test_case7_extreme_specular_exponents_in_rasterizers(engine, case):
+    scene = hard(case)
+    check_exponents(raster_render(engine, scene).image, scene, f"7 {engine} {case}", RASTER_ENGINES[engine][1])

@@ -13,7 +13,14 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from shadecheck.shading.illumination import ambient_term, attenuation_factor, direct_terms, n_dot_l
+from shadecheck.shading.illumination import (
+    ambient_term,
+    apply_depth_cue,
+    attenuation_factor,
+    depth_cue_factor,
+    direct_terms,
+    n_dot_l,
+)
 
 F32 = np.float32
 
@@ -144,3 +151,57 @@ def test_attenuation_is_finite_positive_clamped_and_non_increasing(d, coeffs, d_
     below = d <= np.float32(d_min)
     if below.sum() > 1:
         assert np.unique(f[below]).size == 1
+
+
+@settings(max_examples=300, deadline=None)
+@given(shading_batches(), st.booleans())
+def test_the_blinn_lobe_is_finite_and_within_zero_and_ks_I(batch, mixed):
+    normal, view, to_light, incident, kd, ks, n = batch
+    blinn = (np.arange(len(n)) % 2 == 0)[:, None] if mixed else True
+    diffuse, specular = direct_terms(normal, view, to_light, incident, kd, ks, n, blinn=blinn)
+    phong_diffuse, phong_specular = direct_terms(normal, view, to_light, incident, kd, ks, n)
+    assert np.isfinite(specular).all() and (specular >= 0).all()
+    assert (specular <= incident * ks).all()
+    np.testing.assert_array_equal(diffuse, phong_diffuse)  # the model changes the highlight only
+    dark = n_dot_l(normal, to_light) <= 0
+    assert (specular[dark] == 0).all()
+    if mixed:  # the Phong points are exactly what the Phong model gives
+        np.testing.assert_array_equal(specular[1::2], phong_specular[1::2])
+    # n = 0: ks·I wherever N·L > 0, as for Phong.
+    _, flat = direct_terms(normal, view, to_light, incident, kd, ks, np.zeros_like(n), blinn=True)
+    np.testing.assert_array_equal(flat, np.where((~dark)[..., None], incident * ks, 0))
+
+
+@settings(max_examples=200, deadline=None)
+@given(shading_batches())
+def test_the_blinn_lobe_peaks_where_h_is_the_normal(batch):
+    normal, view, to_light, incident, kd, ks, n = batch
+    # L = 2(N·V)N − V (the mirror of V) makes L + V parallel to N: N·H = 1 up to rounding.
+    cos_v = np.sum(normal.astype(np.float64) * view, axis=-1, keepdims=True)
+    mirror = (2 * cos_v * normal - view).astype(F32)
+    ok = ((np.sum(normal * mirror, axis=-1) > 0.1) & (cos_v[..., 0] > 0.1))[..., None]
+    _, peak = direct_terms(normal, view, np.broadcast_to(mirror, to_light.shape).copy(), incident, kd, ks,
+                           np.minimum(n, 100.0).astype(F32), blinn=True)
+    full = (incident * ks).astype(np.float64)
+    where = np.broadcast_to(ok, full.shape)
+    assert (np.abs(peak - full)[where] <= (full * 1e-3)[where]).all()
+
+
+@settings(max_examples=300, deadline=None)
+@given(arrays(np.float32, 6, elements=st.floats(0, f32(1e6), width=32)),
+       st.sampled_from(["linear", "exponential", "exponential2"]),
+       st.floats(0, 100, width=32), st.floats(f32(1e-3), 100, width=32), st.floats(0, 10, width=32),
+       arrays(np.float32, (6, 3), elements=st.floats(0, f32(1e6), width=32)),
+       arrays(np.float32, 3, elements=st.floats(0, 10, width=32)))
+def test_depth_cue_is_a_convex_blend(d, mode, near, span, density, terms, colour):
+    f = depth_cue_factor(d, mode, near, near + span, density)
+    assert f.dtype == np.float32 and np.isfinite(f).all() and ((0 <= f) & (f <= 1)).all()
+    order = np.argsort(d, kind="stable")
+    assert (np.diff(f[order]) <= 0).all()  # farther is never less fogged
+    a, dif, s, cue = apply_depth_cue(terms / 3, terms / 3, terms / 3, f, colour)
+    shaded = (terms / 3).astype(np.float64) * 3
+    blend = a.astype(np.float64) + dif + s + cue
+    lo, hi = np.minimum(shaded, colour), np.maximum(shaded, colour)
+    slack = 8 * EPS * np.maximum(np.abs(shaded), colour) + 2 * TINY
+    assert ((blend >= lo - slack) & (blend <= hi + slack)).all()
+    assert (cue >= 0).all() and (cue <= colour * (1 + EPS)).all()

@@ -148,7 +148,7 @@ def edge_distance(scene, pixels: np.ndarray) -> np.ndarray:
     return np.linalg.norm(centres - (a + t[..., None] * ab), axis=-1).min(axis=1)
 
 
-def compare(scene, reference: dict, result, rel: float = REL) -> dict:
+def compare(scene, reference: dict, result, rel: float = REL, layers=LAYER_NAMES) -> dict:
     """Assert that ``result`` (gl) matches ``reference`` layers everywhere but at edge pixels.
 
     Returns what was measured: the exempted pixels, the edge band, the worst relative error.
@@ -158,7 +158,7 @@ def compare(scene, reference: dict, result, rel: float = REL) -> dict:
     both = ref_cov & gl_cov
     assert set(np.unique(result.image.alpha)) <= {0.0, 1.0}
     worst = np.zeros(ref_cov.shape)
-    for name in LAYER_NAMES:
+    for name in layers:
         ref, got = reference[name], result.image.layer(name)
         worst = np.maximum(worst, (np.abs(got - ref) / (np.abs(ref) + 1e-6)).max(axis=-1))
     suspicious = (ref_cov != gl_cov) | (both & (worst > rel))
