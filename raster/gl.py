@@ -39,6 +39,7 @@ from shadecheck.shading.settings import render_settings
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT
 from shadecheck.shading.engine import SHADING_MODES, EngineUnavailable
 
+from shadecheck.raster.conventions import convention_notes
 from shadecheck.raster.gl_context import (GL_DEPTH_COMPONENT32F, GL_LOWER_LEFT, GL_RENDERBUFFER, GL_ZERO_TO_ONE,
                          ContextError, GLContext, get_context)
 
@@ -241,7 +242,10 @@ class _Frame:
 def _mesh_buffers(ctx, program, shading: str, geometry: TriangleGeometry, clip: np.ndarray):
     """Vertex buffers and the vertex array of one mode (flat: unshared vertices, no index buffer)."""
     if shading == "flat":
-        data = {"in_clip": (clip[geometry.faces.reshape(-1)], "4f")}
+        corners = geometry.faces.reshape(-1)  # unshared: three vertices per face
+        data = {"in_clip": (clip[corners], "4f"), "in_position": (geometry.vertices[corners], "3f"),
+                "in_normal": (geometry.vertex_normals[corners], "3f"),
+                "in_vertex": (corners.astype(np.uint32), "1u")}
         index = None
     else:
         material = np.zeros(len(geometry.vertices), np.uint32)
@@ -333,16 +337,18 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
         "shading": shading,
         "depth": "float32 reversed (near / z)",
         "subpixel_bits": gl.subpixel_bits,
+        # The driver snaps vertices to 1/2**bits of a pixel: centres that close to an edge may tie.
+        "edge_tolerance_px": max(1e-3, 2.0 ** -gl.subpixel_bits),
         "covered_pixels": int(np.count_nonzero(layers["alpha"])),
         "seconds": {"geometry": t_geometry - t_start, **stage},
     }
-    notes = list(geometry.notes)
+    notes = list(geometry.notes) + convention_notes(scene, shading)
     if plan.spp > 1:
         notes.append(f"gl: one sample at each pixel centre (the scene's spp = {plan.spp} is for the ray tracer)")
     if plan.area_estimator != "sampled" and any(lp.type == "area" and lp.contributes for lp in plan.lights):
         notes.append(f"gl: area lights use the sampled estimator (area_estimator = {plan.area_estimator!r} "
                      "is the ray tracer's)")
-    settings = {**render_settings(scene, local_only=True), "shading": shading}
+    settings = {**render_settings(scene, local_only=True), "shading": shading, "raster": scene.raster.to_dict()}
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="gl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings,
                         seconds=t_end - t_start, notes=notes)
@@ -392,6 +398,11 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
             "u_point_count": lights["point"][1], "u_directional_count": lights["directional"][1],
             "u_area_count": lights["area"][1],
             "u_width": camera.width, "u_height": camera.height,
+            "u_infinite_viewer": scene.raster.viewer == "infinite",
+            "u_forward": tuple(float(c) for c in camera.forward),
+            "u_clamp_vertex": scene.raster.clamp == "vertex" and shading != "phong",
+            "u_flat_provoking": scene.raster.flat == "provoking",
+            "u_screen_interpolation": scene.raster.interpolation == "screen",
             **_depth_cue_uniforms(plan),
         })
         if geometry.triangle_count:
@@ -402,6 +413,7 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
         t_upload = time.perf_counter()
 
         frame.fbo.use()
+        ctx.provoking_vertex = moderngl.LAST_VERTEX_CONVENTION  # flat = "provoking": the last vertex
         ctx.enable_only(moderngl.DEPTH_TEST)
         ctx.depth_func = ">"  # reversed depth: nearer is larger
         gl.clip_control(GL_LOWER_LEFT, GL_ZERO_TO_ONE)

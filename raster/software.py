@@ -12,10 +12,16 @@ The illumination equation is the shared one (:class:`shading.shade.Shader`, whic
 :mod:`shading.illumination`'s terms over the light samples), local illumination only: no
 shadows. Shading modes:
 
-* ``flat``: the face normal, evaluated once per triangle at its centroid;
+* ``flat``: the face normal, evaluated once per triangle at its centroid (or, with
+  ``flat = "provoking"``, the triangle's last vertex with its vertex normal);
 * ``gouraud``: evaluated per vertex with the vertex normal, each term interpolated;
 * ``phong``: the normal interpolated and renormalized per pixel, evaluated per pixel —
   the same computation as the ray tracer's ``local_only`` render at spp = 1.
+
+The scene's pipeline conventions (``[raster]``) are honoured: ``interpolation = "screen"``
+interpolates linearly in the image plane (weights a_k ∝ b_k·z_k from the perspective ones),
+``clamp = "vertex"`` clamps each vertex's (or flat triangle's) beauty to [0, 1] before it is
+interpolated, ``viewer = "infinite"`` takes V = −forward everywhere.
 
 Normals are two-sided like the ray tracer's: where the geometric normal faces away from
 the viewer (seen from the pixel, vertex or centroid being shaded), both are flipped.
@@ -42,6 +48,7 @@ from shadecheck.shading.settings import render_settings
 from shadecheck.shading.shade import Shader, SurfacePoints
 
 from shadecheck.raster.clipping import clip_near
+from shadecheck.raster.conventions import convention_notes
 from shadecheck.raster.coverage import fragments, setup_triangles
 from shadecheck.raster.interpolation import RaySetup, dot_ray, toward_viewer
 from shadecheck.raster.zbuffer import DepthBuffer, depth_planes
@@ -56,6 +63,7 @@ MIN_CHUNK_POINTS = 4096
 MAX_CHUNK_POINTS = 1 << 16
 TRIANGLE_CHUNK = 1 << 18  # triangles set up at once: bounds the per-triangle temporaries
 NORMAL_EPSILON = 1e-6  # interpolated normals shorter than this fall back to the face normal
+EDGE_TOLERANCE_PX = 1e-3  # pixel centres this close to an edge may show either triangle (exact ties)
 
 
 @dataclass
@@ -96,6 +104,18 @@ class Frame:
     @property
     def samples_per_point(self) -> int:
         return sum(s.samples_per_point for s in self.samplers)
+
+    def lobe_viewer(self, toward_eye: np.ndarray) -> np.ndarray:
+        """The V of the highlight: ``toward_eye`` (M, 3), or −forward for an infinite viewer."""
+        if self.scene.raster.viewer == "infinite":
+            return np.broadcast_to(-self.camera.forward, toward_eye.shape).astype(np.float32)
+        return toward_eye
+
+    def clamped(self, terms: Terms, shading: str) -> Terms:
+        """``terms`` plus, with ``clamp = "vertex"`` in a mode with vertex colours, their beauty clamped to [0, 1]."""
+        if self.scene.raster.clamp != "vertex" or shading == "phong":
+            return terms
+        return terms + (np.clip(sum(terms[1:], terms[0]), 0, 1).astype(np.float32),)
 
     def chunk_points(self) -> int:
         """Points per shading chunk, so (points, samples, 3) arrays stay within the budget."""
@@ -200,18 +220,35 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     g, cam = frame.geometry, frame.camera
     rows = vis.row[tri]
     dx, dy = cam.image_plane(*pixel_centres(pixel, cam.width))
+    d = cam.ray_components(dx, dy)
+    geometric = np.take(g.face_normals, tri, axis=0)
+    if frame.scene.raster.interpolation == "screen":
+        return _shade_phong_screen(frame, vis, pixel, tri, dx, dy, d, geometric)
     denom = dot_ray(vis.rays.total, rows, dx, dy)
     z = vis.rays.depth(rows, denom)  # forward depth of the ray–plane hit
-    d = cam.ray_components(dx, dy)
     position = np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
     scaled = dot_ray(vis.normal_map, rows, dx, dy)  # (3, M): interpolated normal × denom
     scaled_len = np.sqrt(scaled[0] * scaled[0] + scaled[1] * scaled[1] + scaled[2] * scaled[2])
-    geometric = np.take(g.face_normals, tri, axis=0)
     usable = g.face_smooth[tri] & (scaled_len > NORMAL_EPSILON * np.abs(denom))
     inv = np.where(usable, np.sign(denom) / np.where(usable, scaled_len, 1.0), 0.0)
     normal = np.where(usable[:, None], (scaled * inv).T, geometric)
     to_viewer = toward_viewer(d)
     normal = two_sided(normal, geometric, to_viewer)
+    return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
+
+
+def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, dx, dy, d, geometric) -> Terms:
+    """Phong with position and normal interpolated linearly in the image plane (the lecture's scanline)."""
+    g = frame.geometry
+    a = screen_weights(frame, tri, vis.rays.weights(vis.row[tri], dx, dy)[0])  # (3, M)
+    corners = frame.corners[:, tri]  # (3, M) vertex indices
+    position = sum(a[k][:, None] * frame.world[corners[k]] for k in range(3))
+    interp = sum(a[k][:, None] * g.vertex_normals[corners[k]].astype(np.float64) for k in range(3))
+    length = np.sqrt((interp * interp).sum(axis=1))
+    usable = g.face_smooth[tri] & (length > NORMAL_EPSILON)
+    normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
+    normal = two_sided(normal, geometric, toward_viewer(d))  # the side: the pixel's own view ray
+    to_viewer = frame.lobe_viewer(_unit(frame.camera.position - position).astype(np.float32))
     return illuminate(frame, position, normal, to_viewer, g.face_material[tri], pixel)
 
 
@@ -255,10 +292,10 @@ def vertex_terms(frame: Frame, vis: VisibleTriangles) -> VertexTerms:
     material[corners] = g.face_material[tris][:, None]
     sign = np.where(side == 0, 1.0, -1.0)[:, None]
     normal = (g.vertex_normals[vert] * sign).astype(np.float32)
-    to_viewer = _unit(frame.camera.position - frame.world[vert]).astype(np.float32)
+    to_viewer = frame.lobe_viewer(_unit(frame.camera.position - frame.world[vert]).astype(np.float32))
     terms = illuminate_chunked(frame, frame.world[vert], normal, to_viewer, material[vert], vert.astype(np.int64))
     corner_row = np.where(facing, row[0, corners], row[1, corners])
-    return VertexTerms(_term_table(terms), corner_row, len(vert))
+    return VertexTerms(_term_table(frame.clamped(terms, "gouraud")), corner_row, len(vert))
 
 
 def _term_table(terms: Terms) -> np.ndarray:
@@ -272,16 +309,25 @@ def _table_terms(table: np.ndarray) -> Terms:
     return tuple(table[3 * t:3 * t + 3].T for t in range(len(table) // 3))
 
 
+def screen_weights(frame: Frame, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """Screen-space (image-plane linear) weights (3, M) from perspective-correct ones: a_k ∝ b_k·z_k."""
+    a = bary * np.take(frame.cam[2], tri, axis=1)  # camera depth of each corner
+    return a / a.sum(axis=0)
+
+
 def shade_gouraud(frame: Frame, vis: VisibleTriangles, vterms: VertexTerms, pixel: np.ndarray,
                   tri: np.ndarray) -> Terms:
-    """Each term interpolated perspective-correctly (in float64) from the three corner evaluations."""
+    """Each term interpolated (in float64, perspective-correctly or in screen space) from the corners."""
     bary = barycentrics(frame, vis, tri, *pixel_centres(pixel, frame.camera.width))  # (3, M)
+    if frame.scene.raster.interpolation == "screen":
+        bary = screen_weights(frame, tri, bary)
     rows = vterms.corner_row[vis.row[tri]]  # (M, 3)
     return _table_terms(sum(np.take(vterms.terms, rows[:, k], axis=1) * bary[k] for k in range(3)))
 
 
 def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
-    """Flat shading: the equation once per visible triangle, at its centroid, with its face normal.
+    """Flat shading: the equation once per visible triangle, at its centroid with its face normal
+    (or at its provoking vertex).
 
     Returns
     -------
@@ -289,12 +335,18 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
     """
     g = frame.geometry
     tris = vis.tris
-    centroid = frame.world[frame.corners[:, tris].T].mean(axis=1)
-    to_viewer = _unit(frame.camera.position - centroid).astype(np.float32)
     geometric = g.face_normals[tris]
-    normal = two_sided(geometric, geometric, to_viewer)
-    return _term_table(illuminate_chunked(frame, centroid, normal, to_viewer, g.face_material[tris],
-                                          tris.astype(np.int64)))
+    if frame.scene.raster.flat == "provoking":  # OpenGL: the last vertex's colour, its own normal
+        vert = frame.corners[2, tris]
+        point, normal, ids = frame.world[vert], g.vertex_normals[vert], vert.astype(np.int64)
+    else:
+        point, normal, ids = frame.world[frame.corners[:, tris].T].mean(axis=1), geometric, tris.astype(np.int64)
+    toward_eye = _unit(frame.camera.position - point).astype(np.float32)
+    # The side is the triangle's (its face normal against the eye); the highlight's V is the convention's.
+    facing = np.einsum("ij,ij->i", geometric, toward_eye) >= 0
+    normal = np.where(facing[:, None], normal, -normal).astype(np.float32)
+    terms = illuminate_chunked(frame, point, normal, frame.lobe_viewer(toward_eye), g.face_material[tris], ids)
+    return _term_table(frame.clamped(terms, "flat"))
 
 
 def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
@@ -384,7 +436,9 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         evaluations = len(covered)
     t_prepare = time.perf_counter()
 
-    layers = [np.zeros((w * h, 3), np.float32) for _ in frame.layers]
+    clamped = scene.raster.clamp == "vertex" and shading != "phong"
+    columns = frame.layers + (("beauty",) if clamped else ())
+    layers = [np.zeros((w * h, 3), np.float32) for _ in columns]
     step = frame.chunk_points()
     done = 0
     for a in range(0, len(covered), step):
@@ -407,7 +461,11 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
     t_end = time.perf_counter()
 
     alpha = (owner >= 0).astype(np.float32).reshape(h, w)
-    image = RenderImage.from_layers({name: x.reshape(h, w, 3) for name, x in zip(frame.layers, layers)}, alpha)
+    planes = {name: x.reshape(h, w, 3) for name, x in zip(columns, layers)}
+    beauty = planes.pop("beauty", None)
+    image = RenderImage.from_layers(planes, alpha)
+    if beauty is not None:  # interpolated from clamped vertex colours: not the sum of the layers
+        image.beauty = beauty
     stage = counts.pop("seconds")
     stats = {
         "triangles": geometry.triangle_count,
@@ -419,18 +477,20 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         "light_samples_per_evaluation": frame.samples_per_point,
         "primary_rays": 0,
         "shadow_rays": 0,
+        # Coverage and weights are float64 at the exact pixel centres: only true ties are ambiguous.
+        "edge_tolerance_px": EDGE_TOLERANCE_PX,
         "seconds": {
             "geometry": t_geom - t_start, **stage,
             "prepare": t_prepare - t_raster,  # visible set; gouraud: per vertex, flat: per triangle
             "pixel_shading": t_end - t_prepare,
         },
     }
-    notes = list(geometry.notes)
+    notes = list(geometry.notes) + convention_notes(scene, shading)
     if scene.render.spp > 1:
         notes.append(f"raster samples each pixel at its centre only; spp = {scene.render.spp} is not used")
     return RenderResult(
         scene=scene.name, scene_hash=scene.source_hash, engine="raster", image=image,
         plan=frame.plan.to_dict(), stats=stats,
-        settings={**render_settings(scene, local_only=True), "shading": shading},
+        settings={**render_settings(scene, local_only=True), "shading": shading, "raster": scene.raster.to_dict()},
         seconds=t_end - t_start, notes=notes,
     )

@@ -29,6 +29,7 @@ from shadecheck.shading.shade import Shader, SurfacePoints
 from shadecheck.shading.settings import render_settings as base_settings
 
 from shadecheck.raytrace.caster import RayCaster
+from shadecheck.raytrace.model_reference import ModelShading
 from shadecheck.raytrace.offset import offset_origins, offsets_from_corners, shadow_gap, shadow_tfar
 
 # Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
@@ -81,20 +82,26 @@ class FaceTable:
 
 
 def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.ndarray, u: np.ndarray,
-                   v: np.ndarray, ray_dirs: np.ndarray, table: FaceTable | None = None) -> SurfacePoints:
+                   v: np.ndarray, ray_dirs: np.ndarray, table: FaceTable | None = None,
+                   weights: np.ndarray | None = None) -> SurfacePoints:
     """Reconstruct hit points from barycentrics and orient normals two-sided, toward the viewer.
 
     Smooth faces use the renormalized interpolated vertex normal; where that cancels to
     (nearly) zero length inside a triangle, the face normal is used instead. ``table``
     (built once per render) gives the same values as ``geometry`` and ``offsets``, faster.
+    ``weights`` (3, M) float64 replaces the hit's barycentrics (1 − u − v, u, v) — the
+    screen-space weights of a model reference; V is still −ray direction.
     """
     if table is None:
         table = FaceTable.build(geometry, offsets)
     # np.take of whole rows: the same values as fancy indexing of each array, far fewer cache misses.
     rows = np.take(table.rows, face, axis=0)  # (M, 24)
-    wu = u.astype(np.float64)
-    wv = v.astype(np.float64)
-    w0 = 1 - wu - wv
+    if weights is None:
+        wu = u.astype(np.float64)
+        wv = v.astype(np.float64)
+        w0 = 1 - wu - wv
+    else:
+        w0, wu, wv = weights
 
     def barycentric(first: int) -> list[np.ndarray]:
         # (1−u−v)·a + u·b + v·c per component, in float64, straight from the packed float32
@@ -141,9 +148,14 @@ class RayVisibility:
 
 
 class _Tracer:
-    """The state one render shares across chunks (read-only while chunks run)."""
+    """The state one render shares across chunks (read-only while chunks run).
 
-    def __init__(self, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan):
+    ``mode`` None traces the reference of the physical model (per-pixel Phong, shadows as
+    planned); a shading mode traces what a rasterizer in that mode should compute
+    (:mod:`raytrace.model_reference`) under the scene's pipeline conventions.
+    """
+
+    def __init__(self, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, mode: str | None = None):
         self.scene = scene
         self.geometry = geometry
         self.plan = plan
@@ -165,6 +177,10 @@ class _Tracer:
         self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
         self.shader = Shader(scene, geometry, plan, self.samplers, self.camera.position)
         self.layers = layer_names(plan)
+        self.model = None
+        if mode is not None:
+            self.model = ModelShading(geometry, self.shader, self.camera, mode, scene.raster, self.layers)
+            self.layers = self.model.columns + ("edge_distance",)
 
     def chunk(self, first: int, stop: int) -> ChunkOutput:
         spp = self.plan.spp
@@ -178,10 +194,21 @@ class _Tracer:
         hit = hits.face >= 0
         idx = np.nonzero(hit)[0]
         rays = n_pix * spp
-        layers = {name: np.zeros((rays, 3), np.float32) for name in self.layers}
+        layers = {name: np.zeros((rays, LAYER_CHANNELS.get(name, 3)), np.float32) for name in self.layers}
         counts = np.zeros(len(self.scene.lights), np.int64)
         shadow_s = 0.0
-        if idx.size:
+        if idx.size and self.model is not None:
+            ids = first * spp + idx.astype(np.int64)
+
+            def surface(face, u, v, d, weights):
+                return surface_points(self.geometry, self.offsets, face, u, v, d, self.faces, weights)
+
+            values = self.model.shade(hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx], ids, surface)
+            for name, value in zip(self.model.columns, values):
+                layers[name][idx] = value
+            layers["edge_distance"][idx, 0] = self.model.edge_distance(hits.face[idx], dirs[idx])
+            layers["edge_distance"][hits.face < 0] = np.inf  # no triangle: nothing to tie with
+        elif idx.size:
             pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx],
                                  self.faces)
             ids = first * spp + idx.astype(np.int64)
@@ -202,6 +229,9 @@ class _Tracer:
             int(idx.size), counts,
             {"intersect": t1 - t0, "shade": t2 - t1 - shadow_s, "shadow": shadow_s},
         )
+
+
+LAYER_CHANNELS = {"edge_distance": 1}  # every other layer is RGB
 
 
 def layer_names(plan: RenderPlan) -> tuple[str, ...]:
@@ -253,14 +283,25 @@ class PixelBlock:
     seconds: dict
 
 
-def prepare_frame(scene: Scene, local_only: bool = False) -> Frame:
-    """Build the geometry, plan, BVH and chunk grid of ``scene`` (nothing traced yet)."""
+def model_scene(scene: Scene, shading: str | None) -> Scene:
+    """The scene a reference is traced for: a model reference (``shading`` set) samples pixel centres only."""
+    return scene if shading is None or scene.render.spp == 1 else scene.with_overrides(spp=1)
+
+
+def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = None) -> Frame:
+    """Build the geometry, plan, BVH and chunk grid of ``scene`` (nothing traced yet).
+
+    ``shading`` set: the model reference of that rasterizer mode (local illumination, one ray
+    per pixel centre — ``scene`` must already have spp = 1, see :func:`model_scene`).
+    """
+    if shading is not None and scene.render.spp != 1:
+        raise ValueError("a model reference samples pixel centres: give model_scene(scene, shading)")
     t0 = time.perf_counter()
     geometry = build_geometry(scene)
-    plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only,
-                     area_estimator=scene.render.area_estimator)
+    plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only and shading is None,
+                     area_estimator="sampled" if shading is not None else scene.render.area_estimator)
     t1 = time.perf_counter()
-    tracer = _Tracer(scene, geometry, plan)
+    tracer = _Tracer(scene, geometry, plan, shading)
     t2 = time.perf_counter()
     samples_per_ray = sum(s.samples_per_point for s in tracer.samplers)  # 0: nothing sampled
     ranges = chunk_ranges(scene.camera.width * scene.camera.height, plan.spp, samples_per_ray)
@@ -271,7 +312,7 @@ def trace_pixels(frame: Frame, first: int, stop: int, threads: int, progress=Non
     """Trace pixels ``first … stop − 1`` in the frame's chunks (clipped to the range) on ``threads`` threads."""
     ranges = [(max(a, first), min(b, stop)) for a, b in frame.ranges if a < stop and b > first]
     n_pix = stop - first
-    layers = {name: np.zeros((n_pix, 3), np.float32) for name in frame.tracer.layers}
+    layers = {name: np.zeros((n_pix, LAYER_CHANNELS.get(name, 3)), np.float32) for name in frame.tracer.layers}
     alpha = np.zeros(n_pix, np.float32)
     shadow_counts = np.zeros(len(frame.tracer.scene.lights), np.int64)
     stage = {"intersect": 0.0, "shade": 0.0, "shadow": 0.0}
@@ -292,7 +333,7 @@ def trace_pixels(frame: Frame, first: int, stop: int, threads: int, progress=Non
 
 
 def render(scene: Scene, *, threads: int | None = None, local_only: bool = False,
-           progress=None) -> RenderResult:
+           progress=None, shading: str | None = None) -> RenderResult:
     """Render the reference image of ``scene``.
 
     Parameters
@@ -305,6 +346,10 @@ def render(scene: Scene, *, threads: int | None = None, local_only: bool = False
         Local illumination only, as a rasterizer sees it: the plan casts no shadow rays.
     progress : callable, optional
         Called with the number of pixels finished after each chunk.
+    shading : {"flat", "gouraud", "phong"}, optional
+        Trace what a rasterizer in that mode should compute, under ``scene.raster``'s pipeline
+        conventions (:mod:`raytrace.model_reference`): local illumination at the pixel
+        centres (spp 1), the sampled area-light estimator. None: the physical reference.
 
     Returns
     -------
@@ -312,7 +357,9 @@ def render(scene: Scene, *, threads: int | None = None, local_only: bool = False
         Engine ``raytrace``; stats count primary rays, hits and shadow rays per light.
     """
     t_start = time.perf_counter()
-    frame = prepare_frame(scene, local_only)
+    local_only = local_only or shading is not None
+    scene = model_scene(scene, shading)
+    frame = prepare_frame(scene, local_only, shading)
     t_bvh = time.perf_counter()
     workers = threads or os.cpu_count() or 1
     block = trace_pixels(frame, 0, scene.camera.width * scene.camera.height, workers, progress)
@@ -321,19 +368,27 @@ def render(scene: Scene, *, threads: int | None = None, local_only: bool = False
     return frame_result(scene, frame.plan.to_dict(), frame.geometry.triangle_count,
                         frame.samples_per_ray if frame.tracer.samplers else 0,
                         list(frame.geometry.notes) + frame.tracer.notes,
-                        block, workers, seconds, t_end - t_start, local_only)
+                        block, workers, seconds, t_end - t_start, local_only, shading)
 
 
 def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit: int, notes: list[str],
                  block: PixelBlock, threads: int, seconds: dict, wall: float,
-                 local_only: bool = False) -> RenderResult:
+                 local_only: bool = False, shading: str | None = None) -> RenderResult:
     """The :class:`RenderResult` of a whole image traced as ``block`` (pixels 0 … W·H − 1).
 
     ``seconds`` holds the wall-clock ``geometry``, ``bvh`` and ``trace`` stage times.
     """
     w, h = scene.camera.width, scene.camera.height
-    image = RenderImage.from_layers({k: v.reshape(h, w, 3) for k, v in block.layers.items()},
-                                    block.alpha.reshape(h, w))
+    layers = {k: v.reshape(h, w, -1) for k, v in block.layers.items()}
+    beauty = layers.pop("beauty", None)  # a model reference with vertex clamping: not the sum of the layers
+    edges = layers.pop("edge_distance", None)
+    image = RenderImage.from_layers(layers, block.alpha.reshape(h, w))
+    if edges is not None:
+        image.edge_distance = edges[..., 0]
+    if beauty is not None:
+        image.beauty = beauty
+        notes = list(notes) + ["clamp = vertex: the beauty is interpolated from clamped vertex colours; "
+                               "the term layers are not clamped"]
     shadow_counts, stage = block.shadow_rays, block.seconds
     stats = {
         "primary_rays": w * h * plan["spp"],
@@ -353,7 +408,7 @@ def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit
     }
     return RenderResult(
         scene=scene.name, scene_hash=scene.source_hash, engine="raytrace", image=image,
-        plan=plan, stats=stats, settings=render_settings(scene, local_only),
+        plan=plan, stats=stats, settings=render_settings(scene, local_only, shading),
         seconds=wall, notes=notes,
     )
 
@@ -364,7 +419,17 @@ def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit
 RENDERER_VERSION = 1
 
 
-def render_settings(scene: Scene, local_only: bool = False) -> dict:
-    """The ray tracer's settings: :func:`shading.settings.render_settings` and its version
-    (part of a reference's key)."""
-    return {"renderer_version": RENDERER_VERSION, **base_settings(scene, local_only)}
+def render_settings(scene: Scene, local_only: bool = False, shading: str | None = None) -> dict:
+    """The ray tracer's settings: :func:`shading.settings.render_settings`, its version and, for a
+    model reference, the mode and conventions (part of a reference's key).
+
+    A Phong model reference under the default conventions computes exactly the local
+    reference at spp 1, so it gets that key (and shares its stored file).
+    """
+    if shading is not None:
+        scene = model_scene(scene, shading)
+        local_only = True
+    settings = {"renderer_version": RENDERER_VERSION, **base_settings(scene, local_only)}
+    if shading is not None and not (shading == "phong" and scene.raster.is_default):
+        settings["model"] = {"shading": shading, **scene.raster.to_dict()}
+    return settings

@@ -24,7 +24,8 @@ import numpy as np
 from shadecheck.scenes.model import AreaLight, Scene
 from shadecheck.shading.result import RenderResult
 
-from shadecheck.raytrace.renderer import MAX_CHUNK_RAYS, Frame, PixelBlock, frame_result, prepare_frame, trace_pixels
+from shadecheck.raytrace.renderer import (MAX_CHUNK_RAYS, Frame, PixelBlock, frame_result, model_scene, prepare_frame,
+                                          trace_pixels)
 
 # Primary rays × (1 + light samples per hit) per tile: big enough that a tile's scheduling and
 # transfer cost (a few ms, ~40 bytes per pixel back) is small next to its tracing time.
@@ -57,12 +58,13 @@ class Tile:
     seconds: dict = field(default_factory=dict)
 
 
-def frame_key(scene: Scene, local_only: bool = False) -> str:
-    """A digest of everything that determines the pixels: the whole scene (plain frozen data) and ``local_only``.
+def frame_key(scene: Scene, local_only: bool = False, shading: str | None = None) -> str:
+    """A digest of everything that determines the pixels: the whole scene (plain frozen data),
+    ``local_only`` and the model reference's ``shading``.
 
     The repr of a scene is the same in every process (floats print round-trip), unlike its pickle.
     """
-    return hashlib.sha256(repr((scene, bool(local_only))).encode()).hexdigest()
+    return hashlib.sha256(repr((scene, bool(local_only), shading)).encode()).hexdigest()
 
 
 def tile_count(scene: Scene, tile_work: int = TILE_WORK) -> int:
@@ -84,13 +86,13 @@ _cache_lock = threading.Lock()
 _cache: dict[str, Frame] = {}
 
 
-def _frame(scene: Scene, local_only: bool, key: str) -> tuple[Frame, bool]:
+def _frame(scene: Scene, local_only: bool, key: str, shading: str | None = None) -> tuple[Frame, bool]:
     """The frame for ``key``, built once per process (one frame kept: tiles arrive scene by scene)."""
     with _cache_lock:
         frame = _cache.get(key)
         if frame is not None:
             return frame, True
-        frame = prepare_frame(scene, local_only)
+        frame = prepare_frame(scene, local_only, shading)
         _cache.clear()
         _cache[key] = frame
         return frame, False
@@ -109,7 +111,7 @@ def tile_chunks(n_chunks: int, index: int, count: int) -> tuple[int, int]:
 
 
 def render_tile(scene: Scene, index: int, count: int, *, local_only: bool = False,
-                threads: int = 1) -> Tile:
+                threads: int = 1, shading: str | None = None) -> Tile:
     """Trace tile ``index`` of ``count`` of ``scene``'s ray-traced reference.
 
     Parameters
@@ -118,8 +120,7 @@ def render_tile(scene: Scene, index: int, count: int, *, local_only: bool = Fals
         With overrides already applied; must be the same object (by value) for every tile.
     index, count : int
         Which tile; the frame's chunk grid is split evenly into ``count`` runs of chunks.
-    local_only : bool
-        As for :func:`raytrace.render`.
+    local_only, shading : as for :func:`raytrace.render`
     threads : int
         Threads inside this tile; the pixels do not depend on it.
 
@@ -129,9 +130,11 @@ def render_tile(scene: Scene, index: int, count: int, *, local_only: bool = Fals
         Its block covers pixels ``ranges[a][0] … ranges[b − 1][1] − 1``; empty when the grid
         has fewer chunks than ``count``.
     """
-    key = frame_key(scene, local_only)
+    scene = model_scene(scene, shading)
+    local_only = local_only or shading is not None
+    key = frame_key(scene, local_only, shading)
     t0 = time.perf_counter()
-    frame, cached = _frame(scene, local_only, key)
+    frame, cached = _frame(scene, local_only, key, shading)
     t1 = time.perf_counter()
     a, b = tile_chunks(len(frame.ranges), index, count)
     first = frame.ranges[a][0] if a < len(frame.ranges) else scene.camera.width * scene.camera.height
@@ -146,7 +149,7 @@ def render_tile(scene: Scene, index: int, count: int, *, local_only: bool = Fals
 
 
 def assemble(scene: Scene, tiles: list[Tile], *, local_only: bool = False, threads: int | None = None,
-             wall: float | None = None) -> RenderResult:
+             wall: float | None = None, shading: str | None = None) -> RenderResult:
     """Put the tiles of one render back together into the :class:`RenderResult` of the whole image.
 
     Parameters
@@ -174,8 +177,10 @@ def assemble(scene: Scene, tiles: list[Tile], *, local_only: bool = False, threa
     """
     if not tiles:
         raise ValueError("no tiles to assemble")
+    scene = model_scene(scene, shading)
+    local_only = local_only or shading is not None
     count = tiles[0].count
-    key = frame_key(scene, local_only)
+    key = frame_key(scene, local_only, shading)
     order = sorted(tiles, key=lambda t: t.index)
     if [t.index for t in order] != list(range(count)) or any(t.count != count for t in order):
         raise ValueError(f"expected tiles 0 … {count - 1} exactly once, got {[t.index for t in order]}")
@@ -199,13 +204,16 @@ def assemble(scene: Scene, tiles: list[Tile], *, local_only: bool = False, threa
     result = frame_result(scene, first.plan, first.triangles, first.light_samples_per_hit, list(first.notes),
                           whole, threads or count, seconds,
                           wall if wall is not None else sum(t.seconds["trace"] + t.seconds["setup"] for t in order),
-                          local_only)
+                          local_only, shading)
     result.stats["tiles"] = count
     return result
 
 
-def render_tiled(scene: Scene, count: int, *, local_only: bool = False, threads: int = 1) -> RenderResult:
+def render_tiled(scene: Scene, count: int, *, local_only: bool = False, threads: int = 1,
+                 shading: str | None = None) -> RenderResult:
     """Render ``scene`` as ``count`` tiles in this process, one after the other (the serial reference path)."""
     t0 = time.perf_counter()
-    tiles = [render_tile(scene, k, count, local_only=local_only, threads=threads) for k in range(count)]
-    return assemble(scene, tiles, local_only=local_only, threads=threads, wall=time.perf_counter() - t0)
+    tiles = [render_tile(scene, k, count, local_only=local_only, threads=threads, shading=shading)
+             for k in range(count)]
+    return assemble(scene, tiles, local_only=local_only, threads=threads, wall=time.perf_counter() - t0,
+                    shading=shading)

@@ -234,8 +234,28 @@ def _object_triangles(obj: SceneObject, index: int, source: str, notes: list[str
     return v, f, vn, face_n
 
 
+def axis_rotation(axis, degrees: float) -> np.ndarray:
+    """The 3×3 float64 rotation by ``degrees`` about the unit vector along ``axis`` (Rodrigues)."""
+    k = np.asarray(axis, np.float64)
+    k = k / np.linalg.norm(k)
+    a = math.radians(degrees)
+    cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(a) * cross + (1 - math.cos(a)) * (cross @ cross)
+
+
+def _turned(part, degrees: float, up) -> tuple:
+    """One object's triangles turned by ``degrees`` about the vertical through its bounding-box centre."""
+    v, f, vn, fn = part
+    rot = axis_rotation(up, degrees)
+    centre = (v.min(axis=0) + v.max(axis=0)) / 2
+    return (v - centre) @ rot.T + centre, f, vn @ rot.T, fn @ rot.T
+
+
 def build_geometry(scene: Scene) -> TriangleGeometry:
     """Tessellate, transform and concatenate every object of ``scene``.
+
+    With ``scene.turntable`` set, every object is then turned by that many degrees about the
+    vertical (the camera's up) through its own centre: the frames of ``validate --turntable``.
 
     Raises
     ------
@@ -247,6 +267,8 @@ def build_geometry(scene: Scene) -> TriangleGeometry:
     mat_index = {name: i for i, name in enumerate(names)}
     notes: list[str] = []
     parts = [_object_triangles(obj, i, source, notes) for i, obj in enumerate(scene.objects)]
+    if scene.turntable:
+        parts = [_turned(part, scene.turntable, scene.camera.up) for part in parts]
     verts, faces, vnorm, fnorm, fmat, fsmooth, fobj = [], [], [], [], [], [], []
     offset = 0
     for i, (obj, (v, f, vn, fn)) in enumerate(zip(scene.objects, parts)):

@@ -18,13 +18,18 @@ from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.model import (
     ATTENUATION_DISTANCES,
     DEPTH_CUE_MODES,
+    FLAT_RULES,
+    INTERPOLATIONS,
     SPECULAR_MODELS,
+    VERTEX_CLAMPS,
+    VIEWERS,
     AreaLight,
     Camera,
     DepthCue,
     DirectionalLight,
     Material,
     PointLight,
+    RasterConventions,
     RenderSettings,
     Scene,
     SceneObject,
@@ -366,6 +371,16 @@ def _depth_cue(r: _Reader, doc: Any) -> DepthCue | None:
     return DepthCue(mode, color, density=r.number(t["density"], "depth_cue.density", minimum=0.0))
 
 
+def _raster(r: _Reader, doc: Any) -> RasterConventions:
+    t = r.table(doc, "raster", {"interpolation", "clamp", "viewer", "flat"})
+    return RasterConventions(
+        interpolation=r.choice(t.get("interpolation", "perspective"), "raster.interpolation", INTERPOLATIONS),
+        clamp=r.choice(t.get("clamp", "none"), "raster.clamp", VERTEX_CLAMPS),
+        viewer=r.choice(t.get("viewer", "local"), "raster.viewer", VIEWERS),
+        flat=r.choice(t.get("flat", "centroid"), "raster.flat", FLAT_RULES),
+    )
+
+
 def _render(r: _Reader, doc: Any) -> RenderSettings:
     t = r.table(doc, "render", {"spp", "seed", "area_estimator"})
     return RenderSettings(
@@ -399,7 +414,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     """
     r = _Reader(source)
     top = r.table(doc, "", {"name", "description", "camera", "ambient", "materials", "objects",
-                            "lights", "render", "depth_cue", "validation"})
+                            "lights", "render", "depth_cue", "raster", "validation", "approximation_budget"})
     if "camera" not in top:
         raise r.fail("camera", "missing (expected a [camera] table)")
     camera = _camera(r, top["camera"])
@@ -412,6 +427,9 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     validation = top.get("validation", {})
     if not isinstance(validation, dict):
         raise r.fail("validation", f"expected a table, got {_fmt(validation)}")
+    budget = top.get("approximation_budget", {})
+    if not isinstance(budget, dict):
+        raise r.fail("approximation_budget", f"expected a table, got {_fmt(budget)}")
     scene_name = top.get("name", name or Path(source).stem)
     r.string(scene_name, "name")
     description = top.get("description", "")
@@ -420,7 +438,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     return Scene(
         name=scene_name, camera=camera, ambient=ambient, materials=materials, objects=objects,
         lights=lights, render=_render(r, top.get("render", {})), depth_cue=_depth_cue(r, top.get("depth_cue")),
-        validation=validation,
+        raster=_raster(r, top.get("raster", {})), validation=validation, approximation_budget=budget,
         path=None, source_hash=source_hash, description=description,
     )
 

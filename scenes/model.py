@@ -138,6 +138,38 @@ class DepthCue:
     density: float = 1.0
 
 
+INTERPOLATIONS = ("perspective", "screen")
+VERTEX_CLAMPS = ("none", "vertex")
+VIEWERS = ("local", "infinite")
+FLAT_RULES = ("centroid", "provoking")
+
+
+@dataclass(frozen=True)
+class RasterConventions:
+    """The pipeline conventions a rasterizer follows (the ``[raster]`` table); real pipelines differ.
+
+    ``interpolation``: ``perspective`` (what GPUs do) or ``screen`` (linear in the image plane,
+    the lecture's scanline Gouraud and Phong). ``clamp``: ``none`` (HDR) or ``vertex`` (each
+    vertex's colour clamped to [0, 1] before it is interpolated, as OpenGL's fixed-function
+    pipeline does; the beauty only). ``viewer``: ``local`` (V toward the eye) or ``infinite``
+    (V = −forward everywhere, OpenGL's default). ``flat``: ``centroid`` (the face normal at the
+    triangle's centroid) or ``provoking`` (the colour of its last vertex, with that vertex's
+    normal, OpenGL's provoking-vertex rule).
+    """
+
+    interpolation: str = "perspective"
+    clamp: str = "none"
+    viewer: str = "local"
+    flat: str = "centroid"
+
+    def to_dict(self) -> dict:
+        return {"interpolation": self.interpolation, "clamp": self.clamp, "viewer": self.viewer, "flat": self.flat}
+
+    @property
+    def is_default(self) -> bool:
+        return self == RasterConventions()
+
+
 @dataclass(frozen=True)
 class RenderSettings:
     """How the reference is rendered: primary rays per pixel, the seed, the area-light estimator."""
@@ -164,7 +196,10 @@ class Scene:
     lights: tuple[Light, ...]
     render: RenderSettings = RenderSettings()
     depth_cue: DepthCue | None = None
+    raster: RasterConventions = RasterConventions()
     validation: Mapping[str, object] = field(default_factory=dict)
+    approximation_budget: Mapping[str, object] = field(default_factory=dict)
+    turntable: float = 0.0  # degrees every object is turned about the vertical axis through its centre
     path: Path | None = None
     source_hash: str = ""
     description: str = ""
@@ -179,8 +214,13 @@ class Scene:
         area_samples: int | None = None,
         area_estimator: str | None = None,
         shadows: bool | None = None,
+        raster: Mapping[str, str] | tuple[tuple[str, str], ...] | None = None,
+        turntable: float | None = None,
     ) -> "Scene":
-        """Return a copy with command-line overrides applied (``None`` keeps the scene's value)."""
+        """Return a copy with command-line overrides applied (``None`` keeps the scene's value).
+
+        ``raster`` overrides fields of the pipeline conventions (``{"interpolation": "screen"}``).
+        """
         camera = replace(
             self.camera,
             width=self.camera.width if width is None else width,
@@ -199,4 +239,6 @@ class Scene:
             if area_samples is not None and isinstance(light, AreaLight):
                 light = replace(light, samples=area_samples)
             lights.append(light)
-        return replace(self, camera=camera, render=render, lights=tuple(lights))
+        conventions = replace(self.raster, **{k: v for k, v in dict(raster or {}).items() if v is not None})
+        return replace(self, camera=camera, render=render, lights=tuple(lights), raster=conventions,
+                       turntable=self.turntable if turntable is None else float(turntable))

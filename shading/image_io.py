@@ -33,6 +33,9 @@ class RenderImage:
     alpha : (H, W) float32, the fraction of the pixel's primary rays that hit a surface
     depth_cue : (H, W, 3) float32 or None, (1 − f)·color of depth cueing (None: no fog); the
         three terms are then already multiplied by f
+    edge_distance : (H, W) float32 or None, a model reference's distance in pixels from each
+        pixel centre to the nearest edge of the triangle seen there (``inf`` where none is);
+        the comparison does not judge centres closer than the test pipeline's tolerance
     """
 
     beauty: np.ndarray
@@ -41,6 +44,7 @@ class RenderImage:
     specular: np.ndarray
     alpha: np.ndarray
     depth_cue: np.ndarray | None = None
+    edge_distance: np.ndarray | None = None
 
     @classmethod
     def from_layers(cls, layers: dict[str, np.ndarray], alpha: np.ndarray) -> "RenderImage":
@@ -139,6 +143,8 @@ def write_exr(path: str | Path, image: RenderImage, metadata: dict) -> None:
         for c, name in enumerate("RGB"):
             channels[prefix + name] = np.ascontiguousarray(rgb[..., c], dtype=np.float32)
     channels["A"] = np.ascontiguousarray(image.alpha, dtype=np.float32)
+    if image.edge_distance is not None:
+        channels["edge_distance"] = np.ascontiguousarray(image.edge_distance, dtype=np.float32)
     header = {
         "compression": OpenEXR.ZIP_COMPRESSION,
         "type": OpenEXR.scanlineimage,
@@ -175,6 +181,7 @@ def read_exr(path: str | Path) -> tuple[RenderImage, dict]:
         beauty=rgb(""), ambient=rgb("ambient."), diffuse=rgb("diffuse."), specular=rgb("specular."),
         alpha=ch.get("A", np.ones(shape, np.float32)),
         depth_cue=rgb("depth_cue.") if "depth_cue.R" in ch else None,
+        edge_distance=ch.get("edge_distance"),
     )
     raw = f.header().get(HEADER_KEY)
     return image, (json.loads(raw) if isinstance(raw, str) else {})

@@ -19,4 +19,5 @@ def render_settings(scene: Scene, local_only: bool = False) -> dict:
         "area_estimator": scene.render.area_estimator,
         "area_samples": [getattr(l, "samples", None) for l in scene.lights],
         "shadows": [l.shadows and not local_only for l in scene.lights],
+        "turntable": scene.turntable,
     }

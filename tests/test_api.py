@@ -38,11 +38,15 @@ def test_load_render_compare():
 
 def test_compare_with_a_scene_uses_the_store(tmp_path):
     scene = shadecheck.load_scene("spheres", width=40, height=30)
-    phong = shadecheck.render(scene, engine="raster", shading="phong")
-    result = shadecheck.compare(phong, scene, store=tmp_path / "refs")
-    assert result.passed and not result.reference_has_shadows
-    assert result.shadow_effect is not None  # the full reference gives the separate shadows line
-    assert len(list((tmp_path / "refs").rglob("*.exr"))) == 2  # local and shadows, stored
+    gouraud = shadecheck.render(scene, engine="raster", shading="gouraud")
+    result = shadecheck.compare(gouraud, scene, store=tmp_path / "refs")
+    assert result.passed and not result.reference_has_shadows and result.labels["shading"] == "gouraud"
+    # Beside the verdict: how far Gouraud is from the truth, with what the missing shadows cost.
+    a = result.approximation
+    assert a is not None and not a.gated and a.reference_has_shadows and a.beauty.rmse > 0.01
+    assert a.shadow_effect is not None and a.shadow_effect.shadowed_pixels > 0
+    stored = sorted(p.name.split("-")[0] for p in (tmp_path / "refs").rglob("*.exr"))
+    assert stored == ["gouraud", "local", "shadows"]  # the model reference, the truth and its local twin
 
 
 def test_validate_runs_a_suite_and_writes_the_report(tmp_path):

@@ -78,11 +78,12 @@ def test_a_wrong_diffuse_term_fails_and_is_attributed_to_interior_diffuse(ball):
     scene, local, full = ball
     r = compare(rebuilt(local, diffuse=0.8), local, scene=scene, shading="phong", shadow_reference=full)
     assert not r.passed
-    assert any("have error > fail 0.01" in f for f in r.failures)
+    assert any("have error > fail 0.005" in f for f in r.failures)
     assert r.terms["diffuse"].rmse > 0 and r.terms["specular"].rmse == 0 and r.terms["ambient"].rmse == 0
     a = r.attribution
     assert a.dominant == "interior" and a.term == "diffuse" and a.significant
-    assert a.cause == "shading of interior pixels (diffuse term)"
+    # Judged against what the mode should compute, an interior error is a bug, said as one.
+    assert a.cause.startswith("the phong shading differs inside triangles (diffuse term)")
     assert a.regions["interior"].failing_share > 0.5
     assert a.regions["background"].error_share == 0
     assert a.worst["region"] in ("interior", "shadowed", "edge") and a.worst["term"] == "diffuse"
@@ -148,11 +149,13 @@ def test_missing_shadows_are_a_separate_line_not_part_of_the_verdict(ball):
 def test_judging_a_rasterizer_against_the_shadowed_reference_names_the_shadows(ball):
     scene, local, full = ball
     # not like for like: the local render against the reference with shadow rays
-    r = compare(local, full, scene=scene, shading="phong", local_reference=local)
+    r = compare(local, full, scene=scene, shading="phong", local_reference=local, role="approximation")
     assert not r.passed and r.reference_has_shadows
     assert r.attribution.dominant == "shadowed"
     assert r.attribution.cause.startswith("shadows the rasterizer does not simulate")
-    assert r.shadow_effect is None
+    # What the missing shadows cost: the full reference against the local one.
+    # (the shadowed region leaves out silhouette pixels, which are edges first)
+    assert r.shadow_effect is not None and r.shadow_effect.shadowed_pixels >= r.attribution.regions["shadowed"].pixels > 0
 
 
 def test_inputs_exr_paths_and_bare_arrays(ball, tmp_path):
@@ -189,7 +192,7 @@ def test_tolerance_precedence_defaults_scene_mode_table_overrides(scene_from_tom
     ("[validation.gouraud]\nfailpercent = 120", "validation.gouraud.failpercent", "in [0, 100]"),
     ("[validation.phong]\nfail = -1", "validation.phong.fail", "expected a number"),
     ("[validation]\nfail = nan", "validation.fail", "expected a number"),
-    ("[validation.flat]\nhardfail = 0.05", "validation.flat.hardfail", "hardfail ≥ fail"),
+    ("[validation.flat]\nhardfail = 0.001", "validation.flat.hardfail", "hardfail ≥ fail"),
     ("[validation.blinn]\nfail = 0.1", "validation.blinn", "unknown shading mode"),
     ("[validation]\nnonnegative = 1", "validation.nonnegative", "true or false"),
 ])

@@ -331,16 +331,18 @@ def stored_image(path):
 def test_references_fill_the_store_with_the_serial_bytes_then_reuse_them(tmp_path):
     store = tmp_path / "store"
     code, out = references("spheres", "sun", *SMALL, "--store", str(store), "--workers", "2")
-    assert code == 0 and out["counts"] == {"rendered": 4, "current": 0, "stale": 0, "error": 0}
+    # per scene: the model references of flat, gouraud and phong, the truth and its local twin
+    assert code == 0 and out["counts"] == {"rendered": 10, "current": 0, "stale": 0, "error": 0}
     assert out["executor"] == "local (2 workers)"
     for row in out["rows"]:
         image, meta = stored_image(row["path"])
         scene = load_scene(row["scene"]).with_overrides(width=48, height=36)
-        serial = render(scene, local_only=row["variant"] == "local")
+        model = row["variant"] if row["variant"] in ("flat", "gouraud", "phong") else None
+        serial = render(scene, local_only=row["variant"] == "local", shading=model)
         assert image.beauty.tobytes() == serial.image.beauty.tobytes()
         assert meta["scene_hash"] == scene.source_hash and meta["store"]["variant"] == row["variant"]
     code, again = references("spheres", "sun", *SMALL, "--store", str(store), "--workers", "2")
-    assert code == 0 and again["counts"] == {"rendered": 0, "current": 4, "stale": 0, "error": 0}
+    assert code == 0 and again["counts"] == {"rendered": 0, "current": 10, "stale": 0, "error": 0}
     assert not list(store.rglob("*.tmp*"))
 
 
@@ -366,15 +368,15 @@ shadows = false
 def test_stale_references_are_left_alone_unless_update(tmp_path, scene_file):
     store = str(tmp_path / "store")
     path = scene_file(SCENE.format(intensity=1.0), "ball.toml")
-    code, out = references(str(path), "--store", store, "--workers", "1")
+    code, out = references(str(path), "--store", store, "--workers", "1", "--shading", "none")
     assert code == 0 and [r["state"] for r in out["rows"]] == ["rendered"]  # no shadows: local only
     ref = Path(out["rows"][0]["path"])
     before = ref.read_bytes()
     path.write_text(SCENE.format(intensity=0.5))  # same settings, new scene hash: stale
-    code, out = references(str(path), "--store", store, "--workers", "1")
+    code, out = references(str(path), "--store", store, "--workers", "1", "--shading", "none")
     assert code == 0 and out["rows"][0]["state"] == "stale" and "scene file" in out["rows"][0]["message"]
     assert ref.read_bytes() == before
-    code, out = references(str(path), "--store", store, "--workers", "1", "--update")
+    code, out = references(str(path), "--store", store, "--workers", "1", "--update", "--shading", "none")
     assert code == 0 and out["rows"][0]["state"] == "rendered"
     image, meta = stored_image(ref)
     assert meta["scene_hash"] == load_scene(str(path)).source_hash
@@ -385,16 +387,17 @@ def test_references_on_the_dask_cluster_with_a_failing_scene(cluster, tmp_path, 
     store = tmp_path / "store"
     bad = scene_file(SCENE.format(intensity="[1.0, -2.0]"), "bad.toml")  # rejected by the loader
     code, out = references("spheres", str(bad), "no-such-scene", *SMALL, "--store", str(store),
-                           "--scheduler", cluster.scheduler_address)
+                           "--scheduler", cluster.scheduler_address, "--shading", "gouraud")
     assert code == 1
-    assert out["counts"] == {"rendered": 2, "current": 0, "stale": 0, "error": 2}
+    assert out["counts"] == {"rendered": 3, "current": 0, "stale": 0, "error": 2}
     assert out["executor"].startswith(f"dask ({cluster.scheduler_address}")
     errors = {r["scene"]: r["message"] for r in out["rows"] if r["state"] == "error"}
     assert set(errors) == {str(bad), "no-such-scene"} and "intensity" in errors[str(bad)]
     for row in out["rows"]:
         if row["state"] == "rendered":
             scene = load_scene("spheres").with_overrides(width=48, height=36)
-            serial = render(scene, local_only=row["variant"] == "local")
+            model = "gouraud" if row["variant"] == "gouraud" else None
+            serial = render(scene, local_only=row["variant"] == "local", shading=model)
             assert stored_image(row["path"])[0].diffuse.tobytes() == serial.image.diffuse.tobytes()
 
 
@@ -410,7 +413,7 @@ def test_ctrl_c_keeps_finished_references_and_stops_the_workers(tmp_path):
     slow.write_text(SLOW)
     store = tmp_path / "store"
     cmd = [sys.executable, "-m", "shadecheck", "references", str(slow), "spheres", "--store", str(store),
-           "--workers", "2"]
+           "--workers", "2", "--shading", "none"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=Path(__file__).resolve().parents[1])
     try:
@@ -485,6 +488,8 @@ def comparable(summary):
         c = dict(r["comparison"] or {})
         c.pop("seconds", None)
         c.pop("labels", None)
+        if c.get("approximation"):
+            c["approximation"] = {k: v for k, v in c["approximation"].items() if k not in ("seconds", "labels")}
         rows.append((r["id"], r["status"], r["message"], c))
     return rows
 
@@ -498,6 +503,7 @@ def test_validate_on_workers_and_on_dask_gives_the_serial_summary(cluster, tmp_p
     assert comparable(serial) == comparable(pooled) == comparable(dasked)
     # Every reference was rendered once, up front, and stored where the tasks found it.
     for store in ("a", "b", "c"):
-        assert len(list((tmp_path / store).rglob("*.exr"))) == 4  # 2 scenes × (local, shadows)
+        # 2 scenes × (the flat and phong model references, the truth and its local twin)
+        assert len(list((tmp_path / store).rglob("*.exr"))) == 8
     states = {ref["state"] for r in pooled["results"] for ref in r["references"]}
     assert states == {"current"}

@@ -44,7 +44,7 @@ def test_identical_images_pass_and_a_difference_fails_with_the_metrics(images):
     result.assert_outcomes(passed=1, failed=1)
     # the failure message carries the numbers, not a traceback
     result.stdout.fnmatch_lines(["shadecheck: test_cmp.test_off: FAIL*RMSE 0.0577, PSNR 24.8 dB*",
-                                 "*8.33 % of pixels (100) have error > fail 0.01*"])
+                                 "*8.33 % of pixels (100) have error > fail 0.005*"])
     assert "Traceback" not in result.stdout.str()
 
 
@@ -193,7 +193,8 @@ def test_scene_reference_is_like_for_like_and_attributes_the_error(pytester, tmp
             s = scene()
             r = shadecheck_compare(render_with("raytrace", s, local_only=True), reference=s, shading="phong")
             assert r.passed and r.beauty.max_error == 0
-            assert not r.reference_has_shadows and r.shadow_effect.shadowed_pixels > 0
+            # the verdict is local (like for like); the approximation line has the shadows it misses
+            assert not r.reference_has_shadows and r.approximation.shadow_effect.shadowed_pixels > 0
 
         def test_darker_diffuse_fails(shadecheck_compare):
             s = scene()
@@ -205,11 +206,12 @@ def test_scene_reference_is_like_for_like_and_attributes_the_error(pytester, tmp
     """)
     result = pytester.runpytest("-q", f"--shadecheck-baseline={tmp_path / 'b'}")
     result.assert_outcomes(passed=1, failed=1)
-    result.stdout.fnmatch_lines(["*mostly interior: shading of interior pixels (diffuse term)*",
-                                 "*shadows: missing shadows would add*"])
-    # the scene references went into the baseline folder's store, one per variant
+    result.stdout.fnmatch_lines(["*mostly interior: the phong shading differs inside triangles (diffuse term)*",
+                                 "*approximation: * from the truth*", "*shadows: missing shadows would add*"])
+    # the scene references went into the baseline folder's store: the model reference, the truth
+    # and its local twin
     assert sorted(p.name.split("-")[0] for p in (tmp_path / "b" / "references" / "ball").iterdir()) == [
-        "local", "shadows"]
+        "local", "phong", "shadows"]
 
 
 def test_unknown_tolerance_names_are_rejected(images):

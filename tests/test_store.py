@@ -48,9 +48,9 @@ class Counting:
     def __init__(self):
         self.calls = []
 
-    def __call__(self, scene, *, local_only, threads=None, progress=None):
+    def __call__(self, scene, *, local_only, shading=None, threads=None, progress=None):
         self.calls.append(local_only)
-        return render_with("raytrace", scene, local_only=local_only, threads=threads)
+        return render_with("raytrace", scene, local_only=local_only, shading=shading, threads=threads)
 
 
 @pytest.fixture

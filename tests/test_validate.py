@@ -41,7 +41,7 @@ def need_raster():
 
 def test_the_built_in_library_passes_with_the_software_rasterizer(tmp_path, capsys):
     need_raster()
-    # a quarter of each scene's size in each direction (the tolerances were measured down to it)
+    # a quarter of each scene's size in each direction: ties and rounding only, at any size
     code = validate(tmp_path, "--engines", "raster", "--json", "--width", "80", "--height", "60")
     out = capsys.readouterr().out
     data = json.loads(out)
@@ -51,20 +51,28 @@ def test_the_built_in_library_passes_with_the_software_rasterizer(tmp_path, caps
     assert [(r["scene"], r["shading"]) for r in rows] == [
         (s, m) for s in builtin_names() for m in ("flat", "gouraud", "phong")]
     for r in rows:
-        b = r["comparison"]["beauty"]
-        if r["shading"] == "phong":  # tight: nothing but the odd coverage tie on an edge
-            assert b["percent_over_fail"] <= 0.6 and r["comparison"]["tolerances"]["fail"] == 0.01
-            assert r["comparison"]["terms"]["diffuse"]["negative_pixels"] == 0
+        c = r["comparison"]
+        # One tight gate for every mode, from the defaults (no scene documents an envelope any more).
+        assert c["tolerances"]["fail"] == 0.005 and c["tolerances"]["failpercent"] == 0.2
+        assert set(c["tolerances"]["origin"].values()) == {f"default {r['shading']}"}
+        assert c["beauty"]["max_error"] < 1e-3 or c["beauty"]["percent_over_fail"] == 0, r["id"]
+        assert c["terms"]["diffuse"]["negative_pixels"] == 0
+        # and beside it, always, the approximation: how far the mode is from the truth
+        a = c["approximation"]
+        assert a is not None and a["gated"] is False and a["labels"]["role"] == "approximation"
     by = {(r["scene"], r["shading"]): r["comparison"] for r in rows}
-    # Gouraud shows its known error (beyond the default 5 %) at the tolerance the scene documents
     g = by[("lowpoly", "gouraud")]
-    assert 5.0 < g["beauty"]["percent_over_fail"] < g["tolerances"]["failpercent"]
-    assert g["tolerances"]["origin"]["failpercent"] == "scene [validation.gouraud]"
-    assert g["attribution"]["dominant"] == "interior" and g["attribution"]["cause"].startswith("Gouraud")
-    assert by[("lowpoly", "phong")]["beauty"]["max_error"] < 1e-3
-    # shadows are their own line: spheres casts them, its rows are judged without them
+    assert g["beauty"]["max_error"] < 1e-4  # Gouraud computed correctly …
+    assert g["approximation"]["beauty"]["max_abs"] > 0.5  # … misses the highlight: the approximation's cost
+    assert g["approximation"]["attribution"]["dominant"] == "interior"
+    assert g["approximation"]["attribution"]["cause"].startswith("Gouraud interpolation")
+    assert by[("lowpoly", "flat")]["approximation"]["attribution"]["cause"].startswith("flat shading: facets")
+    assert by[("lowpoly", "phong")]["approximation"]["beauty"]["max_abs"] < 1e-3
+    # shadows are part of the approximation: spheres casts them, its verdicts are judged without them
     spheres = by[("spheres", "phong")]
-    assert not spheres["reference_has_shadows"] and spheres["shadow_effect"]["shadowed_pixels"] > 0
+    assert not spheres["reference_has_shadows"] and spheres["approximation"]["reference_has_shadows"]
+    assert spheres["approximation"]["shadow_effect"]["shadowed_pixels"] > 0
+    assert spheres["approximation"]["attribution"]["dominant"] == "shadowed"
 
 
 def broken_direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
@@ -214,7 +222,7 @@ def test_raster_phong_equals_the_reference_through_the_plugin(shadecheck_compare
     scene = load_scene(name)
     scene = scene.with_overrides(width=scene.camera.width // 4, height=scene.camera.height // 4)
     result = shadecheck_compare(render_with("raster", scene, shading="phong"), reference=scene)
-    assert result.labels["shading"] == "phong" and result.tolerances.fail == 0.01
+    assert result.labels["shading"] == "phong" and result.tolerances.fail == 0.005
     assert result.attribution.regions["interior"].failing_pixels == 0
 
 

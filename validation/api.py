@@ -95,8 +95,10 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
     ----------
     test : RenderResult, RenderImage, EXR path or (H, W, 3) linear float array
     reference : Scene, scene name or ``.toml`` path, or an image of the same kinds as ``test``
-        A scene means its ray-traced reference, like for like (without shadow rays when the
-        test casts none), from the reference store ``store`` (rendered and stored when missing).
+        A scene means its ray-traced references from the store ``store`` (rendered and stored
+        when missing): the verdict is against what the test's shading mode and the scene's
+        pipeline conventions should compute, and ``result.approximation`` says how far the
+        test is from the physical truth (with shadows).
     shading : str, optional
         The test's shading mode (tolerances, attribution); read from a RenderResult by default.
     scene : Scene, optional
@@ -108,7 +110,7 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
         Re-render and rewrite a stale stored reference.
     """
     return compare_detailed(test, reference, shading=shading, scene=scene, tolerances=tolerances, store=store,
-                            update=update, labels=labels, with_flip=with_flip)[0]
+                            update=update, labels=labels, with_flip=with_flip).comparison
 
 
 def compare_detailed(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
@@ -118,26 +120,26 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
 
     Returns
     -------
-    comparison : ComparisonResult
-    reference : RenderImage
-    records : list of ReferenceRecord (empty when ``reference`` was an image)
+    Judgement
+        ``comparison`` (ComparisonResult), ``reference`` and ``truth`` (RenderImage, the latter
+        None when ``reference`` was an image) and ``records`` (how each reference was obtained).
     """
     from shadecheck.validation.comparison.compare import as_inputs
     from shadecheck.validation.comparison.compare import compare as compare_images
+    from shadecheck.validation.suite.judge import Judgement
     from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
 
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")
     target = as_scene(reference)
-    labels = {"shading": shading, **(labels or {})}
     if target is not None:
         options = SuiteOptions(store=str(store), update=update, with_flip=with_flip)
         return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
                                   labels=labels)
     ref = as_inputs(reference, "reference")
-    result = compare_images(test, ref, scene=scene, shading=shading, tolerances=tolerances, labels=labels,
-                            with_flip=with_flip)
-    return result, ref.image, []
+    result = compare_images(test, ref, scene=scene, shading=shading, tolerances=tolerances,
+                            labels={"shading": shading, **(labels or {})}, with_flip=with_flip)
+    return Judgement(result, ref.image, None, [])
 
 
 @dataclass
@@ -152,6 +154,8 @@ class ValidationRun:
     summary : dict, what ``summary.json`` and ``validate --json`` hold
     report : Path or None, the report's ``index.html``
     notes : list of str, what the run said about its references and sweeps
+    turntable : list of TurntableSeries (``turntable=N``), one per (scene, engine, mode)
+    frame_failures : list of str, the turntable frames (beyond frame 0) that did not pass
     """
 
     results: list[TaskResult]
@@ -160,13 +164,15 @@ class ValidationRun:
     summary: dict = field(default_factory=dict)
     report: Path | None = None
     notes: list[str] = field(default_factory=list)
+    turntable: list = field(default_factory=list)
+    frame_failures: list[str] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
-        """0 when every comparison that could run passed (and one ran), else 1."""
+        """0 when every comparison that could run passed (and one ran), turntable frames included; else 1."""
         from shadecheck.validation.suite.runner import exit_code
 
-        return exit_code(self.results, self.crosschecks)
+        return exit_code(self.results, self.crosschecks) or (1 if self.frame_failures else 0)
 
     @property
     def passed(self) -> bool:
@@ -178,9 +184,9 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
              store: str | Path = DEFAULT_STORE, update: bool = False, report: str | Path | None = None,
              workers: int | None = 1, scheduler: str | None = None, threads: int | None = None,
              crosscheck: bool = False, crosscheck_spp: int | None = None, cost: bool = False,
-             cost_quick: bool = False, show_progress: bool = False, log: Callable[[str], None] | None = None,
-             on_result: Callable[[TaskResult], None] | None = None, on_crosscheck=None, on_cost=None,
-             options: dict | None = None) -> ValidationRun:
+             cost_quick: bool = False, turntable: int | None = None, show_progress: bool = False,
+             log: Callable[[str], None] | None = None, on_result: Callable[[TaskResult], None] | None = None,
+             on_crosscheck=None, on_cost=None, options: dict | None = None) -> ValidationRun:
     """Judge every (scene, engine, shading) against its ray-traced reference; optionally write the report.
 
     Parameters
@@ -192,6 +198,9 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     report : folder for ``index.html``, ``summary.json`` and images (None: no report)
     workers, scheduler : local worker processes (1: this process) or a Dask scheduler address
     crosscheck, cost : also cross-check each scene against Mitsuba / sweep its accuracy-versus-time knobs
+    turntable : N ≥ 2 frames with every object turned by 360°/N more each time (camera and lights
+        fixed): per frame the implementation and approximation errors and their change
+        (:mod:`validation.suite.turntable`); a failing frame fails the run
     log, on_result, on_crosscheck, on_cost : callbacks as lines, results, cross-checks and sweeps arrive
     options : dict, recorded in the summary as the options the run was given
 
@@ -232,8 +241,30 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
     suite_options = SuiteOptions(store=str(store), update=update, threads=threads)
-    results = run_tasks(tasks, suite_options, workers=workers, scheduler=scheduler, log=say,
-                        show_progress=show_progress, on_result=on_result)
+    frame_tasks = []
+    if turntable:
+        from shadecheck.validation.suite.turntable import turntable_tasks
+
+        if turntable < 2:
+            raise ValueError(f"turntable: expected at least 2 frames, got {turntable}")
+        frame_tasks = turntable_tasks(tasks, turntable)
+    main_ids = {t.id for t in tasks}
+    frames: list = []
+
+    def arrived(result) -> None:
+        if turntable:
+            from shadecheck.validation.suite.turntable import frame_errors
+
+            frames.append(frame_errors(result))
+        if result.task.id in main_ids or not turntable:
+            if on_result is not None:
+                on_result(result)
+        else:  # a later frame: only its errors are kept, not its images
+            result.test_image = result.reference_image = result.truth_image = None
+
+    everything = run_tasks(tasks + frame_tasks, suite_options, workers=workers, scheduler=scheduler, log=say,
+                           show_progress=show_progress, on_result=arrived)
+    results, frame_results = everything[:len(tasks)], everything[len(tasks):]
     crosschecks = []
     for arg in scene_args if crosscheck else ():
         outcome = run_crosscheck(arg, spp=crosscheck_spp, overrides=overrides)
@@ -244,11 +275,23 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     seconds = time.perf_counter() - start
     data = summary(results, crosschecks, seconds=seconds, store=store, options=options)
     data["costs"] = [c.to_dict() for c in costs]
-    run = ValidationRun(results, crosschecks, costs, data, None, notes)
+    series = []
+    failures = [f"{r.task.id} at {dict(r.task.overrides)['turntable']:g}°: {r.message}"
+                for r in frame_results if r.status in ("fail", "error")]
+    if turntable:
+        from shadecheck.validation.suite.turntable import summarize
+
+        series = summarize(frames)
+        data["turntable"] = {"frames": turntable, "series": [s.to_dict() for s in series],
+                             "frame_failures": failures}
+        if failures:
+            data["passed"], data["exit_code"] = False, 1
+    run = ValidationRun(results, crosschecks, costs, data, None, notes, series, failures)
     if report is not None:
         from shadecheck.validation.report.html import write_report
 
-        run.report = write_report(report, results, crosschecks, data=data, notes=notes, costs=costs)
+        run.report = write_report(report, results, crosschecks, data=data, notes=notes, costs=costs,
+                                  turntable=series)
     return run
 
 

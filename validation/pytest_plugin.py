@@ -144,7 +144,8 @@ class ShadecheckCompare:
                                     f"(expected: {', '.join(TOLERANCE_KEYS)})")
 
     def __call__(self, image_or_exr, reference=None, *, name: str | None = None, scene=None,
-                 shading: str | None = None, engine: str | None = None, **tolerances):
+                 shading: str | None = None, engine: str | None = None, raster: dict | None = None,
+                 **tolerances):
         """Compare and fail the test (with the metrics) unless it passes; return the ComparisonResult.
 
         Parameters
@@ -158,6 +159,9 @@ class ShadecheckCompare:
             Its ``[validation]`` table sets tolerances when the reference is not a scene.
         shading, engine : str, optional
             Default: read from a RenderResult (labels, mode defaults, attribution wording).
+        raster : dict, optional
+            Pipeline conventions over the scene's ``[raster]`` table (``interpolation``,
+            ``clamp``, ``viewer``, ``flat``) when the reference is a scene.
         **tolerances
             ``fail``, ``failpercent``, ``hardfail``, ``flip``, ``nonnegative`` (over the marker's).
         """
@@ -180,8 +184,10 @@ class ShadecheckCompare:
 
         scene_ref = as_scene(reference) if reference is not None else None
         if scene_ref is not None:
-            result, ref_image, records = self._against_scene(image_or_exr, test, scene_ref, shading, overrides,
-                                                             engine, label)
+            if raster:
+                scene_ref = scene_ref.with_overrides(raster=raster)
+            judgement = self._against_scene(image_or_exr, test, scene_ref, shading, overrides, engine, label)
+            result, ref_image, records = judgement.comparison, judgement.reference, judgement.records
             scene = scene_ref
         elif reference is None:
             outcome = self._against_baseline(test, scene, shading, overrides, engine, label)
@@ -196,7 +202,7 @@ class ShadecheckCompare:
                              labels={"test_name": label, "engine": engine, "shading": shading})
             ref_image, records = ref.image, []
         self._record(label, engine, shading, result, test.image, ref_image, records)
-        if not result.passed:
+        if not result.verdict_passed:
             self._fail(label, result, test.image, ref_image)
         return result
 
@@ -245,7 +251,7 @@ class ShadecheckCompare:
 
         task = Task(label, engine or "image", shading)
         self.state.records.append(TaskResult(
-            task, "pass" if result.passed else "fail", result.summary(), scene_name=label,
+            task, "pass" if result.verdict_passed else "fail", result.summary(), scene_name=label,
             description=self.request.node.nodeid, comparison=result, references=records,
             timings={"compare": result.seconds}, test_image=test_image, reference_image=ref_image))
 

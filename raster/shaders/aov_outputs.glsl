@@ -7,13 +7,19 @@ layout(location = 3) out vec4 out_specular;
 layout(location = 4) out vec4 out_depth_cue;
 layout(location = 5) out float out_coverage;
 
-void write_terms(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
+// The layers and a beauty of their own (interpolated from clamped vertex colours, or their sum).
+void write_layers(vec3 beauty, vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
 {
-    // RenderImage.from_layers' order: ((ambient + diffuse) + specular) + depth cue
-    out_beauty = vec4(ambient + diffuse + specular + cue, 1.0);
+    out_beauty = vec4(beauty, 1.0);
     out_ambient = vec4(ambient, 1.0);
     out_diffuse = vec4(diffuse, 1.0);
     out_specular = vec4(specular, 1.0);
     out_depth_cue = vec4(cue, 1.0);
     out_coverage = 1.0;
+}
+
+void write_terms(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
+{
+    // RenderImage.from_layers' order: ((ambient + diffuse) + specular) + depth cue
+    write_layers(ambient + diffuse + specular + cue, ambient, diffuse, specular, cue);
 }

@@ -1,12 +1,20 @@
 #version 430
-// Flat shading: one evaluation per triangle, at its centroid with its face normal. Vertices are
-// unshared (a non-indexed draw of 3 vertices per face), so gl_VertexID / 3 is the face index,
-// the random-stream id of the area-light samples. All three vertices compute the same value and
-// the "flat" qualifier passes one of them on unchanged.
+// Flat shading: one evaluation per triangle. Vertices are unshared (a non-indexed draw of 3
+// vertices per face), so gl_VertexID / 3 is the face index. [raster] flat = "centroid": every
+// vertex computes the triangle's value at its centroid with its face normal (stream id = face
+// index); "provoking": each vertex computes its own colour with its own normal (stream id = its
+// vertex index) and GL's last-vertex convention passes the third one on. The "flat" qualifier
+// passes one value on unchanged.
 #include "phong_lighting.glsl"
 
-in vec4 in_clip;  // clip-space position, computed in float64 by raster/gl.py
+uniform bool u_flat_provoking;
 
+in vec4 in_clip;        // clip-space position, computed in float64 by raster/gl.py
+in vec3 in_position;    // world space (provoking only)
+in vec3 in_normal;      // unit vertex normal (provoking only)
+in uint in_vertex;      // the vertex's index in the geometry (provoking only)
+
+flat out vec3 v_beauty;
 flat out vec3 v_ambient;
 flat out vec3 v_diffuse;
 flat out vec3 v_specular;
@@ -17,8 +25,12 @@ void main()
     gl_Position = in_clip;
     uint tri = uint(gl_VertexID) / 3u;
     Face face = faces[tri];
-    vec3 centre = face.centre.xyz;
-    vec3 to_viewer = normalize(u_camera - centre);
-    vec3 normal = face.normal.xyz * facing_sign(face.normal.xyz, to_viewer);
-    shade(centre, normal, to_viewer, materials[face.info.x], tri, v_ambient, v_diffuse, v_specular, v_cue);
+    vec3 point = u_flat_provoking ? in_position : face.centre.xyz;
+    vec3 normal = u_flat_provoking ? in_normal : face.normal.xyz;
+    uint id = u_flat_provoking ? in_vertex : tri;
+    vec3 toward_eye = normalize(u_camera - point);
+    normal *= facing_sign(face.normal.xyz, toward_eye);
+    shade(point, normal, lobe_viewer(toward_eye), materials[face.info.x], id, v_ambient, v_diffuse, v_specular,
+          v_cue);
+    v_beauty = vertex_beauty(v_ambient, v_diffuse, v_specular, v_cue);
 }

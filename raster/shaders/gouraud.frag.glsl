@@ -3,11 +3,14 @@
 #include "phong_lighting.glsl"
 
 in vec3 v_position;
+in float v_weight;
 in vec3 v_ambient;
 in vec3 v_diffuse_front;
 in vec3 v_specular_front;
+in vec3 v_beauty_front;
 in vec3 v_diffuse_back;
 in vec3 v_specular_back;
+in vec3 v_beauty_back;
 in vec3 v_cue;
 
 #include "aov_outputs.glsl"
@@ -18,5 +21,14 @@ void main()
     bool front = facing_sign(geometric, normalize(u_camera - v_position)) > 0.0;
     vec3 diffuse = front ? v_diffuse_front : v_diffuse_back;
     vec3 specular = front ? v_specular_front : v_specular_back;
-    write_terms(v_ambient, diffuse, specular, v_cue);
+    vec3 ambient = screen_interpolated(v_ambient, v_weight);
+    vec3 cue = screen_interpolated(v_cue, v_weight);
+    diffuse = screen_interpolated(diffuse, v_weight);
+    specular = screen_interpolated(specular, v_weight);
+    if (u_clamp_vertex) {  // interpolated from the clamped vertex colours, not the sum of the layers
+        write_layers(screen_interpolated(front ? v_beauty_front : v_beauty_back, v_weight), ambient, diffuse,
+                     specular, cue);
+    } else {
+        write_terms(ambient, diffuse, specular, cue);
+    }
 }

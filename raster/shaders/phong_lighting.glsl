@@ -36,6 +36,10 @@ uniform uint u_seed;          // scene.render.seed & 0xFFFFFFFF
 uniform int u_point_count;
 uniform int u_directional_count;
 uniform int u_area_count;
+uniform bool u_infinite_viewer; // [raster] viewer = "infinite": the highlight's V is -forward everywhere
+uniform vec3 u_forward;         // the camera's forward direction
+uniform bool u_clamp_vertex;    // [raster] clamp = "vertex": vertex colours clamped to [0, 1] (beauty only)
+uniform bool u_screen_interpolation;  // [raster] interpolation = "screen": linear in the image plane
 uniform int u_depth_cue_mode;    // 0 off (plan.depth_cue is None), 1 linear, 2 exponential, 3 exponential2
 uniform vec3 u_depth_cue_color;
 uniform float u_depth_cue_near;
@@ -260,6 +264,34 @@ void shade(vec3 position, vec3 normal, vec3 to_viewer, Material m, uint id,
                                    u_depth_cue_density);
         apply_depth_cue(ambient, diffuse, specular, f, u_depth_cue_color, cue);
     }
+}
+
+// raster/software.py Frame.lobe_viewer: the V of the highlight under the [raster] viewer convention.
+vec3 lobe_viewer(vec3 toward_eye)
+{
+    return u_infinite_viewer ? -u_forward : toward_eye;
+}
+
+// raster/software.py Frame.clamped: a vertex colour clamped to [0, 1] before interpolation.
+vec3 vertex_beauty(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
+{
+    vec3 beauty = ambient + diffuse + specular + cue;
+    return u_clamp_vertex ? clamp(beauty, 0.0, 1.0) : beauty;
+}
+
+// Screen-space interpolation through GL's perspective-correct interpolators: a vertex sends its
+// values times its camera depth z and z itself (interpolation_weight), and the fragment divides
+// (screen_interpolated): sum(b z A) / sum(b z) = sum(a A) with a_k proportional to b_k z_k, the
+// image-plane weights (raster/software.py screen_weights). Unlike "noperspective" varyings this
+// stays exact for triangles the driver clips.
+float interpolation_weight(vec4 clip)
+{
+    return u_screen_interpolation ? clip.w : 1.0;
+}
+
+vec3 screen_interpolated(vec3 weighted, float weight)
+{
+    return u_screen_interpolation ? weighted / weight : weighted;
 }
 
 // raytrace.renderer.surface_points' two-sided rule: +1 where the geometric normal faces the viewer.

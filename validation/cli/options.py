@@ -32,6 +32,25 @@ def add_scene_overrides(p) -> None:
     p.add_argument("--width", type=positive_int, help="image width in pixels")
     p.add_argument("--height", type=positive_int, help="image height in pixels")
     p.add_argument("--no-shadows", action="store_true", help="cast no shadow rays (local illumination)")
+    add_convention_options(p)
+
+
+def add_convention_options(p) -> None:
+    """The pipeline conventions of the rasterizer under test, over the scene's ``[raster]`` table."""
+    from shadecheck.scenes.model import FLAT_RULES, INTERPOLATIONS, VERTEX_CLAMPS, VIEWERS
+
+    g = p.add_argument_group("pipeline conventions (over the scene's [raster] table)")
+    g.add_argument("--interpolation", choices=INTERPOLATIONS,
+                   help="perspective-correct (GPUs) or screen (linear in the image plane, scanline)")
+    g.add_argument("--clamp", choices=VERTEX_CLAMPS, help="vertex: colours clamped to [0, 1] before interpolation")
+    g.add_argument("--viewer", choices=VIEWERS, help="local (V toward the eye) or infinite (V = -forward)")
+    g.add_argument("--flat", choices=FLAT_RULES, help="flat shading at the centroid or the provoking (last) vertex")
+
+
+def convention_overrides(args) -> dict:
+    """The pipeline-convention options that were given: ``{"interpolation": "screen", ...}``."""
+    return {k: getattr(args, k) for k in ("interpolation", "clamp", "viewer", "flat")
+            if getattr(args, k, None) is not None}
 
 
 def scene_overrides(args) -> dict:
@@ -40,6 +59,7 @@ def scene_overrides(args) -> dict:
         "width": args.width, "height": args.height, "spp": args.spp, "seed": args.seed,
         "area_samples": args.area_samples, "area_estimator": args.area_estimator,
         "shadows": False if args.no_shadows else None,
+        "raster": convention_overrides(args) or None,
     }
     return {k: v for k, v in values.items() if v is not None}
 

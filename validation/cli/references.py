@@ -28,21 +28,33 @@ def load_scenes(args) -> tuple[list[tuple[str, Scene]], list[ReferenceRow]]:
     A scene that cannot be loaded becomes an error row instead of stopping the others.
     """
     from shadecheck.scenes.errors import SceneError
-    from shadecheck.scenes.loader import builtin_names, check_resolution, load_scene
+    from shadecheck.scenes.loader import builtin_names
+    from shadecheck.validation.cli.options import load_overridden, scene_overrides
 
     scenes, errors = [], []
+    overrides = scene_overrides(args)
     for arg in args.scenes or builtin_names():
         try:
-            scene = load_scene(arg).with_overrides(
-                width=args.width, height=args.height, spp=args.spp, seed=args.seed,
-                area_samples=args.area_samples, area_estimator=args.area_estimator,
-                shadows=False if args.no_shadows else None)
-            check_resolution("command line", "--width/--height", scene.camera.width, scene.camera.height)
+            scene = load_overridden(arg, overrides)
         except SceneError as exc:
             errors.append(ReferenceRow(arg, "-", "error", message=str(exc)))
             continue
         scenes.append((arg, scene))
     return scenes, errors
+
+
+def _modes(text: str) -> list[str]:
+    from shadecheck.validation.cli.options import UsageError
+    from shadecheck.validation.suite.store import MODEL_VARIANTS
+
+    if text.strip() == "none":
+        return []
+    modes = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
+    for m in modes:
+        if m not in MODEL_VARIANTS:
+            raise UsageError(f"--shading: unknown shading mode {m!r} (expected some of: "
+                             f"{', '.join(MODEL_VARIANTS)}, or none)")
+    return modes
 
 
 def register(sub) -> None:
@@ -57,6 +69,9 @@ def register(sub) -> None:
     p.add_argument("--store", default=DEFAULT_STORE, metavar="DIR",
                    help=f"reference store folder (default: ./{DEFAULT_STORE})")
     p.add_argument("--update", action="store_true", help="also re-render and rewrite stale references")
+    p.add_argument("--shading", default="flat,gouraud,phong", metavar="MODES",
+                   help="comma-separated shading modes whose model references to render (default: all three), "
+                        "or 'none' for the truth references only")
     add_parallel_options(p)
     add_scene_overrides(p)
     p.add_argument("--json", action="store_true", help="print one JSON object with every row")
@@ -68,6 +83,7 @@ def run(args) -> int:
     from shadecheck.validation.progress import progress_bar
 
     start = time.perf_counter()
+    modes = _modes(args.shading)
     store = ReferenceStore(args.store)
     scenes, rows = load_scenes(args)
     quiet = args.json
@@ -81,11 +97,12 @@ def run(args) -> int:
         show(row)
     interrupted = False
     with executor_from_args(args) as executor:
-        total = sum(s.camera.width * s.camera.height * len(variants_for(s)) for _, s in scenes)
+        wanted = {arg: variants_for(s, modes) for arg, s in scenes}
+        total = sum(s.camera.width * s.camera.height * len(wanted[arg]) for arg, s in scenes)
         try:
             with progress_bar(total, "references") as advance:
                 rows += fill_references(scenes, store, executor, update=args.update, on_row=show,
-                                        progress=advance)
+                                        progress=advance, variants=wanted)
         except KeyboardInterrupt as exc:
             rows += getattr(exc, "rows", [])
             interrupted = True
@@ -93,7 +110,7 @@ def run(args) -> int:
     seconds = time.perf_counter() - start
     counts = {s: sum(r.state == s for r in rows) for s in ("rendered", "current", "stale", "error")}
     if interrupted:  # what was asked for and never came back
-        counts["unfinished"] = sum(len(variants_for(s)) for _, s in scenes) - sum(r.variant != "-" for r in rows)
+        counts["unfinished"] = sum(len(wanted[arg]) for arg, _ in scenes) - sum(r.variant != "-" for r in rows)
     summary = {"store": str(store.root), "executor": name, "seconds": seconds, "interrupted": interrupted,
                "counts": counts, "rows": [r.to_dict() for r in rows]}
     if args.json:

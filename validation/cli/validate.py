@@ -56,6 +56,9 @@ def register(sub) -> None:
     p.add_argument("--cost", action="store_true",
                    help="also sweep each scene's accuracy-versus-time knobs (shadecheck cost) into the report")
     p.add_argument("--cost-quick", action="store_true", help="with --cost: the short sweep on a tiny image")
+    p.add_argument("--turntable", type=positive_int, metavar="N",
+                   help="also render N frames with every object turned by 360/N degrees more each time (camera "
+                        "and lights fixed): implementation and approximation error per frame and their change")
     p.add_argument("--threads", type=positive_int, help="render threads (default: all cores)")
     add_parallel_options(p)  # --workers N / --scheduler ADDRESS (validation.parallel.distributed)
     add_scene_overrides(p)
@@ -123,10 +126,13 @@ def run(args) -> int:
                        update=args.update, report=None if args.no_report else args.report, workers=args.workers,
                        scheduler=args.scheduler, threads=args.threads, crosscheck=args.crosscheck,
                        crosscheck_spp=args.crosscheck_spp, cost=args.cost, cost_quick=args.cost_quick,
+                       turntable=args.turntable,
                        show_progress=True, log=log, on_result=show, on_crosscheck=show_crosscheck,
                        on_cost=show_cost, options=given)
     except ExecutorError as exc:
         raise UsageError(f"--scheduler: {exc}") from None
+    except ValueError as exc:  # the API's own check of an option (e.g. --turntable 1)
+        raise UsageError(str(exc)) from None
     data = run.summary
     if args.json:
         print(json.dumps(data, sort_keys=True, allow_nan=False))
@@ -138,4 +144,13 @@ def run(args) -> int:
               f"unavailable, {c['error']} error in {data['seconds']:.1f} s{tail}")
         if not c["pass"] and not c["fail"] and not c["error"]:
             print("no comparison could run (every engine is unavailable here): see `shadecheck doctor`")
+        for s in run.turntable:
+            swim = f"{s.swimming:.3g}" if s.swimming is not None else "–"
+            print(f"turntable {s.label}: {sum(x == 'pass' for x in s.status)}/{len(s.status)} frames pass, "
+                  f"approximation RMSE {min(v for v in s.approximation if v is not None):.3g}…"
+                  f"{max(v for v in s.approximation if v is not None):.3g}, swimming {swim}"
+                  if any(v is not None for v in s.approximation) else
+                  f"turntable {s.label}: {sum(x == 'pass' for x in s.status)}/{len(s.status)} frames pass")
+        for f in run.frame_failures:
+            print(f"FAIL turntable frame {f}")
     return run.exit_code

@@ -196,18 +196,26 @@ class Attribution:
 
 
 def _cause(dominant: str, term: str | None, shading: str | None, reference_has_shadows: bool,
-           negative: dict[str, int]) -> str:
+           negative: dict[str, int], role: str = "implementation") -> str:
+    """One sentence for the report. ``role`` "implementation": the test is judged against what its
+    mode should compute, so an error is a bug; "approximation": against the truth, so it is what
+    the mode costs (interpolation, facets, silhouettes, shadows)."""
     what = f" ({term} term)" if term else ""
     if dominant == "edge":
-        text = "visibility at silhouette edges: coverage or depth order differs where objects meet"
+        text = ("silhouettes: coverage or depth order differs where objects meet" if role == "approximation" else
+                "visibility at silhouette edges: coverage or depth order differs where objects meet")
     elif dominant == "shadowed" and reference_has_shadows:
         text = "shadows the rasterizer does not simulate (the reference casts shadow rays)"
     elif dominant == "background":
         text = "background pixels (no object covers them) differ: clear colour or stray fragments"
+    elif role == "implementation":
+        mode = f"{shading} " if shading else ""
+        text = (f"the {mode}shading differs inside triangles{what}: the equation, its inputs or the mode's "
+                "interpolation is not what the mode should compute")
     elif shading == "gouraud":
         text = f"Gouraud interpolation: lighting computed at the vertices misses variation inside triangles{what}"
     elif shading == "flat":
-        text = f"flat shading: one normal and one lighting evaluation per triangle{what}"
+        text = f"flat shading: facets, one normal and one lighting evaluation per triangle{what}"
     else:
         text = f"shading of interior pixels{what}"
         if dominant == "shadowed":
@@ -225,7 +233,8 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
               masks: dict[str, np.ndarray], fail: float,
               term_errors: dict[str, np.ndarray] | None = None,
               negative_pixels: dict[str, int] | None = None,
-              shading: str | None = None, reference_has_shadows: bool = False) -> Attribution:
+              shading: str | None = None, reference_has_shadows: bool = False,
+              role: str = "implementation") -> Attribution:
     """Split the error by region and name its likely cause.
 
     Parameters
@@ -240,6 +249,9 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
     reference_has_shadows : bool
         Whether the reference was rendered with shadow rays (a like-for-like rasterizer
         comparison uses one without, so shadowed pixels are then ordinary shading).
+    role : {"implementation", "approximation"}
+        What the reference is: what the test's mode should compute (errors are bugs) or the
+        physical truth (errors are the approximation's cost); it words the cause.
     """
     finite_err = np.where(np.isfinite(error), error, np.float32(1e6)).astype(np.float64)
     total = float(finite_err.sum())
@@ -271,7 +283,7 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
         term = max(region_terms, key=region_terms.get)
     negative = {t: int(c) for t, c in (negative_pixels or {}).items() if c}
     worst = _worst_pixel(finite_err, test_beauty, ref_beauty, masks, term_errors)
-    cause = _cause(dominant, term, shading, reference_has_shadows, negative)
+    cause = _cause(dominant, term, shading, reference_has_shadows, negative, role)
     if term and worst.get("term") and worst["term"] != term and worst["region"] == dominant:
         # Spread-out error and peak error can come from different terms (Gouraud: the diffuse
         # gradient everywhere, the missed highlight at one spot); say both.

@@ -1,11 +1,14 @@
 """``compare(test, reference)``: one test image judged against its reference, as data.
 
 The result holds every metric for the beauty and for each term layer (ambient, diffuse,
-specular), the verdict under two-stage tolerances with the reasons, the attribution of
-the error to interior / silhouette-edge / shadowed pixels, and — when the full reference
-with shadows is given too — the error that missing shadows *would* cause, as its own line
-that never enters the verdict. Nothing here prints: reports, the CLI and the pytest
-plugin present the result.
+specular, and depth cue when present), the verdict under two-stage tolerances with the
+reasons, and the attribution of the error to interior / silhouette-edge / shadowed pixels.
+Pixels the reference marks as undecidable for the test's pipeline (``exempt``: exact edge
+ties) take the reference's value and are counted, never judged. The same function measures
+the approximation's cost (a test against the physical truth, where ``local_reference``
+names the shadowed region and the share missing shadows cost); a validation attaches that
+result to the verdict as :attr:`ComparisonResult.approximation`. Nothing here prints:
+reports, the CLI and the pytest plugin present the result.
 """
 
 from __future__ import annotations
@@ -128,6 +131,10 @@ class ComparisonResult:
     width, height : int
     seconds : float, time the comparison took
     labels : dict, free-form context (scene, engine, shading, reference path)
+    exempt_pixels : int, pixels not judged (exact edge ties the test's pipeline may break either way)
+    approximation : ComparisonResult or None, the same test against the physical truth: what the
+        mode and conventions cost (information; ``gated`` only with an approximation budget)
+    gated : bool, whether ``passed`` is a verdict (False for an approximation without a budget)
     error_map : (H, W) float32, beauty threshold error (not in ``to_dict``)
     flip_map : (H, W) float32 or None, FLIP error (not in ``to_dict``)
     region_map : (H, W) uint8, :data:`REGION_CODES` (not in ``to_dict``)
@@ -145,6 +152,9 @@ class ComparisonResult:
     height: int
     seconds: float
     labels: dict = field(default_factory=dict)
+    exempt_pixels: int = 0
+    approximation: "ComparisonResult | None" = None
+    gated: bool = True
     error_map: np.ndarray | None = field(default=None, repr=False)
     flip_map: np.ndarray | None = field(default=None, repr=False)
     region_map: np.ndarray | None = field(default=None, repr=False)
@@ -160,11 +170,19 @@ class ComparisonResult:
             "shadow_effect": self.shadow_effect.to_dict() if self.shadow_effect else None,
             "reference_has_shadows": self.reference_has_shadows,
             "width": self.width, "height": self.height, "seconds": self.seconds,
-            "labels": dict(self.labels),
+            "labels": dict(self.labels), "exempt_pixels": self.exempt_pixels, "gated": self.gated,
+            "approximation": self.approximation.to_dict() if self.approximation is not None else None,
         }
 
+    @property
+    def verdict_passed(self) -> bool:
+        """The implementation verdict and, when budgeted, the approximation's: both must hold."""
+        budget_ok = self.approximation is None or not self.approximation.gated or self.approximation.passed
+        return self.passed and budget_ok
+
     def summary(self, with_cause: bool = True) -> str:
-        """One line: verdict, the numbers that decided it, and (``with_cause``) the attributed cause."""
+        """One line: verdict, the numbers that decided it, (``with_cause``) the attributed cause, and
+        the approximation's cost beside it."""
         b = self.beauty
         head = "PASS" if self.passed else "FAIL"
         flip = f", FLIP {b.flip_mean:.4f}" if b.flip_mean is not None else ""
@@ -174,11 +192,27 @@ class ComparisonResult:
                 f"(hardfail {self.tolerances.hardfail:g}), RMSE {b.rmse:.3g}, PSNR {psnr} dB{flip}")
         if with_cause and self.attribution.significant:
             line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
+        if self.approximation is not None:
+            line += f" | {self.approximation.cost_line(with_cause)}"
+        return line
+
+    def cost_line(self, with_cause: bool = True) -> str:
+        """The approximation's line: how far the test is from the truth (and its budget's verdict)."""
+        b = self.beauty
+        budget = ""
+        if self.gated:
+            budget = (f" — within the approximation budget" if self.passed else
+                      f" — OVER the approximation budget (fail {self.tolerances.fail:g}, "
+                      f"{self.tolerances.failpercent:g} %)")
+        line = (f"approximation: {b.percent_over_fail:.3g} % of pixels over {self.tolerances.fail:g} from the "
+                f"truth, RMSE {b.rmse:.3g}, max {b.max_abs:.3g}{budget}")
+        if with_cause and self.attribution.significant:
+            line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
         return line
 
     def message(self) -> str:
         """Several lines for a test failure: verdict reasons, metrics, per-term and per-region error."""
-        lines = [self.summary()]
+        lines = [self.summary(with_cause=True).split(" | ")[0]]
         lines += [f"  - {f}" for f in self.failures]
         lines.append(f"  tolerances: {self.tolerances.describe()}")
         for name, m in self.terms.items():
@@ -190,8 +224,15 @@ class ComparisonResult:
                              f"{r.failing_pixels} failing, RMSE {r.rmse:.3g}")
         if self.attribution.worst.get("error"):
             lines.append(f"  worst pixel: {describe_worst(self.attribution.worst)}")
+        if self.exempt_pixels:
+            lines.append(f"  {self.exempt_pixels} pixels at exact edge ties not judged (either triangle is right)")
         if self.shadow_effect is not None:
             lines.append(f"  shadows: {self.shadow_effect.describe()}")
+        if self.approximation is not None:
+            lines.append(f"  {self.approximation.cost_line()}")
+            lines += [f"    - {f}" for f in self.approximation.failures if self.approximation.gated]
+            if self.approximation.shadow_effect is not None:
+                lines.append(f"    shadows: {self.approximation.shadow_effect.describe()}")
         return "\n".join(lines)
 
 
@@ -237,6 +278,7 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
             shading: str | None = None, shadow_reference=None, local_reference=None,
             object_ids: np.ndarray | None = None,
             depth: np.ndarray | None = None, reference_has_shadows: bool | None = None,
+            exempt: np.ndarray | None = None, gated: bool = True, role: str = "implementation",
             with_flip: bool = True, flip_terms: bool = True, labels: dict | None = None) -> ComparisonResult:
     """Judge ``test`` against ``reference``.
 
@@ -244,8 +286,8 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     ----------
     test, reference : RenderResult, RenderImage, str or Path (EXR), or (H, W, 3) float array
     tolerances : Tolerances or dict, optional
-        Default: :func:`validation.comparison.tolerances.tolerances_for` of ``scene`` and ``shading``
-        (a dict overrides individual fields of that).
+        Default: :func:`validation.comparison.tolerances.tolerances_for` of ``scene`` and
+        ``shading`` (a dict overrides individual fields of that).
     scene : Scene, optional
         Gives the tolerances its ``[validation]`` table sets and, when its camera matches
         the image size, the objects at the pixel centres for the edge attribution.
@@ -255,13 +297,21 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         The reference *with* shadow rays, when ``reference`` is the local one: gives the
         shadowed region and the separate :class:`ShadowEffect` line.
     local_reference : optional, same kinds as ``reference``
-        The reference *without* shadow rays, when ``reference`` is the full one (comparing a
-        rasterizer with it is not like for like; this names the shadowed region so the
-        attribution can say so).
+        The reference *without* shadow rays, when ``reference`` is the full one (the truth an
+        approximation is measured against): names the shadowed region for the attribution and
+        gives the :class:`ShadowEffect` of the shadows the test leaves out.
     object_ids, depth : (H, W), optional
         From :func:`validation.comparison.attribution.pixel_center_hits` (computed from ``scene`` if absent).
     reference_has_shadows : bool, optional
         Default: read from the reference's metadata (its settings' ``shadows``).
+    exempt : (H, W) bool, optional
+        Pixels not judged: they take the reference's value in every layer and are counted
+        in ``exempt_pixels`` (exact edge ties the test's pipeline may break either way).
+    gated : bool
+        False: the result is information (an approximation without a budget), ``passed`` no verdict.
+    role : {"implementation", "approximation"}
+        Whether ``reference`` is what the test's mode should compute or the physical truth
+        (words the attributed cause, see :func:`attribute`).
     with_flip, flip_terms : bool
         Compute FLIP for the beauty, and also for each term.
     labels : dict, optional
@@ -293,38 +343,45 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         tol = tolerances_for(scene, shading, overrides=tolerances)
     if reference_has_shadows is None:
         reference_has_shadows = _settings_have_shadows(r.metadata)
+    test_image, test_alpha_in = t.image, t.alpha
+    n_exempt = 0
+    if exempt is not None and exempt.any():
+        test_image, test_alpha_in = _with_reference_at(t.image, r.image, exempt, t.has_layers), (
+            None if t.alpha is None else np.where(exempt, r.image.alpha, t.alpha))
+        n_exempt = int(exempt.sum())
 
-    beauty, error, flip_map = image_metrics(t.image.beauty, r.image.beauty, tol.fail, with_flip=with_flip)
+    beauty, error, flip_map = image_metrics(test_image.beauty, r.image.beauty, tol.fail, with_flip=with_flip)
     terms: dict[str, ImageMetrics] = {}
     term_maps: dict[str, np.ndarray] = {}
     negative = {}
     if t.has_layers and r.has_layers:
-        term_maps = term_error_maps(t.image, r.image)
-        for name in TERMS:
-            terms[name], _, _ = image_metrics(t.image.layer(name), r.image.layer(name), tol.fail,
+        names = tuple(dict.fromkeys(test_image.term_names + r.image.term_names))
+        term_maps = term_error_maps(test_image, r.image, names)
+        for name in names:
+            terms[name], _, _ = image_metrics(test_image.layer(name), r.image.layer(name), tol.fail,
                                               with_flip=with_flip and flip_terms, error=term_maps[name])
             negative[name] = terms[name].negative_pixels
 
     h, w = r.image.shape
     if object_ids is None and scene is not None and (scene.camera.height, scene.camera.width) == (h, w):
         object_ids, depth = pixel_center_hits(scene)
-    ref_alpha = r.alpha if r.alpha is not None else (t.alpha if t.alpha is not None else np.ones((h, w), np.float32))
-    test_alpha = t.alpha if r.alpha is not None else None
+    ref_alpha = r.alpha if r.alpha is not None else (test_alpha_in if test_alpha_in is not None
+                                                     else np.ones((h, w), np.float32))
+    test_alpha = test_alpha_in if r.alpha is not None else None
     edges = edge_mask(ref_alpha, test_alpha, object_ids, depth)
     shadowed = None
     effect = None
     if lo is not None:
         shadowed = shadow_mask(lo.image, r.image)
         reference_has_shadows = True
+        effect = _shadow_effect(r.image, lo.image, shadowed, tol.fail)
     if s is not None:
         shadowed = shadow_mask(r.image, s.image)
-        m, _, _ = image_metrics(s.image.beauty, r.image.beauty, tol.fail, with_flip=False)
-        effect = ShadowEffect(int(shadowed.sum()), 100.0 * float(shadowed.mean()), m.rmse, m.max_abs,
-                              m.pixels_over_fail, m.percent_over_fail)
+        effect = _shadow_effect(s.image, r.image, shadowed, tol.fail)
     masks = region_masks(ref_alpha, test_alpha, edges, shadowed)
-    attribution: Attribution = attribute(error, t.image.beauty, r.image.beauty, masks, tol.fail,
+    attribution: Attribution = attribute(error, test_image.beauty, r.image.beauty, masks, tol.fail,
                                          term_errors=term_maps, negative_pixels=negative, shading=shading,
-                                         reference_has_shadows=reference_has_shadows)
+                                         reference_has_shadows=reference_has_shadows, role=role)
     region_map = np.zeros((h, w), np.uint8)
     for name in REGIONS:
         region_map[masks[name]] = REGION_CODES[name]
@@ -333,6 +390,26 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         passed=not failures, failures=failures, beauty=beauty, terms=terms, tolerances=tol,
         attribution=attribution, shadow_effect=effect, reference_has_shadows=bool(reference_has_shadows),
         width=w, height=h, seconds=time.perf_counter() - t0,
-        labels={"test": t.label, "reference": r.label, **(labels or {})},
+        labels={"test": t.label, "reference": r.label, **(labels or {})}, exempt_pixels=n_exempt, gated=gated,
         error_map=error, flip_map=flip_map, region_map=region_map,
     )
+
+
+def _shadow_effect(with_shadows, without, shadowed: np.ndarray, fail: float) -> ShadowEffect:
+    m, _, _ = image_metrics(with_shadows.beauty, without.beauty, fail, with_flip=False)
+    return ShadowEffect(int(shadowed.sum()), 100.0 * float(shadowed.mean()), m.rmse, m.max_abs,
+                        m.pixels_over_fail, m.percent_over_fail)
+
+
+def _with_reference_at(test: RenderImage, reference: RenderImage, where: np.ndarray, layers: bool) -> RenderImage:
+    """``test`` with the reference's values at ``where`` (H, W) in the beauty and (``layers``) every term layer."""
+    def take(name):
+        a, b = test.layer(name), reference.layer(name)
+        return np.where(where[..., None], b, a)
+
+    out = RenderImage(take("beauty"), test.ambient, test.diffuse, test.specular, test.alpha, test.depth_cue)
+    if layers:
+        out.ambient, out.diffuse, out.specular = take("ambient"), take("diffuse"), take("specular")
+        if test.depth_cue is not None or reference.depth_cue is not None:
+            out.depth_cue = take("depth_cue")
+    return out

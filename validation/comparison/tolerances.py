@@ -19,6 +19,10 @@ relative above 1). Values come, later ones winning, from
 
 Bad values raise :class:`scenes.errors.SceneError` naming the field, e.g.
 ``validation.gouraud.failpercent``.
+
+The **approximation budget** (``[approximation_budget]``, per mode ``[approximation_budget.gouraud]``,
+the same fields) is the opt-in gate on the other question — how far the mode is from the truth;
+without it that distance is information, measured at :data:`INFORMATION`'s ``fail``.
 """
 
 from __future__ import annotations
@@ -71,20 +75,18 @@ class Tolerances:
         return ", ".join(parts)
 
 
-# The documented defaults. Phong is what a correct per-pixel rasterizer must reach: it samples
-# the same pixel centres with the same equation as the reference, so only float rounding and
-# the odd coverage tie exactly on an edge remain (measured on the built-in library: 0 pixels
-# over 0.01 except at such ties). Gouraud interpolates lighting computed at the vertices and
-# flat uses one evaluation per triangle: both differ wherever lighting varies inside a
-# triangle (highlights, point and area lights over large triangles), so their defaults only
-# catch gross breakage, and the built-in scenes state their measured envelopes in their own
-# [validation.gouraud] / [validation.flat] tables. hardfail 1: no pixel may be off by more
-# than display white (100 % where the reference is HDR).
-DEFAULTS: dict[str, Tolerances] = {
-    "phong": Tolerances(fail=0.01, failpercent=0.2, hardfail=1.0),
-    "gouraud": Tolerances(fail=0.05, failpercent=5.0, hardfail=1.0),
-    "flat": Tolerances(fail=0.1, failpercent=10.0, hardfail=1.0),
-}
+# The documented default, one for every mode: a correct rasterizer samples the same pixel
+# centres with the same equation as its model-matched reference, so only float rounding remains
+# (measured on the built-in and hard-case library, numpy rasterizer ≤ 1e-5, GL ≤ 1e-3; exact edge
+# ties are not judged at all). fail 0.005 keeps a fivefold margin for GL drivers; failpercent
+# 0.2 % allows the odd tie the reference cannot see (a centre just outside a silhouette);
+# hardfail 1: no pixel may be off by display white (100 % where the reference is HDR).
+TIGHT = Tolerances(fail=0.005, failpercent=0.2, hardfail=1.0)
+DEFAULTS: dict[str, Tolerances] = {mode: TIGHT for mode in MODES}
+# How the approximation's distance from the truth is counted when no budget gates it, and what
+# a budget that sets only some fields starts from.
+INFORMATION = Tolerances(fail=0.01, failpercent=100.0, hardfail=math.inf, nonnegative=False)
+BUDGET_DEFAULTS = Tolerances(fail=0.01, failpercent=1.0, hardfail=math.inf, nonnegative=False)
 
 
 def defaults(shading: str | None) -> Tolerances:
@@ -212,6 +214,40 @@ def tolerances_for(scene=None, shading: str | None = None, overrides: Mapping | 
             values[k], origin[k] = v, override_origin
     if values["hardfail"] < values["fail"]:
         raise SceneError(override_origin if overrides else _scene_source(scene), "hardfail",
+                         f"expected hardfail ≥ fail, got fail {values['fail']:g}, hardfail {values['hardfail']:g}")
+    return Tolerances(values["fail"], values["failpercent"], values["hardfail"], values["flip"],
+                      values["nonnegative"], origin)
+
+
+def budget_for(scene, shading: str | None) -> Tolerances | None:
+    """The scene's approximation budget for ``shading``: ``[approximation_budget]`` ←
+    ``[approximation_budget.MODE]`` over :data:`BUDGET_DEFAULTS`, or None when the scene sets none.
+
+    Raises
+    ------
+    SceneError
+        Unknown key or mode, a value out of range, or ``hardfail`` below ``fail``.
+    """
+    source = _scene_source(scene)
+    raw = dict(getattr(scene, "approximation_budget", {}) or {})
+    per_mode, flat = {}, {}
+    for key, value in raw.items():
+        if isinstance(value, dict):
+            if key not in MODES:
+                raise SceneError(source, f"approximation_budget.{key}",
+                                 f"unknown shading mode table (expected one of: {', '.join(MODES)})")
+            per_mode[key] = parse_values(value, source, f"approximation_budget.{key}")
+        else:
+            flat[key] = value
+    top = parse_values(flat, source, "approximation_budget")
+    mode_values = per_mode.get(shading, {})
+    if not top and not mode_values:
+        return None
+    values = {**_as_dict(BUDGET_DEFAULTS), **top, **mode_values}
+    origin = {k: (f"scene [approximation_budget.{shading}]" if k in mode_values else "scene [approximation_budget]")
+              for k in FIELDS if k in top or k in mode_values}
+    if values["hardfail"] < values["fail"]:
+        raise SceneError(source, "approximation_budget.hardfail",
                          f"expected hardfail ≥ fail, got fail {values['fail']:g}, hardfail {values['hardfail']:g}")
     return Tolerances(values["fail"], values["failpercent"], values["hardfail"], values["flip"],
                       values["nonnegative"], origin)

@@ -37,11 +37,11 @@ def render_job(scene: Scene, engine: str, shading: str | None, local_only: bool)
     return render_with(engine, scene, shading=shading, local_only=local_only, threads=worker_threads())
 
 
-def tile_job(scene: Scene, index: int, count: int, local_only: bool):
+def tile_job(scene: Scene, index: int, count: int, local_only: bool, shading: str | None = None):
     """Worker side: one tile of a ray-traced reference → :class:`raytrace.tiles.Tile`."""
     from shadecheck.raytrace.tiles import render_tile
 
-    return render_tile(scene, index, count, local_only=local_only, threads=worker_threads())
+    return render_tile(scene, index, count, local_only=local_only, threads=worker_threads(), shading=shading)
 
 
 def work_estimate(scene: Scene) -> int:
@@ -65,7 +65,7 @@ def render_jobs(requests: list[RenderRequest], *, tiles: bool = True,
         n = tile_count(r.scene, tile_work or TILE_WORK) if tiles and r.engine == "raytrace" else 1
         if n > 1:
             counts[r.key] = n
-            jobs += [(work / n, Job(f"{r.key}#tile{k}", tile_job, (r.scene, k, n, r.local_only)))
+            jobs += [(work / n, Job(f"{r.key}#tile{k}", tile_job, (r.scene, k, n, r.local_only, r.shading)))
                      for k in range(n)]
         else:
             jobs.append((work, Job(r.key, render_job, (r.scene, r.engine, r.shading, r.local_only))))
@@ -115,7 +115,8 @@ def _gather(outcomes, by_key, counts, workers):
             done = parts.pop(key)
             seconds = sum(o.seconds for o in done)
             result = assemble(request.scene, [o.value for o in done], local_only=request.local_only,
-                              threads=workers, wall=seconds)
+                              threads=workers, wall=seconds,
+                              shading=request.shading if request.engine == "raytrace" else None)
             yield request, Outcome(key, result, attempts=max(o.attempts for o in done), seconds=seconds)
 
 
@@ -147,17 +148,19 @@ def suite_job(task, options, run_id: str):
     return run_task(task, replace(options, threads=options.threads or worker_threads()), _cache_for(run_id))
 
 
-def _reference_variants(scene, engines: set[str]) -> list[str]:
-    """The references the suite's tasks will ask for: like for like, plus the full one for rasterizers."""
+def _reference_variants(scene, tasks: set[tuple[str, str | None]]) -> list[str]:
+    """The references the suite's tasks (engine, shading) will ask for (:func:`judge.reference_variants`)."""
+    from shadecheck.validation.suite.judge import reference_variants
     from shadecheck.validation.suite.runner import UNSHADED_ENGINES
 
-    shadowed = any(l.shadows for l in scene.lights)
     wanted = set()
-    if engines - set(UNSHADED_ENGINES):  # rasterizers: the local reference, and the shadows line
-        wanted |= {"local", "shadows"} if shadowed else {"local"}
-    if engines & set(UNSHADED_ENGINES):  # ray tracers under test cast shadows where lights do
-        wanted.add("shadows" if shadowed else "local")
-    return [v for v in ("local", "shadows") if v in wanted]
+    for engine, shading in tasks:
+        # Ray tracers under test cast shadows where lights do; rasterizers are judged by their mode.
+        mode = None if engine in UNSHADED_ENGINES else (shading or "phong")
+        wanted |= set(reference_variants(scene, mode, casts_shadows=True).values())
+    from shadecheck.validation.suite.store import VARIANTS
+
+    return [v for v in VARIANTS if v in wanted]
 
 
 def run_suite_on(tasks: list, options, executor: Executor, *, log=None, show_progress: bool = True,
@@ -192,15 +195,18 @@ def run_suite_on(tasks: list, options, executor: Executor, *, log=None, show_pro
                 scenes.setdefault(key, cache.scene(t))
             except Exception:  # noqa: BLE001 - the task itself reports a scene that cannot load
                 continue
-            engines.setdefault(key, set()).add(t.engine)
+            engines.setdefault(key, set()).add((t.engine, t.shading))
 
         def on_row(row):
             if row.state in ("rendered", "error"):
                 log(f"reference {row.scene}/{row.variant}: {row.message}")
 
-        fill_references([(k[0], s) for k, s in scenes.items()], ReferenceStore(options.store), executor,
+        # One label per (scene, overrides): the same scene at several turntable frames (or sizes) is several.
+        labels = {k: k[0] + "".join(f" {name}={value}" for name, value in k[1] if name == "turntable")
+                  for k in scenes}
+        fill_references([(labels[k], s) for k, s in scenes.items()], ReferenceStore(options.store), executor,
                         update=options.update, on_row=on_row,
-                        variants={k[0]: _reference_variants(s, engines[k]) for k, s in scenes.items()})
+                        variants={labels[k]: _reference_variants(s, engines[k]) for k, s in scenes.items()})
     run_id = uuid.uuid4().hex
     jobs = [Job(f"{i}:{t.id}", suite_job, (t, options, run_id)) for i, t in enumerate(tasks)]
     order = sorted(range(len(jobs)), key=lambda i: -sizes[i])  # biggest renders first

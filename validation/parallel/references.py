@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 
 from shadecheck.scenes.model import Scene
 from shadecheck.validation.parallel.distributed import RenderRequest, render_all
-from shadecheck.validation.suite.store import VARIANTS, ReferenceStore
+from shadecheck.validation.suite.store import MODEL_VARIANTS, VARIANTS, ReferenceStore
 
 
 @dataclass
@@ -24,7 +24,7 @@ class ReferenceRow:
     Attributes
     ----------
     scene : str, the scene argument (file path or built-in name)
-    variant : str, ``local`` or ``shadows``
+    variant : str, ``shadows``, ``local`` or a model reference's mode (:data:`store.VARIANTS`)
     state : str, ``rendered`` (and stored), ``current`` (already there), ``stale`` (left alone
         without ``--update``), ``error`` (could not be rendered or stored)
     path : str, its place in the store
@@ -47,9 +47,10 @@ class ReferenceRow:
         return asdict(self)
 
 
-def variants_for(scene: Scene) -> list[str]:
-    """The references ``validate`` can ask for: ``local`` always, ``shadows`` when a light casts shadows."""
-    return ["local"] + (["shadows"] if any(l.shadows for l in scene.lights) else [])
+def variants_for(scene: Scene, modes=MODEL_VARIANTS) -> list[str]:
+    """The references ``validate`` can ask for: the model references of the shading ``modes``,
+    ``local`` always and ``shadows`` when a light casts shadows."""
+    return list(modes) + ["local"] + (["shadows"] if any(l.shadows for l in scene.lights) else [])
 
 
 def fill_references(scenes: list[tuple[str, Scene]], store: ReferenceStore, executor, *, update: bool = False,
@@ -95,8 +96,10 @@ def fill_references(scenes: list[tuple[str, Scene]], store: ReferenceStore, exec
                 emit(ReferenceRow(arg, variant, "stale", str(status.path),
                                   f"STALE ({status.reason}); left alone, run with --update to rewrite it"))
             else:
-                requests.append(RenderRequest(f"{arg}/{variant}", scene, local_only=VARIANTS[variant]))
-    labels = {r.key: r.key.rsplit("/", 1) for r in requests}
+                local_only, shading = VARIANTS[variant]
+                requests.append(RenderRequest(f"{len(requests)}:{arg}/{variant}", scene, shading=shading,
+                                              local_only=local_only))
+    labels = {r.key: r.key.split(":", 1)[1].rsplit("/", 1) for r in requests}
     try:
         # closing(): an exception here (Ctrl-C while storing) stops the executor's workers at once.
         with closing(render_all(requests, executor)) as finished:

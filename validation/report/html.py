@@ -111,14 +111,20 @@ def _write_images(directory: Path, slug: str, result) -> dict[str, str]:
         save("test", png_preview(result.test_image.beauty)[0])
     if result.reference_image is not None:
         save("reference", png_preview(result.reference_image.beauty)[0])
-    if c is not None and c.error_map is not None:
-        vmax = heat_scale_max(c.error_map, c.tolerances.fail)
-        out["heat_max"] = vmax
-        save("error", colorize(c.error_map, vmax, HEAT_COLORMAP))
-        if c.region_map is not None:
-            save("regions", region_image(c.region_map, c.error_map, c.tolerances.fail))
-    if c is not None and c.flip_map is not None:
-        save("flip", colorize(c.flip_map, 1.0, FLIP_COLORMAP))
+    if getattr(result, "truth_image", None) is not None:
+        save("truth", png_preview(result.truth_image.beauty)[0])
+    for prefix, comparison in (("", c), ("approximation-", c.approximation if c is not None else None)):
+        if comparison is None:
+            continue
+        if comparison.error_map is not None:
+            vmax = heat_scale_max(comparison.error_map, comparison.tolerances.fail)
+            out[f"{prefix}heat_max"] = vmax
+            save(f"{prefix}error", colorize(comparison.error_map, vmax, HEAT_COLORMAP))
+            if comparison.region_map is not None:
+                save(f"{prefix}regions", region_image(comparison.region_map, comparison.error_map,
+                                                      comparison.tolerances.fail))
+        if comparison.flip_map is not None:
+            save(f"{prefix}flip", colorize(comparison.flip_map, 1.0, FLIP_COLORMAP))
     return out
 
 
@@ -142,8 +148,18 @@ def _summary_row(index: int, slug: str, r) -> str:
             f'<td>{_fmt(b.flip_mean, ".4f")}</td>',
             f'<td class="l" title="{_esc(c.attribution.cause)}">{_esc(mostly) if c.attribution.significant else "–"}</td>',
         ]
+        a = c.approximation
+        if a is not None:
+            where = f"{a.attribution.dominant}" + (f" · {a.attribution.term}" if a.attribution.term else "")
+            cells += [f'<td data-v="{a.beauty.percent_over_fail}">{a.beauty.percent_over_fail:.3g}</td>',
+                      f'<td>{a.beauty.rmse:.3g}</td>',
+                      f'<td class="l" title="{_esc(a.attribution.cause)}">'
+                      f'{_esc(where) if a.attribution.significant else "–"}</td>']
+        else:
+            cells += ['<td>–</td>', '<td>–</td>', '<td class="l">–</td>']
     else:
         cells += ['<td>–</td>'] * 5 + [f'<td class="l" title="{_esc(r.message)}">{_esc(r.message[:60])}</td>']
+        cells += ['<td>–</td>', '<td>–</td>', '<td class="l">–</td>']
     cells.append(f'<td>{_fmt(r.timings.get("test_render"), ".2f")}</td>')
     return f'<tr class="{r.status}" data-id="{_esc(t.id)}">{"".join(cells)}</tr>'
 
@@ -190,6 +206,37 @@ def _display_width(c) -> int:
     return int(max(160, min(320, c.width * max(1, 256 // max(1, c.width)))))
 
 
+def _panel(images: dict, prefix: str, c, width: int, against: str, caption: str, task) -> str:
+    """One comparison's figures: the test (hover: ``against`` in its place), ``against``, the heat
+    map with its colour scale, the FLIP map and the attribution regions."""
+    figs = []
+    ref = images.get(against)
+    if "test" in images:
+        swap = (f'<div class="swap"><img class="test" src="{images["test"]}" alt="test image" width="{width}">'
+                + (f'<img class="ref" src="{ref}" alt="{against} image (shown on hover)" width="{width}">'
+                   if ref else "") + "</div>")
+        figs.append(f'<figure style="width:{width}px">{swap}<figcaption>test: {_esc(task.engine)} '
+                    f'{_esc(task.shading or "")} (hover: {against} in its place)</figcaption></figure>')
+    if ref:
+        figs.append(_figure(ref, caption, f"{against} image", width=width))
+    if f"{prefix}error" in images:
+        figs.append(_figure(images[f"{prefix}error"], "error heat map (threshold error, linear scale; blue mark = fail)",
+                            f"{prefix}error heat map", colour_bar(HEAT_COLORMAP, images[f"{prefix}heat_max"],
+                                                                   c.tolerances.fail), width=width))
+    if f"{prefix}flip" in images:
+        figs.append(_figure(images[f"{prefix}flip"],
+                            f"FLIP map ({c.beauty.flip_mode}), mean {_fmt(c.beauty.flip_mean, '.4f')}",
+                            f"{prefix}FLIP error map", colour_bar(FLIP_COLORMAP, 1.0), width=width))
+    if f"{prefix}regions" in images:
+        legend = ('<div class="legend small">' + "".join(
+            f'<span class="sw" style="background:rgb{REGION_COLOURS[i]}"></span>{n}'
+            for i, n in enumerate(("background", "interior", "edge", "shadowed")))
+            + f'<span class="sw" style="background:rgb{FAILING_COLOUR}"></span>over fail</div>')
+        figs.append(_figure(images[f"{prefix}regions"], "attribution regions", f"{prefix}attribution regions",
+                            legend, width=width))
+    return f'<div class="images">{"".join(figs)}</div>'
+
+
 def _detail(index: int, slug: str, r, images: dict) -> str:
     t = r.task
     title = f"{index}. {_esc(r.scene_name or t.scene)} · {_esc(t.engine)} · {_esc(t.shading or '–')}"
@@ -215,34 +262,37 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
     if c.failures:
         parts.append('<ul class="failures">' + "".join(f"<li>{_esc(f)}</li>" for f in c.failures) + "</ul>")
     width = _display_width(c)
-    figs = []
-    if "test" in images:
-        ref = images.get("reference")
-        swap = (f'<div class="swap"><img class="test" src="{images["test"]}" alt="test image" width="{width}">'
-                + (f'<img class="ref" src="{ref}" alt="reference image (shown on hover)" width="{width}">' if ref else "")
-                + "</div>")
-        figs.append(f'<figure style="width:{width}px">{swap}<figcaption>test: {_esc(t.engine)} {_esc(t.shading or "")} '
-                    f'(hover: reference in its place)</figcaption></figure>')
-    if "reference" in images:
-        kind = "with shadow rays" if c.reference_has_shadows else "local illumination, no shadow rays"
-        figs.append(_figure(images["reference"], f"reference: raytrace, {kind}", "reference image", width=width))
-    if "error" in images:
-        figs.append(_figure(images["error"], "error heat map (threshold error, linear scale; blue mark = fail)",
-                            "error heat map", colour_bar(HEAT_COLORMAP, images["heat_max"], c.tolerances.fail),
-                            width=width))
-    if "flip" in images:
-        figs.append(_figure(images["flip"], f"FLIP map ({c.beauty.flip_mode}), mean {_fmt(c.beauty.flip_mean, '.4f')}",
-                            "FLIP error map", colour_bar(FLIP_COLORMAP, 1.0), width=width))
-    if "regions" in images:
-        legend = ('<div class="legend small">' + "".join(
-            f'<span class="sw" style="background:rgb{REGION_COLOURS[i]}"></span>{n}'
-            for i, n in enumerate(("background", "interior", "edge", "shadowed")))
-            + f'<span class="sw" style="background:rgb{FAILING_COLOUR}"></span>over fail</div>')
-        figs.append(_figure(images["regions"], "attribution regions", "attribution regions", legend, width=width))
-    parts.append(f'<div class="images">{"".join(figs)}</div>')
-    parts.append("<h3>Errors per layer</h3>" + _metrics_table(c))
-    parts.append("<h3>Attribution</h3>" + _attribution_table(c))
-    if c.shadow_effect is not None:
+    mode = t.shading or "–"
+    parts.append(f"<h3>Is {_esc(t.engine)} computing {_esc(mode)} shading correctly? "
+                 "<span class='small'>(against what the mode and the pipeline conventions should give)</span></h3>")
+    parts.append(_panel(images, "", c, width, "reference", f"reference: what {mode} should compute"
+                        if t.shading else ("reference: raytrace, with shadow rays" if c.reference_has_shadows
+                                           else "reference: raytrace, local illumination"), t))
+    if c.exempt_pixels:
+        parts.append(f"<p class='small'>{c.exempt_pixels} pixels at exact edge ties were not judged: their centre "
+                     "lies within the pipeline's precision of an edge, where either triangle is right.</p>")
+    parts.append("<h4>Errors per layer</h4>" + _metrics_table(c))
+    parts.append("<h4>Attribution</h4>" + _attribution_table(c))
+    a = c.approximation
+    if a is not None:
+        gate = ("a gate: the scene's [approximation_budget]" if a.gated
+                else "information, not part of the verdict")
+        parts.append(f"<section class='approximation'><h3>How far is {_esc(mode)} from the truth? "
+                     f"<span class='small'>({gate}; the truth: per-pixel Phong with shadows, the scene's "
+                     "sampling)</span></h3>")
+        parts.append(f"<p>{_esc(a.cost_line(with_cause=False))}</p>")
+        if a.attribution.significant:
+            parts.append(f'<p class="cause">Mostly <b>{a.attribution.dominant}</b> pixels: '
+                         f'{_esc(a.attribution.cause)}</p>')
+        if a.gated and a.failures:
+            parts.append('<ul class="failures">' + "".join(f"<li>{_esc(f)}</li>" for f in a.failures) + "</ul>")
+        parts.append(_panel(images, "approximation-", a, width, "truth", "truth: raytrace, with shadow rays", t))
+        parts.append("<h4>Errors per layer</h4>" + _metrics_table(a))
+        parts.append("<h4>Attribution</h4>" + _attribution_table(a))
+        if a.shadow_effect is not None:
+            parts.append(f'<p class="shadow"><b>Shadows:</b> {_esc(a.shadow_effect.describe())}</p>')
+        parts.append("</section>")
+    elif c.shadow_effect is not None:
         parts.append(f'<p class="shadow"><b>Shadows (separate line, not in the verdict):</b> '
                      f'{_esc(c.shadow_effect.describe())}</p>')
     origin = ", ".join(f"{k}: {v}" for k, v in c.tolerances.origin.items())
@@ -303,8 +353,37 @@ def _cost_section(costs, directory: Path) -> str:
     return "\n".join(parts)
 
 
+def _turntable_section(series, directory: Path, failures: list[str]) -> str:
+    """``validate --turntable``: the plot of both errors over the frames and one row per series."""
+    if not series:
+        return ""
+    from shadecheck.validation.suite.turntable import plot_turntable
+
+    plot_turntable(series, directory / "images" / "turntable.png")
+    rows = []
+    for s in series:
+        passed = sum(st == "pass" for st in s.status)
+        mean = lambda xs: _fmt(float(np.mean([x for x in xs if x is not None])) if any(  # noqa: E731
+            x is not None for x in xs) else None)
+        rows.append(f"<tr><td class='l'>{_esc(s.scene)}</td><td class='l'>{_esc(s.engine)}</td>"
+                    f"<td class='l'>{_esc(s.shading or '–')}</td><td>{passed} / {len(s.status)}</td>"
+                    f"<td>{mean(s.implementation)}</td><td>{mean(s.implementation_change)}</td>"
+                    f"<td>{mean(s.approximation)}</td><td>{_fmt(s.swimming)}</td></tr>")
+    fail_list = ("<ul class='failures'>" + "".join(f"<li>{_esc(f)}</li>" for f in failures) + "</ul>") if failures else ""
+    return (f"<h2>Turntable: transformation dependence over {len(series[0].angles)} frames</h2>"
+            "<p class='small'>Every object turned about the vertical through its centre, camera and lights fixed. "
+            "Implementation error: against what the mode should compute (a correct rasterizer stays at rounding "
+            "level); approximation error: against the truth; swimming: the mean change of the approximation's "
+            "error image from one frame to the next.</p>"
+            "<img class='cost' src='images/turntable.png' alt='errors over the turntable frames'>"
+            "<table><tr><th class='l'>scene</th><th class='l'>engine</th><th class='l'>shading</th><th>frames passed</th>"
+            "<th>implementation RMSE</th><th>its change</th><th>approximation RMSE</th><th>swimming</th></tr>"
+            + "".join(rows) + "</table>" + fail_list)
+
+
 def write_report(directory: str | Path, results: list, crosschecks: list = (), *, data: dict | None = None,
-                 title: str = "shadecheck validate", notes: list[str] = (), costs: list = ()) -> Path:
+                 title: str = "shadecheck validate", notes: list[str] = (), costs: list = (),
+                 turntable: list = ()) -> Path:
     """Write ``index.html``, ``images/`` and ``summary.json`` into ``directory``.
 
     Parameters
@@ -334,9 +413,12 @@ def write_report(directory: str | Path, results: list, crosschecks: list = (), *
         rows.append(_summary_row(i, slug, r))
         details.append(_detail(i, slug, r, images))
     c = counts(results)
-    code = exit_code(results, crosschecks)
+    frame_failures = list((data.get("turntable") or {}).get("frame_failures", []))
+    code = exit_code(results, crosschecks) or (1 if frame_failures else 0)
     problems = ", ".join(f"{n} {s}" for s, n in c.items() if n and s in ("fail", "error"))
     problems += "".join(f", cross-check {x.scene}: {x.status}" for x in crosschecks if x.status in ("fail", "error"))
+    if frame_failures:
+        problems += f", {len(frame_failures)} turntable frames fail"
     if code == 0:
         verdict = "PASS — every comparison that could run passed"
         if c["unavailable"]:
@@ -355,7 +437,8 @@ def write_report(directory: str | Path, results: list, crosschecks: list = (), *
     page = Template(TEMPLATE.read_text(encoding="utf-8")).substitute(
         title=_esc(title), verdict_class="pass" if code == 0 else "fail", verdict_text=_esc(verdict),
         meta=meta, notes=notes_html, summary_rows="\n".join(rows), crosscheck=_crosscheck_table(crosschecks),
-        cost=_cost_section(costs, directory), defaults=_defaults_table(), details="\n".join(details))
+        cost=_cost_section(costs, directory), defaults=_defaults_table(), details="\n".join(details),
+        turntable=_turntable_section(list(turntable), directory, frame_failures))
     index = directory / "index.html"
     atomic_write(index, lambda tmp: Path(tmp).write_text(page, encoding="utf-8"))
     text = json.dumps(data, indent=1, sort_keys=True, allow_nan=False)

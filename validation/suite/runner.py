@@ -3,9 +3,9 @@
 :func:`run_task` is a plain function of one picklable :class:`Task` and picklable
 :class:`SuiteOptions`, returning a picklable :class:`TaskResult`, so the same tasks can be
 run in a loop (:func:`run_suite`), a process pool or a Dask cluster. Each task renders the
-test image, fetches the like-for-like reference from the store (the reference *without*
-shadow rays when the engine casts none, plus the full one for the separate "missing
-shadows" line) and compares them. An engine this machine cannot run becomes an
+test image, fetches its references from the store and judges it (:mod:`.judge`): against the
+model-matched reference of its mode for the verdict, against the truth for the approximation's
+cost beside it. An engine this machine cannot run becomes an
 ``unavailable`` result, a crash an ``error`` result — never an exception out of the suite.
 """
 
@@ -19,7 +19,8 @@ from pathlib import Path
 
 from shadecheck.shading.image_io import RenderImage
 
-from shadecheck.validation.comparison.compare import ComparisonResult, compare
+from shadecheck.validation.comparison.compare import ComparisonResult
+from shadecheck.validation.suite.judge import judge
 from shadecheck.validation.suite.store import ReferenceRecord, ReferenceStore
 
 # Engines that have no shading modes (they are references themselves): one task each.
@@ -57,7 +58,9 @@ class Task:
 
 def make_tasks(scenes, engines=DEFAULT_ENGINES, shadings=DEFAULT_SHADINGS, overrides: dict | None = None) -> list[Task]:
     """Every (scene, engine, shading) combination, in that nesting order."""
-    over = tuple(sorted((k, v) for k, v in (overrides or {}).items() if v is not None))
+    # Hashable (the cache keys on it): a mapping value, the pipeline conventions, becomes sorted pairs.
+    over = tuple(sorted((k, tuple(sorted(v.items())) if isinstance(v, dict) else v)
+                        for k, v in (overrides or {}).items() if v is not None))
     tasks = []
     for scene in scenes:
         for engine in engines:
@@ -108,6 +111,7 @@ class TaskResult:
     traceback: str = ""
     test_image: RenderImage | None = field(default=None, repr=False)
     reference_image: RenderImage | None = field(default=None, repr=False)
+    truth_image: RenderImage | None = field(default=None, repr=False)
 
     @property
     def passed(self) -> bool:
@@ -173,22 +177,16 @@ def _unavailable_reason(exc: BaseException, engine: str) -> str | None:
     return None
 
 
-def _plan_casts_shadows(plan: dict) -> bool:
-    return any(l.get("shadow_rays") for l in (plan or {}).get("lights", []))
-
-
 def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOptions,
                        cache: "SuiteCache | None" = None, task: "Task | None" = None,
                        tolerances=None, labels: dict | None = None, log=None):
-    """Judge ``test`` against the ray-traced reference of ``scene`` that matches it, from the store.
-
-    Like for like: a test image without shadow rays (a rasterizer) is judged against the
-    reference without them, and the full reference gives the separate "missing shadows" line.
+    """Judge ``test`` against ``scene``'s references from the store (:func:`judge.judge`).
 
     Parameters
     ----------
     test : RenderResult, RenderImage, EXR path or (H, W, 3) array (see :func:`compare`)
     scene : Scene, with its overrides applied
+    shading : str, optional, the test's mode (default: read from the test)
     options : SuiteOptions, the store and its policy
     cache : SuiteCache, optional, shares references and pixel-centre hits between calls
     task : Task, optional, the cache key (default: one made from the scene)
@@ -197,38 +195,21 @@ def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOption
 
     Returns
     -------
-    comparison : ComparisonResult
-    reference : RenderImage, the reference it was judged against
-    records : list of ReferenceRecord, how each reference was obtained
+    Judgement : the verdict (its ``approximation`` attached), the images and the reference records
     """
-    from shadecheck.validation.comparison.compare import as_inputs
-
     cache = cache or SuiteCache()
     if task is None:
         task = Task(str(scene.path or scene.name), "image", shading)
         cache.scenes.setdefault((task.scene, task.overrides), scene)
-    inputs = as_inputs(test, "test")
-    test_has_shadows = _plan_casts_shadows(inputs.metadata.get("plan"))
-    variant = "shadows" if test_has_shadows else "local"
-    reference, record = cache.reference(task, scene, variant, options)
-    records = [record]
-    shadow_reference = None
-    if not test_has_shadows and any(l.shadows for l in scene.lights):
-        shadow_reference, shadow_record = cache.reference(task, scene, "shadows", options)
-        records.append(shadow_record)
+    judgement = judge(test, scene, shading=shading, references=lambda v: cache.reference(task, scene, v, options),
+                      pixel_hits=cache.pixel_hits(task, scene), tolerances=tolerances,
+                      with_flip=options.with_flip, flip_terms=options.flip_terms, labels=labels)
     if log is not None:
-        for r in records:
+        for r in judgement.records:
             if r.state != "current" and r.path not in cache.logged:
                 log(r.message)
                 cache.logged.add(r.path)
-    ids, depth = cache.pixel_hits(task, scene)
-    comparison = compare(
-        inputs, reference, scene=scene, shading=shading, tolerances=tolerances, shadow_reference=shadow_reference,
-        object_ids=ids, depth=depth, reference_has_shadows=test_has_shadows,
-        with_flip=options.with_flip, flip_terms=options.flip_terms,
-        labels={**(labels or {}), "reference": record.path},
-    )
-    return comparison, reference, records
+    return judgement
 
 
 def run_task(task: Task, options: SuiteOptions, cache: SuiteCache | None = None, progress=None,
@@ -266,18 +247,21 @@ def run_task(task: Task, options: SuiteOptions, cache: SuiteCache | None = None,
             "seconds": result.seconds, "notes": list(result.notes)}
     try:
         t0 = time.perf_counter()
-        comparison, reference, records = compare_with_scene(
+        judgement = compare_with_scene(
             result, scene, shading=task.shading, options=options, cache=cache, task=task,
-            labels={"scene": scene.name, "engine": task.engine, "shading": task.shading}, log=log)
-        timings["compare"] = comparison.seconds
-        timings["references"] = time.perf_counter() - t0 - comparison.seconds
+            labels={"scene": scene.name, "engine": task.engine}, log=log)
+        comparison = judgement.comparison
+        compare_seconds = comparison.seconds + (comparison.approximation.seconds if comparison.approximation else 0)
+        timings["compare"] = compare_seconds
+        timings["references"] = time.perf_counter() - t0 - compare_seconds
     except Exception as exc:
         return TaskResult(task, "error", f"comparison failed: {type(exc).__name__}: {exc}", **base, test=test,
                           timings=timings, traceback=traceback.format_exc(), test_image=result.image)
     timings["total"] = time.perf_counter() - t_start
-    status = "pass" if comparison.passed else "fail"
-    return TaskResult(task, status, comparison.summary(), **base, comparison=comparison, references=records,
-                      test=test, timings=timings, test_image=result.image, reference_image=reference)
+    status = "pass" if comparison.verdict_passed else "fail"
+    return TaskResult(task, status, comparison.summary(), **base, comparison=comparison,
+                      references=judgement.records, test=test, timings=timings, test_image=result.image,
+                      reference_image=judgement.reference, truth_image=judgement.truth)
 
 
 def task_pixels(task: Task, cache: SuiteCache) -> int:

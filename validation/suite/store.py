@@ -1,8 +1,10 @@
 """The reference store: ray-traced reference EXRs on disk, keyed by what determines their pixels.
 
-A reference is ``ROOT/SCENE/VARIANT-DIGEST.exr``: ``VARIANT`` is ``local`` (no shadow rays —
-what a rasterizer is judged against) or ``shadows`` (the full reference), ``DIGEST`` a short
-hash of the render settings. The key that decides whether a stored file may be reused is
+A reference is ``ROOT/SCENE/VARIANT-DIGEST.exr``: ``VARIANT`` is ``shadows`` (the truth: the
+physical model with shadow rays), ``local`` (the same without shadow rays), or a shading mode
+``flat`` / ``gouraud`` / ``phong`` (the model reference: what a rasterizer in that mode and the
+scene's pipeline conventions should compute, the one it is judged against); ``DIGEST`` is a
+short hash of the render settings (conventions included). The key that decides whether a stored file may be reused is
 read back from the EXR header that :func:`shading.image_io.write_exr` wrote: the scene's
 SHA-256 (scene file and meshes), the engine and the settings. A file whose key does not
 match is **stale**: it is never used; the reference is re-rendered and the caller is told.
@@ -27,7 +29,10 @@ from typing import Callable
 from shadecheck.shading.image_io import RenderImage, read_exr, read_exr_metadata, write_exr
 
 REFERENCE_ENGINE = "raytrace"
-VARIANTS = {"local": True, "shadows": False}  # variant → local_only
+# variant → (local_only, shading) of the ray tracer
+VARIANTS = {"shadows": (False, None), "local": (True, None),
+            "flat": (True, "flat"), "gouraud": (True, "gouraud"), "phong": (True, "phong")}
+MODEL_VARIANTS = ("flat", "gouraud", "phong")
 STORE_VERSION = 1
 
 
@@ -40,7 +45,8 @@ def reference_settings(scene, variant: str) -> dict:
     """The settings part of a reference's key (``raytrace.renderer.render_settings``)."""
     from shadecheck.raytrace.renderer import render_settings
 
-    return _normal(render_settings(scene, local_only=VARIANTS[variant]))
+    local_only, shading = VARIANTS[variant]
+    return _normal(render_settings(scene, local_only=local_only, shading=shading))
 
 
 def reference_key(scene, variant: str) -> dict:
@@ -146,13 +152,13 @@ class ReferenceStore:
 
         Parameters
         ----------
-        variant : {"local", "shadows"}
+        variant : {"shadows", "local", "flat", "gouraud", "phong"}
         update : bool
             Rewrite a stale stored file (``--update``); without it a stale file is left alone.
         write : bool
             False never writes (a read-only store): missing references are rendered for the run only.
         render : callable, optional
-            ``render(scene, local_only=..., threads=..., progress=...) -> RenderResult``;
+            ``render(scene, local_only=..., shading=..., threads=..., progress=...) -> RenderResult``;
             default: the ``raytrace`` engine.
 
         Returns
@@ -205,9 +211,10 @@ class ReferenceStore:
 
     @staticmethod
     def _render(scene, variant, render, threads, progress):
+        local_only, shading = VARIANTS[variant]
         if render is None:
             from shadecheck.validation.engines import render_with
 
-            return render_with(REFERENCE_ENGINE, scene, local_only=VARIANTS[variant], threads=threads,
+            return render_with(REFERENCE_ENGINE, scene, local_only=local_only, shading=shading, threads=threads,
                                progress=progress)
-        return render(scene, local_only=VARIANTS[variant], threads=threads, progress=progress)
+        return render(scene, local_only=local_only, shading=shading, threads=threads, progress=progress)

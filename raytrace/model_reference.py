@@ -1,0 +1,164 @@
+"""What a rasterizer in a given shading mode and pipeline convention should compute, by ray tracing.
+
+The reference a rasterizer is judged by: at every pixel centre, the triangle Embree finds and
+the equation evaluated where the mode says (the shared :class:`shading.shade.Shader`, local
+illumination, with the rasterizers' light-sample streams), combined as the conventions say:
+
+* ``phong``: per pixel, the interpolated normal renormalized (as the ray tracer always does);
+* ``gouraud``: at the hit triangle's three vertices (vertex normal, flipped toward the viewer
+  with the triangle as every hit is, V from the vertex, streams = vertex index), each term
+  interpolated with the hit's barycentrics;
+* ``flat``: once per triangle — at its centroid with its face normal (streams = triangle
+  index), or (``flat = "provoking"``) at its last vertex with that vertex's normal (streams =
+  vertex index), as OpenGL's provoking vertex.
+
+Conventions (:class:`scenes.model.RasterConventions`): Embree's u, v are the perspective-correct
+weights; ``screen`` weights are a_k ∝ b_k·z_k (z_k the vertex's camera depth) — the lecture's
+interpolation in the image plane. ``infinite`` viewer: V = −forward. ``vertex`` clamp: the
+beauty of each vertex (or flat triangle) is clamped to [0, 1] before interpolation; the term
+layers are not. Nothing here is shared with :mod:`shadecheck.raster` — coverage, weights and
+per-vertex code are this module's own — so a rasterizer's bug cannot hide in its reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shadecheck.scenes.geometry import TriangleGeometry
+from shadecheck.scenes.model import RasterConventions
+from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.shade import Shader, SurfacePoints
+
+MODES = ("flat", "gouraud", "phong")
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    length = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+    return v / np.where(length > 0, length, 1.0)[:, None]
+
+
+class ModelShading:
+    """The model-matched shading of hits, for one scene, mode and set of conventions.
+
+    Parameters
+    ----------
+    geometry : TriangleGeometry
+    shader : Shader, of the local plan (no shadows)
+    camera : PinholeCamera
+    mode : {"flat", "gouraud", "phong"}
+    conventions : RasterConventions
+    layers : tuple of str, the term layers the render has (``depth_cue`` with fog)
+    """
+
+    def __init__(self, geometry: TriangleGeometry, shader: Shader, camera: PinholeCamera, mode: str,
+                 conventions: RasterConventions, layers: tuple[str, ...]):
+        if mode not in MODES:
+            raise ValueError(f"shading: expected one of {', '.join(MODES)}, got {mode!r}")
+        self.g, self.shader, self.camera, self.mode, self.conv, self.layers = (
+            geometry, shader, camera, mode, conventions, layers)
+        self.vertices = geometry.vertices.astype(np.float64)
+        # Camera depth of every vertex: the screen-space weights need it.
+        self.depth = (self.vertices - camera.position) @ camera.forward
+        self.clamped = conventions.clamp == "vertex" and mode != "phong"
+
+    def _to_viewer(self, position: np.ndarray) -> np.ndarray:
+        if self.conv.viewer == "infinite":
+            return np.broadcast_to(-self.camera.forward, position.shape).astype(np.float32)
+        return _unit_rows(self.camera.position - position).astype(np.float32)
+
+    def _evaluate(self, position, normal, material, ids) -> np.ndarray:
+        """The layers (and, clamped, the beauty) at points: (L, N, 3) float32 stacked per :attr:`columns`."""
+        pts = SurfacePoints(position, normal.astype(np.float32), normal.astype(np.float32),
+                            self._to_viewer(position), material)
+        shaded = self.shader.shade(pts, ids)
+        out = [getattr(shaded, name) for name in self.layers]
+        if self.clamped:
+            beauty = out[0] + out[1] + out[2] + (out[3] if len(out) > 3 else 0)
+            out.append(np.clip(beauty, 0, 1).astype(np.float32))
+        return np.stack(out)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The layers :meth:`shade` returns, in order: the term layers, then ``beauty`` when clamped."""
+        return self.layers + (("beauty",) if self.clamped else ())
+
+    def edge_distance(self, face: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Pixels from each hit's pixel centre to the nearest edge of its triangle in the image: (M,) float32.
+
+        A rasterizer may legitimately show the neighbouring triangle (or the background) at a
+        centre this close to an edge — an exact tie, or within the pipeline's sub-pixel snapping —
+        so the comparison does not judge such pixels. Each edge's image is the line where the plane
+        through the eye and the edge meets the image plane, which holds for edges reaching behind
+        the camera too.
+        """
+        cam = self.camera
+        basis = np.stack([cam.right, cam.up, cam.forward])  # world → camera rows
+        d = dirs.astype(np.float64) @ basis.T
+        x, y = d[:, 0] / d[:, 2], d[:, 1] / d[:, 2]  # image-plane point at depth 1
+        p = (self.vertices[self.g.faces[face]] - cam.position) @ basis.T  # (M, 3 corners, 3)
+        best = np.full(len(face), np.inf)
+        for k in range(3):
+            n = np.cross(p[:, k], p[:, (k + 1) % 3])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                dist = np.abs(n[:, 0] * x + n[:, 1] * y + n[:, 2]) / np.hypot(n[:, 0], n[:, 1])
+            best = np.fmin(best, dist)
+        pixel = 2.0 * cam.tan_half_fov / cam.height  # image-plane size of one pixel
+        return (best / pixel).astype(np.float32)
+
+    def weights(self, face: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Interpolation weights (M, 3) float64 of the hits: Embree's (1 − u − v, u, v), or screen-space ones."""
+        b = np.stack([1.0 - u.astype(np.float64) - v, u.astype(np.float64), v.astype(np.float64)], axis=1)
+        if self.conv.interpolation == "perspective":
+            return b
+        a = b * np.take(self.depth, self.g.faces[face])  # a_k ∝ b_k·z_k
+        return a / a.sum(axis=1, keepdims=True)
+
+    def shade(self, face: np.ndarray, u: np.ndarray, v: np.ndarray, dirs: np.ndarray, ids: np.ndarray,
+              surface) -> np.ndarray:
+        """The model's layers at M hits: (L, M, 3) float32 in the order of :attr:`columns`.
+
+        Parameters
+        ----------
+        face, u, v : (M,) the hit triangles and Embree barycentrics
+        dirs : (M, 3) float32 unit ray directions
+        ids : (M,) int64 the rays' random streams (the pixel index at one sample per pixel)
+        surface : callable (face, u, v, dirs, weights) → SurfacePoints, the ray tracer's hit reconstruction
+        """
+        g = self.g
+        geometric = np.take(g.face_normals, face, axis=0)
+        # The two-sided rule of every hit, per triangle: the face normal against the view ray.
+        front = np.einsum("ij,ij->i", geometric, -dirs) >= 0
+        sign = np.where(front, 1.0, -1.0)
+        if self.mode == "phong":
+            pts = surface(face, u, v, dirs, None if self.conv.interpolation == "perspective"
+                          else self.weights(face, u, v).T)
+            pts.to_viewer = self._to_viewer(pts.position) if (self.conv.viewer == "infinite"
+                                                               or self.conv.interpolation == "screen") else pts.to_viewer
+            shaded = self.shader.shade(pts, ids)
+            return np.stack([getattr(shaded, name) for name in self.layers])
+        if self.mode == "flat" and self.conv.flat == "centroid":
+            key = face * 2 + (~front)  # (triangle, side)
+            uniq, inverse = np.unique(key, return_inverse=True)
+            tri, back = np.divmod(uniq, 2)
+            s = np.where(back == 1, -1.0, 1.0)[:, None]
+            centroid = self.vertices[g.faces[tri]].mean(axis=1)
+            values = self._evaluate(centroid, g.face_normals[tri] * s, g.face_material[tri].astype(np.intp),
+                                    tri.astype(np.int64))
+            return values[:, inverse]
+        corners = g.faces[face]  # (M, 3)
+        if self.mode == "flat":  # provoking: the last vertex's colour over the whole triangle
+            corners = corners[:, 2:3]
+        key = corners * 2 + (~front)[:, None]  # (vertex, side): a vertex's two sides differ
+        uniq, inverse = np.unique(key, return_inverse=True)
+        vert, back = np.divmod(uniq, 2)
+        s = np.where(back == 1, -1.0, 1.0)[:, None]
+        material = np.zeros(len(g.vertices), np.intp)
+        material[g.faces] = g.face_material[:, None]  # vertices are never shared between objects
+        values = self._evaluate(self.vertices[vert], g.vertex_normals[vert] * s, material[vert],
+                                vert.astype(np.int64))  # (L, U, 3)
+        inverse = inverse.reshape(corners.shape)
+        if self.mode == "flat":
+            return values[:, inverse[:, 0]]
+        w = self.weights(face, u, v)
+        blended = sum(values[:, inverse[:, k]].astype(np.float64) * w[None, :, k, None] for k in range(3))
+        return blended.astype(np.float32)

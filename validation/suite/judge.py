@@ -1,0 +1,126 @@
+"""Judge a test image against its scene: the verdict on the implementation and, beside it, the
+cost of the approximation.
+
+Two questions, never mixed:
+
+1. **Is the rasterizer computing its shading mode correctly?** The test is compared with the
+   *model-matched* reference — what its mode (``flat``, ``gouraud``, ``phong``) and the scene's
+   pipeline conventions should give at the pixel centres — under one tight default
+   (:data:`validation.comparison.tolerances.TIGHT`). Pixel centres within the test pipeline's
+   precision of an edge (exact ties: either triangle is right) are not judged.
+2. **How far is that mode from the truth?** The same test against the physical reference
+   (per-pixel Phong with shadows, the scene's spp and area-light sampling): the same metrics
+   and attribution (variation inside triangles, facets, silhouettes, shadows), as information —
+   a gate only where the scene sets an ``[approximation_budget]``.
+
+An engine without shading modes (``raytrace``, ``mitsuba``) is compared like for like with the
+truth (with shadows where it casts them) and has no approximation line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shadecheck.shading.image_io import RenderImage
+from shadecheck.validation.comparison.compare import ComparisonResult, as_inputs, compare
+from shadecheck.validation.comparison.tolerances import INFORMATION, budget_for
+
+# A pipeline that states no precision is assumed to snap vertices to 1/256 pixel (8 sub-pixel
+# bits, what GPUs commonly have): centres closer than that to an edge may show either triangle.
+EDGE_TOLERANCE_PX = 2.0 ** -8
+MODES = ("flat", "gouraud", "phong")
+
+
+def plan_casts_shadows(plan: dict | None) -> bool:
+    return any(l.get("shadow_rays") for l in (plan or {}).get("lights", []))
+
+
+def test_mode(metadata: dict, shading: str | None) -> str | None:
+    """The shading mode a test is judged as: the argument, else its render's own, else Phong for
+    an image of unknown origin; None for a renderer without modes (the ray tracer, Mitsuba)."""
+    if shading is not None:
+        return shading
+    settings = metadata.get("settings") or {}
+    if metadata.get("engine") in ("raytrace", "mitsuba") and "shading" not in settings:
+        return None
+    return settings.get("shading") or "phong"
+
+
+def reference_variants(scene, mode: str | None, casts_shadows: bool) -> dict[str, str]:
+    """Role → store variant of the references a test needs.
+
+    ``model``: what the test is judged against; ``truth``: the physical reference of the
+    approximation line; ``local``: the truth without shadow rays, naming the shadowed region.
+    """
+    shadowed = any(l.shadows for l in scene.lights)
+    if mode is None:
+        return {"model": "shadows" if casts_shadows and shadowed else "local"}
+    roles = {"model": mode, "truth": "shadows" if shadowed else "local"}
+    if shadowed:
+        roles["local"] = "local"
+    return roles
+
+
+def edge_tolerance(metadata: dict) -> float:
+    """The test pipeline's sub-pixel precision in pixels: its render's stats, else the default."""
+    value = (metadata.get("stats") or {}).get("edge_tolerance_px")
+    return float(value) if value is not None else EDGE_TOLERANCE_PX
+
+
+def tie_mask(reference: RenderImage, tolerance_px: float) -> np.ndarray | None:
+    """Pixels whose centre is within ``tolerance_px`` of an edge of the triangle the reference sees."""
+    if reference.edge_distance is None:
+        return None
+    return reference.edge_distance < tolerance_px
+
+
+@dataclass
+class Judgement:
+    """The verdict (with the approximation attached), the images it compared and how they were obtained."""
+
+    comparison: ComparisonResult
+    reference: RenderImage
+    truth: RenderImage | None
+    records: list = field(default_factory=list)
+
+
+def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tolerances=None,
+          with_flip: bool = True, flip_terms: bool = True, labels: dict | None = None) -> Judgement:
+    """Judge ``test`` against the references of ``scene``.
+
+    Parameters
+    ----------
+    test : RenderResult, RenderImage, EXR path or (H, W, 3) array
+    scene : Scene, with its overrides (and pipeline conventions) applied
+    shading : str, optional, the test's mode (default: read from the test, see :func:`test_mode`)
+    references : callable ``variant → (RenderImage, ReferenceRecord)``, e.g. from the store
+    pixel_hits : (object_ids, depth), optional, for the edge attribution
+    tolerances : Tolerances or dict, optional, the verdict's (over the scene's and the default)
+    """
+    inputs = as_inputs(test, "test")
+    mode = test_mode(inputs.metadata, shading)
+    casts = plan_casts_shadows(inputs.metadata.get("plan"))
+    roles = reference_variants(scene, mode, casts)
+    images, records = {}, []
+    for role, variant in roles.items():
+        image, record = references(variant)
+        images[role] = image
+        if record not in records:
+            records.append(record)
+    ids, depth = pixel_hits if pixel_hits is not None else (None, None)
+    labels = {**(labels or {}), "shading": mode, "reference": records[0].path if records else None}
+    ties = tie_mask(images["model"], edge_tolerance(inputs.metadata)) if mode is not None else None
+    verdict = compare(inputs, images["model"], scene=scene, shading=mode, tolerances=tolerances,
+                      object_ids=ids, depth=depth, reference_has_shadows=casts if mode is None else False,
+                      exempt=ties, with_flip=with_flip, flip_terms=flip_terms, labels=labels)
+    truth = images.get("truth")
+    if truth is not None:
+        budget = budget_for(scene, mode)
+        verdict.approximation = compare(
+            inputs, truth, scene=scene, shading=mode, tolerances=budget or INFORMATION,
+            local_reference=images.get("local"), object_ids=ids, depth=depth, gated=budget is not None,
+            role="approximation", with_flip=with_flip, flip_terms=False,
+            labels={**labels, "role": "approximation", "reference": records[-1].path if records else None})
+    return Judgement(verdict, images["model"], truth, records)
