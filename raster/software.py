@@ -111,9 +111,13 @@ class Frame:
             return np.broadcast_to(-self.camera.forward, toward_eye.shape).astype(np.float32)
         return toward_eye
 
+    def clamps(self, shading: str) -> bool:
+        """Whether vertex (or flat triangle) colours are clamped: ``clamp = "vertex"`` in a mode that has them."""
+        return self.scene.raster.clamp == "vertex" and shading != "phong"
+
     def clamped(self, terms: Terms, shading: str) -> Terms:
-        """``terms`` plus, with ``clamp = "vertex"`` in a mode with vertex colours, their beauty clamped to [0, 1]."""
-        if self.scene.raster.clamp != "vertex" or shading == "phong":
+        """``terms`` plus, where :meth:`clamps`, their beauty clamped to [0, 1] (interpolated as a layer)."""
+        if not self.clamps(shading):
             return terms
         return terms + (np.clip(sum(terms[1:], terms[0]), 0, 1).astype(np.float32),)
 
@@ -436,8 +440,7 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         evaluations = len(covered)
     t_prepare = time.perf_counter()
 
-    clamped = scene.raster.clamp == "vertex" and shading != "phong"
-    columns = frame.layers + (("beauty",) if clamped else ())
+    columns = frame.layers + (("beauty",) if frame.clamps(shading) else ())
     layers = [np.zeros((w * h, 3), np.float32) for _ in columns]
     step = frame.chunk_points()
     done = 0

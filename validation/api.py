@@ -214,7 +214,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         The scheduler cannot be reached.
     """
     from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.comparison.tolerances import scene_tables
+    from shadecheck.validation.comparison.tolerances import check_tables
     from shadecheck.validation.engines import engine_names
     from shadecheck.validation.parallel.distributed import run_tasks
     from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
@@ -231,7 +231,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     scene_args = [str(s) for s in scenes] if scenes else builtin_names(include_hard=hard)
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     for arg in scene_args:  # bad input fails here, before anything is rendered
-        scene_tables(load_scene(arg, **overrides))
+        check_tables(load_scene(arg, **overrides))
     notes: list[str] = []
 
     def say(line: str) -> None:

@@ -70,7 +70,7 @@ def _check_inputs(args):
     """Everything that makes the run bad input, checked before anything renders."""
     from shadecheck.scenes.loader import builtin_names
     from shadecheck.validation.cli.options import UsageError, load_overridden, scene_overrides
-    from shadecheck.validation.comparison.tolerances import scene_tables
+    from shadecheck.validation.comparison.tolerances import check_tables
     from shadecheck.validation.engines import SHADING_MODES, engine_names
 
     engines = _names(args.engines, "--engines")
@@ -85,7 +85,7 @@ def _check_inputs(args):
     scene_args = list(args.scenes) or builtin_names(include_hard=args.hard)
     overrides = scene_overrides(args)
     for arg in scene_args:
-        scene_tables(load_overridden(arg, overrides))  # a bad scene or [validation] value → exit 2, naming the field
+        check_tables(load_overridden(arg, overrides))  # a bad scene, [validation] or budget value → exit 2
     return scene_args, engines, shadings, overrides
 
 

@@ -251,3 +251,11 @@ def budget_for(scene, shading: str | None) -> Tolerances | None:
                          f"expected hardfail ≥ fail, got fail {values['fail']:g}, hardfail {values['hardfail']:g}")
     return Tolerances(values["fail"], values["failpercent"], values["hardfail"], values["flip"],
                       values["nonnegative"], origin)
+
+
+def check_tables(scene) -> None:
+    """Validate a scene's ``[validation]`` and ``[approximation_budget]`` tables up front (before any
+    render): :class:`SceneError` naming the field, as :func:`scene_tables` and :func:`budget_for` give."""
+    scene_tables(scene)
+    for mode in MODES:
+        budget_for(scene, mode)
