@@ -1,4 +1,5 @@
-"""The rasterizer engines ``raster`` (numpy) and ``gl`` (OpenGL) as the registry calls them.
+"""The rasterizer engines ``raster`` (numpy), ``gl`` (OpenGL shaders) and ``opengl`` (OpenGL's fixed
+function) as the registry calls them.
 
 :mod:`shadecheck.validation.engines` names these functions; this module imports nothing
 heavy until an engine is used.
@@ -19,3 +20,10 @@ def gl(scene, *, shading=None, local_only=False, threads=None, progress=None):
     from shadecheck.raster.gl import render
 
     return render(scene, shading=shading or "phong", progress=progress)
+
+
+def opengl(scene, *, shading=None, local_only=False, threads=None, progress=None):
+    """OpenGL's fixed-function pipeline (Gouraud by default; it has no per-pixel mode)."""
+    from shadecheck.raster.fixed_function import render
+
+    return render(scene, shading=shading or "gouraud", progress=progress)

@@ -182,13 +182,15 @@ def pack_lights(samplers: list) -> dict[str, tuple[np.ndarray, int]]:
     return out
 
 
-def pack_materials(geometry: TriangleGeometry) -> np.ndarray:
-    """(Mt, 16) float32: ka, kd, ks, (n, blinn, 0, 0) per material (blinn 1 for Blinn-Phong)."""
+def pack_materials(geometry: TriangleGeometry, highlight: str = "scene") -> np.ndarray:
+    """(Mt, 16) float32: ka, kd, ks, (n, blinn, 0, 0) per material (blinn 1 for Blinn-Phong, per
+    material or, with a pipeline ``highlight``, for all)."""
     m = geometry.materials
     count = max(1, len(m.names))
     out = np.zeros((count, 16), np.float32)
     out[: len(m.names), 0:3], out[: len(m.names), 4:7], out[: len(m.names), 8:11] = m.ka, m.kd, m.ks
-    out[: len(m.names), 12], out[: len(m.names), 13] = m.n, m.blinn
+    blinn = m.blinn if highlight == "scene" else np.full(len(m.names), highlight == "blinn-phong")
+    out[: len(m.names), 12], out[: len(m.names), 13] = m.n, blinn
     return out
 
 
@@ -314,7 +316,7 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
         raise EngineUnavailable(f"the gl engine cannot render {width}×{height}: {gl.renderer} "
                                 f"allows framebuffers up to {gl.max_size} pixels a side")
     geometry = build_geometry(scene)
-    plan = make_plan(scene, geometry, "gl", shadows_supported=False)
+    plan = make_plan(scene, geometry, "gl", shadows_supported=False, highlight=scene.raster.highlight)
     camera = PinholeCamera.from_scene(scene.camera)
     vertex_src, fragment_src = program_sources(shading, load_shader_sources(shader_overrides))
     t_geometry = time.perf_counter()
@@ -376,10 +378,10 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
     t_compile = time.perf_counter()
     planned = {lp.index for lp in plan.lights if lp.contributes}
     samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
-                              include=planned)
+                              include=planned, fixed_area_samples=scene.raster.area_sampling == "fixed")
     lights = pack_lights(samplers)
     storage = [np.ascontiguousarray(lights["point"][0]), np.ascontiguousarray(lights["directional"][0]),
-               np.ascontiguousarray(lights["area"][0]), pack_materials(geometry), pack_faces(geometry)]
+               np.ascontiguousarray(lights["area"][0]), pack_materials(geometry, scene.raster.highlight), pack_faces(geometry)]
     near = near_plane(camera, geometry)
     frame = _Frame(gl, camera.width, camera.height)
     buffers = []
@@ -403,6 +405,7 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
             "u_clamp_vertex": scene.raster.clamp == "vertex" and shading != "phong",
             "u_flat_provoking": scene.raster.flat == "provoking",
             "u_screen_interpolation": scene.raster.interpolation == "screen",
+            "u_fixed_area_samples": scene.raster.area_sampling == "fixed",
             **_depth_cue_uniforms(plan),
         })
         if geometry.triangle_count:

@@ -88,10 +88,10 @@ class Frame:
     @classmethod
     def build(cls, scene: Scene) -> "Frame":
         geometry = build_geometry(scene)
-        plan = make_plan(scene, geometry, "raster", shadows_supported=False)
+        plan = make_plan(scene, geometry, "raster", shadows_supported=False, highlight=scene.raster.highlight)
         planned = {lp.index for lp in plan.lights if lp.contributes}
         samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
-                                  include=planned)
+                                  include=planned, fixed_area_samples=scene.raster.area_sampling == "fixed")
         camera = PinholeCamera.from_scene(scene.camera)
         world = geometry.vertices.astype(np.float64)
         corners = np.ascontiguousarray(geometry.faces.T, dtype=np.int64)

@@ -167,9 +167,11 @@ class _Tracer:
         self.faces = FaceTable.build(geometry)
         self.offsets = self.faces.offsets  # = face_offsets(geometry), from the packed corners
         planned = {lp.index for lp in plan.lights if lp.contributes}
+        # A model reference samples area lights as the rasterizer under test does (its convention).
         self.samplers = light_samplers(scene.lights, scene.render.seed,
                                        MIN_DISTANCE_FRACTION * geometry.extent, include=planned,
-                                       area_estimator=scene.render.area_estimator)
+                                       area_estimator=scene.render.area_estimator,
+                                       fixed_area_samples=mode is not None and scene.raster.area_sampling == "fixed")
         shadowed = {lp.index for lp in plan.lights if lp.shadow_rays}
         for sampler in self.samplers:
             if getattr(sampler, "analytic", False):  # it samples only for shadows or highlights
@@ -299,7 +301,8 @@ def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = 
     t0 = time.perf_counter()
     geometry = build_geometry(scene)
     plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only and shading is None,
-                     area_estimator="sampled" if shading is not None else scene.render.area_estimator)
+                     area_estimator="sampled" if shading is not None else scene.render.area_estimator,
+                     highlight=scene.raster.highlight if shading is not None else "scene")
     t1 = time.perf_counter()
     tracer = _Tracer(scene, geometry, plan, shading)
     t2 = time.perf_counter()

@@ -142,7 +142,8 @@ INTERPOLATIONS = ("perspective", "screen")
 VERTEX_CLAMPS = ("none", "vertex")
 VIEWERS = ("local", "infinite")
 FLAT_RULES = ("centroid", "provoking")
-
+AREA_SAMPLINGS = ("stratified", "fixed")
+HIGHLIGHTS = ("scene",) + SPECULAR_MODELS
 
 @dataclass(frozen=True)
 class RasterConventions:
@@ -154,16 +155,23 @@ class RasterConventions:
     pipeline does; the beauty only). ``viewer``: ``local`` (V toward the eye) or ``infinite``
     (V = −forward everywhere, OpenGL's default). ``flat``: ``centroid`` (the face normal at the
     triangle's centroid) or ``provoking`` (the colour of its last vertex, with that vertex's
-    normal, OpenGL's provoking-vertex rule).
+    normal, OpenGL's provoking-vertex rule). ``area_sampling``: ``stratified`` (each shaded point its
+    own shifted samples, from the project's streams) or ``fixed`` (the same unshifted lattice points
+    for every shaded point: an area light as a fixed set of point lights, as a rasterizer that has
+    only point lights draws it). ``highlight``: ``scene`` (each material's ``specular_model``) or one
+    model the pipeline computes for every material (OpenGL's fixed function: ``blinn-phong``).
     """
 
     interpolation: str = "perspective"
     clamp: str = "none"
     viewer: str = "local"
     flat: str = "centroid"
+    area_sampling: str = "stratified"
+    highlight: str = "scene"
 
     def to_dict(self) -> dict:
-        return {"interpolation": self.interpolation, "clamp": self.clamp, "viewer": self.viewer, "flat": self.flat}
+        return {"interpolation": self.interpolation, "clamp": self.clamp, "viewer": self.viewer, "flat": self.flat,
+                "area_sampling": self.area_sampling, "highlight": self.highlight}
 
     @property
     def is_default(self) -> bool:

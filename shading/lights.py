@@ -20,7 +20,7 @@ import numpy as np
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight
 
 from shadecheck.shading.illumination import attenuation_factor
-from shadecheck.shading.sampling import STREAM_AREA_LIGHT, stratified_2d
+from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, stratified_2d
 
 
 @dataclass
@@ -108,8 +108,9 @@ class DirectionalLights:
 class AreaLightSampler:
     """A one-sided parallelogram light sampled at ``samples`` stratified points per shaded point."""
 
-    def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float):
+    def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float, fixed: bool = False):
         self.light = light
+        self.fixed = fixed  # the unshifted lattice for every point: the light as fixed point lights
         self.index = index
         self.corner = np.asarray(light.corner, np.float64)
         self.edge1 = np.asarray(light.edge1, np.float64)
@@ -125,8 +126,11 @@ class AreaLightSampler:
         self.samples_per_point = light.samples
 
     def sample_points(self, ids: np.ndarray) -> np.ndarray:
-        """Stratified points on the light for each id: (M, K, 3) float64."""
-        st = stratified_2d(self.light.samples, self.seed, STREAM_AREA_LIGHT + 2 * self.index, ids)
+        """Stratified points on the light for each id (the same lattice for all when ``fixed``): (M, K, 3) float64."""
+        if self.fixed:
+            st = np.broadcast_to(lattice_2d(self.light.samples)[None], (len(ids), self.light.samples, 2))
+        else:
+            st = stratified_2d(self.light.samples, self.seed, STREAM_AREA_LIGHT + 2 * self.index, ids)
         return self.corner + st[..., :1] * self.edge1 + st[..., 1:] * self.edge2
 
     def sample(self, points: np.ndarray, ids: np.ndarray, eye_distance: np.ndarray | None = None) -> LightSamples:

@@ -49,7 +49,7 @@ class RenderPlan:
 
 
 def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_supported: bool = True,
-              area_estimator: str = "sampled") -> RenderPlan:
+              area_estimator: str = "sampled", highlight: str = "scene") -> RenderPlan:
     """Decide which terms and lights matter, from the materials actually used by triangles.
 
     Parameters
@@ -59,6 +59,9 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
     area_estimator : str
         The area-light estimator this engine uses ("sampled" | "analytic"). With "analytic",
         a light that Lambert's formula covers needs samples only for shadows or specular.
+    highlight : str
+        "scene" (each material's ``specular_model``) or the one highlight model a pipeline
+        computes for every material (``[raster] highlight``).
     """
     used = np.unique(geometry.face_material)
     mats = geometry.materials
@@ -78,7 +81,8 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
     any_light = any(l.contributes for l in lights)
     specular = any_ks and any_light
     shiny = used[mats.ks[used].max(axis=1) > 0] if specular else used[:0]
-    models = sorted({"blinn-phong" if mats.blinn[i] else "phong" for i in shiny})
+    models = sorted({("blinn-phong" if mats.blinn[i] else "phong") if highlight == "scene" else highlight
+                     for i in shiny})
     cue = scene.depth_cue
     return RenderPlan(
         engine=engine,

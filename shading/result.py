@@ -25,6 +25,9 @@ class RenderResult:
     stats : dict, counts (``primary_rays``, ``shadow_rays``, ...) and per-stage ``seconds``
     settings : dict, everything besides the scene that determines the pixels
     seconds : float, wall-clock time of the render
+    notes : list of str, what was repaired, approximated or forced
+    has_layers : bool, False when only the beauty is meaningful (an engine without term layers)
+    quantization : (codes, bits, encoding) or None, when the image came from an 8- or 16-bit file
     """
 
     scene: str
@@ -36,10 +39,12 @@ class RenderResult:
     settings: dict
     seconds: float
     notes: list[str] = field(default_factory=list)
+    has_layers: bool = True
+    quantization: tuple | None = field(default=None, repr=False)
 
     def metadata(self) -> dict:
         """What goes into the EXR header: enough to tell a stale reference."""
-        return {
+        meta = {
             "scene": self.scene,
             "scene_hash": self.scene_hash,
             "engine": self.engine,
@@ -47,6 +52,9 @@ class RenderResult:
             "plan": self.plan,
             "stats": self.stats,
         }
+        if not self.has_layers:
+            meta["layers"] = False
+        return meta
 
     def header_metadata(self) -> dict:
         """:meth:`metadata` less what measures the run rather than the image (timings, thread

@@ -12,23 +12,27 @@ from shadecheck.shading.area_estimators import AnalyticAreaLight, analytic_suppo
 from shadecheck.shading.lights import AreaLightSampler, DirectionalLights, PointLights
 
 
-def area_sampler(index: int, light: AreaLight, seed: int, min_distance: float, estimator: str = "sampled"):
+def area_sampler(index: int, light: AreaLight, seed: int, min_distance: float, estimator: str = "sampled",
+                 fixed: bool = False):
     """The sampler of one area light for the ``[render] area_estimator`` ("sampled" | "analytic").
 
     "analytic" gives an :class:`shading.area_estimators.AnalyticAreaLight` where Lambert's
-    formula applies (inverse-square attenuation), else the plain sampler.
+    formula applies (inverse-square attenuation), else the plain sampler; ``fixed`` samples the
+    same unshifted lattice for every point (``[raster] area_sampling = "fixed"``).
     """
-    if estimator == "analytic" and analytic_supported(light):
+    if estimator == "analytic" and analytic_supported(light) and not fixed:
         return AnalyticAreaLight(index, light, seed, min_distance)
-    return AreaLightSampler(index, light, seed, min_distance)
+    return AreaLightSampler(index, light, seed, min_distance, fixed=fixed)
 
 
 def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
-                   include: set[int] | None = None, area_estimator: str = "sampled") -> list:
+                   include: set[int] | None = None, area_estimator: str = "sampled",
+                   fixed_area_samples: bool = False) -> list:
     """Samplers for the lights whose indices are in ``include`` (default: all that emit).
 
     Lights of zero intensity are always skipped; samplers keep the scene's light indices.
-    ``area_estimator`` picks the area lights' samplers (see :func:`area_sampler`).
+    ``area_estimator`` picks the area lights' samplers (see :func:`area_sampler`);
+    ``fixed_area_samples`` gives every point the same area-light sample points.
     """
     bright = [(i, l) for i, l in enumerate(lights)
               if (include is None or i in include)
@@ -40,5 +44,6 @@ def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
     directional = [(i, l) for i, l in bright if isinstance(l, DirectionalLight)]
     if directional:
         samplers.append(DirectionalLights(directional, min_distance))
-    samplers += [area_sampler(i, l, seed, min_distance, area_estimator) for i, l in bright if isinstance(l, AreaLight)]
+    samplers += [area_sampler(i, l, seed, min_distance, area_estimator, fixed_area_samples)
+                 for i, l in bright if isinstance(l, AreaLight)]
     return samplers

@@ -107,6 +107,7 @@ class Shader:
         self.n_lights = len(scene.lights)
 
     def _blinn(self, material: np.ndarray):
+        # Mixed models are looked up per material; one model (a pipeline's, or the only one in use) is a constant.
         if self.all_blinn or not self.any_blinn:
             return self.all_blinn
         return np.take(self.blinn_table, material)[:, None]

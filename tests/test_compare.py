@@ -168,7 +168,7 @@ def test_inputs_exr_paths_and_bare_arrays(ball, tmp_path):
     assert bare.terms == {} and not bare.passed and bare.beauty.max_error == pytest.approx(0.2, rel=1e-5)
     with pytest.raises(ComparisonError, match="64×48 pixels but the reference is 32×48"):
         compare(local.image.beauty, local.image.beauty[:, :32])
-    with pytest.raises(ComparisonError, match="cannot read"):
+    with pytest.raises(ComparisonError, match="missing.exr: no such image file"):
         compare(tmp_path / "missing.exr", local)
     with pytest.raises(ComparisonError, match="expected a RenderResult"):
         compare(np.zeros((4, 4)), local)

@@ -192,12 +192,15 @@ def test_the_viewer_of_the_highlight(engine, make, viewer):
 
 
 def test_mismatched_conventions_fail_the_gate(make, tmp_path):
-    """A rasterizer that interpolates in screen space, judged as perspective-correct, fails (and passes
-    when the conventions it follows are stated)."""
+    """An image that was interpolated in screen space, judged as perspective-correct, fails — and
+    passes when the conventions it follows are stated (a render of this project states its own)."""
     import shadecheck
 
     screen = make('interpolation = "screen"')
     test = render_with("raster", screen, shading="gouraud")
-    wrong = shadecheck.compare(test, make(), store=tmp_path / "refs")
+    wrong = shadecheck.compare(test.image, make(), shading="gouraud", store=tmp_path / "refs")
     assert not wrong.passed and wrong.attribution.dominant == "interior"
-    assert shadecheck.compare(test, screen, store=tmp_path / "refs").passed
+    assert shadecheck.compare(test.image, screen, shading="gouraud", store=tmp_path / "refs").passed
+    # The render itself says which conventions it followed: judged by them, whatever the scene says.
+    stated = shadecheck.compare(test, make(), store=tmp_path / "refs")
+    assert stated.passed and stated.labels["shading"] == "gouraud"

@@ -77,23 +77,27 @@ def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str 
                        progress=progress, **options)
 
 
+IMAGE_SUFFIXES = (".exr", ".png", ".jpg", ".jpeg", ".tif", ".tiff")
+
+
 def as_scene(x) -> Scene | None:
-    """A Scene, or a built-in scene name / ``.toml`` path loaded as one; None for images and EXR paths."""
+    """A Scene, or a built-in scene name / ``.toml`` path loaded as one; None for images and image paths."""
     if isinstance(x, Scene):
         return x
-    if isinstance(x, (str, Path)) and not str(x).lower().endswith(".exr"):
+    if isinstance(x, (str, Path)) and not str(x).lower().endswith(IMAGE_SUFFIXES):
         return load_scene(x)
     return None
 
 
 def compare(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
             store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-            with_flip: bool = True) -> ComparisonResult:
+            with_flip: bool = True, encoding: str = "srgb", edge_tolerance_px: float | None = None) -> ComparisonResult:
     """Judge ``test`` against ``reference``: the verdict, the metrics and where the error is, as data.
 
     Parameters
     ----------
-    test : RenderResult, RenderImage, EXR path or (H, W, 3) linear float array
+    test : RenderResult, RenderImage, image path (EXR; PNG, JPEG or TIFF of 8 or 16 bits) or (H, W, 3)
+        linear float array
     reference : Scene, scene name or ``.toml`` path, or an image of the same kinds as ``test``
         A scene means its ray-traced references from the store ``store`` (rendered and stored
         when missing): the verdict is against what the test's shading mode and the scene's
@@ -108,14 +112,21 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
         ``nonnegative``).
     update : bool
         Re-render and rewrite a stale stored reference.
+    encoding : {"srgb", "linear"}
+        How an 8- or 16-bit image file's codes map to values; its quantization (within half a code
+        of the encoded reference) is not an error.
+    edge_tolerance_px : float, optional
+        The test pipeline's sub-pixel precision: centres this close to an edge are not judged
+        (default: the test render's own stats, else 1/256 pixel).
     """
     return compare_detailed(test, reference, shading=shading, scene=scene, tolerances=tolerances, store=store,
-                            update=update, labels=labels, with_flip=with_flip).comparison
+                            update=update, labels=labels, with_flip=with_flip, encoding=encoding,
+                            edge_tolerance_px=edge_tolerance_px).comparison
 
 
 def compare_detailed(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
                      store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-                     with_flip: bool = True):
+                     with_flip: bool = True, encoding: str = "srgb", edge_tolerance_px: float | None = None):
     """:func:`compare`, also returning the reference image and how each reference was obtained.
 
     Returns
@@ -135,10 +146,10 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
     if target is not None:
         options = SuiteOptions(store=str(store), update=update, with_flip=with_flip)
         return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
-                                  labels=labels)
+                                  labels=labels, edge_tolerance_px=edge_tolerance_px, encoding=encoding)
     ref = as_inputs(reference, "reference")
-    result = compare_images(test, ref, scene=scene, shading=shading, tolerances=tolerances,
-                            labels={"shading": shading, **(labels or {})}, with_flip=with_flip)
+    result = compare_images(as_inputs(test, "test", encoding), ref, scene=scene, shading=shading,
+                            tolerances=tolerances, labels={"shading": shading, **(labels or {})}, with_flip=with_flip)
     return Judgement(result, ref.image, None, [])
 
 
@@ -184,7 +195,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
              store: str | Path = DEFAULT_STORE, update: bool = False, report: str | Path | None = None,
              workers: int | None = 1, scheduler: str | None = None, threads: int | None = None,
              crosscheck: bool = False, crosscheck_spp: int | None = None, cost: bool = False,
-             cost_quick: bool = False, turntable: int | None = None, show_progress: bool = False,
+             cost_quick: bool = False, turntable: int | None = None, externals: dict | None = None,
+             external_timeout: float | None = None, show_progress: bool = False,
              log: Callable[[str], None] | None = None, on_result: Callable[[TaskResult], None] | None = None,
              on_crosscheck=None, on_cost=None, options: dict | None = None) -> ValidationRun:
     """Judge every (scene, engine, shading) against its ray-traced reference; optionally write the report.
@@ -198,6 +210,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     report : folder for ``index.html``, ``summary.json`` and images (None: no report)
     workers, scheduler : local worker processes (1: this process) or a Dask scheduler address
     crosscheck, cost : also cross-check each scene against Mitsuba / sweep its accuracy-versus-time knobs
+    externals : dict, name → COMMAND of programs run as engines (:mod:`validation.interop.external`); they
+        join ``engines``; ``external_timeout`` is each run's limit in seconds
     turntable : N ≥ 2 frames with every object turned by 360°/N more each time (camera and lights
         fixed): per frame the implementation and approximation errors and their change
         (:mod:`validation.suite.turntable`); a failing frame fails the run
@@ -219,9 +233,14 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     from shadecheck.validation.parallel.distributed import run_tasks
     from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
 
+    from shadecheck.validation.interop.external import DEFAULT_TIMEOUT, ExternalEngine, parse_external
+
     start = time.perf_counter()
     engines, shadings = list(engines), list(shadings)
-    known = engine_names()
+    external = tuple(ExternalEngine(*parse_external(f"{n}={c}"), external_timeout or DEFAULT_TIMEOUT)
+                     for n, c in (externals or {}).items())
+    engines += [e.name for e in external if e.name not in engines]
+    known = engine_names() + [e.name for e in external]
     for e in engines:
         if e not in known:
             raise ValueError(f"unknown engine {e!r} (expected one of: {', '.join(known)})")
@@ -240,7 +259,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
             log(line)
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
-    suite_options = SuiteOptions(store=str(store), update=update, threads=threads)
+    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, externals=external)
     frame_tasks = []
     if turntable:
         from shadecheck.validation.suite.turntable import turntable_tasks

@@ -27,6 +27,7 @@ ENGINES: dict[str, Callable[..., RenderResult] | str] = {
     "raytrace": "shadecheck.raytrace.engine:raytrace",
     "raster": "shadecheck.raster.engines:software",
     "gl": "shadecheck.raster.engines:gl",
+    "opengl": "shadecheck.raster.engines:opengl",
     "mitsuba": "shadecheck.validation.groundtruth.mitsuba_engine:mitsuba",
 }
 # Where each engine came from ("built-in" or the distribution that provides the plugin).

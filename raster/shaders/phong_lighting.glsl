@@ -40,6 +40,7 @@ uniform bool u_infinite_viewer; // [raster] viewer = "infinite": the highlight's
 uniform vec3 u_forward;         // the camera's forward direction
 uniform bool u_clamp_vertex;    // [raster] clamp = "vertex": vertex colours clamped to [0, 1] (beauty only)
 uniform bool u_screen_interpolation;  // [raster] interpolation = "screen": linear in the image plane
+uniform bool u_fixed_area_samples;    // [raster] area_sampling = "fixed": the unshifted lattice everywhere
 uniform int u_depth_cue_mode;    // 0 off (plan.depth_cue is None), 1 linear, 2 exponential, 3 exponential2
 uniform vec3 u_depth_cue_color;
 uniform float u_depth_cue_near;
@@ -210,7 +211,8 @@ void directional_sample(DirectionalLight light, float eye_distance, out vec3 to_
 void area_light_sample(AreaLight light, uint k, vec3 point, uint id, float eye_distance, out vec3 to_light,
                        out vec3 intensity)
 {
-    vec2 st = stratified_2d(k, light.info.x, u_seed, light.info.y, id);
+    vec2 st = u_fixed_area_samples ? vec2(lattice_2d(k, light.info.x))
+                                   : stratified_2d(k, light.info.x, u_seed, light.info.y, id);
     vec3 sample_point = light.corner.xyz + st.x * light.edge1.xyz + st.y * light.edge2.xyz;
     float dist;
     to_light = unit_vector(sample_point - point, dist);

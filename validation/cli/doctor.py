@@ -35,8 +35,24 @@ def _optional(module: str, func: str) -> Callable[[], tuple[bool, str]]:
 CHECKS: dict[str, Callable[[], tuple[bool, str]]] = {
     "embree": check_embree,
     "opengl-egl": _optional("shadecheck.raster.gl_context", "probe"),
+    "opengl-ff": _optional("shadecheck.raster.fixed_function", "probe"),
     "mitsuba": _optional("shadecheck.validation.groundtruth.mitsuba_variant", "probe"),
 }
+
+
+def engine_checks() -> dict[str, dict]:
+    """Every engine of the registry (built-in and ``shadecheck.engines`` plugins) and whether it imports."""
+    from shadecheck.validation.engines import ORIGINS, EngineUnavailable, engine_names, resolve
+
+    out = {}
+    for name in engine_names():
+        try:
+            fn = resolve(name)
+            ok, detail = True, f"{ORIGINS.get(name, '?')}: {getattr(fn, '__module__', '?')}.{getattr(fn, '__name__', '?')}"
+        except EngineUnavailable as exc:
+            ok, detail = False, f"{ORIGINS.get(name, '?')}: {exc}"
+        out[name] = {"ok": ok, "detail": detail}
+    return out
 
 
 def run_checks() -> dict[str, dict]:
@@ -58,9 +74,12 @@ def register(sub) -> None:
 
 def run(args) -> int:
     results = run_checks()
+    engines = engine_checks()
     if args.json:
-        print(json.dumps(results, sort_keys=True))
+        print(json.dumps({**results, "engines": engines}, sort_keys=True))
     else:
         for name, r in results.items():
             print(f"{'ok  ' if r['ok'] else 'MISSING'} {name:<11} {r['detail']}")
+        for name, r in engines.items():
+            print(f"{'ok  ' if r['ok'] else 'MISSING'} engine {name:<10} {r['detail']}")
     return 0 if results["embree"]["ok"] else 1

@@ -17,7 +17,7 @@ from shadecheck.shading.engine import EngineUnavailable
 from shadecheck.validation.cli.options import UsageError
 
 # Subcommand modules, each with ``register(subparsers)`` setting ``func(args) -> int``.
-COMMANDS = ["render", "scenes", "doctor", "crosscheck", "references", "cost", "validate", "bench"]
+COMMANDS = ["render", "scenes", "doctor", "validate", "compare", "export", "crosscheck", "references", "cost", "bench"]
 
 
 class Terminated(BaseException):
@@ -56,6 +56,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"shadecheck: {exc}", file=sys.stderr)
         return 2
     except (UsageError, EngineUnavailable) as exc:
+        print(f"shadecheck: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # a comparison that cannot be made: an unreadable image, the wrong size
+        from shadecheck.validation.comparison.compare import ComparisonError
+
+        if not isinstance(exc, ComparisonError):
+            raise
         print(f"shadecheck: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # an unwritable output folder, a full disk: the user's to fix, not a crash

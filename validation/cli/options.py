@@ -37,7 +37,7 @@ def add_scene_overrides(p) -> None:
 
 def add_convention_options(p) -> None:
     """The pipeline conventions of the rasterizer under test, over the scene's ``[raster]`` table."""
-    from shadecheck.scenes.model import FLAT_RULES, INTERPOLATIONS, VERTEX_CLAMPS, VIEWERS
+    from shadecheck.scenes.model import AREA_SAMPLINGS, FLAT_RULES, HIGHLIGHTS, INTERPOLATIONS, VERTEX_CLAMPS, VIEWERS
 
     g = p.add_argument_group("pipeline conventions (over the scene's [raster] table)")
     g.add_argument("--interpolation", choices=INTERPOLATIONS,
@@ -45,12 +45,18 @@ def add_convention_options(p) -> None:
     g.add_argument("--clamp", choices=VERTEX_CLAMPS, help="vertex: colours clamped to [0, 1] before interpolation")
     g.add_argument("--viewer", choices=VIEWERS, help="local (V toward the eye) or infinite (V = -forward)")
     g.add_argument("--flat", choices=FLAT_RULES, help="flat shading at the centroid or the provoking (last) vertex")
+    g.add_argument("--area-sampling", choices=AREA_SAMPLINGS,
+                   help="area lights: stratified per shaded point, or fixed (the same lattice points everywhere)")
+    g.add_argument("--highlight", choices=HIGHLIGHTS,
+                   help="the highlight the pipeline computes: the scene's per material, or one for all")
 
 
 def convention_overrides(args) -> dict:
     """The pipeline-convention options that were given: ``{"interpolation": "screen", ...}``."""
-    return {k: getattr(args, k) for k in ("interpolation", "clamp", "viewer", "flat")
-            if getattr(args, k, None) is not None}
+    return {k: getattr(args, k) for k in CONVENTIONS if getattr(args, k, None) is not None}
+
+
+CONVENTIONS = ("interpolation", "clamp", "viewer", "flat", "area_sampling", "highlight")
 
 
 def scene_overrides(args) -> dict:

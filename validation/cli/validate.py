@@ -37,8 +37,14 @@ def register(sub) -> None:
                     "(no shadow rays for a rasterizer) and write DIR/index.html and DIR/summary.json. "
                     "Exit 0 when every comparison passes, 1 when any fails, 2 on bad input.")
     p.add_argument("scenes", nargs="*", metavar="SCENE", help="scene files or built-in scene names")
-    p.add_argument("--engines", default=",".join(DEFAULT_ENGINES),
-                   help=f"comma-separated engines under test (default: {','.join(DEFAULT_ENGINES)})")
+    p.add_argument("--engines", default=None,
+                   help=f"comma-separated engines under test (default: {','.join(DEFAULT_ENGINES)}; with --external, "
+                        "only the external programs)")
+    p.add_argument("--external", action="append", default=[], metavar="NAME=COMMAND",
+                   help="a program as an engine, repeatable: COMMAND renders {export} (a folder from shadecheck "
+                        "export) in {shading} at {width}x{height} into {output} (EXR) or {output_png} (PNG)")
+    p.add_argument("--external-timeout", type=float, default=None, metavar="S",
+                   help="seconds each external run may take (default 300)")
     p.add_argument("--shading", default=",".join(DEFAULT_SHADINGS),
                    help=f"comma-separated shading modes (default: {','.join(DEFAULT_SHADINGS)})")
     p.add_argument("--report", default=DEFAULT_REPORT, metavar="DIR",
@@ -73,11 +79,26 @@ def _check_inputs(args):
     from shadecheck.validation.comparison.tolerances import check_tables
     from shadecheck.validation.engines import SHADING_MODES, engine_names
 
-    engines = _names(args.engines, "--engines")
-    known = engine_names()
+    from shadecheck.validation.interop.external import parse_external
+
+    externals = {}
+    for text in args.external:
+        try:
+            name, command = parse_external(text)
+        except ValueError as exc:
+            raise UsageError(f"--external: {exc}") from None
+        externals[name] = command
+    if args.external_timeout is not None and not args.external_timeout > 0:
+        raise UsageError(f"--external-timeout: expected seconds > 0, got {args.external_timeout:g}")
+    if args.engines is not None:
+        engines = _names(args.engines, "--engines")
+    else:  # a user who brings programs validates those
+        engines = [] if externals else list(DEFAULT_ENGINES)
+    known = engine_names() + list(externals)
     for e in engines:
         if e not in known:
             raise UsageError(f"--engines: unknown engine {e!r} (expected one of: {', '.join(known)})")
+    engines += [n for n in externals if n not in engines]
     shadings = _names(args.shading, "--shading")
     for s in shadings:
         if s not in SHADING_MODES:
@@ -86,7 +107,7 @@ def _check_inputs(args):
     overrides = scene_overrides(args)
     for arg in scene_args:
         check_tables(load_overridden(arg, overrides))  # a bad scene, [validation] or budget value → exit 2
-    return scene_args, engines, shadings, overrides
+    return scene_args, engines, shadings, overrides, externals
 
 
 def _line(r) -> str:
@@ -103,7 +124,7 @@ def run(args) -> int:
     from shadecheck.validation.cli.options import UsageError
     from shadecheck.validation.parallel.executors import ExecutorError
 
-    scene_args, engines, shadings, overrides = _check_inputs(args)
+    scene_args, engines, shadings, overrides, externals = _check_inputs(args)
 
     def log(line: str) -> None:
         tqdm.write(line, file=sys.stderr)  # above the progress bar, never on stdout
@@ -122,7 +143,9 @@ def run(args) -> int:
 
     given = {k: v for k, v in vars(args).items() if k not in ("func", "command") and v not in (None, False, [])}
     try:
-        run = validate(scene_args, engines=engines, shadings=shadings, overrides=overrides, store=args.store,
+        run = validate(scene_args, engines=[e for e in engines if e not in externals], shadings=shadings,
+                       overrides=overrides, store=args.store, externals=externals,
+                       external_timeout=args.external_timeout,
                        update=args.update, report=None if args.no_report else args.report, workers=args.workers,
                        scheduler=args.scheduler, threads=args.threads, crosscheck=args.crosscheck,
                        crosscheck_spp=args.crosscheck_spp, cost=args.cost, cost_quick=args.cost_quick,

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shadecheck.shading.image_io import RenderImage, read_exr
+from shadecheck.shading.image_io import RenderImage
 
 from shadecheck.validation.comparison.attribution import (
     REGIONS,
@@ -33,6 +33,7 @@ from shadecheck.validation.comparison.attribution import (
     term_error_maps,
 )
 from shadecheck.validation.comparison.metrics import ImageMetrics, image_metrics, json_number
+from shadecheck.validation.comparison.quantization import quantized_pair
 from shadecheck.validation.comparison.tolerances import Tolerances, tolerances_for
 
 # Region codes of ComparisonResult.region_map (the report colours them).
@@ -48,33 +49,39 @@ class Inputs:
     """A test or reference image as compare() sees it."""
 
     image: RenderImage
-    alpha: np.ndarray | None  # None: coverage unknown (a bare RGB array)
+    alpha: np.ndarray | None  # None: coverage unknown (a bare RGB array, an image without alpha)
     has_layers: bool  # False: only the beauty is meaningful
     metadata: dict
     label: str
+    quantization: tuple | None = None  # (codes, bits, encoding) of an 8- or 16-bit image file
 
 
-def as_inputs(x, what: str) -> Inputs:
-    """Accept a RenderResult, a RenderImage, an EXR path or an (H, W, 3) array (or Inputs, unchanged)."""
+def as_inputs(x, what: str, encoding: str = "srgb") -> Inputs:
+    """Accept a RenderResult, a RenderImage, an image path (EXR, PNG, JPEG, TIFF) or an (H, W, 3) array
+    (or Inputs, unchanged). ``encoding`` says how an integer image file's codes map to values."""
+    from shadecheck.shading.image_files import ImageFileError, read_image
     from shadecheck.shading.result import RenderResult
 
     if isinstance(x, Inputs):
         return x
     if isinstance(x, RenderResult):
-        return Inputs(x.image, x.image.alpha, True, x.metadata(), f"{x.engine} render of {x.scene}")
+        return Inputs(x.image, x.image.alpha, x.has_layers, x.metadata(), f"{x.engine} render of {x.scene}",
+                      x.quantization)
     if isinstance(x, RenderImage):
         return Inputs(x, x.alpha, True, {}, what)
     if isinstance(x, (str, Path)):
         try:
-            image, meta = read_exr(x)
-        except Exception as exc:  # OpenEXR raises plain exceptions for missing/corrupt files
-            raise ComparisonError(f"{what}: cannot read {x}: {exc}") from None
-        # Layers are only trustworthy in files this project wrote (others read back as zeros),
-        # and not in a baseline written from a bare RGB array ("layers": false).
-        return Inputs(image, image.alpha, bool(meta) and bool(meta.get("layers", True)), meta, str(x))
+            f = read_image(x, encoding)
+        except ImageFileError as exc:
+            raise ComparisonError(f"{what}: {exc}") from None
+        # Layers only where the file has them under this project's names, and not in a baseline
+        # written from a bare RGB array ("layers": false).
+        layers = f.has_layers and bool(f.metadata.get("layers", True))
+        quantization = (f.codes, f.bits, f.encoding) if f.codes is not None else None
+        return Inputs(f.image, f.alpha, layers, f.metadata, str(x), quantization)
     arr = np.asarray(x)
     if arr.ndim != 3 or arr.shape[-1] != 3:
-        raise ComparisonError(f"{what}: expected a RenderResult, RenderImage, EXR path or (H, W, 3) array, "
+        raise ComparisonError(f"{what}: expected a RenderResult, RenderImage, image path or (H, W, 3) array, "
                               f"got {type(x).__name__} of shape {getattr(arr, 'shape', '?')}")
     arr = arr.astype(np.float32)
     zeros = np.zeros_like(arr)
@@ -284,7 +291,8 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
 
     Parameters
     ----------
-    test, reference : RenderResult, RenderImage, str or Path (EXR), or (H, W, 3) float array
+    test, reference : RenderResult, RenderImage, image path (EXR, PNG, JPEG, TIFF: :func:`as_inputs`), or
+        (H, W, 3) float array; an 8- or 16-bit test file is judged with its quantization allowed
     tolerances : Tolerances or dict, optional
         Default: :func:`validation.comparison.tolerances.tolerances_for` of ``scene`` and
         ``shading`` (a dict overrides individual fields of that).
@@ -344,13 +352,21 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     if reference_has_shadows is None:
         reference_has_shadows = _settings_have_shadows(r.metadata)
     test_image, test_alpha_in = t.image, t.alpha
+    ref_image = r.image
+    n_quantized = None
+    if t.quantization is not None:  # an 8- or 16-bit file: its quantization is no error
+        codes, bits, encoding = t.quantization
+        beauty_t, beauty_r, n_quantized = quantized_pair(codes, bits, encoding, t.image.beauty, r.image.beauty)
+        test_image = RenderImage(beauty_t, t.image.ambient, t.image.diffuse, t.image.specular, t.image.alpha)
+        ref_image = RenderImage(beauty_r, r.image.ambient, r.image.diffuse, r.image.specular, r.image.alpha,
+                                r.image.depth_cue, r.image.edge_distance)
     n_exempt = 0
     if exempt is not None and exempt.any():
-        test_image, test_alpha_in = _with_reference_at(t.image, r.image, exempt, t.has_layers), (
+        test_image, test_alpha_in = _with_reference_at(test_image, ref_image, exempt, t.has_layers), (
             None if t.alpha is None else np.where(exempt, r.image.alpha, t.alpha))
         n_exempt = int(exempt.sum())
 
-    beauty, error, flip_map = image_metrics(test_image.beauty, r.image.beauty, tol.fail, with_flip=with_flip)
+    beauty, error, flip_map = image_metrics(test_image.beauty, ref_image.beauty, tol.fail, with_flip=with_flip)
     terms: dict[str, ImageMetrics] = {}
     term_maps: dict[str, np.ndarray] = {}
     negative = {}
@@ -379,7 +395,7 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         shadowed = shadow_mask(r.image, s.image)
         effect = _shadow_effect(s.image, r.image, shadowed, tol.fail)
     masks = region_masks(ref_alpha, test_alpha, edges, shadowed)
-    attribution: Attribution = attribute(error, test_image.beauty, r.image.beauty, masks, tol.fail,
+    attribution: Attribution = attribute(error, test_image.beauty, ref_image.beauty, masks, tol.fail,
                                          term_errors=term_maps, negative_pixels=negative, shading=shading,
                                          reference_has_shadows=reference_has_shadows, role=role)
     region_map = np.zeros((h, w), np.uint8)
@@ -390,7 +406,10 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         passed=not failures, failures=failures, beauty=beauty, terms=terms, tolerances=tol,
         attribution=attribution, shadow_effect=effect, reference_has_shadows=bool(reference_has_shadows),
         width=w, height=h, seconds=time.perf_counter() - t0,
-        labels={"test": t.label, "reference": r.label, **(labels or {})}, exempt_pixels=n_exempt, gated=gated,
+        labels={"test": t.label, "reference": r.label, **(labels or {}),
+                **({"quantized": {"bits": t.quantization[1], "encoding": t.quantization[2],
+                                  "pixels_within_half_a_code": n_quantized}} if t.quantization else {})},
+        exempt_pixels=n_exempt, gated=gated,
         error_map=error, flip_map=flip_map, region_map=region_map,
     )
 

@@ -63,6 +63,17 @@ def reference_variants(scene, mode: str | None, casts_shadows: bool) -> dict[str
     return roles
 
 
+def scene_as_tested(scene, metadata: dict):
+    """The scene under the pipeline conventions the test says it followed (its settings' ``raster``),
+    so that its model reference computes what that pipeline should give — an engine whose pipeline
+    fixes a convention (OpenGL's fixed function clamps vertex colours) states it there."""
+    stated = (metadata.get("settings") or {}).get("raster")
+    if not stated:
+        return scene
+    known = set(scene.raster.to_dict())
+    return scene.with_overrides(raster={k: v for k, v in stated.items() if k in known})
+
+
 def edge_tolerance(metadata: dict) -> float:
     """The test pipeline's sub-pixel precision in pixels: its render's stats, else the default."""
     value = (metadata.get("stats") or {}).get("edge_tolerance_px")
@@ -87,7 +98,8 @@ class Judgement:
 
 
 def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tolerances=None,
-          with_flip: bool = True, flip_terms: bool = True, labels: dict | None = None) -> Judgement:
+          with_flip: bool = True, flip_terms: bool = True, labels: dict | None = None,
+          edge_tolerance_px: float | None = None, encoding: str = "srgb") -> Judgement:
     """Judge ``test`` against the references of ``scene``.
 
     Parameters
@@ -95,23 +107,29 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     test : RenderResult, RenderImage, EXR path or (H, W, 3) array
     scene : Scene, with its overrides (and pipeline conventions) applied
     shading : str, optional, the test's mode (default: read from the test, see :func:`test_mode`)
-    references : callable ``variant → (RenderImage, ReferenceRecord)``, e.g. from the store
+    references : callable ``(variant, scene) → (RenderImage, ReferenceRecord)``, e.g. from the store
     pixel_hits : (object_ids, depth), optional, for the edge attribution
     tolerances : Tolerances or dict, optional, the verdict's (over the scene's and the default)
+    edge_tolerance_px : float, optional, the test pipeline's sub-pixel precision (default: its stats', else
+        :data:`EDGE_TOLERANCE_PX`)
+    encoding : {"srgb", "linear"}, how an 8- or 16-bit test file's codes map to values
     """
-    inputs = as_inputs(test, "test")
+    inputs = as_inputs(test, "test", encoding)
     mode = test_mode(inputs.metadata, shading)
     casts = plan_casts_shadows(inputs.metadata.get("plan"))
+    tested = scene_as_tested(scene, inputs.metadata)
     roles = reference_variants(scene, mode, casts)
     images, records = {}, []
     for role, variant in roles.items():
-        image, record = references(variant)
+        # The model reference follows the test's conventions; the truth is the scene's, whatever they are.
+        image, record = references(variant, tested if role == "model" else scene)
         images[role] = image
         if record not in records:
             records.append(record)
     ids, depth = pixel_hits if pixel_hits is not None else (None, None)
     labels = {**(labels or {}), "shading": mode, "reference": records[0].path if records else None}
-    ties = tie_mask(images["model"], edge_tolerance(inputs.metadata)) if mode is not None else None
+    tolerance = edge_tolerance_px if edge_tolerance_px is not None else edge_tolerance(inputs.metadata)
+    ties = tie_mask(images["model"], tolerance) if mode is not None else None
     verdict = compare(inputs, images["model"], scene=scene, shading=mode, tolerances=tolerances,
                       object_ids=ids, depth=depth, reference_has_shadows=casts if mode is None else False,
                       exempt=ties, with_flip=with_flip, flip_terms=flip_terms, labels=labels)

@@ -80,6 +80,7 @@ class SuiteOptions:
     write : bool, store missing references (False: a read-only store)
     threads : int or None, render threads per task
     with_flip, flip_terms : bool, compute FLIP for the beauty / also per term
+    externals : tuple of ExternalEngine, programs run as engines (``validate --external``), by name
     """
 
     store: str
@@ -88,6 +89,7 @@ class SuiteOptions:
     threads: int | None = None
     with_flip: bool = True
     flip_terms: bool = True
+    externals: tuple = ()
 
 
 @dataclass
@@ -145,7 +147,7 @@ class SuiteCache:
         return self.scenes[key]
 
     def reference(self, task: Task, scene, variant: str, options: SuiteOptions):
-        key = (task.scene, task.overrides, variant)
+        key = (task.scene, task.overrides, variant, scene.raster)
         if key not in self.references:
             store = ReferenceStore(options.store)
             self.references[key] = store.get(scene, variant, update=options.update, write=options.write,
@@ -179,7 +181,8 @@ def _unavailable_reason(exc: BaseException, engine: str) -> str | None:
 
 def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOptions,
                        cache: "SuiteCache | None" = None, task: "Task | None" = None,
-                       tolerances=None, labels: dict | None = None, log=None):
+                       tolerances=None, labels: dict | None = None, log=None, edge_tolerance_px: float | None = None,
+                       encoding: str = "srgb"):
     """Judge ``test`` against ``scene``'s references from the store (:func:`judge.judge`).
 
     Parameters
@@ -192,6 +195,7 @@ def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOption
     task : Task, optional, the cache key (default: one made from the scene)
     tolerances : Tolerances or dict, optional, over the scene's and the defaults
     log : callable, optional, ``log(line)`` for references that were not simply reused
+    edge_tolerance_px, encoding : see :func:`judge.judge`
 
     Returns
     -------
@@ -201,9 +205,10 @@ def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOption
     if task is None:
         task = Task(str(scene.path or scene.name), "image", shading)
         cache.scenes.setdefault((task.scene, task.overrides), scene)
-    judgement = judge(test, scene, shading=shading, references=lambda v: cache.reference(task, scene, v, options),
+    judgement = judge(test, scene, shading=shading, references=lambda v, s: cache.reference(task, s, v, options),
                       pixel_hits=cache.pixel_hits(task, scene), tolerances=tolerances,
-                      with_flip=options.with_flip, flip_terms=options.flip_terms, labels=labels)
+                      with_flip=options.with_flip, flip_terms=options.flip_terms, labels=labels,
+                      edge_tolerance_px=edge_tolerance_px, encoding=encoding)
     if log is not None:
         for r in judgement.records:
             if r.state != "current" and r.path not in cache.logged:
@@ -235,7 +240,11 @@ def run_task(task: Task, options: SuiteOptions, cache: SuiteCache | None = None,
     base = dict(scene_name=scene.name, description=scene.description)
     try:
         t0 = time.perf_counter()
-        result = render_with(task.engine, scene, shading=task.shading, threads=options.threads, progress=progress)
+        external = next((e for e in options.externals if e.name == task.engine), None)
+        if external is not None:  # a program run as an engine: it travels with the options, to any worker
+            result = external(scene, shading=task.shading, threads=options.threads, progress=progress)
+        else:
+            result = render_with(task.engine, scene, shading=task.shading, threads=options.threads, progress=progress)
         timings["test_render"] = time.perf_counter() - t0
     except Exception as exc:
         reason = _unavailable_reason(exc, task.engine)

@@ -1,0 +1,35 @@
+"""``shadecheck export``: the scene exactly as the reference sees it, for a renderer this project did not write."""
+
+from __future__ import annotations
+
+import json
+
+
+def register(sub) -> None:
+    from shadecheck.validation.cli.options import add_scene_overrides
+
+    p = sub.add_parser(
+        "export", help="write SCENE for another renderer: scene.json, meshes/*.ply, scene.glb",
+        description="Write DIR/scene.json (camera with OpenGL view and projection matrices, materials, objects, "
+                    "lights, pipeline conventions), DIR/meshes/*.ply (world-space triangles with the normals the "
+                    "reference shades with) and DIR/scene.glb (glTF 2.0 with camera and KHR_lights_punctual).")
+    p.add_argument("scene", help="scene file or built-in scene name")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="the folder to write (replaced)")
+    add_scene_overrides(p)
+    p.add_argument("--json", action="store_true", help="print scene.json's path and summary as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from shadecheck.validation.cli.options import scene_from_args
+    from shadecheck.validation.interop.export import export
+
+    scene = scene_from_args(args)
+    path = export(scene, args.output)
+    data = json.loads(path.read_text(encoding="utf-8"))
+    if args.json:
+        print(json.dumps({"scene_json": str(path), "objects": len(data["objects"]), "lights": len(data["lights"])}))
+    else:
+        print(f"export: {scene.name} → {path} ({len(data['objects'])} meshes, {len(data['lights'])} lights, "
+              f"scene.glb beside it)")
+    return 0

@@ -1,0 +1,2 @@
+"""Interoperation with programs this project did not write: the scene out (``export``), their
+renders in (external engines)."""
