@@ -12,12 +12,15 @@ import functools
 import math
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.model import Scene, SceneObject
+
+if TYPE_CHECKING:  # trimesh takes 0.4 s to import: only scenes with meshes, spheres or boxes pay it
+    import trimesh
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
@@ -103,6 +106,8 @@ def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     Cached read-only: tessellation is most of a scene's set-up time, and validate builds
     the same scene's geometry for every engine and reference.
     """
+    import trimesh
+
     m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
     v = np.asarray(m.vertices, dtype=np.float64)
     v = v / np.linalg.norm(v, axis=1, keepdims=True)
@@ -121,6 +126,8 @@ def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, 
         w, d = obj.size[0] / 2, obj.size[1] / 2
         v = np.array([[-w, 0, -d], [-w, 0, d], [w, 0, d], [w, 0, -d]], dtype=np.float64)
         return v, np.array([[0, 1, 2], [0, 2, 3]]), np.tile([0.0, 1.0, 0.0], (4, 1))
+    import trimesh
+
     if obj.shape == "box":
         m = trimesh.creation.box(extents=obj.extents)
         return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64), None

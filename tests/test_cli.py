@@ -98,3 +98,33 @@ def test_unwritable_output_is_one_line_naming_the_file(tmp_path):
     r = shadecheck("render", "spheres", "-o", "/proc/shadecheck-test.exr", "--width", "8", "--height", "6")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
     assert "/proc/shadecheck-test.exr" in r.stderr
+
+
+IMPORTS_AFTER = """
+import sys
+from shadecheck.validation.cli.main import main
+try:
+    code = main({argv!r})
+except SystemExit as exc:
+    code = exc.code
+heavy = sorted(m for m in ("numpy", "trimesh", "embreex", "moderngl", "flip_evaluator", "mitsuba") if m in sys.modules)
+print(str(code) + "|" + ",".join(heavy))
+"""
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["render", "--help"], ["validate", "--help"],
+                                  ["render", "BAD", "-o", "x.png"], ["render", "nosuch.toml", "-o", "x.png"],
+                                  ["render", "spheres", "-o", "x.jpg"], ["bogus"]])
+def test_help_and_bad_input_exit_before_any_heavy_import(tmp_path, argv):
+    """Start-up is what every --help and every bad-input exit pays (bench row "start-up" times it):
+    they must not import numpy, trimesh or any engine — only the named subcommand's module loads."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[camera]\nposition = [0, 0, 1]\nlook_at = [0, 0, 0]\nfov = -3\n')
+    argv = [str(bad) if a == "BAD" else a for a in argv]
+    r = subprocess.run([sys.executable, "-c", IMPORTS_AFTER.format(argv=argv)], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=120)
+    code, heavy = r.stdout.strip().splitlines()[-1].split("|")
+    assert code in ("0", "2"), r.stdout + r.stderr
+    assert heavy == "", f"{argv} imported {heavy}"
+    if code == "2":
+        assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr

@@ -12,15 +12,19 @@ it never breaks the other engines.
 from __future__ import annotations
 
 import importlib
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.engine import SHADING_MODES, EngineUnavailable
-from shadecheck.shading.result import RenderResult
+
+if TYPE_CHECKING:  # listing engines must not import numpy: the CLI's start-up stays short
+    from shadecheck.shading.result import RenderResult
 
 __all__ = ["ENGINES", "SHADING_MODES", "EngineUnavailable", "register", "engine_names", "resolve", "render_with"]
 
 ENTRY_POINT_GROUP = "shadecheck.engines"
+# The engines under test when none are named (validate, the pytest plugin).
+DEFAULT_ENGINES = ("raster", "gl")
 
 # name → engine function, or its "module:function" import path (resolved on first use).
 ENGINES: dict[str, Callable[..., RenderResult] | str] = {

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 
+from shadecheck.validation.cli.commands import COMMANDS
+
 
 def register(sub) -> None:
     from shadecheck.validation.cli.options import positive_int
 
-    p = sub.add_parser("bench", help="performance table: each row against its baseline and target",
+    p = sub.add_parser("bench", help=COMMANDS["bench"],
                        description="Measure the ray tracer against raw embreex, thread scaling, time per ray "
                                    "against triangle count and resolution, the software rasterizer against "
                                    "GL, peak memory, and the project against Mitsuba at equal error.")

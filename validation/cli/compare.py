@@ -9,13 +9,15 @@ from __future__ import annotations
 import json
 import sys
 
+from shadecheck.validation.cli.commands import COMMANDS
+
 
 def register(sub) -> None:
     from shadecheck.shading.engine import SHADING_MODES
     from shadecheck.validation.cli.options import add_scene_overrides
 
     p = sub.add_parser(
-        "compare", help="judge an image made elsewhere (EXR, PNG, JPEG, TIFF) against SCENE's references",
+        "compare", help=COMMANDS["compare"],
         description="Judge IMAGE against what --shading MODE and the pipeline conventions should compute for "
                     "SCENE (the model-matched reference), and say how far it is from the truth. EXR is linear "
                     "(an A channel is coverage, this project's layers are judged per term); 8- and 16-bit PNG, "

@@ -5,12 +5,13 @@ from __future__ import annotations
 import json
 
 from shadecheck.scenes.loader import load_scene
+from shadecheck.validation.cli.commands import COMMANDS
 
 
 def register(sub) -> None:
     from shadecheck.validation.performance.cost import KNOBS
 
-    p = sub.add_parser("cost", help="time and error of every setting of a knob, with a log-log plot",
+    p = sub.add_parser("cost", help=COMMANDS["cost"],
                        description="Sweep knobs of SCENE (a .toml path or a built-in scene name); for each "
                                    "setting print the median time of >= 3 renders and the relative RMSE "
                                    "against a converged reference, fit convergence slopes, and plot "

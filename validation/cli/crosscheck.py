@@ -5,13 +5,14 @@ from __future__ import annotations
 import json
 
 from shadecheck.validation.cli.options import positive_int
+from shadecheck.validation.cli.commands import COMMANDS
 
 
 def register(sub) -> None:
     from shadecheck.validation.groundtruth import crosscheck as cc
 
     p = sub.add_parser(
-        "crosscheck", help="check the ray tracer's diffuse term against Mitsuba 3 (exit 1 when it fails)",
+        "crosscheck", help=COMMANDS["crosscheck"],
         description="Render SCENE's diffuse term with the ray tracer and with Mitsuba, several times with "
                     "independent seeds, and judge every pixel with a z-test against the estimated noise.")
     p.add_argument("scene", help="scene file or built-in scene name")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 from typing import Callable
 
+from shadecheck.validation.cli.commands import COMMANDS
+
 
 def check_embree() -> tuple[bool, str]:
     import numpy as np
@@ -67,7 +69,7 @@ def run_checks() -> dict[str, dict]:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("doctor", help="say which optional parts (Embree, EGL/OpenGL, Mitsuba) work here")
+    p = sub.add_parser("doctor", help=COMMANDS["doctor"])
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run)
 

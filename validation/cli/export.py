@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 
+from shadecheck.validation.cli.commands import COMMANDS
+
 
 def register(sub) -> None:
     from shadecheck.validation.cli.options import add_scene_overrides
 
     p = sub.add_parser(
-        "export", help="write SCENE for another renderer: scene.json, meshes/*.ply, scene.glb",
+        "export", help=COMMANDS["export"],
         description="Write DIR/scene.json (camera with OpenGL view and projection matrices, materials, objects, "
                     "lights, pipeline conventions), DIR/meshes/*.ply (world-space triangles with the normals the "
                     "reference shades with) and DIR/scene.glb (glTF 2.0 with camera and KHR_lights_punctual).")

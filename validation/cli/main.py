@@ -14,10 +14,8 @@ import threading
 from shadecheck.scenes.errors import SceneError
 
 from shadecheck.shading.engine import EngineUnavailable
+from shadecheck.validation.cli.commands import COMMANDS
 from shadecheck.validation.cli.options import UsageError
-
-# Subcommand modules, each with ``register(subparsers)`` setting ``func(args) -> int``.
-COMMANDS = ["render", "scenes", "doctor", "validate", "compare", "export", "crosscheck", "references", "cost", "bench"]
 
 
 class Terminated(BaseException):
@@ -36,17 +34,33 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_of(argv: list[str]) -> str | None:
+    """The subcommand ``argv`` names: its first argument that is not an option (the top level has no
+    options that take values)."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in COMMANDS else None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``only``, just that subcommand's module is imported and registered, the others
+    are listed by name and help (each module costs imports; start-up is what every exit pays).
+
+    Each subcommand module has ``register(subparsers)``, which sets ``func(args) -> int``.
+    """
     parser = OneLineParser(
         prog="shadecheck", description="Ray-traced reference images that validate rasterized Phong shading.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
-        importlib.import_module(f"shadecheck.validation.cli.{name}").register(sub)
+    for name, help_line in COMMANDS.items():
+        if only is None or name == only:
+            importlib.import_module(f"shadecheck.validation.cli.{name}").register(sub)
+        else:
+            sub.add_parser(name, help=help_line, add_help=False)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(only=command_of(argv) or "")
     args = parser.parse_args(argv)
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if in_main_thread else None

@@ -15,9 +15,13 @@ import json
 import sys
 import time
 
-from shadecheck.scenes.model import Scene
-from shadecheck.validation.parallel.references import ReferenceRow, fill_references, variants_for
-from shadecheck.validation.suite.store import ReferenceStore
+from typing import TYPE_CHECKING
+
+from shadecheck.validation.cli.commands import COMMANDS
+
+if TYPE_CHECKING:
+    from shadecheck.scenes.model import Scene
+    from shadecheck.validation.parallel.references import ReferenceRow
 
 DEFAULT_STORE = "references"
 
@@ -30,6 +34,7 @@ def load_scenes(args) -> tuple[list[tuple[str, Scene]], list[ReferenceRow]]:
     from shadecheck.scenes.errors import SceneError
     from shadecheck.scenes.loader import builtin_names
     from shadecheck.validation.cli.options import load_overridden, scene_overrides
+    from shadecheck.validation.parallel.references import ReferenceRow
 
     scenes, errors = [], []
     overrides = scene_overrides(args)
@@ -61,7 +66,7 @@ def register(sub) -> None:
     from shadecheck.validation.cli.options import add_parallel_options, add_scene_overrides
 
     p = sub.add_parser(
-        "references", help="render every missing (or, with --update, stale) reference into the store",
+        "references", help=COMMANDS["references"],
         description="Render the ray-traced references of SCENE ... (default: every built-in scene) that the "
                     "store lacks, on local worker processes or a Dask cluster. Finished references are "
                     "stored as they arrive, so an interrupted run loses none of them.")
@@ -80,7 +85,9 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from shadecheck.validation.cli.options import executor_from_args
+    from shadecheck.validation.parallel.references import fill_references, variants_for
     from shadecheck.validation.progress import progress_bar
+    from shadecheck.validation.suite.store import ReferenceStore
 
     start = time.perf_counter()
     modes = _modes(args.shading)

@@ -7,13 +7,13 @@ import sys
 import time
 from pathlib import Path
 
-from shadecheck.validation.engines import SHADING_MODES, engine_names, render_with
+from shadecheck.shading.engine import SHADING_MODES
+from shadecheck.validation.cli.commands import COMMANDS
 from shadecheck.validation.cli.options import UsageError, add_scene_overrides, positive_int, scene_from_args
-from shadecheck.validation.progress import progress_bar
 
 
 def register(sub) -> None:
-    p = sub.add_parser("render", help="render a scene to EXR (all layers, HDR) or a PNG preview",
+    p = sub.add_parser("render", help=COMMANDS["render"],
                        description="Render SCENE (a .toml path or a built-in scene name).")
     p.add_argument("scene", help="scene file or built-in scene name")
     p.add_argument("-o", "--output", required=True, help="output path ending in .exr or .png")
@@ -26,6 +26,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from shadecheck.validation.engines import engine_names, render_with
+    from shadecheck.validation.progress import progress_bar
+
     out = Path(args.output)
     if out.suffix.lower() not in (".exr", ".png"):
         raise UsageError(f"--output: expected a path ending in .exr or .png, got {args.output!r}")

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from shadecheck.scenes.loader import builtin_names, load_scene
+from shadecheck.validation.cli.commands import COMMANDS
 
 
 def register(sub) -> None:
-    p = sub.add_parser("scenes", help="list the built-in scenes")
+    p = sub.add_parser("scenes", help=COMMANDS["scenes"])
     p.add_argument("--hard", action="store_true", help="include the hard-case library (hard/*)")
     p.set_defaults(func=run)
 

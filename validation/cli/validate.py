@@ -12,7 +12,9 @@ import json
 import sys
 import time
 
-from shadecheck.validation.suite.runner import DEFAULT_ENGINES, DEFAULT_SHADINGS
+from shadecheck.shading.engine import SHADING_MODES as DEFAULT_SHADINGS
+from shadecheck.validation.cli.commands import COMMANDS
+from shadecheck.validation.engines import DEFAULT_ENGINES
 
 DEFAULT_REPORT = "report"
 DEFAULT_STORE = "references"
@@ -31,7 +33,7 @@ def register(sub) -> None:
     from shadecheck.validation.cli.options import add_parallel_options, add_scene_overrides, positive_int
 
     p = sub.add_parser(
-        "validate", help="compare the rasterizers with the ray-traced reference; write an HTML report",
+        "validate", help=COMMANDS["validate"],
         description="Render SCENE ... (default: every built-in scene) with each engine and shading mode, "
                     "compare with the ray-traced reference rendered with the effects the engine simulates "
                     "(no shadow rays for a rasterizer) and write DIR/index.html and DIR/summary.json. "

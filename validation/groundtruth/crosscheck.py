@@ -27,7 +27,6 @@ from statistics import NormalDist
 
 import numpy as np
 
-from shadecheck.scenes.geometry import build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, Scene
 
 ALPHA = 0.01  # family-wise significance of the per-pixel z-tests
@@ -325,6 +324,8 @@ def crosscheck(scene: Scene, spp: int = DEFAULT_SPP, *, seeds: int = DEFAULT_SEE
     rt_stack, rt_alpha = _raytrace_stack(phys, raytrace_spp, seeds, threads)
     t3 = time.perf_counter()
     from shadecheck.validation.groundtruth.mitsuba_engine import backfacing_normal_pixels, emitter_pixels
+
+    from shadecheck.scenes.geometry import build_geometry
 
     geometry = build_geometry(phys)
     covered = rt_alpha | mi_alpha

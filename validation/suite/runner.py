@@ -17,16 +17,17 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from shadecheck.shading.engine import SHADING_MODES
 from shadecheck.shading.image_io import RenderImage
 
 from shadecheck.validation.comparison.compare import ComparisonResult
+from shadecheck.validation.engines import DEFAULT_ENGINES
 from shadecheck.validation.suite.judge import judge
 from shadecheck.validation.suite.store import ReferenceRecord, ReferenceStore
 
 # Engines that have no shading modes (they are references themselves): one task each.
 UNSHADED_ENGINES = ("raytrace", "mitsuba")
-DEFAULT_ENGINES = ("raster", "gl")
-DEFAULT_SHADINGS = ("flat", "gouraud", "phong")
+DEFAULT_SHADINGS = SHADING_MODES
 STATUSES = ("pass", "fail", "unavailable", "error")
 
 
