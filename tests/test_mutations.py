@@ -183,7 +183,7 @@ def planted(engine: str, bug: str, monkeypatch):
 @pytest.fixture(scope="module")
 def references(tmp_path_factory):
     """One store and cache for the whole suite: every bug is judged against the same references."""
-    return SuiteOptions(store=str(tmp_path_factory.mktemp("mutation-store")), with_flip=False), SuiteCache()
+    return SuiteOptions(store=str(tmp_path_factory.mktemp("mutation-store")), flip="none"), SuiteCache()
 
 
 def changed_share(clean, mutated) -> float:

@@ -91,7 +91,7 @@ def as_scene(x) -> Scene | None:
 
 def compare(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
             store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-            with_flip: bool = True, encoding: str = "srgb", edge_tolerance_px: float | None = None) -> ComparisonResult:
+            flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None) -> ComparisonResult:
     """Judge ``test`` against ``reference``: the verdict, the metrics and where the error is, as data.
 
     Parameters
@@ -102,7 +102,7 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
         A scene means its ray-traced references from the store ``store`` (rendered and stored
         when missing): the verdict is against what the test's shading mode and the scene's
         pipeline conventions should compute, and ``result.approximation`` says how far the
-        test is from the physical truth (with shadows).
+        mode is from the physical truth (its model reference against the ray tracer with shadows).
     shading : str, optional
         The test's shading mode (tolerances, attribution); read from a RenderResult by default.
     scene : Scene, optional
@@ -112,6 +112,10 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
         ``nonnegative``).
     update : bool
         Re-render and rewrite a stale stored reference.
+    flip : {"auto", "all", "none"}
+        Which comparisons compute FLIP: ``auto`` the approximation's beauty and a failing verdict's (LDR-FLIP
+        of the images as a preview shows them), ``all`` also a passing verdict's and every term's, with
+        HDR-FLIP where the reference exceeds 1, ``none`` none.
     encoding : {"srgb", "linear"}
         How an 8- or 16-bit image file's codes map to values; its quantization (within half a code
         of the encoded reference) is not an error.
@@ -120,13 +124,13 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
         (default: the test render's own stats, else 1/256 pixel).
     """
     return compare_detailed(test, reference, shading=shading, scene=scene, tolerances=tolerances, store=store,
-                            update=update, labels=labels, with_flip=with_flip, encoding=encoding,
+                            update=update, labels=labels, flip=flip, encoding=encoding,
                             edge_tolerance_px=edge_tolerance_px).comparison
 
 
 def compare_detailed(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
                      store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-                     with_flip: bool = True, encoding: str = "srgb", edge_tolerance_px: float | None = None):
+                     flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None):
     """:func:`compare`, also returning the reference image and how each reference was obtained.
 
     Returns
@@ -137,19 +141,24 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
     """
     from shadecheck.validation.comparison.compare import as_inputs
     from shadecheck.validation.comparison.compare import compare as compare_images
-    from shadecheck.validation.suite.judge import Judgement
+    from shadecheck.validation.suite.judge import FLIP_POLICIES, FLIP_SETTINGS, Judgement
     from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
+
+    if flip not in FLIP_POLICIES:
+        raise ValueError(f"flip must be one of {', '.join(FLIP_POLICIES)}, got {flip!r}")
 
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")
     target = as_scene(reference)
     if target is not None:
-        options = SuiteOptions(store=str(store), update=update, with_flip=with_flip)
+        options = SuiteOptions(store=str(store), update=update, flip=flip)
         return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
                                   labels=labels, edge_tolerance_px=edge_tolerance_px, encoding=encoding)
     ref = as_inputs(reference, "reference")
     result = compare_images(as_inputs(test, "test", encoding), ref, scene=scene, shading=shading,
-                            tolerances=tolerances, labels={"shading": shading, **(labels or {})}, with_flip=with_flip)
+                            tolerances=tolerances, labels={"shading": shading, **(labels or {})},
+                            with_flip=FLIP_SETTINGS[flip][0], flip_terms=FLIP_SETTINGS[flip][1],
+                            flip_hdr=FLIP_SETTINGS[flip][4])
     return Judgement(result, ref.image, None, [])
 
 
@@ -196,7 +205,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
              workers: int | None = 1, scheduler: str | None = None, threads: int | None = None,
              crosscheck: bool = False, crosscheck_spp: int | None = None, cost: bool = False,
              cost_quick: bool = False, turntable: int | None = None, externals: dict | None = None,
-             external_timeout: float | None = None, show_progress: bool = False,
+             external_timeout: float | None = None, flip: str = "auto", show_progress: bool = False,
              log: Callable[[str], None] | None = None, on_result: Callable[[TaskResult], None] | None = None,
              on_crosscheck=None, on_cost=None, options: dict | None = None) -> ValidationRun:
     """Judge every (scene, engine, shading) against its ray-traced reference; optionally write the report.
@@ -212,6 +221,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     crosscheck, cost : also cross-check each scene against Mitsuba / sweep its accuracy-versus-time knobs
     externals : dict, name → COMMAND of programs run as engines (:mod:`validation.interop.external`); they
         join ``engines``; ``external_timeout`` is each run's limit in seconds
+    flip : {"auto", "all", "none"}, which comparisons compute FLIP (see :func:`compare`)
     turntable : N ≥ 2 frames with every object turned by 360°/N more each time (camera and lights
         fixed): per frame the implementation and approximation errors and their change
         (:mod:`validation.suite.turntable`); a failing frame fails the run
@@ -244,6 +254,10 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     for e in engines:
         if e not in known:
             raise ValueError(f"unknown engine {e!r} (expected one of: {', '.join(known)})")
+    from shadecheck.validation.suite.judge import FLIP_POLICIES
+
+    if flip not in FLIP_POLICIES:
+        raise ValueError(f"unknown FLIP policy {flip!r} (expected one of: {', '.join(FLIP_POLICIES)})")
     for s in shadings:
         if s not in SHADING_MODES:
             raise ValueError(f"unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
@@ -259,7 +273,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
             log(line)
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
-    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, externals=external)
+    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, externals=external, flip=flip)
     frame_tasks = []
     if turntable:
         from shadecheck.validation.suite.turntable import turntable_tasks

@@ -14,7 +14,7 @@ from shadecheck.validation.cli.commands import COMMANDS
 
 def register(sub) -> None:
     from shadecheck.shading.engine import SHADING_MODES
-    from shadecheck.validation.cli.options import add_scene_overrides
+    from shadecheck.validation.cli.options import add_flip_option, add_scene_overrides
 
     p = sub.add_parser(
         "compare", help=COMMANDS["compare"],
@@ -34,6 +34,7 @@ def register(sub) -> None:
     p.add_argument("--store", default="references", metavar="DIR", help="reference store (default ./references)")
     p.add_argument("--update", action="store_true", help="rewrite stale references in the store")
     p.add_argument("--report", metavar="DIR", help="also write an HTML report (index.html, summary.json)")
+    add_flip_option(p)
     add_scene_overrides(p)
     p.add_argument("--json", action="store_true", help="print the summary (as validate's summary.json) on stdout")
     p.set_defaults(func=run)
@@ -50,12 +51,16 @@ def run(args) -> int:
     if args.edge_tolerance is not None and not args.edge_tolerance >= 0:
         raise UsageError(f"--edge-tolerance: expected a number of pixels ≥ 0, got {args.edge_tolerance}")
     from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
+    from shadecheck.validation.suite.judge import FLIP_POLICIES
+
+    if args.flip not in FLIP_POLICIES:
+        raise UsageError(f"--flip: expected one of {', '.join(FLIP_POLICIES)}, got {args.flip!r}")
 
     scene = scene_from_args(args)
     try:
         test = as_inputs(args.image, "test", args.encoding)
         judgement = compare_detailed(test, scene, shading=args.shading, store=args.store, update=args.update,
-                                     encoding=args.encoding, edge_tolerance_px=args.edge_tolerance,
+                                     encoding=args.encoding, edge_tolerance_px=args.edge_tolerance, flip=args.flip,
                                      labels={"scene": scene.name, "engine": "image", "image": str(args.image)})
     except ComparisonError as exc:
         text = str(exc).removeprefix("test: ")

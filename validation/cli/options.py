@@ -93,6 +93,13 @@ def add_parallel_options(parser: argparse.ArgumentParser) -> None:
                        help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
 
 
+def add_flip_option(parser: argparse.ArgumentParser) -> None:
+    """``--flip auto|all|none``: which comparisons compute FLIP (checked by the API, one line if wrong)."""
+    parser.add_argument("--flip", default="auto", metavar="WHICH",
+                        help="which comparisons compute FLIP: auto (default: the approximation's beauty and any "
+                             "failing verdict), all (also passing verdicts and every term), none")
+
+
 def executor_from_args(args):
     """The executor ``--workers`` / ``--scheduler`` ask for; a bad scheduler is a usage error."""
     from shadecheck.validation.parallel.executors import ExecutorError, make_executor

@@ -30,7 +30,8 @@ def _names(text: str, option: str) -> list[str]:
 
 
 def register(sub) -> None:
-    from shadecheck.validation.cli.options import add_parallel_options, add_scene_overrides, positive_int
+    from shadecheck.validation.cli.options import (add_flip_option, add_parallel_options, add_scene_overrides,
+                                                   positive_int)
 
     p = sub.add_parser(
         "validate", help=COMMANDS["validate"],
@@ -68,6 +69,7 @@ def register(sub) -> None:
                    help="also render N frames with every object turned by 360/N degrees more each time (camera "
                         "and lights fixed): implementation and approximation error per frame and their change")
     p.add_argument("--threads", type=positive_int, help="render threads (default: all cores)")
+    add_flip_option(p)
     add_parallel_options(p)  # --workers N / --scheduler ADDRESS (validation.parallel.distributed)
     add_scene_overrides(p)
     p.add_argument("--json", action="store_true", help="print the summary (as in summary.json) on stdout")
@@ -92,6 +94,10 @@ def _check_inputs(args):
         externals[name] = command
     if args.external_timeout is not None and not args.external_timeout > 0:
         raise UsageError(f"--external-timeout: expected seconds > 0, got {args.external_timeout:g}")
+    from shadecheck.validation.suite.judge import FLIP_POLICIES
+
+    if args.flip not in FLIP_POLICIES:
+        raise UsageError(f"--flip: expected one of {', '.join(FLIP_POLICIES)}, got {args.flip!r}")
     if args.engines is not None:
         engines = _names(args.engines, "--engines")
     else:  # a user who brings programs validates those
@@ -147,7 +153,7 @@ def run(args) -> int:
     try:
         run = validate(scene_args, engines=[e for e in engines if e not in externals], shadings=shadings,
                        overrides=overrides, store=args.store, externals=externals,
-                       external_timeout=args.external_timeout,
+                       external_timeout=args.external_timeout, flip=args.flip,
                        update=args.update, report=None if args.no_report else args.report, workers=args.workers,
                        scheduler=args.scheduler, threads=args.threads, crosscheck=args.crosscheck,
                        crosscheck_spp=args.crosscheck_spp, cost=args.cost, cost_quick=args.cost_quick,

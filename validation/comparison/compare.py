@@ -32,7 +32,7 @@ from shadecheck.validation.comparison.attribution import (
     shadow_mask,
     term_error_maps,
 )
-from shadecheck.validation.comparison.metrics import ImageMetrics, image_metrics, json_number
+from shadecheck.validation.comparison.metrics import ImageMetrics, flip, image_metrics, json_number
 from shadecheck.validation.comparison.quantization import quantized_pair
 from shadecheck.validation.comparison.tolerances import Tolerances, tolerances_for
 
@@ -286,7 +286,8 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
             object_ids: np.ndarray | None = None,
             depth: np.ndarray | None = None, reference_has_shadows: bool | None = None,
             exempt: np.ndarray | None = None, gated: bool = True, role: str = "implementation",
-            with_flip: bool = True, flip_terms: bool = True, labels: dict | None = None) -> ComparisonResult:
+            with_flip: bool | str = True, flip_terms: bool = True, labels: dict | None = None,
+            flip_cache=None, flip_hdr: bool = True) -> ComparisonResult:
     """Judge ``test`` against ``reference``.
 
     Parameters
@@ -320,8 +321,17 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     role : {"implementation", "approximation"}
         Whether ``reference`` is what the test's mode should compute or the physical truth
         (words the attributed cause, see :func:`attribute`).
-    with_flip, flip_terms : bool
-        Compute FLIP for the beauty, and also for each term.
+    with_flip : bool or "failing"
+        Compute FLIP for the beauty: always, never, or (``"failing"``) only when the comparison fails
+        or its tolerances gate on FLIP — a passing comparison's FLIP is at rounding level (at most
+        9e-5 on the library) and costs more than every other metric together.
+    flip_terms : bool
+        Also compute FLIP for each term (when the beauty's is computed).
+    flip_cache : FlipCache, optional
+        Where FLIP results are looked up by content and kept (:mod:`.flip_cache`).
+    flip_hdr : bool
+        HDR-FLIP (an exposure sweep) where the reference exceeds 1; False: LDR-FLIP of both images as
+        an 8-bit preview shows them (clamped to [0, 1], sRGB), several times cheaper.
     labels : dict, optional
         Context copied into the result (scene, engine, shading, …).
 
@@ -366,16 +376,27 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
             None if t.alpha is None else np.where(exempt, r.image.alpha, t.alpha))
         n_exempt = int(exempt.sum())
 
-    beauty, error, flip_map = image_metrics(test_image.beauty, ref_image.beauty, tol.fail, with_flip=with_flip)
+    if isinstance(with_flip, str) and with_flip != "failing":
+        raise ValueError(f"with_flip must be True, False or 'failing', got {with_flip!r}")
+    only_failing = with_flip == "failing"
+    evaluate = flip_cache.flip if flip_cache is not None else flip
+
+    def flip_fn(test_rgb, ref_rgb):
+        return evaluate(test_rgb, ref_rgb, None if flip_hdr else "LDR")
+    flip_now = (tol.flip is not None) if only_failing else bool(with_flip)
+    beauty, error, flip_map = image_metrics(test_image.beauty, ref_image.beauty, tol.fail, with_flip=flip_now,
+                                            flip_fn=flip_fn)
     terms: dict[str, ImageMetrics] = {}
     term_maps: dict[str, np.ndarray] = {}
     negative = {}
-    if t.has_layers and r.has_layers:
-        names = tuple(dict.fromkeys(test_image.term_names + r.image.term_names))
+    layers = t.has_layers and r.has_layers
+    names = tuple(dict.fromkeys(test_image.term_names + r.image.term_names)) if layers else ()
+    if layers:
         term_maps = term_error_maps(test_image, r.image, names)
         for name in names:
             terms[name], _, _ = image_metrics(test_image.layer(name), r.image.layer(name), tol.fail,
-                                              with_flip=with_flip and flip_terms, error=term_maps[name])
+                                              with_flip=flip_now and flip_terms, error=term_maps[name],
+                                              flip_fn=flip_fn)
             negative[name] = terms[name].negative_pixels
 
     h, w = r.image.shape
@@ -402,6 +423,11 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     for name in REGIONS:
         region_map[masks[name]] = REGION_CODES[name]
     failures = verdict(beauty, tol, terms)
+    if only_failing and failures and beauty.flip_mean is None:
+        # A failing comparison's FLIP says how visible the failure is: worth its cost here.
+        flip_map, beauty.flip_mean, beauty.flip_mode = flip_fn(test_image.beauty, ref_image.beauty)
+        for name in names if flip_terms else ():
+            _, terms[name].flip_mean, terms[name].flip_mode = flip_fn(test_image.layer(name), r.image.layer(name))
     return ComparisonResult(
         passed=not failures, failures=failures, beauty=beauty, terms=terms, tolerances=tol,
         attribution=attribution, shadow_effect=effect, reference_has_shadows=bool(reference_has_shadows),

@@ -18,6 +18,7 @@ import contextlib
 import io
 import math
 from dataclasses import asdict, dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -55,10 +56,29 @@ def threshold_error(test: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """
     _check_pair(test, ref)
     with np.errstate(invalid="ignore", over="ignore"):
-        diff = np.abs(test.astype(np.float32) - ref) / np.maximum(np.float32(1), np.abs(ref))
-        err = diff.max(axis=-1)
-    finite = np.isfinite(test).all(axis=-1) & np.isfinite(ref).all(axis=-1)
-    return np.where(finite, err, np.float32(np.inf)).astype(np.float32)
+        diff = np.subtract(test, ref, dtype=np.float32)
+        np.abs(diff, out=diff)
+        diff /= np.maximum(np.float32(1), np.abs(ref, dtype=np.float32))
+        err = channel_max(diff)
+    if not (np.isfinite(test).all() and np.isfinite(ref).all()):
+        finite = channel_all(np.isfinite(test)) & channel_all(np.isfinite(ref))
+        err = np.where(finite, err, np.float32(np.inf)).astype(np.float32)
+    return err
+
+
+def channel_max(x: np.ndarray) -> np.ndarray:
+    """(H, W, 3) → (H, W): the largest channel (numpy's reduction over a length-3 axis is 10× slower)."""
+    return np.maximum(np.maximum(x[..., 0], x[..., 1]), x[..., 2])
+
+
+def channel_min(x: np.ndarray) -> np.ndarray:
+    """(H, W, 3) → (H, W): the smallest channel."""
+    return np.minimum(np.minimum(x[..., 0], x[..., 1]), x[..., 2])
+
+
+def channel_all(x: np.ndarray) -> np.ndarray:
+    """(H, W, 3) bool → (H, W): every channel true."""
+    return x[..., 0] & x[..., 1] & x[..., 2]
 
 
 def _finite(x: np.ndarray) -> np.ndarray:
@@ -94,8 +114,13 @@ def mean_relative_error(test: np.ndarray, ref: np.ndarray, epsilon: float = RELA
 
 def percentile_error(error: np.ndarray, q: float = 99.0) -> float:
     """The ``q``-th percentile of a per-pixel error map (H, W), rounded up to an actual pixel's value."""
-    # "higher" never interpolates, so an inf pixel cannot turn into inf − inf = nan.
-    return float(np.percentile(error, q, method="higher")) if error.size else 0.0
+    # np.percentile's method "higher" (never interpolates, so an inf pixel cannot turn into inf − inf = nan),
+    # without its generic machinery: the ceil((n − 1)·q/100)-th smallest value.
+    if not error.size:
+        return 0.0
+    flat = error.reshape(-1)
+    k = min(flat.size - 1, math.ceil((flat.size - 1) * q / 100.0))
+    return float(np.partition(flat, k)[k])
 
 
 def to_flip_input(rgb: np.ndarray, mode: str) -> np.ndarray:
@@ -211,7 +236,8 @@ def json_number(value):
 
 
 def image_metrics(test: np.ndarray, ref: np.ndarray, fail: float, *, with_flip: bool = True,
-                  error: np.ndarray | None = None) -> tuple[ImageMetrics, np.ndarray, np.ndarray | None]:
+                  error: np.ndarray | None = None,
+                  flip_fn: Callable | None = None) -> tuple[ImageMetrics, np.ndarray, np.ndarray | None]:
     """All metrics of one image pair.
 
     Parameters
@@ -223,6 +249,9 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, fail: float, *, with_flip: 
         Compute FLIP (the slowest metric: about 0.1 s for 320×240).
     error : (H, W) float32, optional
         A precomputed :func:`threshold_error` of the pair.
+    flip_fn : callable, optional
+        In place of :func:`flip` (same arguments and results), e.g. a
+        :class:`validation.comparison.flip_cache.FlipCache`'s ``flip``.
 
     Returns
     -------
@@ -235,13 +264,27 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, fail: float, *, with_flip: 
     over = int((err > fail).sum())
     flip_map, flip_mean, mode = (None, None, None)
     if with_flip:
-        flip_map, flip_mean, mode = flip(test, ref)
+        flip_map, flip_mean, mode = (flip_fn or flip)(test, ref)
+    # One float64 difference serves every metric (a validation computes a dozen of these per comparison):
+    # the same numbers as rmse(), max_abs_error() and mean_relative_error(), without their repeated passes.
     finite_test = np.isfinite(test)
+    test_ok = bool(finite_test.all())
+    if test_ok and bool(np.isfinite(ref).all()):
+        t, r = test, ref
+    else:
+        t, r = _finite(test), _finite(ref)
+    abs_ref = np.abs(r, dtype=np.float64)
+    diff = np.subtract(t, r, dtype=np.float64)
+    np.abs(diff, out=diff)
+    flat = diff.reshape(-1)
+    n = max(1, flat.size)
+    rmse_value = math.sqrt(float(np.dot(flat, flat)) / n)
+    abs_ref += RELATIVE_EPSILON
     metrics = ImageMetrics(
-        rmse=rmse(test, ref),
-        psnr=psnr(test, ref),
-        max_abs=max_abs_error(test, ref),
-        mean_rel=mean_relative_error(test, ref),
+        rmse=rmse_value,
+        psnr=math.inf if rmse_value == 0 else float(20 * math.log10(PSNR_PEAK / rmse_value)),
+        max_abs=float(flat.max(initial=0.0)) if test_ok else math.inf,
+        mean_rel=float(np.divide(diff, abs_ref, out=diff).sum() / n),
         p99=percentile_error(err, 99.0),
         max_error=float(err.max(initial=0.0)),
         fail=float(fail),
@@ -250,9 +293,9 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, fail: float, *, with_flip: 
         pixels=int(err.size),
         flip_mean=flip_mean,
         flip_mode=mode,
-        negative_pixels=int((np.where(finite_test, test, 0) < NEGATIVE).any(axis=-1).sum()),
-        nonfinite_pixels=int((~finite_test).any(axis=-1).sum()),
-        reference_max=float(_finite(ref).max(initial=0.0)),
-        test_max=float(_finite(test).max(initial=0.0)),
+        negative_pixels=int(np.count_nonzero(channel_min(t) < NEGATIVE)),
+        nonfinite_pixels=0 if test_ok else int(np.count_nonzero(~channel_all(finite_test))),
+        reference_max=float(r.max(initial=0.0)),
+        test_max=float(t.max(initial=0.0)),
     )
     return metrics, err, flip_map

@@ -206,17 +206,19 @@ def _display_width(c) -> int:
     return int(max(160, min(320, c.width * max(1, 256 // max(1, c.width)))))
 
 
-def _panel(images: dict, prefix: str, c, width: int, against: str, caption: str, task) -> str:
-    """One comparison's figures: the test (hover: ``against`` in its place), ``against``, the heat
-    map with its colour scale, the FLIP map and the attribution regions."""
+def _panel(images: dict, prefix: str, c, width: int, against: str, caption: str, task,
+           shown: str = "test", shown_caption: str | None = None) -> str:
+    """One comparison's figures: the ``shown`` image (hover: ``against`` in its place), ``against``, the
+    heat map with its colour scale, the FLIP map (or why there is none) and the attribution regions."""
     figs = []
     ref = images.get(against)
-    if "test" in images:
-        swap = (f'<div class="swap"><img class="test" src="{images["test"]}" alt="test image" width="{width}">'
+    if shown in images:
+        swap = (f'<div class="swap"><img class="test" src="{images[shown]}" alt="{shown} image" width="{width}">'
                 + (f'<img class="ref" src="{ref}" alt="{against} image (shown on hover)" width="{width}">'
                    if ref else "") + "</div>")
-        figs.append(f'<figure style="width:{width}px">{swap}<figcaption>test: {_esc(task.engine)} '
-                    f'{_esc(task.shading or "")} (hover: {against} in its place)</figcaption></figure>')
+        what = shown_caption or f"test: {_esc(task.engine)} {_esc(task.shading or '')}"
+        figs.append(f'<figure style="width:{width}px">{swap}<figcaption>{what} '
+                    f'(hover: {against} in its place)</figcaption></figure>')
     if ref:
         figs.append(_figure(ref, caption, f"{against} image", width=width))
     if f"{prefix}error" in images:
@@ -227,6 +229,11 @@ def _panel(images: dict, prefix: str, c, width: int, against: str, caption: str,
         figs.append(_figure(images[f"{prefix}flip"],
                             f"FLIP map ({c.beauty.flip_mode}), mean {_fmt(c.beauty.flip_mean, '.4f')}",
                             f"{prefix}FLIP error map", colour_bar(FLIP_COLORMAP, 1.0), width=width))
+    elif c.beauty.flip_mean is None:
+        figs.append(f'<figure style="width:{width}px" class="noflip"><figcaption>No FLIP map: not computed. '
+                    "With <code>--flip auto</code> (the default) only the approximation and failing verdicts "
+                    "compute it (a passing verdict's FLIP is at rounding level: at most 9e-5 on the library); "
+                    "<code>--flip all</code> computes every one.</figcaption></figure>")
     if f"{prefix}regions" in images:
         legend = ('<div class="legend small">' + "".join(
             f'<span class="sw" style="background:rgb{REGION_COLOURS[i]}"></span>{n}'
@@ -286,7 +293,8 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
                          f'{_esc(a.attribution.cause)}</p>')
         if a.gated and a.failures:
             parts.append('<ul class="failures">' + "".join(f"<li>{_esc(f)}</li>" for f in a.failures) + "</ul>")
-        parts.append(_panel(images, "approximation-", a, width, "truth", "truth: raytrace, with shadow rays", t))
+        parts.append(_panel(images, "approximation-", a, width, "truth", "truth: raytrace, with shadow rays", t,
+                            shown="reference", shown_caption=f"what {_esc(mode)} computes (the model reference)"))
         parts.append("<h4>Errors per layer</h4>" + _metrics_table(a))
         parts.append("<h4>Attribution</h4>" + _attribution_table(a))
         if a.shadow_effect is not None:

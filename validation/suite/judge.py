@@ -8,10 +8,22 @@ Two questions, never mixed:
    pipeline conventions should give at the pixel centres — under one tight default
    (:data:`validation.comparison.tolerances.TIGHT`). Pixel centres within the test pipeline's
    precision of an edge (exact ties: either triangle is right) are not judged.
-2. **How far is that mode from the truth?** The same test against the physical reference
-   (per-pixel Phong with shadows, the scene's spp and area-light sampling): the same metrics
-   and attribution (variation inside triangles, facets, silhouettes, shadows), as information —
-   a gate only where the scene sets an ``[approximation_budget]``.
+2. **How far is that mode from the truth?** The mode's model reference (under the test's
+   conventions) against the physical reference (per-pixel Phong with shadows, the scene's spp and
+   area-light sampling): the same metrics and attribution (variation inside triangles, facets,
+   silhouettes, shadows), as information — a gate only where the scene sets an
+   ``[approximation_budget]``. It is the mode's cost, not the test's: a bug in the test cannot
+   leak into it (that is the verdict's business), and a test that passes the verdict is within
+   the verdict's gate of it. Being a function of the references alone, it is computed once per
+   scene, mode and conventions and shared by every engine (``approximations``), and its FLIP is
+   kept by content in the store (:mod:`validation.comparison.flip_cache`).
+
+FLIP (``flip``): ``"auto"`` computes LDR-FLIP of the images as the report shows them (clamped,
+sRGB) for the approximation's beauty and for a verdict that fails — a passing verdict's FLIP is
+at rounding level (at most 9e-5 on the library), per-term FLIP was never above 1e-4 on a passing
+verdict, and HDR-FLIP (an exposure sweep, 2 to 24 times LDR's cost) ranked the modes of every
+library scene as LDR-FLIP does; ``"all"`` computes every one of them (HDR-FLIP where the
+reference exceeds 1, every term, passing verdicts too); ``"none"`` none.
 
 An engine without shading modes (``raytrace``, ``mitsuba``) is compared like for like with the
 truth (with shadows where it casts them) and has no approximation line.
@@ -19,7 +31,7 @@ truth (with shadows where it casts them) and has no approximation line.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -31,6 +43,10 @@ from shadecheck.validation.comparison.tolerances import INFORMATION, budget_for
 # bits, what GPUs commonly have): centres closer than that to an edge may show either triangle.
 EDGE_TOLERANCE_PX = 2.0 ** -8
 MODES = ("flat", "gouraud", "phong")
+FLIP_POLICIES = ("auto", "all", "none")
+# flip policy → (the verdict's with_flip, its flip_terms, the approximation's with_flip, its flip_terms, HDR)
+FLIP_SETTINGS = {"auto": ("failing", False, True, False, False), "all": (True, True, True, True, True),
+                 "none": (False, False, False, False, False)}
 
 
 def plan_casts_shadows(plan: dict | None) -> bool:
@@ -98,8 +114,8 @@ class Judgement:
 
 
 def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tolerances=None,
-          with_flip: bool = True, flip_terms: bool = True, labels: dict | None = None,
-          edge_tolerance_px: float | None = None, encoding: str = "srgb") -> Judgement:
+          flip: str = "auto", labels: dict | None = None, edge_tolerance_px: float | None = None,
+          encoding: str = "srgb", flip_cache=None, approximations: dict | None = None) -> Judgement:
     """Judge ``test`` against the references of ``scene``.
 
     Parameters
@@ -110,10 +126,16 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     references : callable ``(variant, scene) → (RenderImage, ReferenceRecord)``, e.g. from the store
     pixel_hits : (object_ids, depth), optional, for the edge attribution
     tolerances : Tolerances or dict, optional, the verdict's (over the scene's and the default)
+    flip : {"auto", "all", "none"}, which comparisons compute FLIP (see the module docstring)
     edge_tolerance_px : float, optional, the test pipeline's sub-pixel precision (default: its stats', else
         :data:`EDGE_TOLERANCE_PX`)
     encoding : {"srgb", "linear"}, how an 8- or 16-bit test file's codes map to values
+    flip_cache : FlipCache, optional, FLIP results kept by content
+    approximations : dict, optional, approximation lines already computed (shared between calls)
     """
+    if flip not in FLIP_POLICIES:
+        raise ValueError(f"flip must be one of {', '.join(FLIP_POLICIES)}, got {flip!r}")
+    verdict_flip, verdict_terms, _, _, hdr = FLIP_SETTINGS[flip]
     inputs = as_inputs(test, "test", encoding)
     mode = test_mode(inputs.metadata, shading)
     casts = plan_casts_shadows(inputs.metadata.get("plan"))
@@ -132,13 +154,38 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     ties = tie_mask(images["model"], tolerance) if mode is not None else None
     verdict = compare(inputs, images["model"], scene=scene, shading=mode, tolerances=tolerances,
                       object_ids=ids, depth=depth, reference_has_shadows=casts if mode is None else False,
-                      exempt=ties, with_flip=with_flip, flip_terms=flip_terms, labels=labels)
+                      exempt=ties, with_flip=verdict_flip, flip_terms=verdict_terms, labels=labels,
+                      flip_cache=flip_cache, flip_hdr=hdr)
     truth = images.get("truth")
     if truth is not None:
-        budget = budget_for(scene, mode)
-        verdict.approximation = compare(
-            inputs, truth, scene=scene, shading=mode, tolerances=budget or INFORMATION,
-            local_reference=images.get("local"), object_ids=ids, depth=depth, gated=budget is not None,
-            role="approximation", with_flip=with_flip, flip_terms=False,
+        verdict.approximation = approximation(
+            images, scene, mode, pixel_hits=(ids, depth), flip=flip, flip_cache=flip_cache, memo=approximations,
             labels={**labels, "role": "approximation", "reference": records[-1].path if records else None})
     return Judgement(verdict, images["model"], truth, records)
+
+
+def approximation(images: dict, scene, mode: str, *, pixel_hits, flip: str = "auto", flip_cache=None,
+                  memo: dict | None = None, labels: dict | None = None) -> ComparisonResult:
+    """The mode's cost: its model reference (``images["model"]``) against the truth (``images["truth"]``,
+    with ``images["local"]`` naming the shadowed region), gated only by the scene's approximation budget.
+
+    ``memo`` (a dict kept across calls) holds each result with the images it was computed from; a
+    result found there is returned as a copy with these ``labels`` and ``seconds`` 0 (its time is
+    counted once, where it was computed).
+    """
+    budget = budget_for(scene, mode)
+    _, _, with_flip, flip_terms, hdr = FLIP_SETTINGS[flip]
+    model, truth, local = images["model"], images["truth"], images.get("local")
+    key = (id(model), id(truth), id(local), mode, repr(budget), flip)
+    labels = {**(labels or {}), "test": f"model reference ({mode})"}
+    found = memo.get(key) if memo is not None else None
+    if found is not None:
+        return replace(found[0], labels=labels, seconds=0.0)
+    ids, depth = pixel_hits
+    result = compare(model, truth, scene=scene, shading=mode, tolerances=budget or INFORMATION,
+                     local_reference=local, object_ids=ids, depth=depth, gated=budget is not None,
+                     role="approximation", with_flip=with_flip, flip_terms=flip_terms, labels=labels,
+                     flip_cache=flip_cache, flip_hdr=hdr)
+    if memo is not None:
+        memo[key] = (result, model, truth, local)  # the images stay alive, so their ids stay theirs
+    return result

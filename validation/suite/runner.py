@@ -29,6 +29,7 @@ from shadecheck.validation.suite.store import ReferenceRecord, ReferenceStore
 UNSHADED_ENGINES = ("raytrace", "mitsuba")
 DEFAULT_SHADINGS = SHADING_MODES
 STATUSES = ("pass", "fail", "unavailable", "error")
+FLIP_FOLDER = ".flip"  # inside the reference store: FLIP results kept by content
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,7 @@ class SuiteOptions:
     update : bool, rewrite stale references (``--update``)
     write : bool, store missing references (False: a read-only store)
     threads : int or None, render threads per task
-    with_flip, flip_terms : bool, compute FLIP for the beauty / also per term
+    flip : {"auto", "all", "none"}, which comparisons compute FLIP (:mod:`.judge`)
     externals : tuple of ExternalEngine, programs run as engines (``validate --external``), by name
     """
 
@@ -88,8 +89,7 @@ class SuiteOptions:
     update: bool = False
     write: bool = True
     threads: int | None = None
-    with_flip: bool = True
-    flip_terms: bool = True
+    flip: str = "auto"
     externals: tuple = ()
 
 
@@ -131,13 +131,25 @@ class TaskResult:
 
 
 class SuiteCache:
-    """What tasks of one process share: loaded scenes, references, pixel-centre hits."""
+    """What tasks of one process share: loaded scenes, references, pixel-centre hits, approximation
+    lines (one per scene, mode and conventions, whatever the engine) and FLIP results."""
 
     def __init__(self):
         self.scenes: dict = {}
         self.references: dict = {}
         self.hits: dict = {}
+        self.approximations: dict = {}
+        self.flips: dict = {}  # store folder → FlipCache
         self.logged: set = set()  # reference messages already shown (several tasks share one)
+
+    def flip_cache(self, options: SuiteOptions):
+        """FLIP results by content, kept in the store's ``.flip/`` folder (read-only with ``write=False``)."""
+        key = (options.store, options.write)
+        if key not in self.flips:
+            from shadecheck.validation.comparison.flip_cache import FlipCache
+
+            self.flips[key] = FlipCache(Path(options.store) / FLIP_FOLDER, write=options.write)
+        return self.flips[key]
 
     def scene(self, task: Task):
         key = (task.scene, task.overrides)
@@ -208,7 +220,8 @@ def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOption
         cache.scenes.setdefault((task.scene, task.overrides), scene)
     judgement = judge(test, scene, shading=shading, references=lambda v, s: cache.reference(task, s, v, options),
                       pixel_hits=cache.pixel_hits(task, scene), tolerances=tolerances,
-                      with_flip=options.with_flip, flip_terms=options.flip_terms, labels=labels,
+                      flip=options.flip, flip_cache=cache.flip_cache(options),
+                      approximations=cache.approximations, labels=labels,
                       edge_tolerance_px=edge_tolerance_px, encoding=encoding)
     if log is not None:
         for r in judgement.records:
