@@ -24,14 +24,17 @@ def face_offsets(geometry: TriangleGeometry) -> np.ndarray:
     """Per-triangle offset distance: (F,) float32, ``OFFSET_ULPS`` ulps of its largest coordinate."""
     if geometry.triangle_count == 0:
         return np.zeros(0, np.float32)
-    return offsets_from_corners(np.take(geometry.vertices, geometry.faces, axis=0).reshape(len(geometry.faces), -1))
+    # The largest coordinate of a triangle is the largest of its corners' largest: one max per vertex,
+    # then three gathers (exact, like any max), not nine columns per face.
+    a = np.abs(geometry.vertices)
+    per_vertex = np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+    f = geometry.faces
+    largest = np.maximum(np.maximum(np.take(per_vertex, f[:, 0]), np.take(per_vertex, f[:, 1])),
+                         np.take(per_vertex, f[:, 2]))
+    return _ulps(largest)
 
 
-def offsets_from_corners(corners: np.ndarray) -> np.ndarray:
-    """:func:`face_offsets` from the triangles' corner coordinates (F, 9) float32 (v0, v1, v2)."""
-    largest = np.abs(corners[:, 0])
-    for c in range(1, corners.shape[1]):  # nine columns: a column-wise max beats a length-9 reduction
-        largest = np.maximum(largest, np.abs(corners[:, c]))
+def _ulps(largest: np.ndarray) -> np.ndarray:
     return (OFFSET_ULPS * np.spacing(np.maximum(largest, np.float32(1e-30)))).astype(np.float32)
 
 

@@ -30,7 +30,7 @@ from shadecheck.shading.settings import render_settings as base_settings
 
 from shadecheck.raytrace.caster import RayCaster
 from shadecheck.raytrace.model_reference import ModelShading
-from shadecheck.raytrace.offset import offset_origins, offsets_from_corners, shadow_gap, shadow_tfar
+from shadecheck.raytrace.offset import face_offsets, offset_origins, shadow_gap, shadow_tfar
 
 # Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
@@ -64,13 +64,15 @@ class FaceTable:
 
     @classmethod
     def build(cls, geometry: TriangleGeometry, offsets: np.ndarray | None = None) -> "FaceTable":
-        """Pack ``geometry``; ``offsets`` None computes :func:`face_offsets` from the packed corners."""
+        """Pack ``geometry``; ``offsets`` None computes :func:`face_offsets`."""
         f = geometry.faces
         rows = np.empty((len(f), 24), np.float32)
-        rows[:, 0:9] = np.take(geometry.vertices, f, axis=0).reshape(-1, 9)
-        rows[:, 9:18] = np.take(geometry.vertex_normals, f, axis=0).reshape(-1, 9)
+        for k in range(3):  # per corner: (F, 3) gathers written straight into their columns
+            corner = f[:, k]
+            rows[:, 3 * k:3 * k + 3] = np.take(geometry.vertices, corner, axis=0)
+            rows[:, 9 + 3 * k:12 + 3 * k] = np.take(geometry.vertex_normals, corner, axis=0)
         rows[:, 18:21] = geometry.face_normals
-        rows[:, 21] = offsets if offsets is not None else offsets_from_corners(rows[:, 0:9])
+        rows[:, 21] = offsets if offsets is not None else face_offsets(geometry)
         rows[:, 22] = geometry.face_material
         rows[:, 23] = geometry.face_smooth
         return cls(rows)
@@ -165,7 +167,7 @@ class _Tracer:
         # threads never race to build it and the "bvh" stage time is the build's.
         self.caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
         self.faces = FaceTable.build(geometry)
-        self.offsets = self.faces.offsets  # = face_offsets(geometry), from the packed corners
+        self.offsets = self.faces.offsets  # = face_offsets(geometry)
         planned = {lp.index for lp in plan.lights if lp.contributes}
         # A model reference samples area lights as the rasterizer under test does (its convention).
         self.samplers = light_samplers(scene.lights, scene.render.seed,

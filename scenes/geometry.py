@@ -134,7 +134,10 @@ def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            m = trimesh.load(obj.path, force="mesh", process=False)
+            m = trimesh.load(obj.path, process=False)
+            if not isinstance(m, trimesh.Trimesh):  # a scene of several parts (OBJ groups, glTF): merge them
+                # (only then: force="mesh" copies and re-hashes a plain mesh, 3× the cost of reading it)
+                m = trimesh.load(obj.path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise SceneError(source, f"{field}.path", f"cannot load mesh {obj.path}: {exc}") from None
     if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
@@ -163,18 +166,10 @@ def _file_vertex_normals(m: trimesh.Trimesh) -> np.ndarray | None:
     return None
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a × b of (N, 3) arrays: np.cross's arithmetic without its generic-axis overhead."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
-
-
-def _length(e: np.ndarray) -> np.ndarray:
-    """Row-wise Euclidean length of (N, 3), summed x² + y² + z² left to right as np.linalg.norm does."""
-    return np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
+def _row_length(e: np.ndarray) -> np.ndarray:
+    """Euclidean length of each column of a (3, N) array, summed x² + y² + z² left to right as
+    np.linalg.norm does over a row of three."""
+    return np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
 
 def _area_weighted_normals(v: np.ndarray, f: np.ndarray, face_cross: np.ndarray) -> np.ndarray:
@@ -202,23 +197,27 @@ def _object_triangles(obj: SceneObject, index: int, source: str, notes: list[str
         f = f[:, ::-1]
 
     # Degenerate triangles (zero area, repeated or collinear vertices) have no normal: drop them.
-    v32 = v.astype(np.float32).astype(np.float64)
-    p0, p1, p2 = v32[f[:, 0]], v32[f[:, 1]], v32[f[:, 2]]
+    # Component-major (3, F) rows, so every step below runs over contiguous memory; the arithmetic
+    # per element is np.cross's and np.linalg.norm's ((x² + y²) + z², left to right), bit for bit.
+    rows = np.ascontiguousarray(v.astype(np.float32).astype(np.float64).T)  # (3, V)
+    p0, p1, p2 = (np.take(rows, f[:, k], axis=1) for k in range(3))
     e01, e02, e12 = p1 - p0, p2 - p0, p2 - p1
-    cross = _cross(e01, e02)
-    area2 = np.linalg.norm(cross, axis=1)
-    # The three edge lengths (|v0 − v2| = |e02|), with norm's own arithmetic: the same bits as
-    # np.linalg.norm(tri − roll(tri)) without the (F, 3, 3) copies, which cost more than the rest.
-    longest = np.maximum(np.maximum(_length(e02), _length(e01)), _length(e12))
+    cross_rows = np.stack([e01[1] * e02[2] - e01[2] * e02[1],
+                           e01[2] * e02[0] - e01[0] * e02[2],
+                           e01[0] * e02[1] - e01[1] * e02[0]])
+    area2 = _row_length(cross_rows)
+    longest = np.maximum(np.maximum(_row_length(e02), _row_length(e01)), _row_length(e12))
     keep = area2 > 1e-10 * longest**2  # a triangle thinner than 1e-10 of its longest edge is a line
     if not keep.all():
         notes.append(f"{field}: dropped {int((~keep).sum())} degenerate triangles")
-        f, cross = f[keep], cross[keep]
+        f, cross_rows, area2 = f[keep], cross_rows[:, keep], area2[keep]
     if len(f) == 0:
         raise SceneError(source, field, "expected at least one triangle with non-zero area")
-    face_n = _normalize(cross)[0]
+    cross = np.ascontiguousarray(cross_rows.T)  # (F, 3)
+    face_rows = cross_rows / area2  # (3, F) unit face normals
 
     if obj.normals == "flat":
+        face_n = np.ascontiguousarray(face_rows.T)
         v = v[f].reshape(-1, 3)
         vn = np.repeat(face_n, 3, axis=0)
         f = np.arange(len(v)).reshape(-1, 3)
@@ -236,8 +235,10 @@ def _object_triangles(obj: SceneObject, index: int, source: str, notes: list[str
     bad = ~np.isfinite(vn).all(axis=1)
     vn[bad] = (0.0, 0.0, 1.0)
     # Orient each face normal with its vertex normals, so that two-sided flipping keeps them together.
-    agree = np.einsum("ij,ij->i", face_n, vn[f[:, 0]] + vn[f[:, 1]] + vn[f[:, 2]]) >= 0
-    face_n = np.where(agree[:, None], face_n, -face_n)
+    normal_rows = np.ascontiguousarray(vn.T)  # (3, V)
+    summed = sum(np.take(normal_rows, f[:, k], axis=1) for k in range(3))  # (3, F)
+    agree = face_rows[0] * summed[0] + face_rows[1] * summed[1] + face_rows[2] * summed[2] >= 0
+    face_n = np.ascontiguousarray(np.where(agree, face_rows, -face_rows).T)
     return v, f, vn, face_n
 
 

@@ -37,9 +37,19 @@ def test_every_row_reports_a_target_and_a_verdict(bench):
 
 def test_numbers_are_sane(bench):
     rows = {r["name"].split(",")[0]: r for r in bench["rows"]}
-    rt = rows["ray tracer end-to-end / embreex casting the same rays"]
-    # The render does everything embreex does and more; both cast the same 16 384 primary rays.
+    rt = rows["ray tracer end-to-end / embreex reading"]
+    # The render does everything embreex does (read the PLY, build the BVH, cast) and more; both cast the
+    # same 16 384 primary rays and the same shadow rays.
     assert rt["value"] > 1 and rt["data"]["rays"] > 128 * 128 and "WARNING" not in rt["detail"]
+    assert rt["data"]["read_s"] < rt["data"]["embree_s"] < rt["data"]["render_s"]
+    start = rows["start-up: --help and a bad-input exit / python -c 'import numpy'"]
+    assert start["value"] > 0.2 and start["data"]["numpy_s"] > 0
+    val = rows["validate: comparing's share of the worker time"]
+    for run in ("empty store", "store filled"):
+        share, seconds = val["data"][run]["share"], val["data"][run]["seconds"]
+        assert 0 < share < 1 and seconds["compare"] < seconds["total"]
+    # the second run reuses the store: no reference rendered, no FLIP evaluated again
+    assert val["data"]["store filled"]["seconds"]["references"] < val["data"]["empty store"]["seconds"]["references"]
     assert 0.2 < rows["ray casting speed-up"]["value"] < 4
     mem = next(r for r in bench["rows"] if r["name"].startswith("peak memory"))
     if mem["value"] is not None:

@@ -13,7 +13,8 @@ def register(sub) -> None:
     p = sub.add_parser("bench", help=COMMANDS["bench"],
                        description="Measure the ray tracer against raw embreex, thread scaling, time per ray "
                                    "against triangle count and resolution, the software rasterizer against "
-                                   "GL, peak memory, and the project against Mitsuba at equal error.")
+                                   "GL, peak memory, the project against Mitsuba at equal error, the suite on "
+                                   "two workers, the CLI's start-up and validate's share spent comparing.")
     p.add_argument("--quick", action="store_true", help="reduced sizes: seconds instead of minutes")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--threads", type=positive_int, default=None, help="threads for the timed renders (default: 2 or fewer cores)")

@@ -181,33 +181,124 @@ def ray_count(batches: list) -> int:
     return sum(len(b[1]) for b in batches)
 
 
+# A torus mesh file on a floor under one point light with shadows: what "end to end" means for a
+# user's scene (the file read and parsed, the BVH built, primary and shadow rays cast and shaded).
+MESH_SCENE = """
+name = "bench-mesh"
+[camera]
+position = [0.0, 2.2, 3.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 45.0
+width = {size}
+height = {size}
+[ambient]
+intensity = 0.05
+[materials.m]
+ka = 0.2
+kd = [0.6, 0.5, 0.4]
+ks = 0.4
+n = 30.0
+[[objects]]
+shape = "mesh"
+path = "torus.ply"
+material = "m"
+[[objects]]
+shape = "plane"
+size = [8.0, 8.0]
+material = "m"
+translate = [0.0, -0.6, 0.0]
+[[lights]]
+type = "point"
+position = [2.0, 3.0, 2.0]
+intensity = 1.0
+shadows = true
+"""
+FLOOR = np.array([[-4.0, -0.6, -4.0], [-4.0, -0.6, 4.0], [4.0, -0.6, 4.0], [4.0, -0.6, -4.0]], np.float32)
+
+
+def write_torus(path, around: int, across: int, radius: float = 1.0, tube: float = 0.35) -> int:
+    """A smooth torus of ``2 · around · across`` triangles, tilted 20°, with exact vertex normals, as binary PLY."""
+    import trimesh
+
+    u, v = np.meshgrid(np.arange(around) * 2 * np.pi / around, np.arange(across) * 2 * np.pi / across,
+                       indexing="ij")
+    ring = radius + tube * np.cos(v)
+    points = np.stack([ring * np.cos(u), tube * np.sin(v), ring * np.sin(u)], -1).reshape(-1, 3)
+    normals = np.stack([np.cos(v) * np.cos(u), np.sin(v), np.cos(v) * np.sin(u)], -1).reshape(-1, 3)
+    c, s = math.cos(math.radians(20)), math.sin(math.radians(20))
+    tilt = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    i, j = np.meshgrid(np.arange(around), np.arange(across), indexing="ij")
+    a, b = i * across + j, (i + 1) % around * across + j
+    c2, d = (i + 1) % around * across + (j + 1) % across, i * across + (j + 1) % across
+    faces = np.concatenate([np.stack([a, d, b], -1).reshape(-1, 3), np.stack([b, d, c2], -1).reshape(-1, 3)])
+    mesh = trimesh.Trimesh(points @ tilt.T, faces, vertex_normals=normals @ tilt.T, process=False)
+    mesh.export(path)
+    return len(faces)
+
+
+def raw_embree(ply, batches: list, threads: int) -> None:
+    """embreex alone doing the render's ray work: read the mesh file, build the BVH over it and the
+    floor, cast the same primary and shadow rays on ``threads`` threads."""
+    import trimesh
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+
+    mesh = trimesh.load(ply, process=False)
+    n = len(mesh.vertices)
+    vertices = np.concatenate([np.asarray(mesh.vertices, np.float32), FLOOR])
+    faces = np.concatenate([np.asarray(mesh.faces, np.int32), np.array([[n, n + 1, n + 2], [n, n + 2, n + 3]],
+                                                                        np.int32)])
+    scene = rtcore_scene.EmbreeScene()
+    TriangleMesh(scene, vertices, faces)
+
+    def run(b):
+        if b[0] == "intersect":
+            scene.run(b[1], b[2], output=1)
+        else:
+            scene.run(b[1], b[2], dists=b[3], query="OCCLUDED")
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        list(pool.map(run, batches))
+
+
 def row_raytrace_vs_embree(quick: bool, threads: int) -> Row:
+    import tempfile
+    from pathlib import Path
+
     from shadecheck.raytrace import render
 
-    size, subdiv = (128, 4) if quick else (512, 6)
-    scene = bench_scene(size, size, subdiv)
-    geometry, batches, stats = recorded_rays(scene)
-    results = []
-    caster = _prebuilt(geometry)
-    end_to_end, raw, cast_only = interleaved_times([
-        lambda: results.append(render(scene, threads=threads)),
-        lambda: cast_batches(geometry, batches, threads),
-        lambda: cast_batches(geometry, batches, threads, build=False, caster=caster)])
+    size, around, across = (128, 64, 32) if quick else (512, 320, 160)
+    with tempfile.TemporaryDirectory(prefix="shadecheck-bench-") as folder:
+        ply = Path(folder) / "torus.ply"
+        write_torus(ply, around, across)
+        path = Path(folder) / "bench-mesh.toml"
+        path.write_text(MESH_SCENE.format(size=size))
+        scene = load_scene(path)
+        geometry, batches, stats = recorded_rays(scene)
+        results = []
+        end_to_end, raw, read = interleaved_times([
+            lambda: results.append(render(load_scene(path), threads=threads)),
+            lambda: raw_embree(ply, batches, threads),
+            lambda: __import__("trimesh").load(ply, process=False)], repeats=7)
+        caster = _prebuilt(geometry)
+        cast_only = interleaved_times([lambda: cast_batches(geometry, batches, threads, build=False, caster=caster)])[0]
     result = results[-1]
     same = (result.stats["shadow_rays"] == stats["shadow_rays"]
             and ray_count(batches) == stats["primary_rays"] + stats["shadow_rays"])
     ratio = end_to_end / raw
     sec = result.stats["seconds"]
-    detail = (f"{size}x{size}, {geometry.triangle_count} triangles, {stats['primary_rays']} primary + "
-              f"{stats['shadow_rays']} shadow rays, {threads} threads: render {end_to_end:.3f} s, embreex "
-              f"{raw:.3f} s (BVH build {raw - cast_only:.3f} s + casting {cast_only:.3f} s); "
-              f"render stages: geometry {sec['geometry']:.3f} s, BVH {sec['bvh']:.3f} s, trace {sec['trace']:.3f} s"
+    staged = sec["geometry"] + sec["bvh"] + sec["trace"]
+    detail = (f"{size}x{size}, a {geometry.triangle_count}-triangle PLY torus on a floor, {stats['primary_rays']} "
+              f"primary + {stats['shadow_rays']} shadow rays, {threads} threads: scene file to image "
+              f"{end_to_end:.3f} s; embreex {raw:.3f} s (read {read:.3f} s, BVH build ≈ {raw - read - cast_only:.3f} s, "
+              f"casting {cast_only:.3f} s); render stages: geometry {sec['geometry']:.3f} s, BVH {sec['bvh']:.3f} s, "
+              f"trace {sec['trace']:.3f} s, outside them {max(0.0, end_to_end - staged):.3f} s"
               + ("" if same else "; WARNING: ray counts differ"))
-    return Row("ray tracer end-to-end / embreex casting the same rays", ratio, "x", "<= 1.5",
+    return Row("ray tracer end-to-end / embreex reading, building and casting the same", ratio, "x", "<= 1.5",
                ratio <= 1.5 and same, detail,
-               {"render_s": end_to_end, "embree_s": raw, "embree_cast_only_s": cast_only,
+               {"render_s": end_to_end, "embree_s": raw, "read_s": read, "embree_cast_only_s": cast_only,
                 "ratio_vs_cast_only": end_to_end / cast_only, "triangles": geometry.triangle_count,
-                "rays": ray_count(batches)})
+                "rays": ray_count(batches), "stages": sec})
 
 
 _PREBUILT: dict[int, object] = {}
@@ -453,7 +544,8 @@ def row_mitsuba(quick: bool, threads: int) -> Row:
                 "agreement_of_converged_images": relative_rmse(ours_ref, mi_ref, mask)})
 
 
-ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers")
+ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers", "startup",
+        "validate")
 
 
 def row_workers(quick: bool) -> Row:
@@ -466,6 +558,8 @@ def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progre
     """Measure every row (``rows`` names a subset); a row that cannot run says why instead of failing."""
     from tqdm import tqdm
 
+    from shadecheck.validation.performance.bench_usage import row_startup, row_validate_compare
+
     threads = threads or min(2, os.cpu_count() or 1)
     makers = {
         "raytrace": lambda: row_raytrace_vs_embree(quick, threads),
@@ -476,6 +570,8 @@ def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progre
         "memory": lambda: row_peak_memory(quick),
         "mitsuba": lambda: row_mitsuba(quick, threads),
         "workers": lambda: row_workers(quick),
+        "startup": lambda: row_startup(quick),
+        "validate": lambda: row_validate_compare(quick),
     }
     out = []
     for key in tqdm(rows, desc="bench", unit="row", leave=False, file=sys.stderr,
