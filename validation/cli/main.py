@@ -16,6 +16,7 @@ from shadecheck.scenes.errors import SceneError
 from shadecheck.shading.engine import EngineUnavailable
 from shadecheck.validation.cli.commands import COMMANDS
 from shadecheck.validation.cli.options import UsageError
+from shadecheck.validation.parallel.blas import single_threaded_blas
 
 
 class Terminated(BaseException):
@@ -59,6 +60,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    single_threaded_blas()  # before numpy loads (nothing above imports it): see validation.parallel.blas
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=command_of(argv) or "")
     args = parser.parse_args(argv)

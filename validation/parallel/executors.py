@@ -6,9 +6,9 @@ each result the moment it arrives. Two back ends, one behaviour:
 
 - :class:`LocalExecutor`: ``concurrent.futures.ProcessPoolExecutor`` with N processes forked
   from a forkserver that has the renderer imported (``--workers N``, default the number of
-  cores). At most N jobs are in the pool at a time, so a
-  worker that dies takes down only the jobs that were really running; the pool is rebuilt and
-  those jobs retried.
+  cores). At most 2N jobs are in the pool at a time (one running and one waiting per worker), so
+  a worker that dies takes down only those; the pool is rebuilt and those jobs retried. The
+  workers run OpenBLAS single-threaded (:mod:`.blas`).
 - :class:`DaskExecutor`: ``dask.distributed.Client(ADDRESS)`` (``--scheduler ADDRESS``). A worker
   that dies is rescheduled by the Dask scheduler itself (its ``allowed-failures`` setting) and only
   reported here as ``KilledWorker`` once the scheduler gives up.
@@ -39,6 +39,8 @@ from typing import Any, Callable, Iterable, Iterator, Mapping
 from shadecheck.scenes.errors import SceneError
 
 from shadecheck.shading.engine import EngineUnavailable
+
+from shadecheck.validation.parallel.blas import BLAS_ENVIRONMENT, environment
 
 MAX_ATTEMPTS = 3  # first run + 2 retries
 POLL_SECONDS = 0.25  # how often a wait wakes up, so Ctrl-C is seen promptly on every platform
@@ -277,6 +279,12 @@ def _spawn_context():
     # (Not FLIP: its OpenMP runtime must load after _worker_init has set OMP_NUM_THREADS.)
     ctx.set_forkserver_preload(["numpy", "shadecheck.raytrace.renderer", "shadecheck.raytrace.tiles", "shadecheck.raster.software",
                                 "shadecheck.validation.suite.runner", "shadecheck.validation.parallel.executors", "shadecheck.validation.parallel.distributed"])
+    # The forkserver (and so every worker) takes this process's environment when it starts, here;
+    # a forkserver already running keeps the one it started with.
+    from multiprocessing import forkserver
+
+    with environment(BLAS_ENVIRONMENT):
+        forkserver.ensure_running()
     return ctx
 
 
@@ -299,7 +307,10 @@ class LocalExecutor(Executor):
                                             initializer=_worker_init, initargs=(self._threads,))
 
     def _capacity(self) -> int:
-        return self.workers
+        # One job waiting per worker besides the one it runs: a worker that finishes starts its
+        # next job at once, instead of idling while its result travels back and this process
+        # handles it (with jobs of a few tens of milliseconds, that idling was half the time).
+        return 2 * self.workers
 
     def _submit(self, job: Job, attempt: int):
         return self._pool.submit(_invoke, job.fn, job.args, job.kwargs, self._threads)
