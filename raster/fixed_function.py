@@ -32,18 +32,16 @@ from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Sce
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.engine import EngineUnavailable
 from shadecheck.shading.image_io import RenderImage
+from shadecheck.shading.lights import fixed_area_samples
 from shadecheck.shading.plan import make_plan
 from shadecheck.shading.result import RenderResult
-from shadecheck.shading.sampling import lattice_2d
 from shadecheck.shading.settings import render_settings
+
+from shadecheck.raster.gl_context import ContextError, PerProcess
 
 MODES = ("flat", "gouraud")
 MAX_SHININESS = 128.0  # GL_MAX_SHININESS in the fixed-function pipeline
 NEAR_FRACTION = 1e-6  # the near plane, as the gl engine's: reversed float depth keeps it precise
-
-
-class ContextError(RuntimeError):
-    """Why no compatibility-profile OpenGL context could be made here."""
 
 
 @dataclass
@@ -60,8 +58,6 @@ class FixedFunctionContext:
     lock: threading.Lock
 
 
-_lock = threading.Lock()
-_cached: tuple[int, FixedFunctionContext | None, str | None] | None = None
 
 
 def _gl():
@@ -119,18 +115,10 @@ def _create() -> FixedFunctionContext:
 
 def get_context() -> FixedFunctionContext:
     """The process's context, made on first use (a forked child makes its own); failures are remembered."""
-    global _cached
-    with _lock:
-        pid = os.getpid()
-        if _cached is None or _cached[0] != pid:
-            try:
-                _cached = (pid, _create(), None)
-            except ContextError as exc:
-                _cached = (pid, None, str(exc))
-        _, context, reason = _cached
-    if context is None:
-        raise ContextError(reason)
-    return context
+    return _context.get()
+
+
+_context = PerProcess(_create)
 
 
 def probe() -> tuple[bool, str]:
@@ -196,22 +184,10 @@ def gl_lights(scene: Scene) -> list[dict]:
             out.append({"position": _four(-np.asarray(light.direction), 0.0), "colour": light.intensity,
                         "attenuation": (1.0, 0.0, 0.0)})
         else:
-            corner, e1, e2 = (np.asarray(v, np.float64) for v in (light.corner, light.edge1, light.edge2))
-            cross = np.cross(e1, e2)
-            area = float(np.linalg.norm(cross))
-            colour = np.asarray(light.radiance, np.float64) * area / light.samples
-            for u, v in lattice_2d(light.samples):  # the fixed points of area_sampling = "fixed"
-                out.append({"position": _four(corner + u * e1 + v * e2), "colour": colour,
-                            "attenuation": light.attenuation, "spot": cross / area})
+            positions, colour, normal = fixed_area_samples(light)  # the points of area_sampling = "fixed"
+            out.extend({"position": _four(p), "colour": colour, "attenuation": light.attenuation, "spot": normal}
+                       for p in positions)
     return out
-
-
-def view_matrix(camera: PinholeCamera) -> np.ndarray:
-    """World → eye (OpenGL: the eye looks down −z), 4×4 float64, row-major."""
-    m = np.eye(4)
-    m[0, :3], m[1, :3], m[2, :3] = camera.right, camera.up, -camera.forward
-    m[:3, 3] = -m[:3, :3] @ camera.position
-    return m
 
 
 def reversed_projection(camera: PinholeCamera, near: float) -> np.ndarray:
@@ -330,7 +306,7 @@ def _draw(context: FixedFunctionContext, scene: Scene, geometry: TriangleGeometr
         GL.glMatrixMode(GL.GL_PROJECTION)
         GL.glLoadMatrixd(np.ascontiguousarray(reversed_projection(camera, near).T))  # GL reads column-major
         GL.glMatrixMode(GL.GL_MODELVIEW)
-        GL.glLoadMatrixd(np.ascontiguousarray(view_matrix(camera).T))
+        GL.glLoadMatrixd(np.ascontiguousarray(camera.view_matrix().T))
         GL.glEnable(GL.GL_LIGHTING)
         GL.glLightModelfv(GL.GL_LIGHT_MODEL_AMBIENT, _four(scene.ambient))
         GL.glLightModeli(GL.GL_LIGHT_MODEL_LOCAL_VIEWER, int(scene.raster.viewer == "local"))

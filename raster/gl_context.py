@@ -66,8 +66,30 @@ class ContextError(RuntimeError):
     """Why no usable OpenGL context could be created here."""
 
 
-_lock = threading.Lock()
-_cached: tuple[int, GLContext | None, str | None] | None = None  # (pid, context, failure reason)
+class PerProcess:
+    """One object per process, made by ``create()`` on first use (a forked child makes its own).
+
+    A :class:`ContextError` from ``create`` is remembered, so later calls fail at once with the
+    same reason instead of trying (and waiting for a driver) again. Thread-safe.
+    """
+
+    def __init__(self, create: Callable[[], object]):
+        self._create = create
+        self._lock = threading.Lock()
+        self._cached: tuple[int, object, str | None] | None = None  # (pid, object or None, failure reason)
+
+    def get(self):
+        with self._lock:
+            pid = os.getpid()
+            if self._cached is None or self._cached[0] != pid:
+                try:
+                    self._cached = (pid, self._create(), None)
+                except ContextError as exc:
+                    self._cached = (pid, None, str(exc))
+            _, made, reason = self._cached
+        if made is None:
+            raise ContextError(reason)
+        return made
 
 
 def _egl_library() -> ctypes.CDLL:
@@ -129,18 +151,10 @@ def get_context() -> GLContext:
         With the reason when EGL or a new enough OpenGL is unavailable (remembered, so
         later calls fail at once with the same reason).
     """
-    global _cached
-    with _lock:
-        pid = os.getpid()
-        if _cached is None or _cached[0] != pid:
-            try:
-                _cached = (pid, _create(), None)
-            except ContextError as exc:
-                _cached = (pid, None, str(exc))
-        _, context, reason = _cached
-    if context is None:
-        raise ContextError(reason)
-    return context
+    return _context.get()
+
+
+_context = PerProcess(_create)
 
 
 def probe() -> tuple[bool, str]:

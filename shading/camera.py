@@ -45,6 +45,13 @@ class PinholeCamera:
     def aspect(self) -> float:
         return self.width / self.height
 
+    def view_matrix(self) -> np.ndarray:
+        """World → eye in OpenGL's convention (the eye looks down −z): 4×4 float64, row-major."""
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = self.right, self.up, -self.forward
+        m[:3, 3] = -m[:3, :3] @ self.position
+        return m
+
     def image_plane(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Continuous pixel coordinates (N,) to image-plane coordinates (x, y) (N,) float64 at depth 1.
 

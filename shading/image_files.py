@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shadecheck.shading.image_io import LAYERS, OPTIONAL_LAYERS, RenderImage
+from shadecheck.shading.image_io import LAYERS, OPTIONAL_LAYERS, RenderImage, read_exr_channels, srgb_decode
 
 INTEGER_FORMATS = {".png": "png", ".jpg": "jpeg", ".jpeg": "jpeg", ".tif": "tiff", ".tiff": "tiff"}
 ENCODINGS = ("srgb", "linear")
@@ -46,12 +46,6 @@ class ImageFile:
     codes: np.ndarray | None = None
     bits: int | None = None
     encoding: str = "linear"
-
-
-def srgb_decode(encoded: np.ndarray) -> np.ndarray:
-    """sRGB-encoded [0, 1] values to linear [0, 1] (the IEC 61966-2-1 curve, float64)."""
-    x = np.asarray(encoded, np.float64)
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
 
 
 def read_image(path: str | Path, encoding: str = "srgb") -> ImageFile:
@@ -129,16 +123,8 @@ def _bare(rgb: np.ndarray, alpha: np.ndarray | None) -> RenderImage:
 
 
 def _read_exr(path: Path) -> ImageFile:
-    import json
-
-    import OpenEXR
-
-    from shadecheck.shading.image_io import HEADER_KEY
-
     try:
-        f = OpenEXR.File(str(path), separate_channels=True)
-        ch = {name: np.asarray(c.pixels, dtype=np.float32) for name, c in f.channels().items()}
-        raw = f.header().get(HEADER_KEY)
+        ch, metadata = read_exr_channels(path)
     except Exception as exc:  # OpenEXR raises plain exceptions for missing or corrupt files
         raise ImageFileError(f"{path}: cannot read it as OpenEXR: {exc}".replace("\n", " ")) from None
     if all(k in ch for k in "RGB"):
@@ -155,4 +141,4 @@ def _read_exr(path: Path) -> ImageFile:
         setattr(image, n, v)
     image.edge_distance = ch.get("edge_distance")
     has_layers = all(n in layers for n in LAYERS)
-    return ImageFile(image, alpha, has_layers, json.loads(raw) if isinstance(raw, str) else {})
+    return ImageFile(image, alpha, has_layers, metadata)

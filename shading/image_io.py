@@ -162,12 +162,19 @@ def read_exr_metadata(path: str | Path) -> dict:
     return json.loads(raw) if isinstance(raw, str) else {}
 
 
-def read_exr(path: str | Path) -> tuple[RenderImage, dict]:
-    """Read an EXR written by :func:`write_exr` (or any RGB[A] EXR; missing layers are zero)."""
+def read_exr_channels(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Every channel of an EXR as (H, W) float32, and its ``shadecheck`` metadata ({} if none)."""
     import OpenEXR
 
     f = OpenEXR.File(str(path), separate_channels=True)
-    ch = {name: np.asarray(c.pixels, dtype=np.float32) for name, c in f.channels().items()}
+    channels = {name: np.asarray(c.pixels, dtype=np.float32) for name, c in f.channels().items()}
+    raw = f.header().get(HEADER_KEY)
+    return channels, (json.loads(raw) if isinstance(raw, str) else {})
+
+
+def read_exr(path: str | Path) -> tuple[RenderImage, dict]:
+    """Read an EXR written by :func:`write_exr` (or any RGB[A] EXR; missing layers are zero)."""
+    ch, metadata = read_exr_channels(path)
     if not all(k in ch for k in "RGB"):
         raise ValueError(f"{path}: expected R, G, B channels, found {sorted(ch)}")
     shape = ch["R"].shape
@@ -183,14 +190,20 @@ def read_exr(path: str | Path) -> tuple[RenderImage, dict]:
         depth_cue=rgb("depth_cue.") if "depth_cue.R" in ch else None,
         edge_distance=ch.get("edge_distance"),
     )
-    raw = f.header().get(HEADER_KEY)
-    return image, (json.loads(raw) if isinstance(raw, str) else {})
+    return image, metadata
 
 
 def srgb_encode(linear: np.ndarray) -> np.ndarray:
     """Linear [0, 1] values to sRGB-encoded [0, 1] (the IEC 61966-2-1 curve)."""
     x = np.clip(linear, 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded: np.ndarray) -> np.ndarray:
+    """sRGB-encoded [0, 1] values to linear [0, 1] (the IEC 61966-2-1 curve, float64): the inverse of
+    :func:`srgb_encode`."""
+    x = np.asarray(encoded, np.float64)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
 
 
 def png_preview(rgb: np.ndarray) -> tuple[np.ndarray, int]:

@@ -105,6 +105,25 @@ class DirectionalLights:
         )
 
 
+def fixed_area_samples(light: AreaLight) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``area_sampling = "fixed"``: the light as its K lattice points, each a point light of intensity
+    L_e·A/K emitting one-sidedly with the cosine law about the light's normal (what a fixed-function
+    pipeline draws, and what :class:`AreaLightSampler` samples with ``fixed``).
+
+    Returns
+    -------
+    positions : (K, 3) float64
+    intensity : (3,) float64, the same for every point
+    normal : (3,) float64, unit, the side the light emits to
+    """
+    corner, e1, e2 = (np.asarray(v, np.float64) for v in (light.corner, light.edge1, light.edge2))
+    cross = np.cross(e1, e2)
+    area = float(np.linalg.norm(cross))
+    st = lattice_2d(light.samples)
+    positions = corner + st[:, :1] * e1 + st[:, 1:] * e2
+    return positions, np.asarray(light.radiance, np.float64) * area / light.samples, cross / area
+
+
 class AreaLightSampler:
     """A one-sided parallelogram light sampled at ``samples`` stratified points per shaded point."""
 
@@ -128,9 +147,8 @@ class AreaLightSampler:
     def sample_points(self, ids: np.ndarray) -> np.ndarray:
         """Stratified points on the light for each id (the same lattice for all when ``fixed``): (M, K, 3) float64."""
         if self.fixed:
-            st = np.broadcast_to(lattice_2d(self.light.samples)[None], (len(ids), self.light.samples, 2))
-        else:
-            st = stratified_2d(self.light.samples, self.seed, STREAM_AREA_LIGHT + 2 * self.index, ids)
+            return np.broadcast_to(fixed_area_samples(self.light)[0], (len(ids), self.light.samples, 3))
+        st = stratified_2d(self.light.samples, self.seed, STREAM_AREA_LIGHT + 2 * self.index, ids)
         return self.corner + st[..., :1] * self.edge1 + st[..., 1:] * self.edge2
 
     def sample(self, points: np.ndarray, ids: np.ndarray, eye_distance: np.ndarray | None = None) -> LightSamples:

@@ -420,7 +420,7 @@ def test_cli_renders_a_png_with_the_gl_engine(gl, tmp_path, capsys):
 def test_missing_egl_is_reported_not_crashed(monkeypatch, scene_from_toml, capsys):
     # Runs everywhere: it points glcontext and this module at a libEGL that does not exist.
     monkeypatch.setenv("GLCONTEXT_LINUX_LIBEGL", "/nonexistent/libEGL.so.1")
-    monkeypatch.setattr(gl_context, "_cached", None)
+    monkeypatch.setattr(gl_context, "_context", gl_context.PerProcess(gl_context._create))
     ok, detail = gl_context.probe()
     assert not ok and "/nonexistent/libEGL.so.1" in detail
     from shadecheck.raster import gl as engine

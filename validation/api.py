@@ -157,8 +157,8 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
     ref = as_inputs(reference, "reference")
     result = compare_images(as_inputs(test, "test", encoding), ref, scene=scene, shading=shading,
                             tolerances=tolerances, labels={"shading": shading, **(labels or {})},
-                            with_flip=FLIP_SETTINGS[flip][0], flip_terms=FLIP_SETTINGS[flip][1],
-                            flip_hdr=FLIP_SETTINGS[flip][4])
+                            with_flip=FLIP_SETTINGS[flip].verdict, flip_terms=FLIP_SETTINGS[flip].verdict_terms,
+                            flip_hdr=FLIP_SETTINGS[flip].hdr)
     return Judgement(result, ref.image, None, [])
 
 

@@ -85,31 +85,67 @@ def _finite(x: np.ndarray) -> np.ndarray:
     return np.nan_to_num(x.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
 
 
+@dataclass(frozen=True)
+class Differences:
+    """The value-difference metrics of one image pair (see :func:`differences`)."""
+
+    rmse: float
+    max_abs: float
+    mean_rel: float
+    test: np.ndarray  # (H, W, 3), the test with non-finite values as 0 where there are any
+    reference: np.ndarray  # the same for the reference
+    finite_test: np.ndarray  # (H, W, 3) bool
+
+    @property
+    def psnr(self) -> float:
+        return psnr_of(self.rmse)
+
+
+def psnr_of(rmse_value: float, peak: float = PSNR_PEAK) -> float:
+    """PSNR in dB of an RMSE against ``peak``; ``inf`` for 0."""
+    return math.inf if rmse_value == 0 else float(20 * math.log10(peak / rmse_value))
+
+
+def differences(test: np.ndarray, ref: np.ndarray, epsilon: float = RELATIVE_EPSILON) -> Differences:
+    """RMSE and mean relative error over all pixels and channels (non-finite values count as 0), and the
+    largest |test − ref| (``inf`` if a test value is not finite), from one float64 difference."""
+    _check_pair(test, ref)
+    finite_test = np.isfinite(test)
+    test_ok = bool(finite_test.all())
+    if test_ok and bool(np.isfinite(ref).all()):
+        t, r = test, ref
+    else:
+        t, r = _finite(test), _finite(ref)
+    denominator = np.abs(r, dtype=np.float64)
+    denominator += epsilon
+    diff = np.subtract(t, r, dtype=np.float64)
+    np.abs(diff, out=diff)
+    flat = diff.reshape(-1)
+    n = max(1, flat.size)
+    rmse_value = math.sqrt(float(np.dot(flat, flat)) / n)
+    max_abs = float(flat.max(initial=0.0)) if test_ok else math.inf
+    mean_rel = float(np.divide(diff, denominator, out=diff).sum() / n)
+    return Differences(rmse_value, max_abs, mean_rel, t, r, finite_test)
+
+
 def rmse(test: np.ndarray, ref: np.ndarray) -> float:
     """Root-mean-square error over all pixels and channels (non-finite values count as 0)."""
-    _check_pair(test, ref)
-    return float(np.sqrt(np.mean((_finite(test) - _finite(ref)) ** 2)))
+    return differences(test, ref).rmse
 
 
 def psnr(test: np.ndarray, ref: np.ndarray, peak: float = PSNR_PEAK) -> float:
     """Peak signal-to-noise ratio in dB against ``peak``; ``inf`` for identical images."""
-    e = rmse(test, ref)
-    return math.inf if e == 0 else float(20 * math.log10(peak / e))
+    return psnr_of(rmse(test, ref), peak)
 
 
 def max_abs_error(test: np.ndarray, ref: np.ndarray) -> float:
     """Largest |test − ref| over all pixels and channels (``inf`` if a test value is not finite)."""
-    _check_pair(test, ref)
-    if not np.isfinite(test).all():
-        return math.inf
-    return float(np.abs(test.astype(np.float64) - ref).max(initial=0.0))
+    return differences(test, ref).max_abs
 
 
 def mean_relative_error(test: np.ndarray, ref: np.ndarray, epsilon: float = RELATIVE_EPSILON) -> float:
     """Mean over pixels and channels of |test − ref| / (|ref| + epsilon)."""
-    _check_pair(test, ref)
-    t, r = _finite(test), _finite(ref)
-    return float(np.mean(np.abs(t - r) / (np.abs(r) + epsilon)))
+    return differences(test, ref, epsilon).mean_rel
 
 
 def percentile_error(error: np.ndarray, q: float = 99.0) -> float:
@@ -265,26 +301,12 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, fail: float, *, with_flip: 
     flip_map, flip_mean, mode = (None, None, None)
     if with_flip:
         flip_map, flip_mean, mode = (flip_fn or flip)(test, ref)
-    # One float64 difference serves every metric (a validation computes a dozen of these per comparison):
-    # the same numbers as rmse(), max_abs_error() and mean_relative_error(), without their repeated passes.
-    finite_test = np.isfinite(test)
-    test_ok = bool(finite_test.all())
-    if test_ok and bool(np.isfinite(ref).all()):
-        t, r = test, ref
-    else:
-        t, r = _finite(test), _finite(ref)
-    abs_ref = np.abs(r, dtype=np.float64)
-    diff = np.subtract(t, r, dtype=np.float64)
-    np.abs(diff, out=diff)
-    flat = diff.reshape(-1)
-    n = max(1, flat.size)
-    rmse_value = math.sqrt(float(np.dot(flat, flat)) / n)
-    abs_ref += RELATIVE_EPSILON
+    d = differences(test, ref)  # one float64 difference serves every value metric
     metrics = ImageMetrics(
-        rmse=rmse_value,
-        psnr=math.inf if rmse_value == 0 else float(20 * math.log10(PSNR_PEAK / rmse_value)),
-        max_abs=float(flat.max(initial=0.0)) if test_ok else math.inf,
-        mean_rel=float(np.divide(diff, abs_ref, out=diff).sum() / n),
+        rmse=d.rmse,
+        psnr=d.psnr,
+        max_abs=d.max_abs,
+        mean_rel=d.mean_rel,
         p99=percentile_error(err, 99.0),
         max_error=float(err.max(initial=0.0)),
         fail=float(fail),
@@ -293,9 +315,9 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, fail: float, *, with_flip: 
         pixels=int(err.size),
         flip_mean=flip_mean,
         flip_mode=mode,
-        negative_pixels=int(np.count_nonzero(channel_min(t) < NEGATIVE)),
-        nonfinite_pixels=0 if test_ok else int(np.count_nonzero(~channel_all(finite_test))),
-        reference_max=float(r.max(initial=0.0)),
-        test_max=float(t.max(initial=0.0)),
+        negative_pixels=int(np.count_nonzero(channel_min(d.test) < NEGATIVE)),
+        nonfinite_pixels=int(np.count_nonzero(~channel_all(d.finite_test))),
+        reference_max=float(d.reference.max(initial=0.0)),
+        test_max=float(d.test.max(initial=0.0)),
     )
     return metrics, err, flip_map

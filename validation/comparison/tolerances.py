@@ -153,18 +153,7 @@ def scene_tables(scene) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
         Unknown key, unknown mode, a value out of range, or ``hardfail`` below ``fail``.
     """
     source = _scene_source(scene)
-    raw = dict(getattr(scene, "validation", {}) or {})
-    per_mode: dict[str, dict[str, float]] = {}
-    flat: dict = {}
-    for key, value in raw.items():
-        if isinstance(value, dict):
-            if key not in MODES:
-                raise SceneError(source, f"validation.{key}",
-                                 f"unknown shading mode table (expected one of: {', '.join(MODES)})")
-            per_mode[key] = parse_values(value, source, f"validation.{key}")
-        else:
-            flat[key] = value
-    top = parse_values(flat, source, "validation")
+    top, per_mode = _mode_tables(getattr(scene, "validation", {}), source, "validation")
     for mode in MODES:  # the merged values of every mode must be consistent
         mode_table = per_mode.get(mode, {})
         merged = {**_as_dict(defaults(mode)), **top, **mode_table}
@@ -178,6 +167,21 @@ def scene_tables(scene) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
                              f"expected hardfail ≥ fail for {mode} shading, got fail {merged['fail']:g}, "
                              f"hardfail {merged['hardfail']:g}")
     return top, per_mode
+
+
+def _mode_tables(raw, source: str, table: str) -> tuple[dict, dict[str, dict]]:
+    """A ``[TABLE]`` with optional ``[TABLE.MODE]`` sub-tables, each checked: (top values, mode → values)."""
+    per_mode: dict[str, dict] = {}
+    flat: dict = {}
+    for key, value in dict(raw or {}).items():
+        if isinstance(value, dict):
+            if key not in MODES:
+                raise SceneError(source, f"{table}.{key}",
+                                 f"unknown shading mode table (expected one of: {', '.join(MODES)})")
+            per_mode[key] = parse_values(value, source, f"{table}.{key}")
+        else:
+            flat[key] = value
+    return parse_values(flat, source, table), per_mode
 
 
 def _as_dict(t: Tolerances) -> dict:
@@ -229,17 +233,7 @@ def budget_for(scene, shading: str | None) -> Tolerances | None:
         Unknown key or mode, a value out of range, or ``hardfail`` below ``fail``.
     """
     source = _scene_source(scene)
-    raw = dict(getattr(scene, "approximation_budget", {}) or {})
-    per_mode, flat = {}, {}
-    for key, value in raw.items():
-        if isinstance(value, dict):
-            if key not in MODES:
-                raise SceneError(source, f"approximation_budget.{key}",
-                                 f"unknown shading mode table (expected one of: {', '.join(MODES)})")
-            per_mode[key] = parse_values(value, source, f"approximation_budget.{key}")
-        else:
-            flat[key] = value
-    top = parse_values(flat, source, "approximation_budget")
+    top, per_mode = _mode_tables(getattr(scene, "approximation_budget", {}), source, "approximation_budget")
     mode_values = per_mode.get(shading, {})
     if not top and not mode_values:
         return None

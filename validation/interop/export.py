@@ -24,17 +24,10 @@ from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
-from shadecheck.shading.sampling import GOLDEN, STREAM_AREA_LIGHT, lattice_2d
+from shadecheck.shading.lights import fixed_area_samples
+from shadecheck.shading.sampling import GOLDEN, STREAM_AREA_LIGHT
 
 FORMAT_VERSION = 1
-
-
-def view_matrix(camera: PinholeCamera) -> np.ndarray:
-    """World → eye, OpenGL convention (the eye looks down −z): 4×4 float64."""
-    m = np.eye(4)
-    m[0, :3], m[1, :3], m[2, :3] = camera.right, camera.up, -camera.forward
-    m[:3, 3] = -m[:3, :3] @ camera.position
-    return m
 
 
 def projection_matrix(camera: PinholeCamera, near: float, far: float) -> np.ndarray:
@@ -78,12 +71,8 @@ def object_names(scene: Scene) -> list[str]:
 def area_sample_points(light: AreaLight) -> list[dict]:
     """The fixed sample points of an area light (``[raster] area_sampling = "fixed"``): each a point
     light of intensity L_e·A/K emitting one-sidedly with the cosine law about the light's normal."""
-    corner, e1, e2 = (np.asarray(v, np.float64) for v in (light.corner, light.edge1, light.edge2))
-    cross = np.cross(e1, e2)
-    area = float(np.linalg.norm(cross))
-    intensity = np.asarray(light.radiance, np.float64) * area / light.samples
-    return [{"position": _vec(corner + u * e1 + v * e2), "intensity": _vec(intensity), "emitter_normal": _vec(cross / area)}
-            for u, v in lattice_2d(light.samples)]
+    positions, intensity, normal = fixed_area_samples(light)
+    return [{"position": _vec(p), "intensity": _vec(intensity), "emitter_normal": _vec(normal)} for p in positions]
 
 
 def _light(index: int, light) -> dict:
@@ -114,7 +103,7 @@ def scene_description(scene: Scene, geometry: TriangleGeometry) -> dict:
             "width": scene.camera.width, "height": scene.camera.height,
             "position": _vec(scene.camera.position), "look_at": _vec(scene.camera.look_at), "up": _vec(scene.camera.up),
             "fov_y": scene.camera.fov, "near": near, "far": far,
-            "view": _rows(view_matrix(camera)), "projection": _rows(projection_matrix(camera, near, far)),
+            "view": _rows(camera.view_matrix()), "projection": _rows(projection_matrix(camera, near, far)),
             "convention": "row-major 4×4; a glViewport(0, 0, width, height) with these matrices samples at the "
                           "reference's pixel centres; row 0 of a reference image is the top row (GL's last)",
         },
@@ -174,7 +163,7 @@ def write_glb(scene: Scene, geometry: TriangleGeometry, description: dict, path:
     fov_x = math.degrees(2 * math.atan(camera.tan_half_fov * camera.aspect))
     gscene.camera = trimesh.scene.Camera(resolution=(scene.camera.width, scene.camera.height), fov=(fov_x, fov_y),
                                          z_near=description["camera"]["near"], z_far=description["camera"]["far"])
-    gscene.camera_transform = np.linalg.inv(view_matrix(camera))
+    gscene.camera_transform = np.linalg.inv(camera.view_matrix())
     gscene.metadata = {"shadecheck": {k: description[k] for k in ("name", "ambient", "raster", "depth_cue", "render")}}
 
     def add_lights(tree: dict) -> None:

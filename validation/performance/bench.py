@@ -265,6 +265,8 @@ def row_raytrace_vs_embree(quick: bool, threads: int) -> Row:
     import tempfile
     from pathlib import Path
 
+    import trimesh
+
     from shadecheck.raytrace import render
 
     size, around, across = (128, 64, 32) if quick else (512, 320, 160)
@@ -279,7 +281,7 @@ def row_raytrace_vs_embree(quick: bool, threads: int) -> Row:
         end_to_end, raw, read = interleaved_times([
             lambda: results.append(render(load_scene(path), threads=threads)),
             lambda: raw_embree(ply, batches, threads),
-            lambda: __import__("trimesh").load(ply, process=False)], repeats=7)
+            lambda: trimesh.load(ply, process=False)], repeats=7)
         caster = _prebuilt(geometry)
         cast_only = interleaved_times([lambda: cast_batches(geometry, batches, threads, build=False, caster=caster)])[0]
     result = results[-1]

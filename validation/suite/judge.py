@@ -32,6 +32,7 @@ truth (with shadows where it casts them) and has no approximation line.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,10 +44,23 @@ from shadecheck.validation.comparison.tolerances import INFORMATION, budget_for
 # bits, what GPUs commonly have): centres closer than that to an edge may show either triangle.
 EDGE_TOLERANCE_PX = 2.0 ** -8
 MODES = ("flat", "gouraud", "phong")
-FLIP_POLICIES = ("auto", "all", "none")
-# flip policy → (the verdict's with_flip, its flip_terms, the approximation's with_flip, its flip_terms, HDR)
-FLIP_SETTINGS = {"auto": ("failing", False, True, False, False), "all": (True, True, True, True, True),
-                 "none": (False, False, False, False, False)}
+
+
+class FlipSettings(NamedTuple):
+    """What one ``flip`` policy computes: :func:`compare`'s ``with_flip`` and ``flip_terms`` for the verdict
+    and for the approximation, and whether HDR-FLIP is used where the reference exceeds 1."""
+
+    verdict: bool | str
+    verdict_terms: bool
+    approximation: bool
+    approximation_terms: bool
+    hdr: bool
+
+
+FLIP_SETTINGS = {"auto": FlipSettings("failing", False, True, False, False),
+                 "all": FlipSettings(True, True, True, True, True),
+                 "none": FlipSettings(False, False, False, False, False)}
+FLIP_POLICIES = tuple(FLIP_SETTINGS)
 
 
 def plan_casts_shadows(plan: dict | None) -> bool:
@@ -135,7 +149,7 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     """
     if flip not in FLIP_POLICIES:
         raise ValueError(f"flip must be one of {', '.join(FLIP_POLICIES)}, got {flip!r}")
-    verdict_flip, verdict_terms, _, _, hdr = FLIP_SETTINGS[flip]
+    settings = FLIP_SETTINGS[flip]
     inputs = as_inputs(test, "test", encoding)
     mode = test_mode(inputs.metadata, shading)
     casts = plan_casts_shadows(inputs.metadata.get("plan"))
@@ -154,8 +168,8 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     ties = tie_mask(images["model"], tolerance) if mode is not None else None
     verdict = compare(inputs, images["model"], scene=scene, shading=mode, tolerances=tolerances,
                       object_ids=ids, depth=depth, reference_has_shadows=casts if mode is None else False,
-                      exempt=ties, with_flip=verdict_flip, flip_terms=verdict_terms, labels=labels,
-                      flip_cache=flip_cache, flip_hdr=hdr)
+                      exempt=ties, with_flip=settings.verdict, flip_terms=settings.verdict_terms, labels=labels,
+                      flip_cache=flip_cache, flip_hdr=settings.hdr)
     truth = images.get("truth")
     if truth is not None:
         verdict.approximation = approximation(
@@ -174,7 +188,7 @@ def approximation(images: dict, scene, mode: str, *, pixel_hits, flip: str = "au
     counted once, where it was computed).
     """
     budget = budget_for(scene, mode)
-    _, _, with_flip, flip_terms, hdr = FLIP_SETTINGS[flip]
+    settings = FLIP_SETTINGS[flip]
     model, truth, local = images["model"], images["truth"], images.get("local")
     key = (id(model), id(truth), id(local), mode, repr(budget), flip)
     labels = {**(labels or {}), "test": f"model reference ({mode})"}
@@ -184,8 +198,9 @@ def approximation(images: dict, scene, mode: str, *, pixel_hits, flip: str = "au
     ids, depth = pixel_hits
     result = compare(model, truth, scene=scene, shading=mode, tolerances=budget or INFORMATION,
                      local_reference=local, object_ids=ids, depth=depth, gated=budget is not None,
-                     role="approximation", with_flip=with_flip, flip_terms=flip_terms, labels=labels,
-                     flip_cache=flip_cache, flip_hdr=hdr)
+                     role="approximation", with_flip=settings.approximation,
+                     flip_terms=settings.approximation_terms, labels=labels, flip_cache=flip_cache,
+                     flip_hdr=settings.hdr)
     if memo is not None:
         memo[key] = (result, model, truth, local)  # the images stay alive, so their ids stay theirs
     return result
