@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shadecheck.scenes.conventions import PROFILES
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import PinholeCamera
@@ -135,7 +136,7 @@ def probe() -> tuple[bool, str]:
 def stated_conventions(scene: Scene) -> dict:
     """The pipeline conventions of this engine's images of ``scene`` (what it is judged by)."""
     conv = scene.raster.to_dict()
-    conv.update(interpolation="perspective", clamp="vertex", flat="provoking", highlight="blinn-phong")
+    conv.update(interpolation="perspective", **PROFILES["opengl-fixed-function"].conventions)
     if any(isinstance(l, AreaLight) for l in scene.lights):
         conv["area_sampling"] = "fixed"
     return conv

@@ -14,17 +14,12 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from shadecheck.scenes.conventions import CONVENTIONS
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.model import (
-    AREA_SAMPLINGS,
     ATTENUATION_DISTANCES,
-    HIGHLIGHTS,
     DEPTH_CUE_MODES,
-    FLAT_RULES,
-    INTERPOLATIONS,
     SPECULAR_MODELS,
-    VERTEX_CLAMPS,
-    VIEWERS,
     AreaLight,
     Camera,
     DepthCue,
@@ -374,15 +369,9 @@ def _depth_cue(r: _Reader, doc: Any) -> DepthCue | None:
 
 
 def _raster(r: _Reader, doc: Any) -> RasterConventions:
-    t = r.table(doc, "raster", {"interpolation", "clamp", "viewer", "flat", "area_sampling", "highlight"})
-    return RasterConventions(
-        interpolation=r.choice(t.get("interpolation", "perspective"), "raster.interpolation", INTERPOLATIONS),
-        clamp=r.choice(t.get("clamp", "none"), "raster.clamp", VERTEX_CLAMPS),
-        viewer=r.choice(t.get("viewer", "local"), "raster.viewer", VIEWERS),
-        flat=r.choice(t.get("flat", "centroid"), "raster.flat", FLAT_RULES),
-        area_sampling=r.choice(t.get("area_sampling", "stratified"), "raster.area_sampling", AREA_SAMPLINGS),
-        highlight=r.choice(t.get("highlight", "scene"), "raster.highlight", HIGHLIGHTS),
-    )
+    t = r.table(doc, "raster", set(CONVENTIONS))
+    return RasterConventions(**{name: r.choice(t.get(name, c.default), f"raster.{name}", c.choices)
+                                for name, c in CONVENTIONS.items()})
 
 
 def _render(r: _Reader, doc: Any) -> RenderSettings:

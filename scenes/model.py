@@ -11,6 +11,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
+from shadecheck.scenes.conventions import CONVENTIONS, SPECULAR_MODELS
+
 Vec3 = tuple[float, float, float]
 
 
@@ -26,7 +28,6 @@ class Camera:
     height: int = 240
 
 
-SPECULAR_MODELS = ("phong", "blinn-phong")
 ATTENUATION_DISTANCES = ("light", "viewer")
 
 
@@ -138,12 +139,14 @@ class DepthCue:
     density: float = 1.0
 
 
-INTERPOLATIONS = ("perspective", "screen")
-VERTEX_CLAMPS = ("none", "vertex")
-VIEWERS = ("local", "infinite")
-FLAT_RULES = ("centroid", "provoking")
-AREA_SAMPLINGS = ("stratified", "fixed")
-HIGHLIGHTS = ("scene",) + SPECULAR_MODELS
+# The values of each convention, as the registry (scenes.conventions) spells them.
+INTERPOLATIONS = CONVENTIONS["interpolation"].choices
+VERTEX_CLAMPS = CONVENTIONS["clamp"].choices
+VIEWERS = CONVENTIONS["viewer"].choices
+FLAT_RULES = CONVENTIONS["flat"].choices
+AREA_SAMPLINGS = CONVENTIONS["area_sampling"].choices
+HIGHLIGHTS = CONVENTIONS["highlight"].choices
+
 
 @dataclass(frozen=True)
 class RasterConventions:
@@ -162,16 +165,16 @@ class RasterConventions:
     model the pipeline computes for every material (OpenGL's fixed function: ``blinn-phong``).
     """
 
-    interpolation: str = "perspective"
-    clamp: str = "none"
-    viewer: str = "local"
-    flat: str = "centroid"
-    area_sampling: str = "stratified"
-    highlight: str = "scene"
+    interpolation: str = CONVENTIONS["interpolation"].default
+    clamp: str = CONVENTIONS["clamp"].default
+    viewer: str = CONVENTIONS["viewer"].default
+    flat: str = CONVENTIONS["flat"].default
+    area_sampling: str = CONVENTIONS["area_sampling"].default
+    highlight: str = CONVENTIONS["highlight"].default
 
     def to_dict(self) -> dict:
-        return {"interpolation": self.interpolation, "clamp": self.clamp, "viewer": self.viewer, "flat": self.flat,
-                "area_sampling": self.area_sampling, "highlight": self.highlight}
+        """Every convention's value, keyed by its ``[raster]`` name (the registry's order)."""
+        return {name: getattr(self, name) for name in CONVENTIONS}
 
     @property
     def is_default(self) -> bool:

@@ -37,26 +37,18 @@ def add_scene_overrides(p) -> None:
 
 def add_convention_options(p) -> None:
     """The pipeline conventions of the rasterizer under test, over the scene's ``[raster]`` table."""
-    from shadecheck.scenes.model import AREA_SAMPLINGS, FLAT_RULES, HIGHLIGHTS, INTERPOLATIONS, VERTEX_CLAMPS, VIEWERS
+    from shadecheck.scenes.conventions import CONVENTIONS
 
     g = p.add_argument_group("pipeline conventions (over the scene's [raster] table)")
-    g.add_argument("--interpolation", choices=INTERPOLATIONS,
-                   help="perspective-correct (GPUs) or screen (linear in the image plane, scanline)")
-    g.add_argument("--clamp", choices=VERTEX_CLAMPS, help="vertex: colours clamped to [0, 1] before interpolation")
-    g.add_argument("--viewer", choices=VIEWERS, help="local (V toward the eye) or infinite (V = -forward)")
-    g.add_argument("--flat", choices=FLAT_RULES, help="flat shading at the centroid or the provoking (last) vertex")
-    g.add_argument("--area-sampling", choices=AREA_SAMPLINGS,
-                   help="area lights: stratified per shaded point, or fixed (the same lattice points everywhere)")
-    g.add_argument("--highlight", choices=HIGHLIGHTS,
-                   help="the highlight the pipeline computes: the scene's per material, or one for all")
+    for c in CONVENTIONS.values():
+        g.add_argument(c.option, dest=c.name, choices=c.choices, help=c.help)
 
 
 def convention_overrides(args) -> dict:
     """The pipeline-convention options that were given: ``{"interpolation": "screen", ...}``."""
+    from shadecheck.scenes.conventions import CONVENTIONS
+
     return {k: getattr(args, k) for k in CONVENTIONS if getattr(args, k, None) is not None}
-
-
-CONVENTIONS = ("interpolation", "clamp", "viewer", "flat", "area_sampling", "highlight")
 
 
 def scene_overrides(args) -> dict:
