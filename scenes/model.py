@@ -171,6 +171,15 @@ class RasterConventions:
     flat: str = CONVENTIONS["flat"].default
     area_sampling: str = CONVENTIONS["area_sampling"].default
     highlight: str = CONVENTIONS["highlight"].default
+    specular: str = CONVENTIONS["specular"].default
+    specular_cosine: str = CONVENTIONS["specular_cosine"].default
+    specular_normalization: str = CONVENTIONS["specular_normalization"].default
+    fresnel: str = CONVENTIONS["fresnel"].default
+    diffuse: str = CONVENTIONS["diffuse"].default
+    ambient: str = CONVENTIONS["ambient"].default
+    falloff: str = CONVENTIONS["falloff"].default
+    depth_cue_curve: str = CONVENTIONS["depth_cue_curve"].default
+    depth_cue_distance: str = CONVENTIONS["depth_cue_distance"].default
 
     def to_dict(self) -> dict:
         """Every convention's value, keyed by its ``[raster]`` name (the registry's order)."""
