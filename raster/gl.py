@@ -37,7 +37,8 @@ from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.settings import render_settings
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT
-from shadecheck.shading.engine import SHADING_MODES, EngineUnavailable
+from shadecheck.scenes.conventions import SHADING_MODES
+from shadecheck.shading.engine import EngineUnavailable
 
 from shadecheck.raster.conventions import convention_notes
 from shadecheck.raster.gl_context import (GL_DEPTH_COMPONENT32F, GL_LOWER_LEFT, GL_RENDERBUFFER, GL_ZERO_TO_ONE,

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.camera import PinholeCamera
@@ -53,7 +54,6 @@ from shadecheck.raster.coverage import fragments, setup_triangles
 from shadecheck.raster.interpolation import RaySetup, dot_ray, toward_viewer
 from shadecheck.raster.zbuffer import DepthBuffer, depth_planes
 
-SHADING_MODES = ("flat", "gouraud", "phong")
 # The near plane, as a fraction of the scene's extent: far closer than any surface the ray
 # tracer's pixel-centre rays could hit in a real scene, yet it keeps 1/depth finite.
 NEAR_FRACTION = 1e-6

@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from shadecheck.scenes.conventions import SHADING_MODES as MODES
 from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import RasterConventions
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.shade import Shader, SurfacePoints
 
-MODES = ("flat", "gouraud", "phong")
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The pipeline conventions and profiles, as data: what every key of a scene's ``[raster]`` table means.
+"""The names every layer shares, as data: shading modes, area estimators, pipeline conventions, profiles.
 
 Real rasterizers compute the illumination equation each by its own documented rules (OpenGL's
 fixed function clamps vertex colours and uses Blinn-Phong; three.js divides diffuse by π …).
@@ -14,6 +14,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping
 
+# The shading modes a rasterizer is judged in (the lecture's three), and the default one.
+SHADING_MODES = ("flat", "gouraud", "phong")
+DEFAULT_SHADING = "phong"
+# The area-light estimators of ``[render] area_estimator``.
+AREA_ESTIMATORS = ("sampled", "analytic")
 # The highlight models a material can name (its ``specular_model``).
 SPECULAR_MODELS = ("phong", "blinn-phong")
 

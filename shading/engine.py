@@ -1,12 +1,11 @@
-"""What every engine shares: its shading modes and how it says it cannot run here.
+"""How an engine says it cannot run here (every layer's engines raise it).
 
 An engine is a function ``(scene, *, shading, local_only, threads, progress) -> RenderResult``;
-the registry that names them is :mod:`shadecheck.validation.engines`.
+the registry that names them is :mod:`shadecheck.validation.engines`, the shading modes are
+:data:`shadecheck.scenes.conventions.SHADING_MODES`.
 """
 
 from __future__ import annotations
-
-SHADING_MODES = ("flat", "gouraud", "phong")
 
 
 class EngineUnavailable(RuntimeError):

@@ -142,9 +142,12 @@ def test_all_computes_every_flip_in_hdr_where_the_reference_is_hdr_and_none_comp
 
 @pytest.mark.parametrize("command", [["validate", "spheres", "--no-report"], ["compare", "x.exr", "spheres"]])
 def test_an_unknown_flip_policy_is_one_line(tmp_path, capsys, command):
-    code = main([*command, "--flip", "sometimes", "--store", str(tmp_path)])
+    # The choices come from the registry (validation.engines.FLIP_POLICIES), through argparse.
+    with pytest.raises(SystemExit) as exit_info:
+        main([*command, "--flip", "sometimes", "--store", str(tmp_path)])
     err = capsys.readouterr().err
-    assert code == 2 and err == "shadecheck: --flip: expected one of auto, all, none, got 'sometimes'\n"
+    assert exit_info.value.code == 2 and err.count("\n") == 1
+    assert "--flip: invalid choice: 'sometimes' (choose from 'auto', 'all', 'none')" in err
 
 
 def test_a_second_run_reuses_the_stored_flips(tmp_path, counted_flips):

@@ -11,12 +11,12 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from shadecheck.scenes.model import Scene
-from shadecheck.shading.engine import SHADING_MODES
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.result import RenderResult
 from shadecheck.validation.comparison.compare import ComparisonResult
-from shadecheck.validation.suite.runner import DEFAULT_ENGINES, TaskResult
+from shadecheck.validation.engines import DEFAULT_ENGINES, DEFAULT_STORE, check_flip
+from shadecheck.validation.suite.runner import TaskResult
 
-DEFAULT_STORE = "references"
 
 
 def load_scene(source: str | Path | Scene, **overrides) -> Scene:
@@ -45,8 +45,8 @@ def load_scene(source: str | Path | Scene, **overrides) -> Scene:
 
 
 def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str | None = None,
-           local_only: bool = False, threads: int | None = None, progress: Callable[[int], None] | None = None,
-           **options) -> RenderResult:
+           local_only: bool = False, threads: int | None = None,
+           progress: Callable[[int], None] | None = None) -> RenderResult:
     """Render ``scene`` with an engine of :func:`shadecheck.engine_names` (default the ray tracer).
 
     Parameters
@@ -59,8 +59,6 @@ def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str 
         Render threads (default: every core); the pixels do not depend on it.
     progress : callable, optional
         ``progress(pixels)`` as pixels finish.
-    **options
-        Engine options (pipeline conventions), passed to engines that take them.
 
     Raises
     ------
@@ -74,7 +72,7 @@ def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str 
     if shading is not None and shading not in SHADING_MODES:
         raise ValueError(f"shading: expected one of {', '.join(SHADING_MODES)}, got {shading!r}")
     return render_with(engine, load_scene(scene), shading=shading, local_only=local_only, threads=threads,
-                       progress=progress, **options)
+                       progress=progress)
 
 
 IMAGE_SUFFIXES = (".exr", ".png", ".jpg", ".jpeg", ".tif", ".tiff")
@@ -141,11 +139,10 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
     """
     from shadecheck.validation.comparison.compare import as_inputs
     from shadecheck.validation.comparison.compare import compare as compare_images
-    from shadecheck.validation.suite.judge import FLIP_POLICIES, FLIP_SETTINGS, Judgement
+    from shadecheck.validation.suite.judge import FLIP_SETTINGS, Judgement
     from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
 
-    if flip not in FLIP_POLICIES:
-        raise ValueError(f"flip must be one of {', '.join(FLIP_POLICIES)}, got {flip!r}")
+    check_flip(flip)
 
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")
@@ -239,7 +236,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     """
     from shadecheck.scenes.loader import builtin_names
     from shadecheck.validation.comparison.tolerances import check_tables
-    from shadecheck.validation.engines import engine_names
+    from shadecheck.validation.engines import Engine, engine_names, register
     from shadecheck.validation.parallel.distributed import run_tasks
     from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
 
@@ -247,17 +244,17 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
 
     start = time.perf_counter()
     engines, shadings = list(engines), list(shadings)
-    external = tuple(ExternalEngine(*parse_external(f"{n}={c}"), external_timeout or DEFAULT_TIMEOUT)
-                     for n, c in (externals or {}).items())
+    # External programs are engines like any other: one record each, registered here and, through
+    # the suite options, in every worker.
+    external = tuple(register(Engine(name, ExternalEngine(name, command, external_timeout or DEFAULT_TIMEOUT),
+                                     origin="external program"))
+                     for name, command in (parse_external(f"{n}={c}") for n, c in (externals or {}).items()))
     engines += [e.name for e in external if e.name not in engines]
-    known = engine_names() + [e.name for e in external]
+    known = engine_names()
     for e in engines:
         if e not in known:
             raise ValueError(f"unknown engine {e!r} (expected one of: {', '.join(known)})")
-    from shadecheck.validation.suite.judge import FLIP_POLICIES
-
-    if flip not in FLIP_POLICIES:
-        raise ValueError(f"unknown FLIP policy {flip!r} (expected one of: {', '.join(FLIP_POLICIES)})")
+    check_flip(flip)
     for s in shadings:
         if s not in SHADING_MODES:
             raise ValueError(f"unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
@@ -273,7 +270,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
             log(line)
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
-    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, externals=external, flip=flip)
+    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip)
     frame_tasks = []
     if turntable:
         from shadecheck.validation.suite.turntable import turntable_tasks

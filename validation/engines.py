@@ -1,48 +1,120 @@
-"""The engine registry: every renderer is chosen by name, in one place.
+"""The engine registry: every renderer is one typed :class:`Engine` record, chosen by name, in one place.
 
-An engine is a function ``(scene, *, shading, local_only, threads, progress) -> RenderResult``.
-The built-in ones are named here as ``"module:function"`` strings and imported only when
-first used, so listing engines costs no import and the registry depends on no engine. Other
-packages add engines through the ``shadecheck.engines`` entry-point group
-(``name = "package.module:function"``); an engine that cannot be imported, or that this
-machine cannot run, raises :class:`EngineUnavailable` with the reason when it is used —
+An engine's render function is ``(scene, *, shading, local_only, threads, progress) -> RenderResult``.
+The built-in ones are named here as ``"module:function"`` strings and imported only when first
+used, so listing engines costs no import and the registry depends on no engine (the CLI starts
+without numpy). Other packages add engines through the ``shadecheck.engines`` entry-point group
+(``name = "package.module:function"``, or an object that is an :class:`Engine`); ``validate
+--external`` programs register through the same record. An engine that cannot be imported, or
+that this machine cannot run, raises :class:`EngineUnavailable` with the reason when it is used —
 it never breaks the other engines.
 """
 
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Callable
 
+from shadecheck.scenes.conventions import CONVENTIONS, DEFAULT_SHADING, SHADING_MODES
 from shadecheck.scenes.model import Scene
-from shadecheck.shading.engine import SHADING_MODES, EngineUnavailable
+from shadecheck.shading.engine import EngineUnavailable
 
 if TYPE_CHECKING:  # listing engines must not import numpy: the CLI's start-up stays short
     from shadecheck.shading.result import RenderResult
 
-__all__ = ["ENGINES", "SHADING_MODES", "EngineUnavailable", "register", "engine_names", "resolve", "render_with"]
+__all__ = ["Engine", "ENGINES", "SHADING_MODES", "DEFAULT_ENGINES", "DEFAULT_STORE", "EngineUnavailable",
+           "FLIP_POLICIES", "check_flip", "register", "engine_names", "engine", "engine_modes", "resolve", "render_with", "optional_modules"]
 
 ENTRY_POINT_GROUP = "shadecheck.engines"
+# The reference store's folder when none is given (validate, compare, references, the API).
+DEFAULT_STORE = "references"
+# Which comparisons compute FLIP (validation.suite.judge.FLIP_SETTINGS says what each computes).
+FLIP_POLICIES = ("auto", "all", "none")
+
+_ALL_CONVENTIONS = tuple(CONVENTIONS)
+# Modules whose absence means "this part is not installed here", for every engine.
+_GL_MODULES = ("shadecheck.raster.gl_context", "moderngl", "glcontext")
+
+
+@dataclass(frozen=True)
+class Engine:
+    """One renderer, as the suite, the CLI and ``shadecheck doctor`` see it.
+
+    Attributes
+    ----------
+    name : str
+    target : str or callable
+        The render function, or its ``"module:function"`` import path (resolved on first use).
+    modes : tuple of str
+        Its shading modes; empty for a reference renderer, which has none (one task per scene).
+    default_mode : str or None
+        The mode it renders when none is asked for.
+    shadows : bool
+        Its images include cast shadows, so they are judged against the shadowed truth.
+    reference : bool
+        It renders ground truth (the ray tracer, Mitsuba), not a rasterizer under test.
+    optional_modules : tuple of str
+        Modules whose absence means "not installed here" (an unavailable row, not an error).
+    conventions : tuple of str
+        The ``[raster]`` conventions it follows as a scene asks; any other it fixes itself and
+        states in its render's settings, which is what it is judged by.
+    subpixel : str
+        Its sub-pixel precision: ``"exact"`` (arithmetic in float; the ``subpixel_bits`` convention
+        when set) or ``"context"`` (read from its GL context at render time and stated there).
+    origin : str
+        ``"built-in"``, ``"plugin DIST"``, ``"external program"`` or ``"registered"``.
+    """
+
+    name: str
+    target: str | Callable[..., "RenderResult"]
+    modes: tuple[str, ...] = SHADING_MODES
+    default_mode: str | None = DEFAULT_SHADING
+    shadows: bool = False
+    reference: bool = False
+    optional_modules: tuple[str, ...] = ()
+    conventions: tuple[str, ...] = _ALL_CONVENTIONS
+    subpixel: str = "exact"
+    origin: str = "registered"
+
+    @property
+    def target_name(self) -> str:
+        """Where its render function lives, for messages and ``doctor``."""
+        t = self.target
+        return t if isinstance(t, str) else f"{getattr(t, '__module__', '?')}.{getattr(t, '__qualname__', repr(t))}"
+
+
+_BUILT_IN = (
+    Engine("raytrace", "shadecheck.raytrace.engine:raytrace", modes=(), default_mode=None, shadows=True,
+           reference=True, origin="built-in"),
+    Engine("raster", "shadecheck.raster.engines:software", optional_modules=("shadecheck.raster.software",),
+           origin="built-in"),
+    Engine("gl", "shadecheck.raster.engines:gl", optional_modules=("shadecheck.raster.gl",) + _GL_MODULES,
+           subpixel="context", origin="built-in"),
+    Engine("opengl", "shadecheck.raster.engines:opengl", modes=("flat", "gouraud"), default_mode="gouraud",
+           optional_modules=("shadecheck.raster.fixed_function", "OpenGL") + _GL_MODULES,
+           conventions=("viewer", "area_sampling"), subpixel="context", origin="built-in"),
+    Engine("mitsuba", "shadecheck.validation.groundtruth.mitsuba_engine:mitsuba", modes=(), default_mode=None,
+           shadows=True, reference=True, conventions=(),
+           optional_modules=("mitsuba", "drjit", "shadecheck.validation.groundtruth.mitsuba_engine",
+                             "shadecheck.validation.groundtruth.crosscheck"), origin="built-in"),
+)
+
 # The engines under test when none are named (validate, the pytest plugin).
 DEFAULT_ENGINES = ("raster", "gl")
 
-# name → engine function, or its "module:function" import path (resolved on first use).
-ENGINES: dict[str, Callable[..., RenderResult] | str] = {
-    "raytrace": "shadecheck.raytrace.engine:raytrace",
-    "raster": "shadecheck.raster.engines:software",
-    "gl": "shadecheck.raster.engines:gl",
-    "opengl": "shadecheck.raster.engines:opengl",
-    "mitsuba": "shadecheck.validation.groundtruth.mitsuba_engine:mitsuba",
-}
-# Where each engine came from ("built-in" or the distribution that provides the plugin).
-ORIGINS: dict[str, str] = {name: "built-in" for name in ENGINES}
+# name → its record. A test may put a bare function or "module:function" here (monkeypatch):
+# :func:`engine` then keeps the name's record and swaps its target.
+ENGINES: dict[str, Engine | Callable | str] = {e.name: e for e in _BUILT_IN}
 _plugins_loaded = False
 
 
-def register(name: str, engine: Callable[..., RenderResult] | str, origin: str = "registered") -> None:
-    """Add (or replace) the engine ``name``: a function or a ``"module:function"`` path."""
-    ENGINES[name] = engine
-    ORIGINS[name] = origin
+def register(record: Engine | str, target: Callable | str | None = None, origin: str = "registered") -> Engine:
+    """Add (or replace) an engine: an :class:`Engine`, or a name and its function / import path."""
+    if not isinstance(record, Engine):
+        record = Engine(record, target, origin=origin)
+    ENGINES[record.name] = record
+    return record
 
 
 def _load_plugins() -> None:
@@ -57,8 +129,7 @@ def _load_plugins() -> None:
         if ep.name in ENGINES:
             continue
         dist = getattr(ep, "dist", None)
-        ENGINES[ep.name] = ep.value
-        ORIGINS[ep.name] = f"plugin {dist.name}" if dist is not None else "plugin"
+        ENGINES[ep.name] = Engine(ep.name, ep.value, origin=f"plugin {dist.name}" if dist is not None else "plugin")
 
 
 def engine_names() -> list[str]:
@@ -67,8 +138,40 @@ def engine_names() -> list[str]:
     return list(ENGINES)
 
 
+def engine(name: str) -> Engine:
+    """The record of ``name``.
+
+    Raises
+    ------
+    KeyError
+        Unknown engine name (the message lists the known ones).
+    """
+    _load_plugins()
+    if name not in ENGINES:
+        raise KeyError(f"unknown engine {name!r} (expected one of: {', '.join(ENGINES)})")
+    value = ENGINES[name]
+    if isinstance(value, Engine):
+        return value
+    base = next((e for e in _BUILT_IN if e.name == name), None)
+    return replace(base, target=value) if base is not None else Engine(name, value)
+
+
+def engine_modes(name: str) -> tuple[str, ...]:
+    """The shading modes of ``name``; empty for a reference renderer, or for an unknown name
+    (which then fails, with the list of known engines, where it is rendered)."""
+    try:
+        return engine(name).modes
+    except KeyError:
+        return SHADING_MODES
+
+
+def optional_modules() -> frozenset[str]:
+    """Every module whose absence makes some engine unavailable rather than broken."""
+    return frozenset(m for name in engine_names() for m in engine(name).optional_modules)
+
+
 def resolve(name: str) -> Callable[..., RenderResult]:
-    """The engine function of ``name``, importing it if needed.
+    """The render function of ``name``, importing it if needed.
 
     Raises
     ------
@@ -77,30 +180,35 @@ def resolve(name: str) -> Callable[..., RenderResult]:
     EngineUnavailable
         Its module cannot be imported here (the reason names the module and the error).
     """
-    _load_plugins()
-    if name not in ENGINES:
-        raise KeyError(f"unknown engine {name!r} (expected one of: {', '.join(ENGINES)})")
-    engine = ENGINES[name]
-    if isinstance(engine, str):
-        module, _, attr = engine.partition(":")
+    record = engine(name)
+    target = record.target
+    if isinstance(target, str):
+        module, _, attr = target.partition(":")
         try:
-            engine = getattr(importlib.import_module(module), attr) if attr else importlib.import_module(module)
+            target = getattr(importlib.import_module(module), attr) if attr else importlib.import_module(module)
         except ModuleNotFoundError as exc:
-            raise EngineUnavailable(f"module {exc.name} is not installed here ({ORIGINS.get(name, 'engine')} "
-                                    f"{engine})") from None
+            raise EngineUnavailable(f"module {exc.name} is not installed here ({record.origin} {record.target})") from None
         except Exception as exc:  # a plugin's own import error must not break the other engines
-            raise EngineUnavailable(f"{ORIGINS.get(name, 'engine')} {engine} cannot be imported: "
+            raise EngineUnavailable(f"{record.origin} {record.target} cannot be imported: "
                                     f"{type(exc).__name__}: {exc}") from None
-        if not callable(engine):
-            raise EngineUnavailable(f"{ORIGINS.get(name, 'engine')} {ENGINES[name]} is not a function")
-    return engine
+        if isinstance(target, Engine):  # a plugin may export a whole record
+            register(replace(target, name=name, origin=record.origin))
+            return resolve(name)
+        if not callable(target):
+            raise EngineUnavailable(f"{record.origin} {record.target} is not a function")
+    return target
 
 
-def render_with(engine: str, scene: Scene, *, shading: str | None = None, local_only: bool = False,
-                threads: int | None = None, progress=None, **options) -> RenderResult:
-    """Render ``scene`` with the named engine.
+def check_flip(flip: str) -> str:
+    """``flip`` if it names a FLIP policy; ValueError with the choices otherwise."""
+    if flip not in FLIP_POLICIES:
+        raise ValueError(f"unknown FLIP policy {flip!r} (expected one of: {', '.join(FLIP_POLICIES)})")
+    return flip
 
-    ``options`` (pipeline conventions and the like) are passed on to engines that take them.
+
+def render_with(name: str, scene: Scene, *, shading: str | None = None, local_only: bool = False,
+                threads: int | None = None, progress=None) -> RenderResult:
+    """Render ``scene`` with the named engine (its default mode when ``shading`` is None).
 
     Raises
     ------
@@ -109,5 +217,5 @@ def render_with(engine: str, scene: Scene, *, shading: str | None = None, local_
     EngineUnavailable
         The engine cannot run on this machine.
     """
-    fn = resolve(engine)
-    return fn(scene, shading=shading, local_only=local_only, threads=threads, progress=progress, **options)
+    fn = resolve(name)
+    return fn(scene, shading=shading, local_only=local_only, threads=threads, progress=progress)

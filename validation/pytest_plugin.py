@@ -29,6 +29,8 @@ from pathlib import Path
 
 import pytest
 
+from shadecheck.validation.engines import DEFAULT_STORE
+
 MARKER = "shadecheck"
 TOLERANCE_KEYS = ("fail", "failpercent", "hardfail", "flip", "nonnegative")
 
@@ -86,7 +88,7 @@ class _Session:
             if configured:
                 self._store, self.store_origin = Path(configured), "--shadecheck-store"
             elif self.baseline_dir is not None:
-                self._store, self.store_origin = self.baseline_dir / "references", "the baseline folder"
+                self._store, self.store_origin = self.baseline_dir / DEFAULT_STORE, "the baseline folder"
             elif getattr(self.config, "cache", None) is not None:
                 self._store, self.store_origin = Path(self.config.cache.mkdir("shadecheck-references")), "pytest's cache"
             else:

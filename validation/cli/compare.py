@@ -13,8 +13,9 @@ from shadecheck.validation.cli.commands import COMMANDS
 
 
 def register(sub) -> None:
-    from shadecheck.shading.engine import SHADING_MODES
+    from shadecheck.scenes.conventions import SHADING_MODES
     from shadecheck.validation.cli.options import add_flip_option, add_scene_overrides
+    from shadecheck.validation.engines import DEFAULT_STORE
 
     p = sub.add_parser(
         "compare", help=COMMANDS["compare"],
@@ -31,7 +32,7 @@ def register(sub) -> None:
     p.add_argument("--edge-tolerance", type=float, metavar="PX",
                    help="the renderer's sub-pixel precision: pixel centres this close to an edge are not judged "
                         "(default 1/256 pixel, or the image's own header)")
-    p.add_argument("--store", default="references", metavar="DIR", help="reference store (default ./references)")
+    p.add_argument("--store", default=DEFAULT_STORE, metavar="DIR", help=f"reference store (default ./{DEFAULT_STORE})")
     p.add_argument("--update", action="store_true", help="rewrite stale references in the store")
     p.add_argument("--report", metavar="DIR", help="also write an HTML report (index.html, summary.json)")
     add_flip_option(p)
@@ -51,10 +52,6 @@ def run(args) -> int:
     if args.edge_tolerance is not None and not args.edge_tolerance >= 0:
         raise UsageError(f"--edge-tolerance: expected a number of pixels ≥ 0, got {args.edge_tolerance}")
     from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
-    from shadecheck.validation.suite.judge import FLIP_POLICIES
-
-    if args.flip not in FLIP_POLICIES:
-        raise UsageError(f"--flip: expected one of {', '.join(FLIP_POLICIES)}, got {args.flip!r}")
 
     scene = scene_from_args(args)
     try:

@@ -44,16 +44,21 @@ CHECKS: dict[str, Callable[[], tuple[bool, str]]] = {
 
 def engine_checks() -> dict[str, dict]:
     """Every engine of the registry (built-in and ``shadecheck.engines`` plugins) and whether it imports."""
-    from shadecheck.validation.engines import ORIGINS, EngineUnavailable, engine_names, resolve
+    from shadecheck.validation.engines import EngineUnavailable, engine, engine_names, resolve
 
     out = {}
     for name in engine_names():
+        record = engine(name)
         try:
             fn = resolve(name)
-            ok, detail = True, f"{ORIGINS.get(name, '?')}: {getattr(fn, '__module__', '?')}.{getattr(fn, '__name__', '?')}"
+            ok, detail = True, f"{record.origin}: {getattr(fn, '__module__', '?')}.{getattr(fn, '__name__', '?')}"
         except EngineUnavailable as exc:
-            ok, detail = False, f"{ORIGINS.get(name, '?')}: {exc}"
-        out[name] = {"ok": ok, "detail": detail}
+            ok, detail = False, f"{record.origin}: {exc}"
+        modes = ", ".join(record.modes) if record.modes else "a reference, no shading modes"
+        out[name] = {"ok": ok, "detail": detail, "modes": list(record.modes), "reference": record.reference,
+                     "conventions": list(record.conventions), "subpixel": record.subpixel,
+                     "summary": f"modes: {modes}; follows {len(record.conventions)} conventions; "
+                                f"sub-pixel precision: {record.subpixel}"}
     return out
 
 

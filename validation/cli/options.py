@@ -87,7 +87,9 @@ def add_parallel_options(parser: argparse.ArgumentParser) -> None:
 
 def add_flip_option(parser: argparse.ArgumentParser) -> None:
     """``--flip auto|all|none``: which comparisons compute FLIP (checked by the API, one line if wrong)."""
-    parser.add_argument("--flip", default="auto", metavar="WHICH",
+    from shadecheck.validation.engines import FLIP_POLICIES
+
+    parser.add_argument("--flip", default="auto", choices=FLIP_POLICIES,
                         help="which comparisons compute FLIP: auto (default: the approximation's beauty and any "
                              "failing verdict), all (also passing verdicts and every term), none")
 

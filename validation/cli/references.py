@@ -17,13 +17,14 @@ import time
 
 from typing import TYPE_CHECKING
 
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.validation.cli.commands import COMMANDS
+from shadecheck.validation.engines import DEFAULT_STORE
 
 if TYPE_CHECKING:
     from shadecheck.scenes.model import Scene
     from shadecheck.validation.parallel.references import ReferenceRow
 
-DEFAULT_STORE = "references"
 
 
 def load_scenes(args) -> tuple[list[tuple[str, Scene]], list[ReferenceRow]]:
@@ -74,7 +75,7 @@ def register(sub) -> None:
     p.add_argument("--store", default=DEFAULT_STORE, metavar="DIR",
                    help=f"reference store folder (default: ./{DEFAULT_STORE})")
     p.add_argument("--update", action="store_true", help="also re-render and rewrite stale references")
-    p.add_argument("--shading", default="flat,gouraud,phong", metavar="MODES",
+    p.add_argument("--shading", default=",".join(SHADING_MODES), metavar="MODES",
                    help="comma-separated shading modes whose model references to render (default: all three), "
                         "or 'none' for the truth references only")
     add_parallel_options(p)

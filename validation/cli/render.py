@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from shadecheck.shading.engine import SHADING_MODES
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.validation.cli.commands import COMMANDS
 from shadecheck.validation.cli.options import UsageError, add_scene_overrides, positive_int, scene_from_args
 

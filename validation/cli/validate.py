@@ -12,12 +12,11 @@ import json
 import sys
 import time
 
-from shadecheck.shading.engine import SHADING_MODES as DEFAULT_SHADINGS
+from shadecheck.scenes.conventions import SHADING_MODES as DEFAULT_SHADINGS
 from shadecheck.validation.cli.commands import COMMANDS
-from shadecheck.validation.engines import DEFAULT_ENGINES
+from shadecheck.validation.engines import DEFAULT_ENGINES, DEFAULT_STORE
 
 DEFAULT_REPORT = "report"
-DEFAULT_STORE = "references"
 
 
 def _names(text: str, option: str) -> list[str]:
@@ -81,7 +80,8 @@ def _check_inputs(args):
     from shadecheck.scenes.loader import builtin_names
     from shadecheck.validation.cli.options import UsageError, load_overridden, scene_overrides
     from shadecheck.validation.comparison.tolerances import check_tables
-    from shadecheck.validation.engines import SHADING_MODES, engine_names
+    from shadecheck.scenes.conventions import SHADING_MODES
+    from shadecheck.validation.engines import engine_names
 
     from shadecheck.validation.interop.external import parse_external
 
@@ -94,10 +94,6 @@ def _check_inputs(args):
         externals[name] = command
     if args.external_timeout is not None and not args.external_timeout > 0:
         raise UsageError(f"--external-timeout: expected seconds > 0, got {args.external_timeout:g}")
-    from shadecheck.validation.suite.judge import FLIP_POLICIES
-
-    if args.flip not in FLIP_POLICIES:
-        raise UsageError(f"--flip: expected one of {', '.join(FLIP_POLICIES)}, got {args.flip!r}")
     if args.engines is not None:
         engines = _names(args.engines, "--engines")
     else:  # a user who brings programs validates those

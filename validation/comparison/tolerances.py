@@ -34,7 +34,7 @@ from typing import Mapping
 from shadecheck.scenes.errors import SceneError
 
 FIELDS = ("fail", "failpercent", "hardfail", "flip", "nonnegative")
-MODES = ("flat", "gouraud", "phong")
+from shadecheck.scenes.conventions import SHADING_MODES as MODES
 
 
 @dataclass(frozen=True)

@@ -150,13 +150,14 @@ def suite_job(task, options, run_id: str):
 
 def _reference_variants(scene, tasks: set[tuple[str, str | None]]) -> list[str]:
     """The references the suite's tasks (engine, shading) will ask for (:func:`judge.reference_variants`)."""
+    from shadecheck.scenes.conventions import DEFAULT_SHADING
+    from shadecheck.validation.engines import engine_modes
     from shadecheck.validation.suite.judge import reference_variants
-    from shadecheck.validation.suite.runner import UNSHADED_ENGINES
 
     wanted = set()
-    for engine, shading in tasks:
+    for name, shading in tasks:
         # Ray tracers under test cast shadows where lights do; rasterizers are judged by their mode.
-        mode = None if engine in UNSHADED_ENGINES else (shading or "phong")
+        mode = (shading or DEFAULT_SHADING) if engine_modes(name) else None
         wanted |= set(reference_variants(scene, mode, casts_shadows=True).values())
     from shadecheck.validation.suite.store import VARIANTS
 

@@ -22,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.scenes.loader import load_scene, loads_scene
 from shadecheck.scenes.model import Scene
 
@@ -603,7 +604,7 @@ def to_dict(rows: list[Row], quick: bool) -> dict:
 
 
 def bench_workers(quick: bool = False, *, scenes: list[str] | None = None,
-                  engines: tuple[str, ...] = ("raster",), shadings: tuple[str, ...] = ("flat", "gouraud", "phong"),
+                  engines: tuple[str, ...] = ("raster",), shadings: tuple[str, ...] = SHADING_MODES,
                   overrides: dict | None = None, workers: tuple[int, int] = (1, 2), repeats: int | None = None,
                   target: float = 1.7) -> dict:
     """The ``shadecheck bench`` row: validation-suite wall time on 1 vs 2 local worker processes.

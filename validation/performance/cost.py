@@ -323,7 +323,8 @@ def _tessellation(sw: _Sweep, scene: Scene, quick: bool, rasterizers: list[str])
 
 
 def _shading(sw: _Sweep, scene: Scene, rasterizers: list[str]) -> None:
-    from shadecheck.validation.engines import SHADING_MODES, render_with
+    from shadecheck.scenes.conventions import SHADING_MODES
+    from shadecheck.validation.engines import render_with
 
     if not rasterizers:
         return

@@ -36,14 +36,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from shadecheck.scenes.conventions import DEFAULT_SHADING, SHADING_MODES as MODES
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.validation.comparison.compare import ComparisonResult, as_inputs, compare
 from shadecheck.validation.comparison.tolerances import INFORMATION, budget_for
+from shadecheck.validation.engines import check_flip, engine_modes, engine_names
 
 # A pipeline that states no precision is assumed to snap vertices to 1/256 pixel (8 sub-pixel
 # bits, what GPUs commonly have): centres closer than that to an edge may show either triangle.
 EDGE_TOLERANCE_PX = 2.0 ** -8
-MODES = ("flat", "gouraud", "phong")
 
 
 class FlipSettings(NamedTuple):
@@ -60,7 +61,6 @@ class FlipSettings(NamedTuple):
 FLIP_SETTINGS = {"auto": FlipSettings("failing", False, True, False, False),
                  "all": FlipSettings(True, True, True, True, True),
                  "none": FlipSettings(False, False, False, False, False)}
-FLIP_POLICIES = tuple(FLIP_SETTINGS)
 
 
 def plan_casts_shadows(plan: dict | None) -> bool:
@@ -73,9 +73,9 @@ def test_mode(metadata: dict, shading: str | None) -> str | None:
     if shading is not None:
         return shading
     settings = metadata.get("settings") or {}
-    if metadata.get("engine") in ("raytrace", "mitsuba") and "shading" not in settings:
+    if "shading" not in settings and metadata.get("engine") in engine_names() and not engine_modes(metadata["engine"]):
         return None
-    return settings.get("shading") or "phong"
+    return settings.get("shading") or DEFAULT_SHADING
 
 
 def reference_variants(scene, mode: str | None, casts_shadows: bool) -> dict[str, str]:
@@ -147,8 +147,7 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     flip_cache : FlipCache, optional, FLIP results kept by content
     approximations : dict, optional, approximation lines already computed (shared between calls)
     """
-    if flip not in FLIP_POLICIES:
-        raise ValueError(f"flip must be one of {', '.join(FLIP_POLICIES)}, got {flip!r}")
+    check_flip(flip)
     settings = FLIP_SETTINGS[flip]
     inputs = as_inputs(test, "test", encoding)
     mode = test_mode(inputs.metadata, shading)

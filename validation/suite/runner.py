@@ -17,16 +17,14 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from shadecheck.shading.engine import SHADING_MODES
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.image_io import RenderImage
 
 from shadecheck.validation.comparison.compare import ComparisonResult
-from shadecheck.validation.engines import DEFAULT_ENGINES
+from shadecheck.validation.engines import DEFAULT_ENGINES, engine_modes
 from shadecheck.validation.suite.judge import judge
 from shadecheck.validation.suite.store import ReferenceRecord, ReferenceStore
 
-# Engines that have no shading modes (they are references themselves): one task each.
-UNSHADED_ENGINES = ("raytrace", "mitsuba")
 DEFAULT_SHADINGS = SHADING_MODES
 STATUSES = ("pass", "fail", "unavailable", "error")
 FLIP_FOLDER = ".flip"  # inside the reference store: FLIP results kept by content
@@ -66,7 +64,8 @@ def make_tasks(scenes, engines=DEFAULT_ENGINES, shadings=DEFAULT_SHADINGS, overr
     tasks = []
     for scene in scenes:
         for engine in engines:
-            modes = (None,) if engine in UNSHADED_ENGINES else tuple(shadings)
+            # An engine without shading modes (a reference itself) is one task per scene.
+            modes = tuple(shadings) if engine_modes(engine) else (None,)
             tasks.extend(Task(str(scene), engine, mode, over) for mode in modes)
     return tasks
 
@@ -82,7 +81,8 @@ class SuiteOptions:
     write : bool, store missing references (False: a read-only store)
     threads : int or None, render threads per task
     flip : {"auto", "all", "none"}, which comparisons compute FLIP (:mod:`.judge`)
-    externals : tuple of ExternalEngine, programs run as engines (``validate --external``), by name
+    engines : tuple of Engine, records of engines a worker's registry may lack (``validate --external``
+        programs, engines registered at run time); each worker registers them before it renders
     """
 
     store: str
@@ -90,7 +90,7 @@ class SuiteOptions:
     write: bool = True
     threads: int | None = None
     flip: str = "auto"
-    externals: tuple = ()
+    engines: tuple = ()
 
 
 @dataclass
@@ -176,18 +176,12 @@ class SuiteCache:
         return self.hits[key]
 
 
-# Modules whose absence means "this engine is not installed here", not a bug. Any other
-# ImportError (a broken import inside an engine) is an error row, so it cannot pass silently.
-OPTIONAL_MODULES = ("shadecheck.raster.software", "shadecheck.raster.gl", "shadecheck.raster.gl_context", "moderngl", "glcontext",
-                    "mitsuba", "drjit", "shadecheck.validation.groundtruth.mitsuba_engine", "shadecheck.validation.groundtruth.crosscheck")
-
-
 def _unavailable_reason(exc: BaseException, engine: str) -> str | None:
-    from shadecheck.validation.engines import EngineUnavailable
+    from shadecheck.validation.engines import EngineUnavailable, optional_modules
 
     if isinstance(exc, EngineUnavailable):
         return f"engine {engine} unavailable: {exc}"
-    if isinstance(exc, ModuleNotFoundError) and exc.name in OPTIONAL_MODULES:
+    if isinstance(exc, ModuleNotFoundError) and exc.name in optional_modules():
         return f"engine {engine} unavailable: module {exc.name} is not installed here"
     return None
 
@@ -242,7 +236,7 @@ def run_task(task: Task, options: SuiteOptions, cache: SuiteCache | None = None,
     log : callable, optional
         ``log(line)`` for what the user should see (references re-rendered, stale files).
     """
-    from shadecheck.validation.engines import render_with
+    from shadecheck.validation.engines import register, render_with
 
     cache = cache or SuiteCache()
     timings: dict[str, float] = {}
@@ -254,11 +248,9 @@ def run_task(task: Task, options: SuiteOptions, cache: SuiteCache | None = None,
     base = dict(scene_name=scene.name, description=scene.description)
     try:
         t0 = time.perf_counter()
-        external = next((e for e in options.externals if e.name == task.engine), None)
-        if external is not None:  # a program run as an engine: it travels with the options, to any worker
-            result = external(scene, shading=task.shading, threads=options.threads, progress=progress)
-        else:
-            result = render_with(task.engine, scene, shading=task.shading, threads=options.threads, progress=progress)
+        for record in options.engines:  # they travel with the options, to any worker
+            register(record)
+        result = render_with(task.engine, scene, shading=task.shading, threads=options.threads, progress=progress)
         timings["test_render"] = time.perf_counter() - t0
     except Exception as exc:
         reason = _unavailable_reason(exc, task.engine)
@@ -354,11 +346,12 @@ def _as_plain(obj) -> dict:
 def run_crosscheck(scene_arg: str, spp: int | None = None, overrides: dict | None = None) -> CrosscheckOutcome:
     """Call ``validation.groundtruth.crosscheck.crosscheck(scene, spp=...)`` if that module exists here."""
     from shadecheck.scenes.loader import load_scene
+    from shadecheck.validation.engines import optional_modules
 
     try:
         from shadecheck.validation.groundtruth.crosscheck import crosscheck
     except ModuleNotFoundError as exc:
-        if exc.name not in OPTIONAL_MODULES:
+        if exc.name not in optional_modules():
             return CrosscheckOutcome(str(scene_arg), "error", f"cross-check cannot be imported: {exc}")
         return CrosscheckOutcome(str(scene_arg), "unavailable", f"cross-check not installed here: {exc}")
     scene = load_scene(scene_arg).with_overrides(**(overrides or {}))

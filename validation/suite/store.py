@@ -26,13 +26,14 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.image_io import RenderImage, read_exr, read_exr_metadata, write_exr
 
 REFERENCE_ENGINE = "raytrace"
 # variant → (local_only, shading) of the ray tracer
-VARIANTS = {"shadows": (False, None), "local": (True, None),
-            "flat": (True, "flat"), "gouraud": (True, "gouraud"), "phong": (True, "phong")}
-MODEL_VARIANTS = ("flat", "gouraud", "phong")
+# variant → (local illumination only, the model-matched shading mode or None for the truth)
+VARIANTS = {"shadows": (False, None), "local": (True, None), **{mode: (True, mode) for mode in SHADING_MODES}}
+MODEL_VARIANTS = SHADING_MODES
 STORE_VERSION = 1
 
 
