@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shadecheck.scenes.conventions import PROFILES
+from shadecheck.scenes.conventions import PROFILES, SHADING_MODES
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import PinholeCamera
@@ -40,7 +40,7 @@ from shadecheck.shading.settings import render_settings
 
 from shadecheck.raster.gl_context import ContextError, PerProcess
 
-MODES = ("flat", "gouraud")
+MODES = tuple(m for m in SHADING_MODES if m != "phong")  # it lights vertices: no per-pixel mode
 MAX_SHININESS = 128.0  # GL_MAX_SHININESS in the fixed-function pipeline
 NEAR_FRACTION = 1e-6  # the near plane, as the gl engine's: reversed float depth keeps it precise
 

@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from shadecheck.scenes.conventions import CONVENTIONS
+from shadecheck.scenes.conventions import AREA_ESTIMATORS, CONVENTIONS
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.model import (
     ATTENUATION_DISTANCES,
@@ -380,7 +380,7 @@ def _render(r: _Reader, doc: Any) -> RenderSettings:
         spp=r.integer(t.get("spp", 1), "render.spp", minimum=1, maximum=4096),
         seed=r.integer(t.get("seed", 0), "render.seed", minimum=0, maximum=2**32 - 1),
         area_estimator=r.choice(t.get("area_estimator", "sampled"), "render.area_estimator",
-                                ("sampled", "analytic")),
+                                AREA_ESTIMATORS),
     )
 
 

@@ -32,7 +32,6 @@ from shadecheck.shading.lights import AreaLightSampler
 from shadecheck.shading.polygon_irradiance import parallelogram, polygon_irradiance
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, uniform
 
-ESTIMATORS = ("sampled", "analytic")
 # Light samples per batch of the visibility pass: its (points, samples) float32 arrays stay in cache.
 VISIBILITY_BATCH = 1 << 15
 

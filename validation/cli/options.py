@@ -25,9 +25,11 @@ def positive_int(text: str) -> int:
 
 def add_scene_overrides(p) -> None:
     """The options that override a scene's render settings (shared by several commands)."""
+    from shadecheck.scenes.conventions import AREA_ESTIMATORS
+
     p.add_argument("--spp", type=positive_int, help="primary rays per pixel (1 = exactly the pixel centre)")
     p.add_argument("--area-samples", type=positive_int, help="samples per shaded point for every area light")
-    p.add_argument("--area-estimator", choices=("sampled", "analytic"), help="area-light diffuse estimator")
+    p.add_argument("--area-estimator", choices=AREA_ESTIMATORS, help="area-light diffuse estimator")
     p.add_argument("--seed", type=int, help="random seed")
     p.add_argument("--width", type=positive_int, help="image width in pixels")
     p.add_argument("--height", type=positive_int, help="image height in pixels")

@@ -400,11 +400,11 @@ def row_raster_vs_gl(quick: bool) -> Row:
     size, subdiv = (128, 4) if quick else (512, 6)
     scene = bench_scene(size, size, subdiv)
     name = f"software rasterizer / GL, {size}² Phong"
-    missing = [e for e in ("raster", "gl") if e not in engine_names()]
+    missing = [e for e in (SOFTWARE, GL) if e not in engine_names()]
     if missing:
         return Row(name, None, "x", "<= 5", None, f"unavailable: engine {', '.join(missing)} not installed")
     times = {}
-    for engine in ("raster", "gl"):
+    for engine in (SOFTWARE, GL):
         try:
             times[engine], _ = median_time(lambda: render_with(engine, scene, shading="phong"))
         except EngineUnavailable as exc:
@@ -547,6 +547,9 @@ def row_mitsuba(quick: bool, threads: int) -> Row:
                 "agreement_of_converged_images": relative_rmse(ours_ref, mi_ref, mask)})
 
 
+# The two rasterizers the raster-gl row sets against each other.
+SOFTWARE = "raster"
+GL = "gl"
 ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers", "startup",
         "validate")
 

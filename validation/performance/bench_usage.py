@@ -64,11 +64,11 @@ def row_validate_compare(quick: bool):
     and mode, in this process (so every second is a worker's), first with an empty store (references,
     approximations and their FLIPs computed) and then again with the store that run left (the next run)."""
     from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.engines import engine_names
+    from shadecheck.validation.engines import DEFAULT_ENGINES, engine_names
     from shadecheck.validation.performance.bench import Row
     from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_suite
 
-    engines = [e for e in ("raster", "gl") if e in engine_names()]
+    engines = [e for e in DEFAULT_ENGINES if e in engine_names()]
     scenes = ["spheres", "lowpoly"] if quick else builtin_names()
     tasks = make_tasks(scenes, engines, overrides={"width": 64, "height": 48} if quick else None)
     with tempfile.TemporaryDirectory(prefix="shadecheck-bench-") as store:

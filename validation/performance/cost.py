@@ -33,8 +33,10 @@ from typing import Callable
 
 import numpy as np
 
+from shadecheck.scenes.conventions import AREA_ESTIMATORS
 from shadecheck.scenes.model import AreaLight, Scene
 from shadecheck.shading.image_io import atomic_write
+from shadecheck.validation.engines import DEFAULT_ENGINES
 
 KNOBS = ("area-samples", "spp", "tessellation", "shading", "mitsuba-spp")
 MIN_REPEATS = 3
@@ -48,7 +50,7 @@ SWEEPS = {
     "tessellation": ([0, 1, 2, 3, 4, 5], [0, 1, 2], 7, 4),
     "mitsuba-spp": ([4, 16, 64, 256, 1024], [4, 16], 4096, 256),
 }
-SHADING_ENGINES = ("raster", "gl")
+SHADING_ENGINES = DEFAULT_ENGINES  # the rasterizers under test: their modes against the truth
 EXACT_FLOOR = 1e-7  # where an error is exactly 0 the log-log plot shows it here, marked "exact"
 
 
@@ -248,7 +250,7 @@ def _area_samples(sw: _Sweep, scene: Scene, quick: bool) -> None:
         name = "Lambert (exact)"
         ref = sw.reference(name, "Lambert's polygon formula: the analytic estimator is exact without shadows",
                            lambda: _raytrace(base.with_overrides(area_estimator="analytic"), sw.threads).image.diffuse)
-    for estimator in ("sampled", "analytic"):
+    for estimator in AREA_ESTIMATORS:
         method = f"raytrace {estimator}"
         for n in settings:
             s = base.with_overrides(area_estimator=estimator, area_samples=n)
