@@ -30,19 +30,18 @@ import numpy as np
 from shadecheck.scenes.conventions import PROFILES, SHADING_MODES
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
-from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.camera import NEAR_FRACTION, PinholeCamera
 from shadecheck.shading.engine import EngineUnavailable
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.lights import fixed_area_samples
 from shadecheck.shading.plan import make_plan
 from shadecheck.shading.result import RenderResult
-from shadecheck.shading.settings import render_settings
+from shadecheck.shading.settings import rasterizer_settings
 
 from shadecheck.raster.gl_context import ContextError, PerProcess
 
 MODES = tuple(m for m in SHADING_MODES if m != "phong")  # it lights vertices: no per-pixel mode
 MAX_SHININESS = 128.0  # GL_MAX_SHININESS in the fixed-function pipeline
-NEAR_FRACTION = 1e-6  # the near plane, as the gl engine's: reversed float depth keeps it precise
 
 
 @dataclass
@@ -266,7 +265,7 @@ def render(scene: Scene, shading: str = "gouraud", progress=None) -> RenderResul
         "opengl: only the beauty is rendered (no term layers)"]
     if any(isinstance(l, AreaLight) for l in scene.lights):
         notes.append("opengl: area lights are drawn as their fixed sample points (spot lights, exponent 1, cut-off 90°)")
-    settings = {**render_settings(scene, local_only=True), "shading": shading, "raster": conventions}
+    settings = rasterizer_settings(scene, shading, conventions)
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="opengl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings, seconds=t_end - t_start, notes=notes,
                         has_layers=False)

@@ -28,14 +28,14 @@ import numpy as np
 
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import Scene
-from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.camera import NEAR_FRACTION, PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.lights import AreaLightSampler, DirectionalLights, PointLights
 from shadecheck.shading.samplers import light_samplers
 from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
-from shadecheck.shading.settings import render_settings
+from shadecheck.shading.settings import rasterizer_settings
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.engine import EngineUnavailable
@@ -48,9 +48,6 @@ SHADER_DIR = Path(__file__).parent / "shaders"
 INCLUDE = re.compile(r'^[ \t]*#include[ \t]+"([^"]+)"[ \t]*$', re.MULTILINE)
 GL_NEGATIVE_ONE_TO_ONE = 0x935E  # GL's default depth mode, restored after each render
 
-# The near plane as a fraction of the scene's size (reversed float depth keeps ~7 significant
-# digits of depth at any distance, so it only decides how close to the eye geometry may be).
-NEAR_FRACTION = 1e-6
 LAYERS = ("beauty", "ambient", "diffuse", "specular", "depth_cue")
 DEPTH_CUE_MODES = {"linear": 1, "exponential": 2, "exponential2": 3}  # u_depth_cue_mode; 0 = off
 
@@ -351,7 +348,7 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     if plan.area_estimator != "sampled" and any(lp.type == "area" and lp.contributes for lp in plan.lights):
         notes.append(f"gl: area lights use the sampled estimator (area_estimator = {plan.area_estimator!r} "
                      "is the ray tracer's)")
-    settings = {**render_settings(scene, local_only=True), "shading": shading, "raster": scene.raster.to_dict()}
+    settings = rasterizer_settings(scene, shading)
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="gl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings,
                         seconds=t_end - t_start, notes=notes)

@@ -39,13 +39,13 @@ import numpy as np
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import Scene
-from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.camera import NEAR_FRACTION, PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.samplers import light_samplers
-from shadecheck.shading.settings import render_settings
+from shadecheck.shading.settings import rasterizer_settings
 from shadecheck.shading.shade import Shader, SurfacePoints
 
 from shadecheck.raster.clipping import clip_near
@@ -54,9 +54,6 @@ from shadecheck.raster.coverage import fragments, setup_triangles
 from shadecheck.raster.interpolation import RaySetup, dot_ray, toward_viewer
 from shadecheck.raster.zbuffer import DepthBuffer, depth_planes
 
-# The near plane, as a fraction of the scene's extent: far closer than any surface the ray
-# tracer's pixel-centre rays could hit in a real scene, yet it keeps 1/depth finite.
-NEAR_FRACTION = 1e-6
 # Light-sample elements (points × samples per point) per shading chunk, as in the ray tracer.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
 MIN_CHUNK_POINTS = 4096
@@ -494,6 +491,6 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
     return RenderResult(
         scene=scene.name, scene_hash=scene.source_hash, engine="raster", image=image,
         plan=frame.plan.to_dict(), stats=stats,
-        settings={**render_settings(scene, local_only=True), "shading": shading, "raster": scene.raster.to_dict()},
+        settings=rasterizer_settings(scene, shading),
         seconds=t_end - t_start, notes=notes,
     )

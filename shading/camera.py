@@ -18,6 +18,12 @@ from shadecheck.scenes.model import Camera
 
 from shadecheck.shading.sampling import pixel_sample_offsets
 
+# The rasterizers' near plane, as a fraction of the scene's size: far closer than any surface a
+# pixel-centre ray could hit in a real scene, yet it keeps 1/depth finite (with reversed float
+# depth the GL engines keep ~7 significant digits of depth at any distance, so it only decides
+# how close to the eye geometry may be).
+NEAR_FRACTION = 1e-6
+
 
 @dataclass(frozen=True)
 class PinholeCamera:

@@ -21,3 +21,13 @@ def render_settings(scene: Scene, local_only: bool = False) -> dict:
         "shadows": [l.shadows and not local_only for l in scene.lights],
         "turntable": scene.turntable,
     }
+
+
+def rasterizer_settings(scene: Scene, shading: str | None, raster: dict | None = None) -> dict:
+    """A rasterizer's settings: local illumination, its shading mode and the conventions it followed.
+
+    ``raster`` is what the engine states when its pipeline fixes some conventions itself (the
+    fixed-function pipeline's clamp, a browser engine's profile); by default the scene's.
+    """
+    return {**render_settings(scene, local_only=True), "shading": shading,
+            "raster": scene.raster.to_dict() if raster is None else raster}

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.result import RenderResult
-from shadecheck.shading.settings import render_settings
+from shadecheck.shading.settings import rasterizer_settings
 
 DEFAULT_TIMEOUT = 300.0
 PLACEHOLDERS = ("export", "output", "output_png", "shading", "width", "height", "scene")
@@ -96,7 +96,7 @@ class ExternalEngine:
         if (w, h) != (scene.camera.width, scene.camera.height):
             raise ExternalEngineError(f"{self.name} wrote a {w}×{h} image, the scene is "
                                       f"{scene.camera.width}×{scene.camera.height}")
-        settings = {**render_settings(scene, local_only=True), "shading": mode, "raster": scene.raster.to_dict()}
+        settings = rasterizer_settings(scene, mode)
         stats = {"command": command, "output": output.suffix, "returncode": proc.returncode,
                  "seconds": {"run": t1 - t0, "total": time.perf_counter() - t0}}
         if progress is not None:
