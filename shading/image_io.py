@@ -6,12 +6,16 @@ so an interrupted write never leaves a half-written or mixed file.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import glob
 import json
 import os
 import re
 import socket
+import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -103,6 +107,29 @@ def _sweep_dead_temporaries(path: Path) -> None:
                 pass
 
 
+def current_umask() -> int:
+    """This process's umask, read without changing it (``/proc/self/status`` on Linux; elsewhere the
+    set-and-restore dance, which is not thread-safe but brief)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def as_if_created(path: str | Path, directory: bool = False) -> None:
+    """Give ``path`` the permissions ``open``/``mkdir`` would have given it under the umask:
+    :func:`tempfile.mkstemp` and :func:`tempfile.mkdtemp` create 0600 / 0700 whatever the umask,
+    which a renamed file would keep (a shared store, or workers under another user, could not read
+    it)."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~current_umask())
+
+
 def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
     """Call ``write(tmp_path)`` and rename the result onto ``path``; on failure leave ``path`` alone.
 
@@ -120,8 +147,14 @@ def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
         raise OSError(exc.errno, f"cannot write here: {exc.strerror}", str(path)) from None
     os.close(fd)
     try:
-        write(tmp)
-        os.replace(tmp, path)
+        try:
+            write(tmp)
+            as_if_created(tmp)
+            os.replace(tmp, path)
+        except OSError as exc:  # a full disk, a quota: name the file the user asked for
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        except RuntimeError as exc:  # OpenEXR's C++ errors (a full disk among them) arrive as RuntimeError
+            raise library_write_error(exc, path) from None
     except BaseException:
         try:
             os.unlink(tmp)
@@ -130,11 +163,106 @@ def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
         raise
 
 
+def library_write_error(exc: RuntimeError, path: str | Path) -> OSError:
+    """An image library's RuntimeError while writing ``path``, as the OSError it stands for: ENOSPC when
+    the disk is full (OpenEXR says so in its message), else EIO with the library's first sentence."""
+    text = " ".join(str(exc).split())
+    for code in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES):
+        if os.strerror(code).lower() in text.lower():
+            return OSError(code, os.strerror(code), str(path))
+    return OSError(errno.EIO, f"write failed ({text.split('. ')[0]})", str(path))
+
+
+CHECK_KEY = "shadecheck_check"  # the channel list and a SHA-256 of the pixels, verified on every read
+
+
+class DamagedImage(ValueError):
+    """An EXR whose pixels or channel list are not what its writer recorded (a bit flip, a renamed
+    channel, a truncated file): never to be trusted. The message is one line naming the file."""
+
+
+def pixel_checksum(channels: dict[str, np.ndarray]) -> dict:
+    """The exact channel list and a SHA-256 over every channel's name, shape and float32 bytes."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(channels):
+        data = np.ascontiguousarray(channels[name], dtype=np.float32)
+        h.update(f"{name}:{data.shape}".encode())
+        h.update(data.tobytes())
+    return {"channels": sorted(channels), "sha256": h.hexdigest()}
+
+
+def _verify(path, channels: dict[str, np.ndarray], raw) -> None:
+    """Raise DamagedImage when the header's check does not describe ``channels``."""
+    try:
+        check = json.loads(raw)
+        wanted_channels, wanted_sum = list(check["channels"]), str(check["sha256"])
+    except (TypeError, ValueError, KeyError):
+        raise DamagedImage(f"{path}: damaged header (its pixel checksum cannot be read)") from None
+    got = pixel_checksum(channels)
+    if got["channels"] != wanted_channels:
+        missing = sorted(set(wanted_channels) - set(got["channels"]))
+        extra = sorted(set(got["channels"]) - set(wanted_channels))
+        raise DamagedImage(f"{path}: damaged channel list (missing {', '.join(missing) or 'none'}; "
+                           f"unexpected {', '.join(extra) or 'none'})")
+    if got["sha256"] != wanted_sum:
+        raise DamagedImage(f"{path}: damaged pixels (their checksum does not match the header's)")
+
+
+_QUIET_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def library_output_captured():
+    """Send what C++ libraries print to file descriptors 1 and 2 (OpenEXR's "Warning: Exception raised
+    reading pixel data …") into a buffer instead of the terminal: ``--json`` keeps stdout pure JSON and
+    an error stays our one line. Yields a list that holds the captured text afterwards."""
+    captured: list[str] = []
+    with _QUIET_LOCK:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (AttributeError, ValueError, OSError):
+                pass
+        try:
+            saved = [os.dup(1), os.dup(2)]
+        except OSError:  # no such descriptors (an embedding): nothing to protect
+            yield captured
+            return
+        with tempfile.TemporaryFile() as sink:
+            os.dup2(sink.fileno(), 1)
+            os.dup2(sink.fileno(), 2)
+            try:
+                yield captured
+            finally:
+                os.dup2(saved[0], 1)
+                os.dup2(saved[1], 2)
+                os.close(saved[0])
+                os.close(saved[1])
+                sink.seek(0)
+                captured.append(sink.read().decode("utf-8", "replace"))
+
+
+def library_message(exc: BaseException, captured: list[str]) -> str:
+    """One line for an OpenEXR failure: its exception, or the more telling line it printed."""
+    printed = [line.strip() for line in "".join(captured).splitlines() if line.strip()]
+    detail = next((line.split(") ", 1)[-1] for line in printed if "EXR_ERR" in line), None)
+    text = " ".join(str(exc).split())
+    if detail:
+        return f"the file is truncated or damaged ({' '.join(detail.split())})"
+    if "Unable to open" in text or "file has 0 parts" in text:
+        return "the file is truncated or not an OpenEXR image"
+    return text
+
+
 def write_exr(path: str | Path, image: RenderImage, metadata: dict) -> None:
     """Write R, G, B, A and the term layers (``ambient``, ``diffuse``, ``specular``, and
     ``depth_cue`` when present) as float32 EXR.
 
-    ``metadata`` (JSON-serialisable) is stored in the header attribute ``shadecheck``.
+    ``metadata`` (JSON-serialisable) is stored in the header attribute ``shadecheck``; the attribute
+    ``shadecheck_check`` holds the exact channel list and a SHA-256 of the pixels
+    (:func:`pixel_checksum`), verified by every read.
     """
     import OpenEXR
 
@@ -149,27 +277,63 @@ def write_exr(path: str | Path, image: RenderImage, metadata: dict) -> None:
         "compression": OpenEXR.ZIP_COMPRESSION,
         "type": OpenEXR.scanlineimage,
         HEADER_KEY: json.dumps(metadata, sort_keys=True),
+        CHECK_KEY: json.dumps(pixel_checksum(channels), sort_keys=True),
     }
     atomic_write(path, lambda tmp: OpenEXR.File(header, channels).write(tmp))
 
 
-def read_exr_metadata(path: str | Path) -> dict:
-    """The ``shadecheck`` metadata of an EXR without reading its pixels ({} if it has none)."""
+def _open_exr(path, read=lambda f: f, **kwargs):
+    """``read(OpenEXR.File(path, **kwargs))`` with the library's printing captured; its failures (it
+    raises RuntimeError or ValueError for truncated or corrupt files, sometimes only when the pixels
+    are touched) as one DamagedImage line."""
     import OpenEXR
 
-    header = OpenEXR.File(str(path), header_only=True).header()
+    with library_output_captured() as captured:
+        try:
+            return read(OpenEXR.File(str(path), **kwargs))
+        except (FileNotFoundError, PermissionError):
+            raise
+        except Exception as exc:
+            error = exc
+    raise DamagedImage(f"{path}: {library_message(error, captured)}") from None
+
+
+def read_exr_metadata(path: str | Path) -> dict:
+    """The ``shadecheck`` metadata of an EXR without reading its pixels ({} if it has none)."""
+    header = _open_exr(path, header_only=True).header()
     raw = header.get(HEADER_KEY)
-    return json.loads(raw) if isinstance(raw, str) else {}
+    try:
+        return json.loads(raw) if isinstance(raw, str) else {}
+    except ValueError:
+        raise DamagedImage(f"{path}: damaged header (its shadecheck metadata is not JSON)") from None
+
+
+def has_checksum(path: str | Path) -> bool:
+    """Whether the EXR's header carries a pixel checksum (every file :func:`write_exr` wrote does)."""
+    return isinstance(_open_exr(path, header_only=True).header().get(CHECK_KEY), str)
 
 
 def read_exr_channels(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
-    """Every channel of an EXR as (H, W) float32, and its ``shadecheck`` metadata ({} if none)."""
-    import OpenEXR
+    """Every channel of an EXR as (H, W) float32, and its ``shadecheck`` metadata ({} if none).
 
-    f = OpenEXR.File(str(path), separate_channels=True)
-    channels = {name: np.asarray(c.pixels, dtype=np.float32) for name, c in f.channels().items()}
-    raw = f.header().get(HEADER_KEY)
-    return channels, (json.loads(raw) if isinstance(raw, str) else {})
+    Raises
+    ------
+    DamagedImage
+        Truncated or corrupt, or (for a file with a ``shadecheck_check``) pixels or a channel list
+        that differ from what was written.
+    """
+    def pixels(f):
+        return {name: np.asarray(c.pixels, dtype=np.float32) for name, c in f.channels().items()}, f.header()
+
+    channels, header = _open_exr(path, pixels, separate_channels=True)
+    if CHECK_KEY in header:
+        _verify(path, channels, header[CHECK_KEY])
+    raw = header.get(HEADER_KEY)
+    try:
+        metadata = json.loads(raw) if isinstance(raw, str) else {}
+    except ValueError:
+        raise DamagedImage(f"{path}: damaged header (its shadecheck metadata is not JSON)") from None
+    return channels, metadata
 
 
 def read_exr(path: str | Path) -> tuple[RenderImage, dict]:

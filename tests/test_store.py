@@ -130,15 +130,15 @@ def test_a_file_whose_header_key_does_not_match_is_never_used(scene, tmp_path):
     assert record.stored and store.status(scene, "local").state == "current"
 
 
-def test_an_unreadable_file_is_stale_and_replaced(scene, tmp_path):
+def test_an_unreadable_file_is_damaged_and_replaced_without_update(scene, tmp_path):
     store = ReferenceStore(tmp_path)
     path = store.path_for(scene, "local")
     path.parent.mkdir(parents=True)
     path.write_bytes(b"not an EXR at all")
     status = store.status(scene, "local")
-    assert status.state == "stale" and "unreadable header" in status.reason
-    image, record = store.get(scene, "local", update=True)
-    assert record.stored and image.beauty.shape == (30, 40, 3)
+    assert status.state == "damaged" and "unreadable header" in status.reason
+    image, record = store.get(scene, "local")  # no update=True: a damaged file is rewritten anyway
+    assert record.stored and image.beauty.shape == (30, 40, 3) and "DAMAGED" in record.message
     assert store.status(scene, "local").state == "current"
 
 

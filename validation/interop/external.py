@@ -3,15 +3,25 @@
 For each scene and shading mode the scene is exported (:mod:`.export`) and COMMAND runs with the
 placeholders ``{export}`` (that folder), ``{output}`` (the EXR it must write; or it writes
 ``{output_png}``, an 8-bit sRGB PNG), ``{shading}``, ``{width}``, ``{height}`` and ``{scene}``
-(the scene's name), each path shell-quoted. A non-zero exit, a timeout or a missing or unreadable
-output is an error, with the tail of the program's stderr; the engine's image is then judged like
-any other (a PNG with its quantization allowed).
+(the scene's name). The command is never given to a shell: it is split into words first (POSIX
+shell rules, :func:`shlex.split`), then each placeholder is replaced inside its word, so a value
+is always part of one argument whatever it contains or however the user quoted it
+(``prog "{scene}"`` and ``prog {scene}`` are the same). A user who wants pipes or redirections
+writes ``sh -c '...'`` and passes values as ``"$1"`` (``sh -c 'prog "$1"' _ {scene}``).
+
+The program runs in its own process group (session); on a timeout, or when this process ends
+while it runs, the whole group is killed, so nothing it started outlives it. A non-zero exit, a
+timeout or a missing or unreadable output is an error, with the tail of the program's stderr;
+the engine's image is then judged like any other (a PNG with its quantization allowed).
 """
 
 from __future__ import annotations
 
+import os
 import shlex
+import signal
 import subprocess
+import threading
 import tempfile
 import time
 from dataclasses import dataclass
@@ -43,7 +53,80 @@ def parse_external(text: str) -> tuple[str, str]:
     except (KeyError, IndexError, ValueError) as exc:
         raise ValueError(f"{name}: unknown placeholder in the command ({exc}); the placeholders are "
                          + ", ".join("{" + k + "}" for k in PLACEHOLDERS)) from None
+    try:
+        words = shlex.split(command)
+    except ValueError as exc:  # an unclosed quote
+        raise ValueError(f"{name}: cannot split the command into words ({exc})") from None
+    if not words:
+        raise ValueError(f"{name}: the command is empty")
     return name, command.strip()
+
+
+def command_argv(command: str, values: dict) -> list[str]:
+    """The argument vector of ``command`` with ``values`` substituted: split first, replace inside each
+    word, so no value can add, split or quote words (nothing here is ever run by a shell).
+
+    ``{{`` and ``}}`` are literal braces, as in :meth:`str.format`.
+    """
+    text = {k: str(v) for k, v in values.items()}
+    return [word.format_map(text) for word in shlex.split(command)]
+
+
+# The process groups of the programs running now, killed if this process exits while they run.
+_RUNNING: set[int] = set()
+_RUNNING_LOCK = threading.Lock()
+
+
+def _kill_group(pgid: int) -> None:
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _kill_running() -> None:
+    with _RUNNING_LOCK:
+        groups = list(_RUNNING)
+    for pgid in groups:
+        _kill_group(pgid)
+
+
+import atexit  # noqa: E402 - registered beside what it cleans up
+
+atexit.register(_kill_running)
+
+
+def run_group(argv: list[str], *, cwd, timeout: float) -> subprocess.CompletedProcess:
+    """Run ``argv`` (no shell) in a new session; on a timeout or any exception here (Ctrl-C, SIGTERM)
+    kill its whole process group, so no child or grandchild of it survives.
+
+    Raises
+    ------
+    subprocess.TimeoutExpired
+        With whatever stderr the program wrote.
+    OSError
+        The program cannot be started (not found, not executable).
+    """
+    proc = subprocess.Popen(argv, cwd=cwd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, errors="replace", start_new_session=True)
+    with _RUNNING_LOCK:
+        _RUNNING.add(proc.pid)
+    try:
+        try:
+            stdout, stderr = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            _kill_group(proc.pid)
+            stdout, stderr = proc.communicate()
+            raise subprocess.TimeoutExpired(argv, timeout, stdout, stderr) from None
+        finally:
+            _kill_group(proc.pid)  # what the program left running in its group goes with it
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    finally:
+        with _RUNNING_LOCK:
+            _RUNNING.discard(proc.pid)
+    return subprocess.CompletedProcess(argv, proc.returncode, stdout, stderr)
 
 
 def _tail(text: str) -> str:
@@ -69,13 +152,14 @@ class ExternalEngine:
             work = Path(tmp)
             export(scene, work / "export")
             exr, png = work / "output.exr", work / "output.png"
-            values = {"export": shlex.quote(str(work / "export")), "output": shlex.quote(str(exr)),
-                      "output_png": shlex.quote(str(png)), "shading": mode, "width": scene.camera.width,
-                      "height": scene.camera.height, "scene": shlex.quote(scene.name)}
-            command = self.command.format(**values)
+            values = {"export": work / "export", "output": exr, "output_png": png, "shading": mode,
+                      "width": scene.camera.width, "height": scene.camera.height, "scene": scene.name}
+            argv = command_argv(self.command, values)
+            command = shlex.join(argv)
             try:
-                proc = subprocess.run(command, shell=True, cwd=work, capture_output=True, text=True,
-                                      timeout=self.timeout)
+                proc = run_group(argv, cwd=work, timeout=self.timeout)
+            except OSError as exc:
+                raise ExternalEngineError(f"{self.name}: cannot run {argv[0]!r}: {exc.strerror or exc}") from None
             except subprocess.TimeoutExpired as exc:
                 stderr = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else (exc.stderr or "")
                 raise ExternalEngineError(f"{self.name} timed out after {self.timeout:g} s"

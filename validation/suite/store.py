@@ -4,13 +4,18 @@ A reference is ``ROOT/SCENE/VARIANT-DIGEST.exr``: ``VARIANT`` is ``shadows`` (th
 physical model with shadow rays), ``local`` (the same without shadow rays), or a shading mode
 ``flat`` / ``gouraud`` / ``phong`` (the model reference: what a rasterizer in that mode and the
 scene's pipeline conventions should compute, the one it is judged against); ``DIGEST`` is a
-short hash of the render settings (conventions included). The key that decides whether a stored file may be reused is
+short hash of the render settings (conventions included) and of the scene file's resolved path, so
+two scene files that share a name never share a reference. The key that decides whether a stored file may be reused is
 read back from the EXR header that :func:`shading.image_io.write_exr` wrote: the scene's
 SHA-256 (scene file and meshes), the engine and the settings. A file whose key does not
 match is **stale**: it is never used; the reference is re-rendered and the caller is told.
 
-Policy: a missing reference is rendered and stored (filling the store never overwrites
-anything); a stale one is re-rendered for the run and only rewritten with ``update=True``
+Every stored file carries its exact channel list and a SHA-256 of its pixels in its header
+(:func:`shading.image_io.write_exr`), verified on every read: a **damaged** file (truncated, a
+flipped bit, a renamed channel, no checksum, an unreadable header) is never used, and is
+re-rendered and rewritten automatically (it holds nothing anyone could want to keep).
+
+Policy: a missing or damaged reference is rendered and stored; a stale one is re-rendered for the run and only rewritten with ``update=True``
 (``validate --update``), so a reference someone keeps on purpose is never silently
 replaced. Writes are atomic (temporary file + rename), so concurrent workers writing the
 same reference never leave a half-written or mixed file.
@@ -33,7 +38,7 @@ REFERENCE_ENGINE = "raytrace"
 VARIANTS = {"shadows": (False, None), "local": (True, None),
             "flat": (True, "flat"), "gouraud": (True, "gouraud"), "phong": (True, "phong")}
 MODEL_VARIANTS = ("flat", "gouraud", "phong")
-STORE_VERSION = 1
+STORE_VERSION = 2  # 2: pixel checksum and channel list in the header
 
 
 def _normal(x):
@@ -80,7 +85,8 @@ def key_mismatch(stored: dict, wanted: dict) -> str | None:
 
 @dataclass
 class StoreStatus:
-    """What the store holds for one reference: ``state`` is ``current``, ``missing`` or ``stale``."""
+    """What the store holds for one reference: ``state`` is ``current``, ``missing``, ``stale`` (another
+    key: left alone without ``update``) or ``damaged`` (unreadable or failing its checksum: rewritten)."""
 
     state: str
     path: Path
@@ -117,6 +123,19 @@ class ReferenceRecord:
         return asdict(self)
 
 
+def _has_check(path) -> bool:
+    from shadecheck.shading.image_io import has_checksum
+
+    return has_checksum(path)
+
+
+def _short(exc: BaseException, path) -> str:
+    """An error's one line without the file name it starts with (the record names the file)."""
+    text = " ".join(str(exc).split())
+    prefix = f"{path}: "
+    return text[len(prefix):] if text.startswith(prefix) else text
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", name) or "_"
 
@@ -128,7 +147,9 @@ class ReferenceStore:
         self.root = Path(root)
 
     def path_for(self, scene, variant: str) -> Path:
-        digest = hashlib.sha256(json.dumps(reference_settings(scene, variant), sort_keys=True).encode()).hexdigest()
+        where = str(scene.path) if getattr(scene, "path", None) else None  # resolved by the loader
+        key = {"settings": reference_settings(scene, variant), "scene_file": where}
+        digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
         return self.root / _safe(scene.name) / f"{variant}-{digest[:12]}.exr"
 
     def status(self, scene, variant: str) -> StoreStatus:
@@ -140,8 +161,14 @@ class ReferenceStore:
             return StoreStatus("missing", path)
         try:
             meta = read_exr_metadata(path)
-        except Exception as exc:  # a truncated or foreign file
-            return StoreStatus("stale", path, f"unreadable header ({exc})")
+            checked = _has_check(path)
+        except PermissionError as exc:  # someone else's file: not ours to rewrite
+            return StoreStatus("stale", path, f"unreadable ({exc.strerror})")
+        except Exception as exc:  # a truncated, damaged or foreign file
+            return StoreStatus("damaged", path, f"unreadable header ({_short(exc, path)})")
+        if not checked:
+            return StoreStatus("damaged", path, "no pixel checksum in its header (damaged, or written before "
+                                                "store version 2)")
         reason = key_mismatch(key_of(meta), reference_key(scene, variant))
         return StoreStatus("stale", path, reason) if reason else StoreStatus("current", path)
 
@@ -174,8 +201,10 @@ class ReferenceStore:
         if status.state == "current":
             try:
                 image, meta = read_exr(status.path)
-            except Exception as exc:
-                status = StoreStatus("stale", status.path, f"unreadable pixels ({exc})")
+            except PermissionError as exc:
+                status = StoreStatus("stale", status.path, f"unreadable ({exc.strerror})")
+            except Exception as exc:  # DamagedImage: a checksum or channel list that does not match
+                status = StoreStatus("damaged", status.path, _short(exc, status.path))
             else:
                 # Check the key again on the data actually read: another process may have
                 # replaced the file between the header check and the read.
@@ -187,7 +216,7 @@ class ReferenceStore:
                 status = StoreStatus("stale", status.path, reason)
         result = self._render(scene, variant, render, threads, progress)
         seconds = time.perf_counter() - t0
-        store_it = write and (status.state == "missing" or update) and bool(scene.source_hash)
+        store_it = write and (status.state in ("missing", "damaged") or update) and bool(scene.source_hash)
         stored = False
         note = ""
         if store_it:
@@ -195,11 +224,14 @@ class ReferenceStore:
                 write_exr(status.path, result.image, {**result.header_metadata(), "store": {"version": STORE_VERSION,
                                                                                      "variant": variant}})
                 stored = True
-            except OSError as exc:
-                note = f"; could not store it ({exc.strerror or exc})"
+            except OSError as exc:  # read-only, full disk (OpenEXR's RuntimeError arrives as ENOSPC)
+                note = f"; could not store it: {exc.filename or status.path}: {exc.strerror or exc}"
         if status.state == "missing":
             where = f" and stored at {status.path}" if stored else " for this run (not stored)"
             message = f"{label}: missing, rendered in {seconds:.2f} s{where}{note}"
+        elif status.state == "damaged":
+            done = f"rewritten {status.path}" if stored else "not rewritten"
+            message = f"{label}: DAMAGED ({status.reason}); re-rendered in {seconds:.2f} s and {done}{note}"
         elif stored:
             message = f"{label}: STALE ({status.reason}); re-rendered in {seconds:.2f} s and rewritten {status.path}"
         else:
