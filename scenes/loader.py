@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import numbers
 import os
 import tomllib
 from dataclasses import replace
@@ -199,16 +200,52 @@ def memory_bytes() -> int:
         return 16 << 30
 
 
-def check_resolution(source: str, field: str, width: int, height: int) -> None:
-    """Reject a resolution whose image buffers alone would not fit in this machine's memory."""
+def check_resolution(source: str, field: str, width: int, height: int, *, exact_field: bool = False) -> None:
+    """Reject a resolution whose image buffers alone would not fit in this machine's memory (the error
+    names ``FIELD.width``, or ``field`` itself with ``exact_field``)."""
     need = width * height * BYTES_PER_PIXEL
     have = memory_bytes()
     if need > have // 2:
         raise SceneError(
-            source, f"{field}.width",
+            source, field if exact_field else f"{field}.width",
             f"expected a resolution whose buffers fit in memory: {width}×{height} needs about "
             f"{need / 2**30:.1f} GiB, this machine has {have / 2**30:.1f} GiB",
         )
+
+
+# The limits a scene file's values obey, which command-line overrides obey too (one validation path):
+# override → (the scene-file field it replaces, minimum, maximum).
+OVERRIDE_LIMITS = {
+    "width": ("camera.width", 1, None),
+    "height": ("camera.height", 1, None),
+    "spp": ("render.spp", 1, 4096),
+    "seed": ("render.seed", 0, 2**32 - 1),
+    "area_samples": ("lights[].samples", 1, MAX_SAMPLES),
+}
+
+
+def check_overrides(source: str = "command line", **values) -> None:
+    """Check override values against the limits of the scene-file fields they replace (``None``: not
+    given); an override is named by its option (``--area-samples``).
+
+    Raises
+    ------
+    SceneError
+        ``command line: --spp: expected an integer ≥ 1 ≤ 4096, got 100000``.
+    """
+    r = _Reader(source)
+    for name, (_, minimum, maximum) in OVERRIDE_LIMITS.items():
+        value = values.get(name)
+        if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+            values[name] = int(value)  # numpy integers from callers of the API are integers too
+        if values.get(name) is not None:
+            r.integer(values[name], "--" + name.replace("_", "-"), minimum=minimum, maximum=maximum)
+    if values.get("area_estimator") is not None:
+        r.choice(values["area_estimator"], "--area-estimator", ("sampled", "analytic"))
+    if values.get("width") is not None or values.get("height") is not None:
+        # only the result counts: the file's width with the given height
+        width, height = values.get("_resolution", (values.get("width") or 1, values.get("height") or 1))
+        check_resolution(source, "--width/--height", width, height, exact_field=True)
 
 
 def _materials(r: _Reader, doc: Any) -> dict[str, Material]:

@@ -240,7 +240,15 @@ class Scene:
         """Return a copy with command-line overrides applied (``None`` keeps the scene's value).
 
         ``raster`` overrides fields of the pipeline conventions (``{"interpolation": "screen"}``).
+        Every value obeys the scene file's own limits (:func:`scenes.loader.check_overrides`): a
+        :class:`SceneError` names the option otherwise.
         """
+        from shadecheck.scenes.loader import check_overrides  # the loader imports this module
+
+        check_overrides(width=width, height=height, spp=spp, seed=seed, area_samples=area_samples,
+                        area_estimator=area_estimator,
+                        _resolution=(self.camera.width if width is None else width,
+                                     self.camera.height if height is None else height))
         camera = replace(
             self.camera,
             width=self.camera.width if width is None else width,

@@ -16,18 +16,24 @@ def register(sub) -> None:
                     "lights, pipeline conventions), DIR/meshes/*.ply (world-space triangles with the normals the "
                     "reference shades with) and DIR/scene.glb (glTF 2.0 with camera and KHR_lights_punctual).")
     p.add_argument("scene", help="scene file or built-in scene name")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="the folder to write (replaced)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="the folder to write: new, empty, or a previous export (replaced); a folder holding "
+                        "other files is refused, never emptied")
     add_scene_overrides(p)
     p.add_argument("--json", action="store_true", help="print scene.json's path and summary as JSON")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from shadecheck.validation.cli.options import scene_from_args
-    from shadecheck.validation.interop.export import export
+    from shadecheck.validation.cli.options import UsageError, scene_from_args
+    from shadecheck.validation.interop.export import ExportFolderError, check_output_folder, export
 
-    scene = scene_from_args(args)
-    path = export(scene, args.output)
+    try:
+        check_output_folder(args.output)  # before the scene's geometry is built
+        scene = scene_from_args(args)
+        path = export(scene, args.output)
+    except ExportFolderError as exc:
+        raise UsageError(f"-o/--output: {exc}") from None
     data = json.loads(path.read_text(encoding="utf-8"))
     if args.json:
         print(json.dumps({"scene_json": str(path), "objects": len(data["objects"]), "lights": len(data["lights"])}))

@@ -64,11 +64,9 @@ def scene_overrides(args) -> dict:
 
 def load_overridden(arg: str, overrides: dict):
     """Load the scene ``arg`` with ``overrides`` applied and its resolution checked."""
-    from shadecheck.scenes.loader import check_resolution, load_scene
+    from shadecheck.scenes.loader import load_scene
 
-    scene = load_scene(arg).with_overrides(**overrides)
-    check_resolution("command line", "--width/--height", scene.camera.width, scene.camera.height)
-    return scene
+    return load_scene(arg).with_overrides(**overrides)  # the file's limits hold for overrides too
 
 
 def scene_from_args(args):
@@ -76,11 +74,23 @@ def scene_from_args(args):
     return load_overridden(args.scene, scene_overrides(args))
 
 
+from shadecheck.validation.parallel.limits import MAX_WORKERS  # noqa: E402 - import-free
+
+
+def worker_count(text: str) -> int:
+    """argparse type of ``--workers``: an integer from 1 to :data:`MAX_WORKERS`."""
+    value = positive_int(text)
+    if value > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"expected at most {MAX_WORKERS} worker processes, got {text!r}")
+    return value
+
+
 def add_parallel_options(parser: argparse.ArgumentParser) -> None:
     """``--workers N`` / ``--scheduler ADDRESS`` (mutually exclusive) for any command that runs a suite."""
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--workers", type=positive_int, metavar="N",
-                       help="local worker processes (default: the number of cores)")
+    group.add_argument("--workers", type=worker_count, metavar="N",
+                       help=f"local worker processes (default: the number of cores; at most {MAX_WORKERS}, "
+                            "and never more than there are tasks)")
     group.add_argument("--scheduler", metavar="ADDRESS",
                        help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
 

@@ -212,24 +212,70 @@ def _rotation_from_minus_z(direction: np.ndarray) -> list[float]:
     return _vec(q / np.linalg.norm(q))
 
 
+EXPORT_FILES = frozenset({"scene.json", "scene.glb", "meshes"})
+
+
+class ExportFolderError(ValueError):
+    """An output folder that export must not write (a file in the way, a folder holding someone's files):
+    one line naming it."""
+
+
+def check_output_folder(out_dir: str | Path) -> Path:
+    """The absolute folder ``out_dir`` names, after checking that export may replace it: absent, empty,
+    or a previous export (only ``scene.json``, ``scene.glb`` and ``meshes/``). A user's files are never
+    deleted.
+
+    Raises
+    ------
+    ExportFolderError
+        A file in the way, or a non-empty folder that is not a previous export.
+    """
+    out = Path(os.path.abspath(out_dir))  # "." and "sub/.." have no name of their own to rename
+    if out.parent == out:
+        raise ExportFolderError(f"{out_dir}: cannot export into the root folder")
+    if out.exists() and not out.is_dir():
+        raise ExportFolderError(f"{out_dir}: exists and is not a folder")
+    if out.is_dir():
+        entries = {p.name for p in out.iterdir()}
+        if entries and not (entries <= EXPORT_FILES and "scene.json" in entries):
+            others = sorted(entries - EXPORT_FILES) or sorted(entries)
+            raise ExportFolderError(f"{out_dir}: the folder is not empty and is not a previous export (it holds "
+                                    f"{', '.join(others[:3])}{', …' if len(others) > 3 else ''}); give a new "
+                                    "or empty folder")
+    return out
+
+
 def export(scene: Scene, out_dir: str | Path) -> Path:
-    """Write ``scene.json``, ``meshes/`` and ``scene.glb`` into ``out_dir`` (replacing what is there).
+    """Write ``scene.json``, ``meshes/`` and ``scene.glb`` into ``out_dir``: a new or empty folder, or a
+    previous export, which is replaced (see :func:`check_output_folder`).
 
     Returns
     -------
     Path of ``scene.json``
+
+    Raises
+    ------
+    ExportFolderError
+        ``out_dir`` holds other files, or is a file.
     """
-    out = Path(out_dir)
+    from shadecheck.shading.image_io import as_if_created
+
+    out = check_output_folder(out_dir)
     geometry = build_geometry(scene)
     description = scene_description(scene, geometry)
     description["notes"] = list(geometry.notes)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
+        as_if_created(tmp, directory=True)  # mkdtemp's 0700 would stay with the renamed folder
         write_meshes(scene, geometry, tmp / "meshes")
         write_glb(scene, geometry, description, tmp / "scene.glb")
         (tmp / "scene.json").write_text(json.dumps(description, indent=1, sort_keys=True), encoding="utf-8")
         if out.exists():
+            check_output_folder(out)  # again: something may have arrived while we rendered
+        if out.exists() and (Path.cwd() == out or out in Path.cwd().parents):
+            _replace_in_place(tmp, out)  # renaming the working folder away would delete it under us
+        elif out.exists():
             old = out.with_name(f".{out.name}.old.{os.getpid()}")
             os.replace(out, old)
             os.replace(tmp, out)
@@ -240,3 +286,18 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out / "scene.json"
+
+
+def _replace_in_place(tmp: Path, out: Path) -> None:
+    """Move the export's entries from ``tmp`` into ``out`` one by one (each a rename), for a folder that
+    cannot itself be swapped: the working folder (``export -o .``) or one above it."""
+    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+    try:
+        for name in sorted(EXPORT_FILES):
+            if (out / name).exists():
+                os.replace(out / name, old / name)
+            if (tmp / name).exists():
+                os.replace(tmp / name, out / name)
+    finally:
+        shutil.rmtree(old, ignore_errors=True)
+        shutil.rmtree(tmp, ignore_errors=True)

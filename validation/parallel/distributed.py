@@ -248,8 +248,8 @@ def run_tasks(tasks: list, options, *, workers: int | None = None, scheduler: st
     """
     from shadecheck.validation.suite.runner import run_suite
 
-    workers = workers or os.cpu_count() or 1
-    if not scheduler and (workers == 1 or len(tasks) <= 1):
+    workers = min(workers or os.cpu_count() or 1, max(1, len(tasks)))  # no process without a task
+    if not scheduler and workers == 1:
         return run_suite(tasks, options, log=log, show_progress=show_progress, on_result=on_result)
     with make_executor(workers=workers, scheduler=scheduler) as executor:
         return run_suite_on(tasks, options, executor, log=log, show_progress=show_progress, on_result=on_result)

@@ -295,7 +295,9 @@ class LocalExecutor(Executor):
     """
 
     def __init__(self, workers: int | None = None, *, threads: int | None = None):
-        self.workers = max(1, workers or os.cpu_count() or 1)
+        from shadecheck.validation.parallel.limits import MAX_WORKERS
+
+        self.workers = max(1, min(workers or os.cpu_count() or 1, MAX_WORKERS))
         self.name = f"local ({self.workers} worker{'s' if self.workers > 1 else ''})"
         # Each job's renders get this process's share of the cores: no oversubscription.
         self._threads = threads or max(1, (os.cpu_count() or 1) // self.workers)
