@@ -117,6 +117,24 @@ def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
+def _load_mesh_file(path, **kwargs):
+    """``trimesh.load`` of ``path``; a text OBJ that is not UTF-8 (one Latin-1 byte in a comment) is read
+    as Latin-1 here, where trimesh would need the optional ``charset_normalizer`` to guess."""
+    import io
+
+    import trimesh
+
+    if path.suffix.lower() == ".obj":
+        data = path.read_bytes()
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:
+            text = data.decode("latin-1").encode("utf-8")
+            return trimesh.load(io.BytesIO(text), file_type="obj", process=False,
+                                resolver=trimesh.resolvers.FilePathResolver(str(path)), **kwargs)
+    return trimesh.load(path, process=False, **kwargs)
+
+
 def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Vertices (V,3), faces (F,3) and optional vertex normals of an object in its own space."""
     if obj.shape == "sphere":
@@ -134,12 +152,17 @@ def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            m = trimesh.load(obj.path, process=False)
+            m = _load_mesh_file(obj.path)
             if not isinstance(m, trimesh.Trimesh):  # a scene of several parts (OBJ groups, glTF): merge them
                 # (only then: force="mesh" copies and re-hashes a plain mesh, 3× the cost of reading it)
-                m = trimesh.load(obj.path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise SceneError(source, f"{field}.path", f"cannot load mesh {obj.path}: {exc}") from None
+                m = _load_mesh_file(obj.path, force="mesh")
+    except OSError as exc:
+        raise SceneError(source, f"{field}.path", f"cannot read mesh {obj.path}: {exc.strerror or exc}") from None
+    except Exception as exc:  # trimesh raises many types for unreadable files, in its parsers' words
+        kind = obj.path.suffix.lstrip(".").upper() or "mesh"
+        detail = " ".join(f"{type(exc).__name__}: {exc}".split())
+        raise SceneError(source, f"{field}.path", f"cannot load mesh {obj.path}: not a valid {kind} file, "
+                                                  f"truncated or malformed ({detail})") from None
     if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
         raise SceneError(source, f"{field}.path", f"expected a triangle mesh in {obj.path}, found no triangles")
     v = np.asarray(m.vertices, dtype=np.float64)

@@ -122,17 +122,35 @@ def _bare(rgb: np.ndarray, alpha: np.ndarray | None) -> RenderImage:
                        alpha if alpha is not None else np.ones(rgb.shape[:2], np.float32))
 
 
+def _check_finite(path: Path, ch: dict[str, np.ndarray]) -> None:
+    """NaN or inf in the beauty, a term layer or A is bad input (a comparison would be meaningless, and
+    NaN compares as "no difference"): one line naming the file and the layer. ``edge_distance`` is
+    ``inf`` by design where no edge is."""
+    layers = {"beauty": [c for c in ("R", "G", "B", "Y") if c in ch], "A": ["A"] if "A" in ch else []}
+    for n in LAYERS + OPTIONAL_LAYERS:
+        layers[n] = [f"{n}.{c}" for c in "RGB" if f"{n}.{c}" in ch]
+    for layer, names in layers.items():
+        for name in names:
+            bad = int(np.count_nonzero(~np.isfinite(ch[name])))
+            if bad:
+                raise ImageFileError(f"{path}: layer {layer} (channel {name}): {bad} pixel"
+                                     f"{'s are' if bad > 1 else ' is'} NaN or inf (expected finite values)")
+
+
 def _read_exr(path: Path) -> ImageFile:
     try:
         ch, metadata = read_exr_channels(path)
     except Exception as exc:  # OpenEXR raises plain exceptions for missing or corrupt files
-        raise ImageFileError(f"{path}: cannot read it as OpenEXR: {exc}".replace("\n", " ")) from None
+        text = " ".join(str(exc).split())
+        text = text[len(f"{path}: "):] if text.startswith(f"{path}: ") else text
+        raise ImageFileError(f"{path}: cannot read it as OpenEXR: {text}") from None
     if all(k in ch for k in "RGB"):
         beauty = np.stack([ch[c] for c in "RGB"], axis=-1)
     elif "Y" in ch:
         beauty = np.repeat(ch["Y"][..., None], 3, axis=-1)
     else:
         raise ImageFileError(f"{path}: expected R, G, B (or Y) channels, found {', '.join(sorted(ch)) or 'none'}")
+    _check_finite(path, ch)
     names = [n for n in LAYERS + OPTIONAL_LAYERS if all(f"{n}.{c}" in ch for c in "RGB")]
     layers = {n: np.stack([ch[f"{n}.{c}"] for c in "RGB"], axis=-1) for n in names}
     alpha = ch.get("A")

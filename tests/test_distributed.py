@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import logging
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -386,13 +388,17 @@ def test_stale_references_are_left_alone_unless_update(tmp_path, scene_file):
 def test_references_on_the_dask_cluster_with_a_failing_scene(cluster, tmp_path, scene_file):
     store = tmp_path / "store"
     bad = scene_file(SCENE.format(intensity="[1.0, -2.0]"), "bad.toml")  # rejected by the loader
-    code, out = references("spheres", str(bad), "no-such-scene", *SMALL, "--store", str(store),
+    for wrong in (str(bad), "no-such-scene"):  # bad input: one line on stderr, exit 2, nothing rendered
+        proc = subprocess.run([sys.executable, "-m", "shadecheck", "references", "spheres", wrong, *SMALL,
+                               "--store", str(store), "--scheduler", cluster.scheduler_address, "--json"],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2 and proc.stdout == "" and proc.stderr.startswith(f"shadecheck: {wrong}: ")
+        assert proc.stderr.count("\n") == 1 and not store.exists()
+    code, out = references("spheres", *SMALL, "--store", str(store),
                            "--scheduler", cluster.scheduler_address, "--shading", "gouraud")
-    assert code == 1
-    assert out["counts"] == {"rendered": 3, "current": 0, "stale": 0, "error": 2}
+    assert code == 0
+    assert out["counts"] == {"rendered": 3, "current": 0, "stale": 0, "error": 0}
     assert out["executor"].startswith(f"dask ({cluster.scheduler_address}")
-    errors = {r["scene"]: r["message"] for r in out["rows"] if r["state"] == "error"}
-    assert set(errors) == {str(bad), "no-such-scene"} and "intensity" in errors[str(bad)]
     for row in out["rows"]:
         if row["state"] == "rendered":
             scene = load_scene("spheres").with_overrides(width=48, height=36)

@@ -238,7 +238,6 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         The scheduler cannot be reached.
     """
     from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.comparison.tolerances import check_tables
     from shadecheck.validation.engines import engine_names
     from shadecheck.validation.parallel.distributed import run_tasks
     from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
@@ -264,7 +263,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     scene_args = [str(s) for s in scenes] if scenes else builtin_names(include_hard=hard)
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     for arg in scene_args:  # bad input fails here, before anything is rendered
-        check_tables(load_scene(arg, **overrides))
+        check_scene(load_scene(arg, **overrides))
     notes: list[str] = []
 
     def say(line: str) -> None:
@@ -326,6 +325,24 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         run.report = write_report(report, results, crosschecks, data=data, notes=notes, costs=costs,
                                   turntable=series)
     return run
+
+
+def check_scene(scene: Scene) -> Scene:
+    """Everything about ``scene`` that is bad input, checked before anything renders: its ``[validation]``
+    and budget tables, and the contents of its mesh files (corrupt, NaN, no triangle of non-zero
+    area), which the loader only finds by path. Returns ``scene``.
+
+    Raises
+    ------
+    SceneError
+    """
+    from shadecheck.scenes.geometry import build_geometry
+    from shadecheck.validation.comparison.tolerances import check_tables
+
+    check_tables(scene)
+    if any(o.shape == "mesh" for o in scene.objects):
+        build_geometry(scene)
+    return scene
 
 
 def _cost_sweeps(scene_args, report, quick, threads, say, on_cost) -> list:

@@ -29,23 +29,18 @@ DEFAULT_STORE = "references"
 def load_scenes(args) -> tuple[list[tuple[str, Scene]], list[ReferenceRow]]:
     """The scenes named on the command line (default: every built-in one) with the overrides applied.
 
-    A scene that cannot be loaded becomes an error row instead of stopping the others.
+    Bad input stops the command before anything renders: a scene that cannot be loaded, or whose
+    meshes cannot be (a :class:`SceneError`, one line on stderr, exit 2).
     """
-    from shadecheck.scenes.errors import SceneError
     from shadecheck.scenes.loader import builtin_names
+    from shadecheck.validation.api import check_scene
     from shadecheck.validation.cli.options import load_overridden, scene_overrides
-    from shadecheck.validation.parallel.references import ReferenceRow
 
-    scenes, errors = [], []
+    scenes = []
     overrides = scene_overrides(args)
     for arg in args.scenes or builtin_names():
-        try:
-            scene = load_overridden(arg, overrides)
-        except SceneError as exc:
-            errors.append(ReferenceRow(arg, "-", "error", message=str(exc)))
-            continue
-        scenes.append((arg, scene))
-    return scenes, errors
+        scenes.append((arg, check_scene(load_overridden(arg, overrides))))
+    return scenes, []
 
 
 def _modes(text: str) -> list[str]:

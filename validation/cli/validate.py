@@ -80,7 +80,6 @@ def _check_inputs(args):
     """Everything that makes the run bad input, checked before anything renders."""
     from shadecheck.scenes.loader import builtin_names
     from shadecheck.validation.cli.options import UsageError, load_overridden, scene_overrides
-    from shadecheck.validation.comparison.tolerances import check_tables
     from shadecheck.validation.engines import SHADING_MODES, engine_names
 
     from shadecheck.validation.interop.external import parse_external
@@ -113,8 +112,10 @@ def _check_inputs(args):
             raise UsageError(f"--shading: unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
     scene_args = list(args.scenes) or builtin_names(include_hard=args.hard)
     overrides = scene_overrides(args)
-    for arg in scene_args:
-        check_tables(load_overridden(arg, overrides))  # a bad scene, [validation] or budget value → exit 2
+    from shadecheck.validation.api import check_scene
+
+    for arg in scene_args:  # a bad scene, mesh, [validation] or budget value → exit 2
+        check_scene(load_overridden(arg, overrides))
     return scene_args, engines, shadings, overrides, externals
 
 

@@ -50,6 +50,8 @@ def pixel_center_hits(scene) -> tuple[np.ndarray, np.ndarray]:
     geometry = build_geometry(scene)
     camera = PinholeCamera.from_scene(scene.camera)
     h, w = scene.camera.height, scene.camera.width
+    if len(geometry.faces) == 0:  # a scene with no objects: every ray misses
+        return np.full((h, w), -1, np.int32), np.full((h, w), np.inf, np.float32)
     i, j = np.divmod(np.arange(h * w, dtype=np.int64), w)
     dirs = camera.directions(j + 0.5, i + 0.5)
     origins = np.broadcast_to(camera.position.astype(np.float32), dirs.shape)
