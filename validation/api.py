@@ -176,6 +176,7 @@ class ValidationRun:
     notes : list of str, what the run said about its references and sweeps
     turntable : list of TurntableSeries (``turntable=N``), one per (scene, engine, mode)
     frame_failures : list of str, the turntable frames (beyond frame 0) that did not pass
+    report_error : str or None, why the report could not be written (the previous one, if any, is intact)
     """
 
     results: list[TaskResult]
@@ -186,6 +187,7 @@ class ValidationRun:
     notes: list[str] = field(default_factory=list)
     turntable: list = field(default_factory=list)
     frame_failures: list[str] = field(default_factory=list)
+    report_error: str | None = None
 
     @property
     def exit_code(self) -> int:
@@ -239,8 +241,6 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     """
     from shadecheck.scenes.loader import builtin_names
     from shadecheck.validation.engines import engine_names
-    from shadecheck.validation.parallel.distributed import run_tasks
-    from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
 
     from shadecheck.validation.interop.external import DEFAULT_TIMEOUT, ExternalEngine, parse_external
 
@@ -270,6 +270,28 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         notes.append(line)
         if log is not None:
             log(line)
+
+    staged = None
+    if report is not None:  # its folder is checked, and its temporary sibling made, before any work
+        from shadecheck.validation.report.staging import StagedReport
+
+        staged = StagedReport(report)
+    try:
+        return _validate(scene_args, engines, shadings, overrides, store, update, staged, workers, scheduler,
+                         threads, crosscheck, crosscheck_spp, cost, cost_quick, turntable, external, flip,
+                         show_progress, say, notes, on_result, on_crosscheck, on_cost, options, start)
+    except BaseException:
+        if staged is not None:
+            staged.discard()
+        raise
+
+
+def _validate(scene_args, engines, shadings, overrides, store, update, staged, workers, scheduler, threads,
+              crosscheck, crosscheck_spp, cost, cost_quick, turntable, external, flip, show_progress, say,
+              notes, on_result, on_crosscheck, on_cost, options, start) -> ValidationRun:
+    """The run itself (see :func:`validate`), the report written into ``staged`` and then published."""
+    from shadecheck.validation.parallel.distributed import run_tasks
+    from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
     suite_options = SuiteOptions(store=str(store), update=update, threads=threads, externals=external, flip=flip)
@@ -303,7 +325,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         crosschecks.append(outcome)
         if on_crosscheck is not None:
             on_crosscheck(outcome)
-    costs = _cost_sweeps(scene_args, report, cost_quick, threads, say, on_cost) if cost else []
+    costs = _cost_sweeps(scene_args, staged and staged.folder, cost_quick, threads, say, on_cost) if cost else []
     seconds = time.perf_counter() - start
     data = summary(results, crosschecks, seconds=seconds, store=store, options=options)
     data["costs"] = [c.to_dict() for c in costs]
@@ -319,11 +341,21 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         if failures:
             data["passed"], data["exit_code"] = False, 1
     run = ValidationRun(results, crosschecks, costs, data, None, notes, series, failures)
-    if report is not None:
+    if staged is not None:
         from shadecheck.validation.report.html import write_report
 
-        run.report = write_report(report, results, crosschecks, data=data, notes=notes, costs=costs,
-                                  turntable=series)
+        try:
+            write_report(staged.folder, results, crosschecks, data=data, notes=notes, costs=costs,
+                         turntable=series)
+            run.report = staged.publish() / "index.html"
+        except OSError as exc:  # a full disk, a folder that changed: the results are still returned
+            staged.discard()
+            where = Path(str(exc.filename)) if exc.filename else None
+            if where is not None and staged.folder in where.parents:  # the file as it would have been named
+                where = Path(staged.given) / where.relative_to(staged.folder)
+            run.report_error = data["report_error"] = (
+                f"could not write the report: {where or staged.given}: {exc.strerror or exc} (the results are in "
+                "the summary; any previous report is unchanged)")
     return run
 
 

@@ -56,6 +56,30 @@ def run(args) -> int:
     if args.flip not in FLIP_POLICIES:
         raise UsageError(f"--flip: expected one of {', '.join(FLIP_POLICIES)}, got {args.flip!r}")
 
+    staged = None
+    if args.report:  # checked, and its temporary sibling made, before the comparison
+        from shadecheck.validation.report.staging import ReportFolderError, StagedReport
+
+        try:
+            staged = StagedReport(args.report)
+        except ReportFolderError as exc:
+            raise UsageError(f"--report: {exc}") from None
+    try:
+        return _run(args, staged)
+    finally:
+        if staged is not None:
+            staged.discard()  # nothing, once published
+
+
+def _run(args, staged) -> int:
+    from pathlib import Path
+
+    from shadecheck.validation.api import compare_detailed
+    from shadecheck.validation.cli.options import UsageError, scene_from_args
+    from shadecheck.validation.cli.validate import _line
+    from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
+    from shadecheck.validation.suite.runner import Task, TaskResult, exit_code, summary
+
     scene = scene_from_args(args)
     try:
         test = as_inputs(args.image, "test", args.encoding)
@@ -75,15 +99,23 @@ def run(args) -> int:
                         truth_image=judgement.truth)
     data = summary([result], options={"image": str(args.image), "scene": str(args.scene)})
     data["tool"] = "shadecheck compare"
-    if args.report:
+    report_error = None
+    if staged is not None:
         from shadecheck.validation.report.html import write_report
 
-        index = write_report(args.report, [result], data=data, title=f"shadecheck compare: {args.image}")
-        data["report"] = str(index)
-    if args.json:
-        print(json.dumps(data, sort_keys=True, allow_nan=False))
+        try:
+            write_report(staged.folder, [result], data=data, title=f"shadecheck compare: {args.image}")
+            data["report"] = str(staged.publish() / "index.html")
+        except OSError as exc:
+            report_error = data["report_error"] = (f"could not write the report: {args.report}: "
+                                                   f"{exc.strerror or exc}")
+    if args.json:  # whatever happened to the report
+        print(json.dumps(data, sort_keys=True, allow_nan=False), flush=True)
     else:
-        print(_line(result))
-        if args.report:
+        print(_line(result), flush=True)
+        if data.get("report"):
             print(f"report: {data['report']}", file=sys.stderr)
+    if report_error:
+        print(f"shadecheck: {report_error}", file=sys.stderr)
+        return 2
     return exit_code([result])

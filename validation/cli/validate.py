@@ -132,6 +132,7 @@ def run(args) -> int:
     from shadecheck.validation.cli.cost import format_table
     from shadecheck.validation.cli.options import UsageError
     from shadecheck.validation.parallel.executors import ExecutorError
+    from shadecheck.validation.report.staging import ReportFolderError
 
     scene_args, engines, shadings, overrides, externals = _check_inputs(args)
 
@@ -163,11 +164,13 @@ def run(args) -> int:
                        on_cost=show_cost, options=given)
     except ExecutorError as exc:
         raise UsageError(f"--scheduler: {exc}") from None
+    except ReportFolderError as exc:  # found before any work started
+        raise UsageError(f"--report: {exc}") from None
     except ValueError as exc:  # the API's own check of an option (e.g. --turntable 1)
         raise UsageError(str(exc)) from None
     data = run.summary
-    if args.json:
-        print(json.dumps(data, sort_keys=True, allow_nan=False))
+    if args.json:  # whatever happened to the report: the results are never lost
+        print(json.dumps(data, sort_keys=True, allow_nan=False), flush=True)
     else:
         c = data["counts"]
         n = len(run.results)
@@ -185,4 +188,7 @@ def run(args) -> int:
                   f"turntable {s.label}: {sum(x == 'pass' for x in s.status)}/{len(s.status)} frames pass")
         for f in run.frame_failures:
             print(f"FAIL turntable frame {f}")
+    if run.report_error:  # the previous report (if any) is intact; the summary above has every result
+        print(f"shadecheck: {run.report_error}", file=sys.stderr)
+        return 2
     return run.exit_code
