@@ -168,6 +168,9 @@ def _invoke(fn: Callable, args: tuple, kwargs: Mapping, threads: int | Mapping[s
 
 def _worker_init(threads: int) -> None:
     """Start of a local worker process."""
+    from shadecheck.validation.parallel.orphans import guard_worker
+
+    guard_worker()  # it dies with its parent: no worker outlives a killed validate
     # Ctrl-C reaches the whole process group; only the parent decides what to stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # OpenMP libraries (FLIP) read this when first loaded, after this point: N workers × all
@@ -278,13 +281,24 @@ def _spawn_context():
     ctx = multiprocessing.get_context("forkserver")
     # (Not FLIP: its OpenMP runtime must load after _worker_init has set OMP_NUM_THREADS.)
     ctx.set_forkserver_preload(["numpy", "shadecheck.raytrace.renderer", "shadecheck.raytrace.tiles", "shadecheck.raster.software",
-                                "shadecheck.validation.suite.runner", "shadecheck.validation.parallel.executors", "shadecheck.validation.parallel.distributed"])
+                                "shadecheck.validation.suite.runner", "shadecheck.validation.parallel.executors", "shadecheck.validation.parallel.distributed",
+                                "shadecheck.validation.parallel.orphans"])
     # The forkserver (and so every worker) takes this process's environment when it starts, here;
     # a forkserver already running keeps the one it started with.
     from multiprocessing import forkserver
 
-    with environment(BLAS_ENVIRONMENT):
-        forkserver.ensure_running()
+    from shadecheck.validation.parallel.orphans import PARENT_ENV
+
+    previous = os.environ.get(PARENT_ENV)
+    os.environ[PARENT_ENV] = str(os.getpid())  # the forkserver watches this process (orphans)
+    try:
+        with environment(BLAS_ENVIRONMENT):
+            forkserver.ensure_running()
+    finally:
+        if previous is None:
+            os.environ.pop(PARENT_ENV, None)
+        else:
+            os.environ[PARENT_ENV] = previous
     return ctx
 
 
@@ -370,9 +384,15 @@ class DaskExecutor(Executor):
         if client is None and not address:
             raise ValueError("a scheduler address or a client is needed")
         self._own = client is None
+        if client is None:
+            from shadecheck.validation.parallel.dask_probe import probe_scheduler
+
+            # A few seconds' handshake first: Client would hang on a service that is not Dask, or
+            # allocate what its bytes ask for, and a failed Client complains again when collected.
+            probe_scheduler(address)
         try:
             self._client = client or Client(address, timeout=timeout, set_as_default=False)
-        except OSError as exc:  # unreachable scheduler: a usage error, not a traceback
+        except (OSError, ValueError, TypeError) as exc:  # unreachable or malformed: a usage error
             raise ConnectionError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
         self.workers = max(1, sum(self._client.nthreads().values()))
         self.name = f"dask ({self._client.scheduler.address}, {self.workers} threads)"
