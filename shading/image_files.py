@@ -46,6 +46,7 @@ class ImageFile:
     codes: np.ndarray | None = None
     bits: int | None = None
     encoding: str = "linear"
+    grey: bool = False  # one value per pixel (grey PNG, or an EXR with only Y), copied to R, G and B
 
 
 def read_image(path: str | Path, encoding: str = "srgb") -> ImageFile:
@@ -87,7 +88,7 @@ def read_image(path: str | Path, encoding: str = "srgb") -> ImageFile:
     linear = srgb_decode(values) if encoding == "srgb" else values
     image = _bare(linear.astype(np.float32), None if alpha is None else (alpha / scale).astype(np.float32))
     return ImageFile(image, image.alpha if alpha is not None else None, False, {},
-                     rgb.astype(np.uint16), bits, encoding)
+                     rgb.astype(np.uint16), bits, encoding, channels in (1, 2))
 
 
 def _read_integer(path: Path, kind: str) -> tuple[np.ndarray, int]:
@@ -159,4 +160,4 @@ def _read_exr(path: Path) -> ImageFile:
         setattr(image, n, v)
     image.edge_distance = ch.get("edge_distance")
     has_layers = all(n in layers for n in LAYERS)
-    return ImageFile(image, alpha, has_layers, metadata)
+    return ImageFile(image, alpha, has_layers, metadata, grey=not all(k in ch for k in "RGB"))

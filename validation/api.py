@@ -149,6 +149,11 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
 
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")
+    if shading is not None and shading not in SHADING_MODES:  # a misspelt mode, in the user's words
+        from shadecheck.validation.comparison.compare import ComparisonError
+
+        raise ComparisonError(f"shading: unknown shading mode {shading!r} (expected one of: "
+                              f"{', '.join(SHADING_MODES)})")
     target = as_scene(reference)
     if target is not None:
         options = SuiteOptions(store=str(store), update=update, flip=flip)

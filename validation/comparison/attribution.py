@@ -260,7 +260,7 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
     failing = error > fail
     n_failing = int(failing.sum())
     n = error.size
-    diff2 = ((np.nan_to_num(test_beauty.astype(np.float64)) - ref_beauty) ** 2).sum(axis=-1)
+    diff2 = ((np.nan_to_num(test_beauty.astype(np.float64), posinf=1e6, neginf=-1e6) - ref_beauty) ** 2).sum(axis=-1)
     term_errors = term_errors or {}
     regions = {}
     for name, mask in masks.items():

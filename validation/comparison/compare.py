@@ -44,6 +44,11 @@ class ComparisonError(ValueError):
     """The two images cannot be compared (different sizes, unreadable file, wrong shape)."""
 
 
+def _is_grey(rgb: np.ndarray) -> bool:
+    """Whether an (H, W, 3) image has R = G = B everywhere (to float32 rounding)."""
+    return bool(np.allclose(rgb[..., 0], rgb[..., 1], atol=1e-6) and np.allclose(rgb[..., 1], rgb[..., 2], atol=1e-6))
+
+
 @dataclass
 class Inputs:
     """A test or reference image as compare() sees it."""
@@ -54,6 +59,7 @@ class Inputs:
     metadata: dict
     label: str
     quantization: tuple | None = None  # (codes, bits, encoding) of an 8- or 16-bit image file
+    grey: bool = False  # a file with one value per pixel (grey or Y), read into R = G = B
 
 
 def as_inputs(x, what: str, encoding: str = "srgb") -> Inputs:
@@ -78,7 +84,7 @@ def as_inputs(x, what: str, encoding: str = "srgb") -> Inputs:
         # written from a bare RGB array ("layers": false).
         layers = f.has_layers and bool(f.metadata.get("layers", True))
         quantization = (f.codes, f.bits, f.encoding) if f.codes is not None else None
-        return Inputs(f.image, f.alpha, layers, f.metadata, str(x), quantization)
+        return Inputs(f.image, f.alpha, layers, f.metadata, str(x), quantization, f.grey)
     arr = np.asarray(x)
     if arr.ndim != 3 or arr.shape[-1] != 3:
         raise ComparisonError(f"{what}: expected a RenderResult, RenderImage, image path or (H, W, 3) array, "
@@ -347,6 +353,9 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         th, tw = t.image.shape
         rh, rw = r.image.shape
         raise ComparisonError(f"test is {tw}×{th} pixels but the reference is {rw}×{rh}")
+    if t.grey and not r.grey and not _is_grey(r.image.beauty):
+        raise ComparisonError(f"{t.label}: a greyscale image, but the reference is in colour (save the render "
+                              "as RGB; a grey file cannot show the colours it is judged on)")
     if shadow_reference is not None and local_reference is not None:
         raise ComparisonError("give shadow_reference (reference is the local one) or local_reference "
                               "(reference has shadows), not both")

@@ -199,7 +199,8 @@ def run_suite_on(tasks: list, options, executor: Executor, *, log=None, show_pro
 
         def on_row(row):
             if row.state in ("rendered", "error"):
-                log(f"reference {row.scene}/{row.variant}: {row.message}")
+                label = f"reference {row.scene}/{row.variant}: "
+                log(row.message if row.message.startswith("reference ") else label + row.message)
 
         # One label per (scene, overrides): the same scene at several turntable frames (or sizes) is several.
         labels = {k: k[0] + "".join(f" {name}={value}" for name, value in k[1] if name == "turntable")
