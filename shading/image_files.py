@@ -46,6 +46,7 @@ class ImageFile:
     codes: np.ndarray | None = None
     bits: int | None = None
     encoding: str = "linear"
+    grey: bool = False  # one value per pixel (grey PNG, or an EXR with only Y), copied to R, G and B
 
 
 def read_image(path: str | Path, encoding: str = "srgb") -> ImageFile:
@@ -87,7 +88,7 @@ def read_image(path: str | Path, encoding: str = "srgb") -> ImageFile:
     linear = srgb_decode(values) if encoding == "srgb" else values
     image = _bare(linear.astype(np.float32), None if alpha is None else (alpha / scale).astype(np.float32))
     return ImageFile(image, image.alpha if alpha is not None else None, False, {},
-                     rgb.astype(np.uint16), bits, encoding)
+                     rgb.astype(np.uint16), bits, encoding, channels in (1, 2))
 
 
 def _read_integer(path: Path, kind: str) -> tuple[np.ndarray, int]:
@@ -122,17 +123,35 @@ def _bare(rgb: np.ndarray, alpha: np.ndarray | None) -> RenderImage:
                        alpha if alpha is not None else np.ones(rgb.shape[:2], np.float32))
 
 
+def _check_finite(path: Path, ch: dict[str, np.ndarray]) -> None:
+    """NaN or inf in the beauty, a term layer or A is bad input (a comparison would be meaningless, and
+    NaN compares as "no difference"): one line naming the file and the layer. ``edge_distance`` is
+    ``inf`` by design where no edge is."""
+    layers = {"beauty": [c for c in ("R", "G", "B", "Y") if c in ch], "A": ["A"] if "A" in ch else []}
+    for n in LAYERS + OPTIONAL_LAYERS:
+        layers[n] = [f"{n}.{c}" for c in "RGB" if f"{n}.{c}" in ch]
+    for layer, names in layers.items():
+        for name in names:
+            bad = int(np.count_nonzero(~np.isfinite(ch[name])))
+            if bad:
+                raise ImageFileError(f"{path}: layer {layer} (channel {name}): {bad} pixel"
+                                     f"{'s are' if bad > 1 else ' is'} NaN or inf (expected finite values)")
+
+
 def _read_exr(path: Path) -> ImageFile:
     try:
         ch, metadata = read_exr_channels(path)
     except Exception as exc:  # OpenEXR raises plain exceptions for missing or corrupt files
-        raise ImageFileError(f"{path}: cannot read it as OpenEXR: {exc}".replace("\n", " ")) from None
+        text = " ".join(str(exc).split())
+        text = text[len(f"{path}: "):] if text.startswith(f"{path}: ") else text
+        raise ImageFileError(f"{path}: cannot read it as OpenEXR: {text}") from None
     if all(k in ch for k in "RGB"):
         beauty = np.stack([ch[c] for c in "RGB"], axis=-1)
     elif "Y" in ch:
         beauty = np.repeat(ch["Y"][..., None], 3, axis=-1)
     else:
         raise ImageFileError(f"{path}: expected R, G, B (or Y) channels, found {', '.join(sorted(ch)) or 'none'}")
+    _check_finite(path, ch)
     names = [n for n in LAYERS + OPTIONAL_LAYERS if all(f"{n}.{c}" in ch for c in "RGB")]
     layers = {n: np.stack([ch[f"{n}.{c}"] for c in "RGB"], axis=-1) for n in names}
     alpha = ch.get("A")
@@ -141,4 +160,4 @@ def _read_exr(path: Path) -> ImageFile:
         setattr(image, n, v)
     image.edge_distance = ch.get("edge_distance")
     has_layers = all(n in layers for n in LAYERS)
-    return ImageFile(image, alpha, has_layers, metadata)
+    return ImageFile(image, alpha, has_layers, metadata, grey=not all(k in ch for k in "RGB"))

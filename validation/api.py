@@ -146,6 +146,11 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
 
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")
+    if shading is not None and shading not in SHADING_MODES:  # a misspelt mode, in the user's words
+        from shadecheck.validation.comparison.compare import ComparisonError
+
+        raise ComparisonError(f"shading: unknown shading mode {shading!r} (expected one of: "
+                              f"{', '.join(SHADING_MODES)})")
     target = as_scene(reference)
     if target is not None:
         options = SuiteOptions(store=str(store), update=update, flip=flip)
@@ -173,6 +178,7 @@ class ValidationRun:
     notes : list of str, what the run said about its references and sweeps
     turntable : list of TurntableSeries (``turntable=N``), one per (scene, engine, mode)
     frame_failures : list of str, the turntable frames (beyond frame 0) that did not pass
+    report_error : str or None, why the report could not be written (the previous one, if any, is intact)
     """
 
     results: list[TaskResult]
@@ -183,6 +189,7 @@ class ValidationRun:
     notes: list[str] = field(default_factory=list)
     turntable: list = field(default_factory=list)
     frame_failures: list[str] = field(default_factory=list)
+    report_error: str | None = None
 
     @property
     def exit_code(self) -> int:
@@ -235,10 +242,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         The scheduler cannot be reached.
     """
     from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.comparison.tolerances import check_tables
     from shadecheck.validation.engines import Engine, engine_names, register
-    from shadecheck.validation.parallel.distributed import run_tasks
-    from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
 
     from shadecheck.validation.interop.external import DEFAULT_TIMEOUT, ExternalEngine, parse_external
 
@@ -261,13 +265,35 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     scene_args = [str(s) for s in scenes] if scenes else builtin_names(include_hard=hard)
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     for arg in scene_args:  # bad input fails here, before anything is rendered
-        check_tables(load_scene(arg, **overrides))
+        check_scene(load_scene(arg, **overrides))
     notes: list[str] = []
 
     def say(line: str) -> None:
         notes.append(line)
         if log is not None:
             log(line)
+
+    staged = None
+    if report is not None:  # its folder is checked, and its temporary sibling made, before any work
+        from shadecheck.validation.report.staging import StagedReport
+
+        staged = StagedReport(report)
+    try:
+        return _validate(scene_args, engines, shadings, overrides, store, update, staged, workers, scheduler,
+                         threads, crosscheck, crosscheck_spp, cost, cost_quick, turntable, external, flip,
+                         show_progress, say, notes, on_result, on_crosscheck, on_cost, options, start)
+    except BaseException:
+        if staged is not None:
+            staged.discard()
+        raise
+
+
+def _validate(scene_args, engines, shadings, overrides, store, update, staged, workers, scheduler, threads,
+              crosscheck, crosscheck_spp, cost, cost_quick, turntable, external, flip, show_progress, say,
+              notes, on_result, on_crosscheck, on_cost, options, start) -> ValidationRun:
+    """The run itself (see :func:`validate`), the report written into ``staged`` and then published."""
+    from shadecheck.validation.parallel.distributed import run_tasks
+    from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
     suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip)
@@ -301,7 +327,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         crosschecks.append(outcome)
         if on_crosscheck is not None:
             on_crosscheck(outcome)
-    costs = _cost_sweeps(scene_args, report, cost_quick, threads, say, on_cost) if cost else []
+    costs = _cost_sweeps(scene_args, staged and staged.folder, cost_quick, threads, say, on_cost) if cost else []
     seconds = time.perf_counter() - start
     data = summary(results, crosschecks, seconds=seconds, store=store, options=options)
     data["costs"] = [c.to_dict() for c in costs]
@@ -317,12 +343,40 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         if failures:
             data["passed"], data["exit_code"] = False, 1
     run = ValidationRun(results, crosschecks, costs, data, None, notes, series, failures)
-    if report is not None:
+    if staged is not None:
         from shadecheck.validation.report.html import write_report
 
-        run.report = write_report(report, results, crosschecks, data=data, notes=notes, costs=costs,
-                                  turntable=series)
+        try:
+            write_report(staged.folder, results, crosschecks, data=data, notes=notes, costs=costs,
+                         turntable=series)
+            run.report = staged.publish() / "index.html"
+        except OSError as exc:  # a full disk, a folder that changed: the results are still returned
+            staged.discard()
+            where = Path(str(exc.filename)) if exc.filename else None
+            if where is not None and staged.folder in where.parents:  # the file as it would have been named
+                where = Path(staged.given) / where.relative_to(staged.folder)
+            run.report_error = data["report_error"] = (
+                f"could not write the report: {where or staged.given}: {exc.strerror or exc} (the results are in "
+                "the summary; any previous report is unchanged)")
     return run
+
+
+def check_scene(scene: Scene) -> Scene:
+    """Everything about ``scene`` that is bad input, checked before anything renders: its ``[validation]``
+    and budget tables, and the contents of its mesh files (corrupt, NaN, no triangle of non-zero
+    area), which the loader only finds by path. Returns ``scene``.
+
+    Raises
+    ------
+    SceneError
+    """
+    from shadecheck.scenes.geometry import build_geometry
+    from shadecheck.validation.comparison.tolerances import check_tables
+
+    check_tables(scene)
+    if any(o.shape == "mesh" for o in scene.objects):
+        build_geometry(scene)
+    return scene
 
 
 def _cost_sweeps(scene_args, report, quick, threads, say, on_cost) -> list:

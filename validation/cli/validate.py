@@ -79,7 +79,6 @@ def _check_inputs(args):
     """Everything that makes the run bad input, checked before anything renders."""
     from shadecheck.scenes.loader import builtin_names
     from shadecheck.validation.cli.options import UsageError, load_overridden, scene_overrides
-    from shadecheck.validation.comparison.tolerances import check_tables
     from shadecheck.scenes.conventions import SHADING_MODES
     from shadecheck.validation.engines import engine_names
 
@@ -109,8 +108,10 @@ def _check_inputs(args):
             raise UsageError(f"--shading: unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
     scene_args = list(args.scenes) or builtin_names(include_hard=args.hard)
     overrides = scene_overrides(args)
-    for arg in scene_args:
-        check_tables(load_overridden(arg, overrides))  # a bad scene, [validation] or budget value → exit 2
+    from shadecheck.validation.api import check_scene
+
+    for arg in scene_args:  # a bad scene, mesh, [validation] or budget value → exit 2
+        check_scene(load_overridden(arg, overrides))
     return scene_args, engines, shadings, overrides, externals
 
 
@@ -127,6 +128,7 @@ def run(args) -> int:
     from shadecheck.validation.cli.cost import format_table
     from shadecheck.validation.cli.options import UsageError
     from shadecheck.validation.parallel.executors import ExecutorError
+    from shadecheck.validation.report.staging import ReportFolderError
 
     scene_args, engines, shadings, overrides, externals = _check_inputs(args)
 
@@ -158,11 +160,13 @@ def run(args) -> int:
                        on_cost=show_cost, options=given)
     except ExecutorError as exc:
         raise UsageError(f"--scheduler: {exc}") from None
+    except ReportFolderError as exc:  # found before any work started
+        raise UsageError(f"--report: {exc}") from None
     except ValueError as exc:  # the API's own check of an option (e.g. --turntable 1)
         raise UsageError(str(exc)) from None
     data = run.summary
-    if args.json:
-        print(json.dumps(data, sort_keys=True, allow_nan=False))
+    if args.json:  # whatever happened to the report: the results are never lost
+        print(json.dumps(data, sort_keys=True, allow_nan=False), flush=True)
     else:
         c = data["counts"]
         n = len(run.results)
@@ -180,4 +184,7 @@ def run(args) -> int:
                   f"turntable {s.label}: {sum(x == 'pass' for x in s.status)}/{len(s.status)} frames pass")
         for f in run.frame_failures:
             print(f"FAIL turntable frame {f}")
+    if run.report_error:  # the previous report (if any) is intact; the summary above has every result
+        print(f"shadecheck: {run.report_error}", file=sys.stderr)
+        return 2
     return run.exit_code

@@ -200,7 +200,8 @@ def run_suite_on(tasks: list, options, executor: Executor, *, log=None, show_pro
 
         def on_row(row):
             if row.state in ("rendered", "error"):
-                log(f"reference {row.scene}/{row.variant}: {row.message}")
+                label = f"reference {row.scene}/{row.variant}: "
+                log(row.message if row.message.startswith("reference ") else label + row.message)
 
         # One label per (scene, overrides): the same scene at several turntable frames (or sizes) is several.
         labels = {k: k[0] + "".join(f" {name}={value}" for name, value in k[1] if name == "turntable")
@@ -249,8 +250,8 @@ def run_tasks(tasks: list, options, *, workers: int | None = None, scheduler: st
     """
     from shadecheck.validation.suite.runner import run_suite
 
-    workers = workers or os.cpu_count() or 1
-    if not scheduler and (workers == 1 or len(tasks) <= 1):
+    workers = min(workers or os.cpu_count() or 1, max(1, len(tasks)))  # no process without a task
+    if not scheduler and workers == 1:
         return run_suite(tasks, options, log=log, show_progress=show_progress, on_result=on_result)
     with make_executor(workers=workers, scheduler=scheduler) as executor:
         return run_suite_on(tasks, options, executor, log=log, show_progress=show_progress, on_result=on_result)
