@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
-from shadecheck.scenes.model import Scene
+from shadecheck.scenes.conventions import CONVENTIONS
+from shadecheck.scenes.model import RasterConventions, Scene
 from shadecheck.shading.area_estimators import estimator_notes
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
@@ -304,7 +305,7 @@ def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = 
     geometry = build_geometry(scene)
     plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only and shading is None,
                      area_estimator="sampled" if shading is not None else scene.render.area_estimator,
-                     highlight=scene.raster.highlight if shading is not None else "scene")
+                     highlight=scene.raster.highlight)
     t1 = time.perf_counter()
     tracer = _Tracer(scene, geometry, plan, shading)
     t2 = time.perf_counter()
@@ -435,6 +436,9 @@ def render_settings(scene: Scene, local_only: bool = False, shading: str | None 
         scene = model_scene(scene, shading)
         local_only = True
     settings = {"renderer_version": RENDERER_VERSION, **base_settings(scene, local_only)}
-    if shading is not None and not (shading == "phong" and scene.raster.is_default):
-        settings["model"] = {"shading": shading, **scene.raster.to_dict()}
+    if shading is not None and not (shading == "phong" and scene.raster.values() == RasterConventions().values()):
+        settings["model"] = {"shading": shading, **scene.raster.values()}
+    elif shading is None and not scene.raster.equation_is_textbook:
+        # The truth computes the pipeline's own equation (a profile's): its conventions are in its key.
+        settings["equation"] = {k: v for k, v in scene.raster.equation().items() if v != CONVENTIONS[k].default}
     return settings

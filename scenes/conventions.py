@@ -149,3 +149,18 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
          "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z"},
     ),
 )}
+
+# The profile a scene follows when it names none.
+DEFAULT_PROFILE = "textbook"
+
+# The conventions that are the illumination equation itself — what a pipeline computes at a shaded
+# point — as opposed to where and how a rasterizer evaluates it (interpolation, vertex clamping, the
+# flat rule, the infinite viewer, area-light sampling). The truth of a profile (per-pixel, with
+# shadows) follows these; the others stay in the approximation line, the mode's cost.
+EQUATION_CONVENTIONS = ("highlight", "specular", "specular_cosine", "specular_normalization", "fresnel",
+                        "diffuse", "ambient", "falloff", "depth_cue_curve", "depth_cue_distance")
+
+
+def unknown_profile(name: object) -> str:
+    """The one-line message for a profile name that is not in :data:`PROFILES`."""
+    return f"unknown profile {name!r} (expected one of: {', '.join(PROFILES)})"

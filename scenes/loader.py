@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from shadecheck.scenes.conventions import CONVENTIONS
+from shadecheck.scenes.conventions import CONVENTIONS, DEFAULT_PROFILE, PROFILES, unknown_profile
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.model import (
     ATTENUATION_DISTANCES,
@@ -369,9 +369,13 @@ def _depth_cue(r: _Reader, doc: Any) -> DepthCue | None:
 
 
 def _raster(r: _Reader, doc: Any) -> RasterConventions:
-    t = r.table(doc, "raster", set(CONVENTIONS))
-    return RasterConventions(**{name: r.choice(t.get(name, c.default), f"raster.{name}", c.choices)
-                                for name, c in CONVENTIONS.items()})
+    # ``profile`` first gives every value; each convention the table names overrides its profile's.
+    t = r.table(doc, "raster", set(CONVENTIONS) | {"profile"})
+    profile = t.get("profile", DEFAULT_PROFILE)
+    if not isinstance(profile, str) or profile not in PROFILES:
+        raise r.fail("raster.profile", unknown_profile(profile))
+    return RasterConventions.from_profile(profile, {name: r.choice(t[name], f"raster.{name}", c.choices)
+                                                    for name, c in CONVENTIONS.items() if name in t})
 
 
 def _render(r: _Reader, doc: Any) -> RenderSettings:

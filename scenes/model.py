@@ -11,7 +11,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
-from shadecheck.scenes.conventions import CONVENTIONS, SPECULAR_MODELS
+from shadecheck.scenes.conventions import (CONVENTIONS, DEFAULT_PROFILE, EQUATION_CONVENTIONS, PROFILES,
+                                           SPECULAR_MODELS, unknown_profile)
 
 Vec3 = tuple[float, float, float]
 
@@ -163,6 +164,10 @@ class RasterConventions:
     for every shaded point: an area light as a fixed set of point lights, as a rasterizer that has
     only point lights draws it). ``highlight``: ``scene`` (each material's ``specular_model``) or one
     model the pipeline computes for every material (OpenGL's fixed function: ``blinn-phong``).
+
+    ``profile`` names the :class:`scenes.conventions.Profile` the values started from (the
+    ``[raster]`` table's ``profile`` key; ``textbook`` by default): build a set with
+    :meth:`from_profile`; :attr:`overridden` holds the values that differ from that profile's.
     """
 
     interpolation: str = CONVENTIONS["interpolation"].default
@@ -180,10 +185,65 @@ class RasterConventions:
     falloff: str = CONVENTIONS["falloff"].default
     depth_cue_curve: str = CONVENTIONS["depth_cue_curve"].default
     depth_cue_distance: str = CONVENTIONS["depth_cue_distance"].default
+    profile: str = DEFAULT_PROFILE
+
+    def __post_init__(self):
+        if self.profile not in PROFILES:
+            raise ValueError(f"raster.profile: {unknown_profile(self.profile)}")
+
+    @classmethod
+    def from_profile(cls, profile: str = DEFAULT_PROFILE, overrides: Mapping[str, str] | None = None):
+        """The profile's values, then each convention of ``overrides`` over its profile's value.
+
+        Raises
+        ------
+        ValueError
+            ``profile`` is not a profile's name (the message lists them).
+        """
+        if profile not in PROFILES:
+            raise ValueError(f"raster.profile: {unknown_profile(profile)}")
+        return cls(**{**PROFILES[profile].values(), **dict(overrides or {})}, profile=profile)
+
+    def with_overrides(self, overrides: Mapping[str, str] | tuple[tuple[str, str], ...] | None) -> "RasterConventions":
+        """These conventions with ``overrides`` applied (``None`` values are ignored).
+
+        A ``profile`` among them replaces the whole set: its values, then the other overrides over
+        them (what this set said before no longer applies). Without one, the overrides replace
+        single values and the profile's name stays.
+        """
+        given = {k: v for k, v in dict(overrides or {}).items() if v is not None}
+        if "profile" in given:
+            return RasterConventions.from_profile(given.pop("profile"), given)
+        return replace(self, **given) if given else self
 
     def to_dict(self) -> dict:
-        """Every convention's value, keyed by its ``[raster]`` name (the registry's order)."""
+        """The profile's name, then every convention's value, keyed by its ``[raster]`` name (the
+        registry's order): what settings, exports and reports show."""
+        return {"profile": self.profile, **self.values()}
+
+    def values(self) -> dict:
+        """Every convention's value (no profile name): what determines the pixels, a reference's key."""
         return {name: getattr(self, name) for name in CONVENTIONS}
+
+    @property
+    def overridden(self) -> dict:
+        """The conventions whose value differs from their profile's."""
+        base = PROFILES[self.profile].values()
+        return {k: v for k, v in self.values().items() if v != base[k]}
+
+    def equation(self) -> dict:
+        """The values of :data:`scenes.conventions.EQUATION_CONVENTIONS`: what the truth computes."""
+        return {name: getattr(self, name) for name in EQUATION_CONVENTIONS}
+
+    @property
+    def equation_is_textbook(self) -> bool:
+        """Whether the illumination equation is the textbook's (its truth is the textbook truth)."""
+        return all(v == CONVENTIONS[k].default for k, v in self.equation().items())
+
+    def describe(self) -> str:
+        """``threejs-phong`` or ``threejs-phong with clamp = vertex``: the profile and what overrides it."""
+        extra = ", ".join(f"{k} = {v}" for k, v in self.overridden.items())
+        return f"{self.profile} with {extra}" if extra else self.profile
 
     @property
     def is_default(self) -> bool:
@@ -239,7 +299,8 @@ class Scene:
     ) -> "Scene":
         """Return a copy with command-line overrides applied (``None`` keeps the scene's value).
 
-        ``raster`` overrides fields of the pipeline conventions (``{"interpolation": "screen"}``).
+        ``raster`` overrides fields of the pipeline conventions (``{"interpolation": "screen"}``);
+        a ``"profile"`` among them replaces the scene's whole set (:meth:`RasterConventions.with_overrides`).
         """
         camera = replace(
             self.camera,
@@ -259,6 +320,6 @@ class Scene:
             if area_samples is not None and isinstance(light, AreaLight):
                 light = replace(light, samples=area_samples)
             lights.append(light)
-        conventions = replace(self.raster, **{k: v for k, v in dict(raster or {}).items() if v is not None})
+        conventions = self.raster.with_overrides(raster)
         return replace(self, camera=camera, render=render, lights=tuple(lights), raster=conventions,
                        turntable=self.turntable if turntable is None else float(turntable))

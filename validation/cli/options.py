@@ -39,16 +39,21 @@ def add_convention_options(p) -> None:
     """The pipeline conventions of the rasterizer under test, over the scene's ``[raster]`` table."""
     from shadecheck.scenes.conventions import CONVENTIONS
 
+    from shadecheck.scenes.conventions import PROFILES
+
     g = p.add_argument_group("pipeline conventions (over the scene's [raster] table)")
+    g.add_argument("--profile", choices=tuple(PROFILES), metavar="NAME",
+                   help="the conventions of a real pipeline (shadecheck profiles): " + ", ".join(PROFILES)
+                        + "; replaces the scene's [raster] table, the single options below override it")
     for c in CONVENTIONS.values():
         g.add_argument(c.option, dest=c.name, choices=c.choices, help=c.help)
 
 
 def convention_overrides(args) -> dict:
-    """The pipeline-convention options that were given: ``{"interpolation": "screen", ...}``."""
+    """The pipeline-convention options that were given: ``{"profile": "threejs-phong", "interpolation": "screen"}``."""
     from shadecheck.scenes.conventions import CONVENTIONS
 
-    return {k: getattr(args, k) for k in CONVENTIONS if getattr(args, k, None) is not None}
+    return {k: getattr(args, k) for k in ("profile", *CONVENTIONS) if getattr(args, k, None) is not None}
 
 
 def scene_overrides(args) -> dict:
@@ -64,11 +69,29 @@ def scene_overrides(args) -> dict:
 
 def load_overridden(arg: str, overrides: dict):
     """Load the scene ``arg`` with ``overrides`` applied and its resolution checked."""
+    from shadecheck.scenes.conventions import CONVENTIONS
     from shadecheck.scenes.loader import check_resolution, load_scene
 
-    scene = load_scene(arg).with_overrides(**overrides)
+    loaded = load_scene(arg)
+    scene = loaded.with_overrides(**overrides)
     check_resolution("command line", "--width/--height", scene.camera.width, scene.camera.height)
+    dropped = profile_replaces(loaded.raster, dict(overrides.get("raster") or {}))
+    if dropped:
+        import sys
+
+        keep = " ".join(f"{CONVENTIONS[k].option} {v}" for k, v in dropped.items())
+        said = ", ".join(f"{k} = {v!r}" for k, v in dropped.items())
+        print(f"shadecheck: note: {loaded.name}: --profile {scene.raster.profile} replaces the scene's [raster] "
+              f"table, whose {said} no longer applies (add {keep} to keep it)", file=sys.stderr)
     return scene
+
+
+def profile_replaces(file_conventions, given: dict) -> dict:
+    """The conventions the scene file set over its profile that a ``--profile`` given here discards
+    (empty without one, or when each of them is given again)."""
+    if "profile" not in given:
+        return {}
+    return {k: v for k, v in file_conventions.overridden.items() if k not in given}
 
 
 def scene_from_args(args):
