@@ -36,6 +36,7 @@ _API = {
     "ComparisonError": "shadecheck.validation.comparison.compare",
     "Tolerances": "shadecheck.validation.comparison.tolerances",
     "TaskResult": "shadecheck.validation.suite.runner",
+    "profiles": "shadecheck.validation.api",
 }
 
 __all__ = sorted(_API)

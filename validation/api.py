@@ -19,15 +19,56 @@ from shadecheck.validation.suite.runner import DEFAULT_ENGINES, TaskResult
 DEFAULT_STORE = "references"
 
 
-def load_scene(source: str | Path | Scene, **overrides) -> Scene:
+def profiles(name: str | None = None, *, all_conventions: bool = False) -> dict[str, dict]:
+    """The pipeline profiles (``shadecheck profiles``) as data: name → description and conventions.
+
+    Parameters
+    ----------
+    name : str, optional
+        One profile (default: every one).
+    all_conventions : bool
+        Every convention, not only those that differ from the textbook's value.
+
+    Returns
+    -------
+    dict
+        Profile name → ``{"name", "description", "default", "conventions"}``, each convention
+        ``{"value", "textbook", "differs", "source", "help", "equation"}``
+        (:func:`scenes.profiles.profile_table`).
+
+    Raises
+    ------
+    ValueError
+        Unknown profile (the message lists the names).
+    """
+    from shadecheck.scenes.profiles import profile_table
+
+    try:
+        return profile_table(name, all_conventions=all_conventions)
+    except KeyError as exc:
+        raise ValueError(exc.args[0]) from None
+
+
+def with_profile(overrides: dict, profile: str | None) -> dict:
+    """``overrides`` (of :meth:`Scene.with_overrides`) with ``profile`` under their ``raster``: the profile
+    replaces the scene's conventions, the single ones in ``overrides["raster"]`` override it."""
+    if profile is None:
+        return overrides
+    return {**overrides, "raster": {"profile": profile, **dict(overrides.get("raster") or {})}}
+
+
+def load_scene(source: str | Path | Scene, *, profile: str | None = None, **overrides) -> Scene:
     """A scene from a ``.toml`` path or a built-in name (``"spheres"``, ``"hard/grazing"``).
 
     Parameters
     ----------
     source : str, Path or Scene
+    profile : str, optional
+        A pipeline profile (:func:`profiles`) replacing the scene's ``[raster]`` conventions; single
+        conventions in ``raster`` override it.
     **overrides
         Keyword arguments of :meth:`Scene.with_overrides`: ``width``, ``height``, ``spp``,
-        ``seed``, ``area_samples``, ``area_estimator``, ``shadows``.
+        ``seed``, ``area_samples``, ``area_estimator``, ``shadows``, ``raster``.
 
     Raises
     ------
@@ -38,6 +79,7 @@ def load_scene(source: str | Path | Scene, **overrides) -> Scene:
     from shadecheck.scenes.loader import load_scene as load
 
     scene = source if isinstance(source, Scene) else load(source)
+    overrides = with_profile(overrides, profile)
     if overrides:
         scene = scene.with_overrides(**overrides)
         check_resolution("overrides", "width", scene.camera.width, scene.camera.height)
@@ -46,7 +88,7 @@ def load_scene(source: str | Path | Scene, **overrides) -> Scene:
 
 def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str | None = None,
            local_only: bool = False, threads: int | None = None, progress: Callable[[int], None] | None = None,
-           **options) -> RenderResult:
+           profile: str | None = None, **options) -> RenderResult:
     """Render ``scene`` with an engine of :func:`shadecheck.engine_names` (default the ray tracer).
 
     Parameters
@@ -59,6 +101,8 @@ def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str 
         Render threads (default: every core); the pixels do not depend on it.
     progress : callable, optional
         ``progress(pixels)`` as pixels finish.
+    profile : str, optional
+        Render under this pipeline profile's conventions (:func:`profiles`) instead of the scene's.
     **options
         Engine options (pipeline conventions), passed to engines that take them.
 
@@ -73,7 +117,7 @@ def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str 
 
     if shading is not None and shading not in SHADING_MODES:
         raise ValueError(f"shading: expected one of {', '.join(SHADING_MODES)}, got {shading!r}")
-    return render_with(engine, load_scene(scene), shading=shading, local_only=local_only, threads=threads,
+    return render_with(engine, load_scene(scene, profile=profile), shading=shading, local_only=local_only, threads=threads,
                        progress=progress, **options)
 
 
@@ -91,7 +135,8 @@ def as_scene(x) -> Scene | None:
 
 def compare(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
             store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-            flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None) -> ComparisonResult:
+            flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None,
+            profile: str | None = None) -> ComparisonResult:
     """Judge ``test`` against ``reference``: the verdict, the metrics and where the error is, as data.
 
     Parameters
@@ -122,15 +167,20 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
     edge_tolerance_px : float, optional
         The test pipeline's sub-pixel precision: centres this close to an edge are not judged
         (default: the test render's own stats, else 1/256 pixel).
+    profile : str, optional
+        When ``reference`` is a scene: judge under this pipeline profile (:func:`profiles`) instead of
+        the scene's ``[raster]`` conventions; the approximation is then against the profile's own
+        equation per pixel with shadows, and also says how far that truth is from the textbook's.
     """
     return compare_detailed(test, reference, shading=shading, scene=scene, tolerances=tolerances, store=store,
                             update=update, labels=labels, flip=flip, encoding=encoding,
-                            edge_tolerance_px=edge_tolerance_px).comparison
+                            edge_tolerance_px=edge_tolerance_px, profile=profile).comparison
 
 
 def compare_detailed(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
                      store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-                     flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None):
+                     flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None,
+                     profile: str | None = None):
     """:func:`compare`, also returning the reference image and how each reference was obtained.
 
     Returns
@@ -150,6 +200,11 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")
     target = as_scene(reference)
+    if profile is not None:
+        if target is None:
+            raise ValueError(f"profile {profile!r}: a profile applies when the reference is a scene, "
+                             "not an image")
+        target = load_scene(target, profile=profile)
     if target is not None:
         options = SuiteOptions(store=str(store), update=update, flip=flip)
         return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
@@ -207,7 +262,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
              cost_quick: bool = False, turntable: int | None = None, externals: dict | None = None,
              external_timeout: float | None = None, flip: str = "auto", show_progress: bool = False,
              log: Callable[[str], None] | None = None, on_result: Callable[[TaskResult], None] | None = None,
-             on_crosscheck=None, on_cost=None, options: dict | None = None) -> ValidationRun:
+             on_crosscheck=None, on_cost=None, options: dict | None = None,
+             profile: str | None = None) -> ValidationRun:
     """Judge every (scene, engine, shading) against its ray-traced reference; optionally write the report.
 
     Parameters
@@ -227,6 +283,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         (:mod:`validation.suite.turntable`); a failing frame fails the run
     log, on_result, on_crosscheck, on_cost : callbacks as lines, results, cross-checks and sweeps arrive
     options : dict, recorded in the summary as the options the run was given
+    profile : str, optional, a pipeline profile (:func:`profiles`) replacing every scene's ``[raster]``
+        conventions (single conventions in ``overrides["raster"]`` override it)
 
     Raises
     ------
@@ -262,7 +320,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         if s not in SHADING_MODES:
             raise ValueError(f"unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
     scene_args = [str(s) for s in scenes] if scenes else builtin_names(include_hard=hard)
-    overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
+    overrides = with_profile({k: v for k, v in (overrides or {}).items() if v is not None}, profile)
     for arg in scene_args:  # bad input fails here, before anything is rendered
         check_tables(load_scene(arg, **overrides))
     notes: list[str] = []
@@ -304,7 +362,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         crosschecks.append(outcome)
         if on_crosscheck is not None:
             on_crosscheck(outcome)
-    costs = _cost_sweeps(scene_args, report, cost_quick, threads, say, on_cost) if cost else []
+    costs = _cost_sweeps(scene_args, report, cost_quick, threads, say, on_cost,
+                         raster=overrides.get("raster")) if cost else []
     seconds = time.perf_counter() - start
     data = summary(results, crosschecks, seconds=seconds, store=store, options=options)
     data["costs"] = [c.to_dict() for c in costs]
@@ -328,8 +387,9 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     return run
 
 
-def _cost_sweeps(scene_args, report, quick, threads, say, on_cost) -> list:
-    """One accuracy-versus-time sweep per scene, plots beside the report; one that cannot run is a note."""
+def _cost_sweeps(scene_args, report, quick, threads, say, on_cost, raster=None) -> list:
+    """One accuracy-versus-time sweep per scene (under the run's pipeline conventions ``raster``), plots beside
+    the report; one that cannot run is a note."""
     import tempfile
 
     from shadecheck.validation.performance.cost import run_cost
@@ -337,7 +397,7 @@ def _cost_sweeps(scene_args, report, quick, threads, say, on_cost) -> list:
     base = Path(report) if report is not None else Path(tempfile.mkdtemp(prefix="shadecheck-cost-"))
     out = []
     for arg in scene_args:
-        scene = load_scene(arg)
+        scene = load_scene(arg, raster=raster) if raster else load_scene(arg)
         folder = base / "cost" / scene.name.replace("/", "_")
         try:
             result = run_cost(scene, quick=quick, out_dir=folder, threads=threads)

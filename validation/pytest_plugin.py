@@ -13,6 +13,9 @@ the metrics in the message::
     @pytest.mark.shadecheck(fail=0.02, failpercent=1.0)        # per-test tolerances
     def test_gouraud(shadecheck_compare): ...
 
+    @pytest.mark.shadecheck(profile="threejs-phong")           # judged as three.js computes
+    def test_threejs(shadecheck_compare): ...                  # (or profile= on the call)
+
 Options: ``--shadecheck-baseline DIR`` (baselines ``DIR/<test>.exr`` for calls without a
 reference, and the reference store for scene references), ``--shadecheck-generate`` (write
 missing baselines, leave existing ones), ``--shadecheck-update`` (rewrite only the baselines
@@ -31,6 +34,7 @@ import pytest
 
 MARKER = "shadecheck"
 TOLERANCE_KEYS = ("fail", "failpercent", "hardfail", "flip", "nonnegative")
+MARKER_KEYS = TOLERANCE_KEYS + ("profile",)
 
 
 def pytest_addoption(parser):
@@ -54,8 +58,8 @@ def pytest_addoption(parser):
 def pytest_configure(config):
     config.addinivalue_line(
         "markers",
-        f"{MARKER}(fail=, failpercent=, hardfail=, flip=, nonnegative=): per-test tolerances for "
-        "the shadecheck_compare fixture")
+        f"{MARKER}(fail=, failpercent=, hardfail=, flip=, nonnegative=, profile=): per-test tolerances and "
+        "pipeline profile for the shadecheck_compare fixture")
     config.stash[_SESSION_KEY] = _Session(config)
 
 
@@ -138,14 +142,16 @@ class ShadecheckCompare:
         self.calls = 0
         marker = request.node.get_closest_marker(MARKER)
         self.marker_tolerances = dict(marker.kwargs) if marker else {}
-        unknown = set(self.marker_tolerances) - set(TOLERANCE_KEYS)
+        unknown = set(self.marker_tolerances) - set(MARKER_KEYS)
         if unknown:
             raise TypeError(f"@pytest.mark.{MARKER}: unknown tolerance(s) {', '.join(sorted(unknown))} "
-                                    f"(expected: {', '.join(TOLERANCE_KEYS)})")
+                                    f"(expected: {', '.join(MARKER_KEYS)})")
+        self.marker_profile = self.marker_tolerances.pop("profile", None)
+        _check_profile(self.marker_profile, f"@pytest.mark.{MARKER}(profile=...)")
 
     def __call__(self, image_or_exr, reference=None, *, name: str | None = None, scene=None,
                  shading: str | None = None, engine: str | None = None, raster: dict | None = None,
-                 **tolerances):
+                 profile: str | None = None, **tolerances):
         """Compare and fail the test (with the metrics) unless it passes; return the ComparisonResult.
 
         Parameters
@@ -161,7 +167,10 @@ class ShadecheckCompare:
             Default: read from a RenderResult (labels, mode defaults, attribution wording).
         raster : dict, optional
             Pipeline conventions over the scene's ``[raster]`` table (``interpolation``,
-            ``clamp``, ``viewer``, ``flat``) when the reference is a scene.
+            ``clamp``, ``viewer``, ``flat`` …) when the reference is a scene; they override the profile's.
+        profile : str, optional
+            A pipeline profile (``shadecheck profiles``) replacing the scene's ``[raster]`` conventions
+            when the reference is a scene (default: the marker's ``profile``, else the scene's own).
         **tolerances
             ``fail``, ``failpercent``, ``hardfail``, ``flip``, ``nonnegative`` (over the marker's).
         """
@@ -172,6 +181,9 @@ class ShadecheckCompare:
         if unknown:
             raise TypeError(f"shadecheck_compare: unknown tolerance(s) {', '.join(sorted(unknown))} "
                             f"(expected: {', '.join(TOLERANCE_KEYS)})")
+        _check_profile(profile, "shadecheck_compare(profile=...)")
+        given_profile = profile
+        profile = profile or self.marker_profile  # the marker's applies to scene references only
         self.calls += 1
         label = name or (self.name if self.calls == 1 else f"{self.name}-{self.calls}")
         label = re.sub(r"[^A-Za-z0-9._\[\]-]", "_", label)
@@ -183,7 +195,11 @@ class ShadecheckCompare:
         from shadecheck.validation.api import as_scene
 
         scene_ref = as_scene(reference) if reference is not None else None
+        if given_profile is not None and scene_ref is None:
+            raise TypeError(f"shadecheck_compare: profile {given_profile!r} applies when the reference is a scene "
+                            "(a scene name, .toml path or Scene), not an image or a baseline")
         if scene_ref is not None:
+            raster = {**({"profile": profile} if profile else {}), **(raster or {})}
             if raster:
                 scene_ref = scene_ref.with_overrides(raster=raster)
             judgement = self._against_scene(image_or_exr, test, scene_ref, shading, overrides, engine, label)
@@ -261,6 +277,14 @@ class ShadecheckCompare:
         if target:
             where = "\n  images: " + str(write_failure_images(Path(target) / label, result, test_image, ref_image))
         pytest.fail(f"shadecheck: {label}: {result.message()}{where}", pytrace=False)
+
+
+def _check_profile(profile, where: str) -> None:
+    """A profile name that is not one: one clear line listing the names."""
+    from shadecheck.scenes.conventions import PROFILES, unknown_profile
+
+    if profile is not None and profile not in PROFILES:
+        raise ValueError(f"{where}: {unknown_profile(profile)}")
 
 
 def write_failure_images(directory: Path, result, test_image, ref_image) -> Path:

@@ -15,4 +15,5 @@ COMMANDS = {
     "references": "render every missing (or, with --update, stale) reference into the store",
     "cost": "time and error of every setting of a knob, with a log-log plot",
     "bench": "performance table: each row against its baseline and target",
+    "profiles": "list the pipeline profiles (three.js, OpenGL fixed function ...) and the source of each rule",
 }

@@ -9,6 +9,7 @@ from shadecheck.validation.cli.commands import COMMANDS
 
 
 def register(sub) -> None:
+    from shadecheck.validation.cli.options import add_convention_options
     from shadecheck.validation.performance.cost import KNOBS
 
     p = sub.add_parser("cost", help=COMMANDS["cost"],
@@ -22,6 +23,7 @@ def register(sub) -> None:
     p.add_argument("--out", default=None, help="folder for cost.json and cost.png (default: cost-SCENE)")
     p.add_argument("--quick", action="store_true", help="a short sweep on a tiny image")
     p.add_argument("--json", action="store_true", help="print the JSON table instead of the text table")
+    add_convention_options(p)  # the rasterizers' sweeps render under them, the references follow the equation
     p.set_defaults(func=run)
 
 
@@ -54,7 +56,10 @@ def format_table(result) -> str:
 def run(args) -> int:
     from shadecheck.validation.performance.cost import run_cost
 
-    scene = load_scene(args.scene)
+    from shadecheck.validation.cli.options import convention_overrides
+
+    raster = convention_overrides(args)
+    scene = load_scene(args.scene).with_overrides(raster=raster) if raster else load_scene(args.scene)
     out = args.out or f"cost-{scene.name}"
     result = run_cost(scene, args.knob, args.quick, out_dir=out)
     if args.json:

@@ -1,0 +1,70 @@
+"""The profiles as data for people: each with its description, its conventions and where each rule
+comes from (what ``shadecheck profiles`` prints and :func:`shadecheck.profiles` returns).
+
+The profiles themselves are rows of :data:`scenes.conventions.PROFILES`; this module only reads them.
+"""
+
+from __future__ import annotations
+
+from shadecheck.scenes.conventions import CONVENTIONS, DEFAULT_PROFILE, EQUATION_CONVENTIONS, PROFILES, unknown_profile
+
+
+def profile_table(name: str | None = None, *, all_conventions: bool = False) -> dict[str, dict]:
+    """Every profile (or only ``name``) as plain data, in the registry's order.
+
+    Parameters
+    ----------
+    name : str, optional
+        One profile's name (default: all of them).
+    all_conventions : bool
+        List every convention, not only those whose value differs from the textbook's.
+
+    Returns
+    -------
+    dict
+        Profile name → ``{"name", "description", "default", "conventions"}``; ``conventions`` maps
+        each listed convention's name to ``{"value", "textbook", "differs", "source", "help",
+        "equation"}``: its value under the profile, the textbook's, whether they differ, the
+        document the profile's rule comes from (``None`` for a textbook value), the convention's help
+        line and whether it belongs to the illumination equation (the truth follows it) rather than to
+        how a rasterizer evaluates it.
+
+    Raises
+    ------
+    KeyError
+        ``name`` is not a profile (the message lists the names).
+    """
+    if name is not None and name not in PROFILES:
+        raise KeyError(unknown_profile(name))
+    out = {}
+    for profile in PROFILES.values():
+        if name is not None and profile.name != name:
+            continue
+        values = profile.values()
+        conventions = {}
+        for key, c in CONVENTIONS.items():
+            differs = values[key] != c.default
+            if differs or all_conventions:
+                conventions[key] = {"value": values[key], "textbook": c.default, "differs": differs,
+                                    "source": profile.sources.get(key) if differs else None, "help": c.help,
+                                    "equation": key in EQUATION_CONVENTIONS}
+        out[profile.name] = {"name": profile.name, "description": profile.description,
+                             "default": profile.name == DEFAULT_PROFILE, "conventions": conventions}
+    return out
+
+
+def format_profiles(table: dict[str, dict]) -> str:
+    """The table of :func:`profile_table` as text: per profile a heading, then one line per convention
+    (its value, the textbook's where it differs, its source)."""
+    blocks = []
+    for p in table.values():
+        lines = [f"{p['name']}: {p['description']}"]
+        if not p["conventions"]:
+            lines.append("  every convention at its textbook value")
+        rows = [(key, c["value"], f"(textbook {c['textbook']})" if c["differs"] else "(as the textbook)",
+                 (c["source"] or "no source given") if c["differs"] else "")
+                for key, c in p["conventions"].items()]
+        widths = [max((len(r[i]) for r in rows), default=0) for i in range(3)]
+        lines += ["  " + "  ".join(col.ljust(w) for col, w in zip(r, widths + [0])).rstrip() for r in rows]
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
