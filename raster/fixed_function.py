@@ -136,7 +136,8 @@ def probe() -> tuple[bool, str]:
 def stated_conventions(scene: Scene) -> dict:
     """The pipeline conventions of this engine's images of ``scene`` (what it is judged by)."""
     conv = scene.raster.to_dict()
-    conv.update(interpolation="perspective", **PROFILES["opengl-fixed-function"].conventions)
+    conv.update(interpolation="perspective", **PROFILES["opengl-fixed-function"].conventions,
+                profile="opengl-fixed-function")
     if any(isinstance(l, AreaLight) for l in scene.lights):
         conv["area_sampling"] = "fixed"
     return conv
@@ -262,7 +263,8 @@ def render(scene: Scene, shading: str = "gouraud", progress=None) -> RenderResul
     }
     notes = list(geometry.notes) + [
         "opengl: the fixed-function pipeline computes Blinn-Phong highlights and clamps vertex colours; it is "
-        "judged by those conventions (the scene's own highlight model shows in the approximation)",
+        "judged by those conventions, its profile opengl-fixed-function (the approximation is against a Blinn-Phong "
+        "truth and says how far that truth is from the textbook's)",
         "opengl: only the beauty is rendered (no term layers)"]
     if any(isinstance(l, AreaLight) for l in scene.lights):
         notes.append("opengl: area lights are drawn as their fixed sample points (spot lights, exponent 1, cut-off 90°)")

@@ -35,6 +35,7 @@ from shadecheck.validation.comparison.attribution import (
 from shadecheck.validation.comparison.metrics import ImageMetrics, flip, image_metrics, json_number
 from shadecheck.validation.comparison.quantization import quantized_pair
 from shadecheck.validation.comparison.tolerances import Tolerances, tolerances_for
+from shadecheck.validation.comparison.truth_distance import TruthDistance
 
 # Region codes of ComparisonResult.region_map (the report colours them).
 REGION_CODES = {name: code for code, name in enumerate(("background", "interior", "edge", "shadowed"))}
@@ -142,6 +143,8 @@ class ComparisonResult:
     approximation : ComparisonResult or None, the same test against the physical truth: what the
         mode and conventions cost (information; ``gated`` only with an approximation budget)
     gated : bool, whether ``passed`` is a verdict (False for an approximation without a budget)
+    truth_distance : TruthDistance or None, on an approximation under a pipeline whose equation is not the
+        textbook's (a profile): that truth against the textbook model's (:mod:`.truth_distance`)
     error_map : (H, W) float32, beauty threshold error (not in ``to_dict``)
     flip_map : (H, W) float32 or None, FLIP error (not in ``to_dict``)
     region_map : (H, W) uint8, :data:`REGION_CODES` (not in ``to_dict``)
@@ -162,6 +165,7 @@ class ComparisonResult:
     exempt_pixels: int = 0
     approximation: "ComparisonResult | None" = None
     gated: bool = True
+    truth_distance: "TruthDistance | None" = None
     error_map: np.ndarray | None = field(default=None, repr=False)
     flip_map: np.ndarray | None = field(default=None, repr=False)
     region_map: np.ndarray | None = field(default=None, repr=False)
@@ -179,6 +183,7 @@ class ComparisonResult:
             "width": self.width, "height": self.height, "seconds": self.seconds,
             "labels": dict(self.labels), "exempt_pixels": self.exempt_pixels, "gated": self.gated,
             "approximation": self.approximation.to_dict() if self.approximation is not None else None,
+            "truth_vs_textbook": self.truth_distance.to_dict() if self.truth_distance is not None else None,
         }
 
     @property
@@ -211,8 +216,12 @@ class ComparisonResult:
             budget = (f" — within the approximation budget" if self.passed else
                       f" — OVER the approximation budget (fail {self.tolerances.fail:g}, "
                       f"{self.tolerances.failpercent:g} %)")
+        truth = self.labels.get("truth") or "textbook"
+        truth = "truth" if truth == "textbook" else f"{truth} truth"
         line = (f"approximation: {b.percent_over_fail:.3g} % of pixels over {self.tolerances.fail:g} from the "
-                f"truth, RMSE {b.rmse:.3g}, max {b.max_abs:.3g}{budget}")
+                f"{truth}, RMSE {b.rmse:.3g}, max {b.max_abs:.3g}{budget}")
+        if self.truth_distance is not None:
+            line += f"; {self.truth_distance.describe()}"
         if with_cause and self.attribution.significant:
             line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
         return line

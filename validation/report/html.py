@@ -272,6 +272,9 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
     mode = t.shading or "–"
     parts.append(f"<h3>Is {_esc(t.engine)} computing {_esc(mode)} shading correctly? "
                  "<span class='small'>(against what the mode and the pipeline conventions should give)</span></h3>")
+    if c.labels.get("conventions"):
+        parts.append(f"<p class='small'>Pipeline conventions: profile <b>{_esc(c.labels['conventions'])}</b> "
+                     "(<code>shadecheck profiles</code> lists what each profile computes).</p>")
     parts.append(_panel(images, "", c, width, "reference", f"reference: what {mode} should compute"
                         if t.shading else ("reference: raytrace, with shadow rays" if c.reference_has_shadows
                                            else "reference: raytrace, local illumination"), t))
@@ -284,10 +287,18 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
     if a is not None:
         gate = ("a gate: the scene's [approximation_budget]" if a.gated
                 else "information, not part of the verdict")
+        equation = a.labels.get("truth") or "textbook"
+        truth = ("per-pixel Phong" if equation == "textbook"
+                 else f"the {_esc(equation)} equation per pixel")
         parts.append(f"<section class='approximation'><h3>How far is {_esc(mode)} from the truth? "
-                     f"<span class='small'>({gate}; the truth: per-pixel Phong with shadows, the scene's "
+                     f"<span class='small'>({gate}; the truth: {truth} with shadows, the scene's "
                      "sampling)</span></h3>")
         parts.append(f"<p>{_esc(a.cost_line(with_cause=False))}</p>")
+        if a.truth_distance is not None:
+            d = a.truth_distance
+            parts.append(f"<p class='truth-distance'>What the pipeline's own equation changes: {_esc(d.describe())} "
+                         f"(RMSE {d.rmse:.3g}, max {d.max_abs:.3g}; the {_esc(d.label)} truth against the textbook "
+                         "model's, both with shadows).</p>")
         if a.attribution.significant:
             parts.append(f'<p class="cause">Mostly <b>{a.attribution.dominant}</b> pixels: '
                          f'{_esc(a.attribution.cause)}</p>')

@@ -10,7 +10,8 @@ Two questions, never mixed:
    precision of an edge (exact ties: either triangle is right) are not judged.
 2. **How far is that mode from the truth?** The mode's model reference (under the test's
    conventions) against the physical reference (per-pixel Phong with shadows, the scene's spp and
-   area-light sampling): the same metrics and attribution (variation inside triangles, facets,
+   area-light sampling — under a pipeline profile, the profile's own equation, :func:`truth_scene`,
+   and beside it that truth's distance to the textbook model's): the same metrics and attribution (variation inside triangles, facets,
    silhouettes, shadows), as information — a gate only where the scene sets an
    ``[approximation_budget]``. It is the mode's cost, not the test's: a bug in the test cannot
    leak into it (that is the verdict's business), and a test that passes the verdict is within
@@ -36,9 +37,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from shadecheck.scenes.conventions import EQUATION_CONVENTIONS, PROFILES
+from shadecheck.scenes.model import RasterConventions
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.validation.comparison.compare import ComparisonResult, as_inputs, compare
 from shadecheck.validation.comparison.tolerances import INFORMATION, budget_for
+from shadecheck.validation.comparison.truth_distance import truth_distance
 
 # A pipeline that states no precision is assumed to snap vertices to 1/256 pixel (8 sub-pixel
 # bits, what GPUs commonly have): centres closer than that to an edge may show either triangle.
@@ -100,8 +104,30 @@ def scene_as_tested(scene, metadata: dict):
     stated = (metadata.get("settings") or {}).get("raster")
     if not stated:
         return scene
-    known = set(scene.raster.to_dict())
+    known = set(scene.raster.to_dict())  # the profile's name and every convention
     return scene.with_overrides(raster={k: v for k, v in stated.items() if k in known})
+
+
+def truth_scene(tested):
+    """The scene the truth is traced for: the tested pipeline's illumination equation (its profile's, with
+    the equation conventions it overrides), per pixel with shadows; how the pipeline evaluates it
+    (interpolation, clamping, the flat rule, the viewer, area sampling) is the mode's cost, so the truth
+    keeps the textbook's values there — and tests that differ only in those share one truth."""
+    raster = tested.raster
+    return replace(tested, raster=RasterConventions(**raster.equation(), profile=raster.profile))
+
+
+def textbook_scene(scene):
+    """``scene`` under the textbook model: the truth a profile's truth is measured against."""
+    return replace(scene, raster=RasterConventions())
+
+
+def equation_label(raster: RasterConventions) -> str:
+    """The equation a truth computes, for people: ``threejs-phong``, or ``textbook with highlight = blinn-phong``
+    where single equation conventions override the profile's."""
+    base = PROFILES[raster.profile].values()
+    extra = ", ".join(f"{k} = {getattr(raster, k)}" for k in EQUATION_CONVENTIONS if getattr(raster, k) != base[k])
+    return f"{raster.profile} with {extra}" if extra else raster.profile
 
 
 def edge_tolerance(metadata: dict) -> float:
@@ -154,16 +180,24 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     mode = test_mode(inputs.metadata, shading)
     casts = plan_casts_shadows(inputs.metadata.get("plan"))
     tested = scene_as_tested(scene, inputs.metadata)
+    truth_of = truth_scene(tested)
     roles = reference_variants(scene, mode, casts)
-    images, records = {}, []
+    images, records, record_of = {}, [], {}
     for role, variant in roles.items():
-        # The model reference follows the test's conventions; the truth is the scene's, whatever they are.
-        image, record = references(variant, tested if role == "model" else scene)
-        images[role] = image
+        # The model reference follows the test's conventions; the truth its equation (the profile's).
+        image, record = references(variant, tested if role == "model" else truth_of)
+        images[role], record_of[role] = image, record
+        if record not in records:
+            records.append(record)
+    if "truth" in roles and not truth_of.raster.equation_is_textbook:
+        # The profile's truth against the textbook's: what the pipeline's equation itself changes.
+        image, record = references(roles["truth"], textbook_scene(scene))
+        images["textbook-truth"] = image
         if record not in records:
             records.append(record)
     ids, depth = pixel_hits if pixel_hits is not None else (None, None)
-    labels = {**(labels or {}), "shading": mode, "reference": records[0].path if records else None}
+    labels = {**(labels or {}), "shading": mode, "reference": records[0].path if records else None,
+              "conventions": tested.raster.describe()}
     tolerance = edge_tolerance_px if edge_tolerance_px is not None else edge_tolerance(inputs.metadata)
     ties = tie_mask(images["model"], tolerance) if mode is not None else None
     verdict = compare(inputs, images["model"], scene=scene, shading=mode, tolerances=tolerances,
@@ -174,7 +208,8 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     if truth is not None:
         verdict.approximation = approximation(
             images, scene, mode, pixel_hits=(ids, depth), flip=flip, flip_cache=flip_cache, memo=approximations,
-            labels={**labels, "role": "approximation", "reference": records[-1].path if records else None})
+            labels={**labels, "role": "approximation", "truth": equation_label(truth_of.raster),
+                    "reference": record_of["truth"].path})
     return Judgement(verdict, images["model"], truth, records)
 
 
@@ -182,6 +217,8 @@ def approximation(images: dict, scene, mode: str, *, pixel_hits, flip: str = "au
                   memo: dict | None = None, labels: dict | None = None) -> ComparisonResult:
     """The mode's cost: its model reference (``images["model"]``) against the truth (``images["truth"]``,
     with ``images["local"]`` naming the shadowed region), gated only by the scene's approximation budget.
+    With ``images["textbook-truth"]`` (a profile's truth is not the textbook's) the result's
+    ``truth_distance`` says how far the truth is from it (labelled ``labels["truth"]``).
 
     ``memo`` (a dict kept across calls) holds each result with the images it was computed from; a
     result found there is returned as a copy with these ``labels`` and ``seconds`` 0 (its time is
@@ -190,7 +227,8 @@ def approximation(images: dict, scene, mode: str, *, pixel_hits, flip: str = "au
     budget = budget_for(scene, mode)
     settings = FLIP_SETTINGS[flip]
     model, truth, local = images["model"], images["truth"], images.get("local")
-    key = (id(model), id(truth), id(local), mode, repr(budget), flip)
+    textbook = images.get("textbook-truth")
+    key = (id(model), id(truth), id(local), id(textbook), mode, repr(budget), flip)
     labels = {**(labels or {}), "test": f"model reference ({mode})"}
     found = memo.get(key) if memo is not None else None
     if found is not None:
@@ -201,6 +239,8 @@ def approximation(images: dict, scene, mode: str, *, pixel_hits, flip: str = "au
                      role="approximation", with_flip=settings.approximation,
                      flip_terms=settings.approximation_terms, labels=labels, flip_cache=flip_cache,
                      flip_hdr=settings.hdr)
+    if textbook is not None:
+        result.truth_distance = truth_distance(truth.beauty, textbook.beauty, labels.get("truth") or "this")
     if memo is not None:
-        memo[key] = (result, model, truth, local)  # the images stay alive, so their ids stay theirs
+        memo[key] = (result, model, truth, local, textbook)  # the images stay alive, so their ids stay theirs
     return result
