@@ -105,6 +105,12 @@ def run(args) -> int:
     interrupted = False
     with executor_from_args(args) as executor:
         wanted = {arg: variants_for(s, modes) for arg, s in scenes}
+        if modes:  # a profile's truth is measured against the textbook's: render that one too
+            from shadecheck.validation.suite.judge import textbook_truths
+
+            for label, textbook, variant in textbook_truths(scenes):
+                scenes.append((label, textbook))
+                wanted[label] = [variant]
         total = sum(s.camera.width * s.camera.height * len(wanted[arg]) for arg, s in scenes)
         try:
             with progress_bar(total, "references") as advance:

@@ -204,9 +204,15 @@ def run_suite_on(tasks: list, options, executor: Executor, *, log=None, show_pro
         # One label per (scene, overrides): the same scene at several turntable frames (or sizes) is several.
         labels = {k: k[0] + "".join(f" {name}={value}" for name, value in k[1] if name == "turntable")
                   for k in scenes}
-        fill_references([(labels[k], s) for k, s in scenes.items()], ReferenceStore(options.store), executor,
-                        update=options.update, on_row=on_row,
-                        variants={labels[k]: _reference_variants(s, engines[k]) for k, s in scenes.items()})
+        wanted = [(labels[k], s) for k, s in scenes.items()]
+        variants = {labels[k]: _reference_variants(s, engines[k]) for k, s in scenes.items()}
+        from shadecheck.validation.suite.judge import textbook_truths
+
+        for label, textbook, variant in textbook_truths(wanted):  # a profile's truth is measured against it
+            wanted.append((label, textbook))
+            variants[label] = [variant]
+        fill_references(wanted, ReferenceStore(options.store), executor, update=options.update, on_row=on_row,
+                        variants=variants)
     run_id = uuid.uuid4().hex
     jobs = [Job(f"{i}:{t.id}", suite_job, (t, options, run_id)) for i, t in enumerate(tasks)]
     order = sorted(range(len(jobs)), key=lambda i: -sizes[i])  # biggest renders first

@@ -122,6 +122,18 @@ def textbook_scene(scene):
     return replace(scene, raster=RasterConventions())
 
 
+def textbook_truths(scenes):
+    """``(label, scene)`` → the textbook scenes whose truth the judge measures a profile's truth against,
+    with their truth variant: ``[(label + " (textbook truth)", textbook scene, variant), ...]`` for each
+    scene whose equation is not the textbook's (to render them ahead, as the other references)."""
+    out = []
+    for label, scene in scenes:
+        if not scene.raster.equation_is_textbook:
+            variant = reference_variants(scene, "phong", True)["truth"]
+            out.append((f"{label} (textbook truth)", textbook_scene(scene), variant))
+    return out
+
+
 def equation_label(raster: RasterConventions) -> str:
     """The equation a truth computes, for people: ``threejs-phong``, or ``textbook with highlight = blinn-phong``
     where single equation conventions override the profile's."""
