@@ -350,3 +350,20 @@ def test_the_fixture_takes_a_profile_keyword_and_marker(pytester, tmp_path):
     result.stdout.fnmatch_lines([
         "*ValueError: shadecheck_compare(profile=...): unknown profile 'threejs' (expected one of: textbook, *",
         "*TypeError: shadecheck_compare: profile 'threejs-phong' applies when the reference is a scene*"])
+
+
+def test_the_readme_table_is_the_registry():
+    """The README's profiles table says what PROFILES holds (a profile added or changed there shows here)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    rows = {}
+    for line in text.split("| profile | pipeline | what differs from the textbook |")[1].splitlines()[2:]:
+        if not line.startswith("| `"):
+            break
+        name, _, differs = (cell.strip() for cell in line.strip("|").split(" | "))
+        rows[name.strip("`")] = differs
+    assert list(rows) == list(PROFILES)
+    for p in PROFILES.values():
+        expected = ", ".join(f"{k} = {v}" for k, v in p.conventions.items()) or "nothing"
+        assert rows[p.name] == expected, p.name
