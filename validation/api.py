@@ -91,7 +91,8 @@ def as_scene(x) -> Scene | None:
 
 def compare(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
             store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-            flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None) -> ComparisonResult:
+            flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None,
+            identify: str = "auto") -> ComparisonResult:
     """Judge ``test`` against ``reference``: the verdict, the metrics and where the error is, as data.
 
     Parameters
@@ -122,15 +123,21 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
     edge_tolerance_px : float, optional
         The test pipeline's sub-pixel precision: centres this close to an edge are not judged
         (default: the test render's own stats, else 1/256 pixel).
+    identify : {"auto", "all", "none"}
+        With a scene as the reference, a failing verdict tries the other model references that could have
+        produced the image (other modes, each convention's values, each profile, the other encoding) and
+        lists those it matches in ``result.matches`` (best first): ``auto`` stops at an exact match, ``all``
+        judges every candidate, ``none`` never searches. A passing verdict has no ``matches``.
     """
     return compare_detailed(test, reference, shading=shading, scene=scene, tolerances=tolerances, store=store,
                             update=update, labels=labels, flip=flip, encoding=encoding,
-                            edge_tolerance_px=edge_tolerance_px).comparison
+                            edge_tolerance_px=edge_tolerance_px, identify=identify).comparison
 
 
 def compare_detailed(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
                      store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-                     flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None):
+                     flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None,
+                     identify: str = "auto"):
     """:func:`compare`, also returning the reference image and how each reference was obtained.
 
     Returns
@@ -146,12 +153,16 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
 
     if flip not in FLIP_POLICIES:
         raise ValueError(f"flip must be one of {', '.join(FLIP_POLICIES)}, got {flip!r}")
+    from shadecheck.validation.suite.identify import POLICIES
+
+    if identify not in POLICIES:
+        raise ValueError(f"identify must be one of {', '.join(POLICIES)}, got {identify!r}")
 
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")
     target = as_scene(reference)
     if target is not None:
-        options = SuiteOptions(store=str(store), update=update, flip=flip)
+        options = SuiteOptions(store=str(store), update=update, flip=flip, identify=identify)
         return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
                                   labels=labels, edge_tolerance_px=edge_tolerance_px, encoding=encoding)
     ref = as_inputs(reference, "reference")
@@ -207,7 +218,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
              cost_quick: bool = False, turntable: int | None = None, externals: dict | None = None,
              external_timeout: float | None = None, flip: str = "auto", show_progress: bool = False,
              log: Callable[[str], None] | None = None, on_result: Callable[[TaskResult], None] | None = None,
-             on_crosscheck=None, on_cost=None, options: dict | None = None) -> ValidationRun:
+             on_crosscheck=None, on_cost=None, options: dict | None = None, identify: str = "auto") -> ValidationRun:
     """Judge every (scene, engine, shading) against its ray-traced reference; optionally write the report.
 
     Parameters
@@ -227,6 +238,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         (:mod:`validation.suite.turntable`); a failing frame fails the run
     log, on_result, on_crosscheck, on_cost : callbacks as lines, results, cross-checks and sweeps arrive
     options : dict, recorded in the summary as the options the run was given
+    identify : {"auto", "all", "none"}, whether failing comparisons say which other model reference the test
+        matches (see :func:`compare`)
 
     Raises
     ------
@@ -273,7 +286,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
             log(line)
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
-    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, externals=external, flip=flip)
+    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, externals=external, flip=flip,
+                                 identify=identify)
     frame_tasks = []
     if turntable:
         from shadecheck.validation.suite.turntable import turntable_tasks

@@ -14,7 +14,7 @@ from shadecheck.validation.cli.commands import COMMANDS
 
 def register(sub) -> None:
     from shadecheck.shading.engine import SHADING_MODES
-    from shadecheck.validation.cli.options import add_flip_option, add_scene_overrides
+    from shadecheck.validation.cli.options import add_flip_option, add_identify_option, add_scene_overrides
 
     p = sub.add_parser(
         "compare", help=COMMANDS["compare"],
@@ -23,7 +23,8 @@ def register(sub) -> None:
                     "(an A channel is coverage, this project's layers are judged per term); 8- and 16-bit PNG, "
                     "JPEG and TIFF are sRGB unless --encoding linear, and their quantization is allowed.")
     p.add_argument("image", help="the image to judge")
-    p.add_argument("scene", help="scene file or built-in scene name")
+    p.add_argument("scene", help="scene file, built-in scene name, or a folder written by shadecheck export "
+                                 "(or its scene.json)")
     p.add_argument("--shading", choices=SHADING_MODES,
                    help="the mode the image was rendered in (default: the image's own header, else phong)")
     p.add_argument("--encoding", choices=("srgb", "linear"), default="srgb",
@@ -35,6 +36,7 @@ def register(sub) -> None:
     p.add_argument("--update", action="store_true", help="rewrite stale references in the store")
     p.add_argument("--report", metavar="DIR", help="also write an HTML report (index.html, summary.json)")
     add_flip_option(p)
+    add_identify_option(p)
     add_scene_overrides(p)
     p.add_argument("--json", action="store_true", help="print the summary (as validate's summary.json) on stdout")
     p.set_defaults(func=run)
@@ -61,6 +63,7 @@ def run(args) -> int:
         test = as_inputs(args.image, "test", args.encoding)
         judgement = compare_detailed(test, scene, shading=args.shading, store=args.store, update=args.update,
                                      encoding=args.encoding, edge_tolerance_px=args.edge_tolerance, flip=args.flip,
+                                     identify=args.identify,
                                      labels={"scene": scene.name, "engine": "image", "image": str(args.image)})
     except ComparisonError as exc:
         text = str(exc).removeprefix("test: ")
@@ -84,6 +87,15 @@ def run(args) -> int:
         print(json.dumps(data, sort_keys=True, allow_nan=False))
     else:
         print(_line(result))
+        for m in c.matches or ():
+            verdict = "passes" if m["passed"] else "fails"
+            print(f"  {m['name']}: max error {m['max_error']:.3g}, {m['percent_over_fail']:.3g} % over fail, {verdict}"
+                  f" — {m['explanation']}")
+        if c.identification:
+            i = c.identification
+            print(f"  identify: {i['judged']} of at most {i['bound']} candidates judged "
+                  f"({i['identical_references']} identical to another, {i['references_rendered']} rendered, "
+                  f"{i['references_reused']} from the store) in {i['seconds']:.2f} s", file=sys.stderr)
         if args.report:
             print(f"report: {data['report']}", file=sys.stderr)
     return exit_code([result])

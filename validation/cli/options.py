@@ -100,3 +100,14 @@ def executor_from_args(args):
         return make_executor(getattr(args, "workers", None), getattr(args, "scheduler", None))
     except ExecutorError as exc:
         raise UsageError(f"--scheduler: {exc}") from None
+
+
+def add_identify_option(parser: argparse.ArgumentParser) -> None:
+    """``--identify`` / ``--no-identify``: how a failing verdict searches the other model references the image
+    matches (:mod:`validation.suite.identify`); ``args.identify`` is ``auto``, ``all`` or ``none``."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--identify", dest="identify", action="store_const", const="all", default="auto",
+                       help="on a failing verdict, judge every candidate model reference (other modes, each value of "
+                            "each convention, each profile, the other encoding), not only until an exact match")
+    group.add_argument("--no-identify", dest="identify", action="store_const", const="none",
+                       help="do not search which other model reference a failing image matches")

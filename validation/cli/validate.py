@@ -30,8 +30,8 @@ def _names(text: str, option: str) -> list[str]:
 
 
 def register(sub) -> None:
-    from shadecheck.validation.cli.options import (add_flip_option, add_parallel_options, add_scene_overrides,
-                                                   positive_int)
+    from shadecheck.validation.cli.options import (add_flip_option, add_identify_option, add_parallel_options,
+                                                   add_scene_overrides, positive_int)
 
     p = sub.add_parser(
         "validate", help=COMMANDS["validate"],
@@ -39,7 +39,8 @@ def register(sub) -> None:
                     "compare with the ray-traced reference rendered with the effects the engine simulates "
                     "(no shadow rays for a rasterizer) and write DIR/index.html and DIR/summary.json. "
                     "Exit 0 when every comparison passes, 1 when any fails, 2 on bad input.")
-    p.add_argument("scenes", nargs="*", metavar="SCENE", help="scene files or built-in scene names")
+    p.add_argument("scenes", nargs="*", metavar="SCENE",
+                   help="scene files, built-in scene names or folders written by shadecheck export")
     p.add_argument("--engines", default=None,
                    help=f"comma-separated engines under test (default: {','.join(DEFAULT_ENGINES)}; with --external, "
                         "only the external programs)")
@@ -70,6 +71,7 @@ def register(sub) -> None:
                         "and lights fixed): implementation and approximation error per frame and their change")
     p.add_argument("--threads", type=positive_int, help="render threads (default: all cores)")
     add_flip_option(p)
+    add_identify_option(p)
     add_parallel_options(p)  # --workers N / --scheduler ADDRESS (validation.parallel.distributed)
     add_scene_overrides(p)
     p.add_argument("--json", action="store_true", help="print the summary (as in summary.json) on stdout")
@@ -157,7 +159,7 @@ def run(args) -> int:
                        update=args.update, report=None if args.no_report else args.report, workers=args.workers,
                        scheduler=args.scheduler, threads=args.threads, crosscheck=args.crosscheck,
                        crosscheck_spp=args.crosscheck_spp, cost=args.cost, cost_quick=args.cost_quick,
-                       turntable=args.turntable,
+                       turntable=args.turntable, identify=args.identify,
                        show_progress=True, log=log, on_result=show, on_crosscheck=show_crosscheck,
                        on_cost=show_cost, options=given)
     except ExecutorError as exc:

@@ -142,6 +142,10 @@ class ComparisonResult:
     approximation : ComparisonResult or None, the same test against the physical truth: what the
         mode and conventions cost (information; ``gated`` only with an approximation budget)
     gated : bool, whether ``passed`` is a verdict (False for an approximation without a budget)
+    matches : list of dict or None, for a failing verdict the other model references the test matches, best
+        first (``shading``, ``profile``, ``conventions``, ``encoding``, ``max_error``, ``passed``, ``explanation``;
+        :mod:`validation.suite.identify`); None when no search ran (a passing verdict never has one)
+    identification : dict or None, what that search tried and cost
     error_map : (H, W) float32, beauty threshold error (not in ``to_dict``)
     flip_map : (H, W) float32 or None, FLIP error (not in ``to_dict``)
     region_map : (H, W) uint8, :data:`REGION_CODES` (not in ``to_dict``)
@@ -162,6 +166,8 @@ class ComparisonResult:
     exempt_pixels: int = 0
     approximation: "ComparisonResult | None" = None
     gated: bool = True
+    matches: list | None = None
+    identification: dict | None = None
     error_map: np.ndarray | None = field(default=None, repr=False)
     flip_map: np.ndarray | None = field(default=None, repr=False)
     region_map: np.ndarray | None = field(default=None, repr=False)
@@ -179,7 +185,13 @@ class ComparisonResult:
             "width": self.width, "height": self.height, "seconds": self.seconds,
             "labels": dict(self.labels), "exempt_pixels": self.exempt_pixels, "gated": self.gated,
             "approximation": self.approximation.to_dict() if self.approximation is not None else None,
+            **({"matches": [dict(m) for m in self.matches]} if self.matches is not None else {}),
+            **({"identify": dict(self.identification)} if self.identification is not None else {}),
         }
+
+    def matches_line(self) -> str | None:
+        """The identification in one line (``matches phong (max 1.4e-05): …``), or None without one."""
+        return None if self.matches is None else describe_matches(self.matches)
 
     @property
     def verdict_passed(self) -> bool:
@@ -197,8 +209,10 @@ class ComparisonResult:
         line = (f"{head}: {b.percent_over_fail:.3g} % of pixels over fail {self.tolerances.fail:g} "
                 f"(allowed {self.tolerances.failpercent:g} %), max error {b.max_error:.3g} "
                 f"(hardfail {self.tolerances.hardfail:g}), RMSE {b.rmse:.3g}, PSNR {psnr} dB{flip}")
-        if with_cause and self.attribution.significant:
+        if with_cause and self.attribution.significant and not self.passed:
             line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
+        if self.matches is not None:
+            line += f"; {self.matches_line()}"
         if self.approximation is not None:
             line += f" | {self.approximation.cost_line(with_cause)}"
         return line
@@ -233,6 +247,9 @@ class ComparisonResult:
             lines.append(f"  worst pixel: {describe_worst(self.attribution.worst)}")
         if self.exempt_pixels:
             lines.append(f"  {self.exempt_pixels} pixels at exact edge ties not judged (either triangle is right)")
+        for m in self.matches or ():
+            lines.append(f"  {'matches' if m['passed'] else 'fails  '} {m['name']} (max error {m['max_error']:.3g}, "
+                         f"{m['percent_over_fail']:.3g} % over fail): {m['explanation']}")
         if self.shadow_effect is not None:
             lines.append(f"  shadows: {self.shadow_effect.describe()}")
         if self.approximation is not None:
@@ -241,6 +258,21 @@ class ComparisonResult:
             if self.approximation.shadow_effect is not None:
                 lines.append(f"    shadows: {self.approximation.shadow_effect.describe()}")
         return "\n".join(lines)
+
+
+def describe_matches(matches: list[dict]) -> str:
+    """One line for the console and the summary: the best passing match and why, else the closest."""
+    passing = [m for m in matches if m["passed"]]
+    if passing:
+        best = passing[0]
+        also = [m["name"] for m in passing[1:]]
+        tail = f" (also passes: {', '.join(also)})" if also else ""
+        return f"matches {best['name']} (max {best['max_error']:.2g}): {best['explanation']}{tail}"
+    if not matches:
+        return "no other model reference differs from the stated one here"
+    closest = matches[0]
+    return (f"no other model reference passes either (closest: {closest['name']}, max {closest['max_error']:.2g}, "
+            f"{closest['percent_over_fail']:.3g} % over fail)")
 
 
 def describe_worst(w: dict) -> str:

@@ -129,7 +129,8 @@ class Judgement:
 
 def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tolerances=None,
           flip: str = "auto", labels: dict | None = None, edge_tolerance_px: float | None = None,
-          encoding: str = "srgb", flip_cache=None, approximations: dict | None = None) -> Judgement:
+          encoding: str = "srgb", flip_cache=None, approximations: dict | None = None,
+          identify: str = "auto", candidate_references=None) -> Judgement:
     """Judge ``test`` against the references of ``scene``.
 
     Parameters
@@ -146,6 +147,10 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     encoding : {"srgb", "linear"}, how an 8- or 16-bit test file's codes map to values
     flip_cache : FlipCache, optional, FLIP results kept by content
     approximations : dict, optional, approximation lines already computed (shared between calls)
+    identify : {"auto", "all", "none"}, whether a failing verdict searches the other model references the
+        image matches (:mod:`.identify`): ``auto`` stops at an exact match, ``all`` judges every candidate
+    candidate_references : callable like ``references``, optional, where those candidates come from
+        (default ``references``)
     """
     if flip not in FLIP_POLICIES:
         raise ValueError(f"flip must be one of {', '.join(FLIP_POLICIES)}, got {flip!r}")
@@ -170,12 +175,27 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
                       object_ids=ids, depth=depth, reference_has_shadows=casts if mode is None else False,
                       exempt=ties, with_flip=settings.verdict, flip_terms=settings.verdict_terms, labels=labels,
                       flip_cache=flip_cache, flip_hdr=settings.hdr)
+    if identify != "none" and mode is not None and not verdict.passed:
+        _explain(verdict, inputs, tested, mode, images["model"], candidate_references or references, (ids, depth),
+                 tolerance, exhaustive=identify == "all")
     truth = images.get("truth")
     if truth is not None:
         verdict.approximation = approximation(
             images, scene, mode, pixel_hits=(ids, depth), flip=flip, flip_cache=flip_cache, memo=approximations,
             labels={**labels, "role": "approximation", "reference": records[-1].path if records else None})
     return Judgement(verdict, images["model"], truth, records)
+
+
+def _explain(verdict: ComparisonResult, inputs, tested, mode: str, reference: RenderImage, references, pixel_hits,
+             tolerance_px: float, exhaustive: bool) -> None:
+    """Attach to a failing ``verdict`` the other model references the test matches (:mod:`.identify`)."""
+    from shadecheck.validation.suite.identify import identify as search
+
+    found = search(inputs, tested, mode, reference, references=references, pixel_hits=pixel_hits,
+                   tolerances=verdict.tolerances, ties=lambda image: tie_mask(image, tolerance_px),
+                   exhaustive=exhaustive)
+    verdict.matches = [m.to_dict() for m in found.matches]
+    verdict.identification = found.stats()
 
 
 def approximation(images: dict, scene, mode: str, *, pixel_hits, flip: str = "auto", flip_cache=None,

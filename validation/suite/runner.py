@@ -83,6 +83,8 @@ class SuiteOptions:
     threads : int or None, render threads per task
     flip : {"auto", "all", "none"}, which comparisons compute FLIP (:mod:`.judge`)
     externals : tuple of ExternalEngine, programs run as engines (``validate --external``), by name
+    identify : {"auto", "all", "none"}, whether a failing verdict says which other model reference the image
+        matches (:mod:`.identify`)
     """
 
     store: str
@@ -91,6 +93,7 @@ class SuiteOptions:
     threads: int | None = None
     flip: str = "auto"
     externals: tuple = ()
+    identify: str = "auto"
 
 
 @dataclass
@@ -218,11 +221,19 @@ def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOption
     if task is None:
         task = Task(str(scene.path or scene.name), "image", shading)
         cache.scenes.setdefault((task.scene, task.overrides), scene)
+    store = ReferenceStore(options.store)
+
+    def candidate(variant, s):
+        # Candidates of an identification: from the store (kept there under their own keys), not held in
+        # memory — a failing task may try thirty of them.
+        return store.get(s, variant, update=options.update, write=options.write, threads=options.threads)
+
     judgement = judge(test, scene, shading=shading, references=lambda v, s: cache.reference(task, s, v, options),
                       pixel_hits=cache.pixel_hits(task, scene), tolerances=tolerances,
                       flip=options.flip, flip_cache=cache.flip_cache(options),
                       approximations=cache.approximations, labels=labels,
-                      edge_tolerance_px=edge_tolerance_px, encoding=encoding)
+                      edge_tolerance_px=edge_tolerance_px, encoding=encoding,
+                      identify=options.identify, candidate_references=candidate)
     if log is not None:
         for r in judgement.records:
             if r.state != "current" and r.path not in cache.logged:
