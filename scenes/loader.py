@@ -458,7 +458,12 @@ def resolve_scene_path(arg: str | Path) -> Path:
 
 
 def load_scene(arg: str | Path) -> Scene:
-    """Load a scene file (or built-in scene name), raising :class:`SceneError` on bad input."""
+    """Load a scene file (or built-in scene name, or an export folder or its ``scene.json``), raising
+    :class:`SceneError` on bad input."""
+    from shadecheck.scenes.export_scene import export_file
+
+    if export_file(arg) is not None:
+        return load_export(arg)
     path = resolve_scene_path(arg)
     source = str(arg) if not Path(arg).is_file() else str(path)
     try:
@@ -492,3 +497,18 @@ def builtin_names(include_hard: bool = False) -> list[str]:
         names += sorted(f"hard/{p.stem}" for p in (LIBRARY / "hard").glob("*.toml"))
     return names
 
+
+def load_export(arg: str | Path) -> Scene:
+    """A folder written by ``shadecheck export`` (or its ``scene.json``) as a scene (:mod:`.export_scene`):
+    its size, conventions and settings as exported, its meshes from the folder; bad input is one line
+    naming ``scene.json`` and the field as that file spells it."""
+    from shadecheck.scenes.export_scene import NAME_SUFFIX, json_field, read_export
+
+    export = read_export(arg, _DEPTH_CUE_FIELDS)
+    source = str(export.path)
+    try:
+        scene = parse_scene(export.doc, source, base=export.base, name=export.path.parent.name)
+    except SceneError as exc:
+        raise SceneError(source, json_field(exc.field), exc.message) from None
+    return replace(scene, name=scene.name + NAME_SUFFIX, path=export.path.resolve(),
+                   source_hash=scene_hash(export.raw, scene.objects))

@@ -229,12 +229,22 @@ def _cause(dominant: str, term: str | None, shading: str | None, reference_has_s
     return text
 
 
+def _nothing_wrong(shading: str | None, failing: int, dominant: str) -> str:
+    """The cause of a passing verdict: nothing is wrong (a few pixels over ``fail`` are within the allowance)."""
+    what = f"the {shading} shading is" if shading else "the image is"
+    text = f"nothing is wrong: {what} what it should compute, within the gate"
+    if failing:
+        text += (f" ({failing} pixel{'s' if failing != 1 else ''} over fail, within the allowed share, "
+                 f"mostly {dominant})")
+    return text
+
+
 def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray,
               masks: dict[str, np.ndarray], fail: float,
               term_errors: dict[str, np.ndarray] | None = None,
               negative_pixels: dict[str, int] | None = None,
               shading: str | None = None, reference_has_shadows: bool = False,
-              role: str = "implementation") -> Attribution:
+              role: str = "implementation", passed: bool | None = None) -> Attribution:
     """Split the error by region and name its likely cause.
 
     Parameters
@@ -252,6 +262,9 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
     role : {"implementation", "approximation"}
         What the reference is: what the test's mode should compute (errors are bugs) or the
         physical truth (errors are the approximation's cost); it words the cause.
+    passed : bool, optional
+        Whether the comparison passed its gate. A passing implementation verdict has nothing wrong, and its
+        cause says so (the regions and the worst pixel are still reported).
     """
     finite_err = np.where(np.isfinite(error), error, np.float32(1e6)).astype(np.float64)
     total = float(finite_err.sum())
@@ -283,8 +296,11 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
         term = max(region_terms, key=region_terms.get)
     negative = {t: int(c) for t, c in (negative_pixels or {}).items() if c}
     worst = _worst_pixel(finite_err, test_beauty, ref_beauty, masks, term_errors)
-    cause = _cause(dominant, term, shading, reference_has_shadows, negative, role)
-    if term and worst.get("term") and worst["term"] != term and worst["region"] == dominant:
+    if passed and role == "implementation":
+        cause = _nothing_wrong(shading, n_failing, dominant)
+    else:
+        cause = _cause(dominant, term, shading, reference_has_shadows, negative, role)
+    if not (passed and role == "implementation") and term and worst.get("term") and worst["term"] != term and worst["region"] == dominant:
         # Spread-out error and peak error can come from different terms (Gouraud: the diffuse
         # gradient everywhere, the missed highlight at one spot); say both.
         cause += f"; the largest single error is in the {worst['term']} term"

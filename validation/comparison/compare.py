@@ -448,13 +448,14 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         shadowed = shadow_mask(r.image, s.image)
         effect = _shadow_effect(s.image, r.image, shadowed, tol.fail)
     masks = region_masks(ref_alpha, test_alpha, edges, shadowed)
+    failures = verdict(beauty, tol, terms)
     attribution: Attribution = attribute(error, test_image.beauty, ref_image.beauty, masks, tol.fail,
                                          term_errors=term_maps, negative_pixels=negative, shading=shading,
-                                         reference_has_shadows=reference_has_shadows, role=role)
+                                         reference_has_shadows=reference_has_shadows, role=role,
+                                         passed=gated and not failures)
     region_map = np.zeros((h, w), np.uint8)
     for name in REGIONS:
         region_map[masks[name]] = REGION_CODES[name]
-    failures = verdict(beauty, tol, terms)
     if only_failing and failures and beauty.flip_mean is None:
         # A failing comparison's FLIP says how visible the failure is: worth its cost here.
         flip_map, beauty.flip_mean, beauty.flip_mode = flip_fn(test_image.beauty, ref_image.beauty)

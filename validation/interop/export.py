@@ -126,7 +126,18 @@ def scene_description(scene: Scene, geometry: TriangleGeometry) -> dict:
                                    "shift": "Cranley-Patterson, per shaded point, from (seed, stream, id)",
                                    "ids": "phong: pixel index i·W + j; gouraud: vertex index; flat: triangle index"},
         },
+        # Enough to judge against the export alone (scenes.export_scene reads it back as a scene):
+        "description": scene.description,
+        "validation": _json_table(scene.validation),
+        "approximation_budget": _json_table(scene.approximation_budget),
+        "source": {"path": str(scene.path) if scene.path else None, "name": scene.name,
+                   "scene_hash": scene.source_hash},
     }
+
+
+def _json_table(table) -> dict:
+    """A scene's raw TOML table, JSON-safe (TOML dates become their ISO text)."""
+    return json.loads(json.dumps(dict(table), default=str))
 
 
 def write_meshes(scene: Scene, geometry: TriangleGeometry, folder: Path) -> None:

@@ -146,7 +146,9 @@ def _summary_row(index: int, slug: str, r) -> str:
             f'<td>{b.rmse:.3g}</td>',
             f'<td data-v="{_fmt(b.psnr, "g", "1e99") if math.isfinite(b.psnr) else 1e99}">{_fmt(b.psnr, ".1f")}</td>',
             f'<td>{_fmt(b.flip_mean, ".4f")}</td>',
-            f'<td class="l" title="{_esc(c.attribution.cause)}">{_esc(mostly) if c.attribution.significant else "–"}</td>',
+            f'<td class="l" title="{_esc(c.attribution.cause)}">{_esc(mostly) if c.attribution.significant else "–"}'
+            + (f' <span title="{_esc(c.matches_line())}">→ {_esc(next((m["name"] for m in c.matches if m["passed"]), "no match"))}</span>'
+               if c.matches is not None else "") + '</td>',
         ]
         a = c.approximation
         if a is not None:
@@ -162,6 +164,23 @@ def _summary_row(index: int, slug: str, r) -> str:
         cells += ['<td>–</td>', '<td>–</td>', '<td class="l">–</td>']
     cells.append(f'<td>{_fmt(r.timings.get("test_render"), ".2f")}</td>')
     return f'<tr class="{r.status}" data-id="{_esc(t.id)}">{"".join(cells)}</tr>'
+
+
+def _matches_table(c) -> str:
+    """What the failing image matches instead (validation.suite.identify), best first."""
+    rows = "".join(
+        f"<tr class='{'pass' if m['passed'] else 'fail'}'><td class='l'>{_esc(m['name'])}</td>"
+        f"<td>{_fmt(m['max_error'])}</td><td>{m['percent_over_fail']:.3g}</td>"
+        f"<td class='l'>{'passes' if m['passed'] else 'fails'}</td><td class='l'>{_esc(m['explanation'])}</td></tr>"
+        for m in c.matches)
+    stats = c.identification or {}
+    note = (f"{stats.get('judged', 0)} of at most {stats.get('bound', 0)} candidates judged"
+            f"{', stopped at an exact match' if stats.get('stopped_at_exact_match') else ''}; "
+            f"{stats.get('identical_references', 0)} gave a reference identical to another")
+    return (f"<p class='cause'><b>Identified:</b> {_esc(c.matches_line())}</p>"
+            "<table><tr><th class='l'>other model reference</th><th>max error</th><th>% &gt; fail</th>"
+            f"<th class='l'>gate</th><th class='l'>what it means</th></tr>{rows}</table>"
+            f"<p class='small'>{_esc(note)}</p>")
 
 
 def _metrics_table(c) -> str:
@@ -259,7 +278,11 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
         parts.append("</section>")
         return "\n".join(parts)
     parts.append(f'<p>{_esc(c.summary(with_cause=False))}</p>')
-    if c.attribution.significant:
+    if c.matches is not None:
+        parts.append(_matches_table(c))
+    if c.passed:
+        parts.append(f'<p class="cause">{_esc(c.attribution.cause)}</p>')
+    elif c.attribution.significant:
         parts.append(f'<p class="cause">Error mostly in <b>{c.attribution.dominant}</b> pixels: '
                      f'{_esc(c.attribution.cause)}</p>')
     if c.attribution.worst.get("error"):
