@@ -183,17 +183,16 @@ def write_glb(scene: Scene, geometry: TriangleGeometry, description: dict, path:
             cam["perspective"].update(aspectRatio=scene.camera.width / scene.camera.height,
                                       yfov=math.radians(scene.camera.fov), znear=description["camera"]["near"],
                                       zfar=description["camera"]["far"])
+        add_materials(tree, scene, description)
+        centre = _centre(geometry)
         lights, nodes = [], []
         for light in description["lights"]:
             points = [light] if light["type"] != "area" else [
                 {"type": "point", "position": p["position"], "intensity": p["intensity"], "attenuation": light["attenuation"],
-                 "area_light": light["index"], "emitter_normal": p["emitter_normal"]} for p in light["sample_points"]]
+                 "attenuation_distance": light["attenuation_distance"], "area_light": light["index"],
+                 "emitter_normal": p["emitter_normal"]} for p in light["sample_points"]]
             for p in points:
-                rgb = np.asarray(p["intensity"], np.float64)
-                peak = float(rgb.max()) or 1.0
-                entry = {"type": p["type"], "color": _vec(rgb / peak), "intensity": peak,
-                         "extras": {"attenuation": p["attenuation"], **{k: p[k] for k in ("area_light", "emitter_normal")
-                                                                         if k in p}}}
+                entry = gltf_light(p, centre)
                 node = {"name": f"light{len(lights)}", "extensions": {"KHR_lights_punctual": {"light": len(lights)}}}
                 if p["type"] == "point":
                     node["translation"] = p["position"]
@@ -211,6 +210,99 @@ def write_glb(scene: Scene, geometry: TriangleGeometry, description: dict, path:
 
     data = trimesh.exchange.gltf.export_glb(gscene, include_normals=True, tree_postprocessor=add_lights)
     path.write_bytes(data)
+
+
+# glTF's dielectric F0 with its default ior 1.5: ((1.5 − 1)/(1.5 + 1))² (KHR_materials_specular scales it).
+GLTF_DIELECTRIC_F0 = 0.04
+
+
+def gltf_roughness(n: float, specular_model: str) -> float:
+    """glTF's perceptual roughness for a Phong exponent: Beckmann's α = √(2/(n' + 2)) (Walter et al. 2007)
+    taken as GGX's α = roughness², with n' = n for Blinn-Phong's (N·H)^n and n' = 4n for Phong's (R·V)^n
+    (the half vector turns half as far as the reflected one). An approximation: the lobes differ in shape."""
+    exponent = 4.0 * n if specular_model == "phong" else n
+    return float(min(1.0, max(0.0, (2.0 / (exponent + 2.0)) ** 0.25)))
+
+
+def gltf_material(name: str, m: dict) -> dict:
+    """A scene material as glTF: pbrMetallicRoughness (a dielectric: metallicFactor 0, baseColorFactor = kd,
+    clamped to 1 as glTF requires; roughness from n, :func:`gltf_roughness`) and KHR_materials_specular
+    (F0 = ks: specularColorFactor = ks/0.04 over glTF's dielectric 0.04; specularFactor 0 where ks = 0).
+    The exact Phong coefficients stay in ``extras``."""
+    kd, ks = np.asarray(m["kd"], np.float64), np.asarray(m["ks"], np.float64)
+    specular = {"specularFactor": 1.0 if ks.any() else 0.0,
+                "specularColorFactor": _vec(ks / GLTF_DIELECTRIC_F0)}
+    return {"name": name,
+            "pbrMetallicRoughness": {"baseColorFactor": _vec(np.clip(kd, 0, 1)) + [1.0], "metallicFactor": 0.0,
+                                     "roughnessFactor": gltf_roughness(m["n"], m["specular_model"])},
+            "doubleSided": True,
+            "extensions": {"KHR_materials_specular": specular},
+            "extras": {"shadecheck_material": name, **m,
+                       "mapping": "baseColorFactor = kd (clamped to 1), metallic 0, roughness = (2/(n'+2))^(1/4) with "
+                                  "n' = 4n for phong highlights, F0 = ks (KHR_materials_specular); glTF's BRDF is "
+                                  "not Phong's: only these coefficients are exact"}}
+
+
+def add_materials(tree: dict, scene: Scene, description: dict) -> None:
+    """Give every mesh of the glTF tree its scene material (:func:`gltf_material`)."""
+    names = sorted(description["materials"])
+    by_object = {o["name"]: o["material"] for o in description["objects"]}
+    tree["materials"] = [gltf_material(n, description["materials"][n]) for n in names]
+    for mesh in tree.get("meshes", []):
+        material = by_object.get(mesh.get("name"))
+        if material is not None:
+            for primitive in mesh.get("primitives", []):
+                primitive["material"] = names.index(material)
+    if any(m["extensions"] for m in tree["materials"]):
+        tree.setdefault("extensionsUsed", []).append("KHR_materials_specular")
+
+
+def _centre(geometry: TriangleGeometry) -> np.ndarray:
+    if geometry.vertices.size == 0:
+        return np.zeros(3)
+    v = geometry.vertices.astype(np.float64)
+    return (v.min(axis=0) + v.max(axis=0)) / 2
+
+
+def gltf_light(p: dict, centre: np.ndarray) -> dict:
+    """One KHR_lights_punctual light for a point or directional light of ``scene.json`` (an area light's sample
+    point is a point light).
+
+    glTF's Lambert BRDF is kd/π and its intensity is irradiance (directional, lux) or intensity (point,
+    candela, falling off as 1/d², times the window clamp(1 − (d/range)⁴, 0, 1)² when ``range`` is set), so
+    the intensity is π·I — the diffuse term is then the scene's kd·I·cos θ. A point light's falloff is exact for
+    a quadratic attenuation c2·d² (intensity π·I/c2; three.js's floor of d² at 0.01 aside); any other
+    attenuation is matched at the distance from the light to the scene's centre (``extras``). A light range
+    (``range``) is glTF's ``range``, exact. Not expressible, and said in ``extras``: attenuation by the viewer
+    distance, an area light's one-sided cosine emission, the ambient term (in the scene's extras).
+    """
+    rgb = np.asarray(p["intensity"], np.float64)
+    peak = float(rgb.max()) or 1.0
+    c0, c1, c2 = (float(c) for c in p.get("attenuation", (1.0, 0.0, 0.0)))
+    extras = {"shadecheck_intensity": _vec(rgb), "attenuation": p.get("attenuation"),
+              **{k: p[k] for k in ("area_light", "emitter_normal", "attenuation_distance") if k in p}}
+    scale = math.pi
+    exact = p.get("attenuation_distance", "light") == "light"
+    if p["type"] == "point":
+        if c0 == 0.0 and c1 == 0.0 and c2 > 0:
+            scale /= c2
+        else:
+            d = float(np.linalg.norm(np.asarray(p["position"], np.float64) - centre)) or 1.0
+            scale *= d * d / (c0 + c1 * d + c2 * d * d)
+            extras["falloff_matched_at"] = d
+            exact = False
+        if p.get("range"):
+            extras["range"] = p["range"]
+    elif (c0, c1, c2) != (1.0, 0.0, 0.0):
+        exact = False
+    if "emitter_normal" in p:
+        exact = False  # a glTF point light is isotropic; the sample emits with cos θ about the normal
+    extras["falloff_exact"] = exact
+    extras["intensity_scale"] = "π·I so that glTF's kd/π Lambert BRDF gives the scene's kd·I·cos θ"
+    entry = {"type": p["type"], "color": _vec(rgb / peak), "intensity": peak * scale, "extras": extras}
+    if p["type"] == "point" and p.get("range"):
+        entry["range"] = float(p["range"])
+    return entry
 
 
 def _rotation_from_minus_z(direction: np.ndarray) -> list[float]:
