@@ -14,7 +14,7 @@ from shadecheck.scenes.model import Scene
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.result import RenderResult
 from shadecheck.validation.comparison.compare import ComparisonResult
-from shadecheck.validation.engines import DEFAULT_ENGINES, DEFAULT_STORE, check_flip
+from shadecheck.validation.engines import DEFAULT_ENGINES, DEFAULT_STORE, check_flip, check_identify
 from shadecheck.validation.suite.runner import TaskResult
 
 
@@ -133,7 +133,7 @@ def as_scene(x) -> Scene | None:
 def compare(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
             store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
             flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None,
-            profile: str | None = None) -> ComparisonResult:
+            profile: str | None = None, identify: str = "auto") -> ComparisonResult:
     """Judge ``test`` against ``reference``: the verdict, the metrics and where the error is, as data.
 
     Parameters
@@ -168,16 +168,21 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
         When ``reference`` is a scene: judge under this pipeline profile (:func:`profiles`) instead of
         the scene's ``[raster]`` conventions; the approximation is then against the profile's own
         equation per pixel with shadows, and also says how far that truth is from the textbook's.
+    identify : {"auto", "all", "none"}
+        With a scene as the reference, a failing verdict tries the other model references that could have
+        produced the image (other modes, each convention's values, each profile, the other encoding) and
+        lists those it matches in ``result.matches`` (best first): ``auto`` stops at an exact match, ``all``
+        judges every candidate, ``none`` never searches. A passing verdict has no ``matches``.
     """
     return compare_detailed(test, reference, shading=shading, scene=scene, tolerances=tolerances, store=store,
                             update=update, labels=labels, flip=flip, encoding=encoding,
-                            edge_tolerance_px=edge_tolerance_px, profile=profile).comparison
+                            edge_tolerance_px=edge_tolerance_px, profile=profile, identify=identify).comparison
 
 
 def compare_detailed(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
                      store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
                      flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None,
-                     profile: str | None = None):
+                     profile: str | None = None, identify: str = "auto"):
     """:func:`compare`, also returning the reference image and how each reference was obtained.
 
     Returns
@@ -192,6 +197,7 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
     from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
 
     check_flip(flip)
+    check_identify(identify)
 
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")
@@ -207,7 +213,7 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
                              "not an image")
         target = load_scene(target, profile=profile)
     if target is not None:
-        options = SuiteOptions(store=str(store), update=update, flip=flip)
+        options = SuiteOptions(store=str(store), update=update, flip=flip, identify=identify)
         return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
                                   labels=labels, edge_tolerance_px=edge_tolerance_px, encoding=encoding)
     ref = as_inputs(reference, "reference")
@@ -266,7 +272,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
              external_timeout: float | None = None, flip: str = "auto", show_progress: bool = False,
              log: Callable[[str], None] | None = None, on_result: Callable[[TaskResult], None] | None = None,
              on_crosscheck=None, on_cost=None, options: dict | None = None,
-             profile: str | None = None) -> ValidationRun:
+             profile: str | None = None, identify: str = "auto") -> ValidationRun:
     """Judge every (scene, engine, shading) against its ray-traced reference; optionally write the report.
 
     Parameters
@@ -288,6 +294,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     options : dict, recorded in the summary as the options the run was given
     profile : str, optional, a pipeline profile (:func:`profiles`) replacing every scene's ``[raster]``
         conventions (single conventions in ``overrides["raster"]`` override it)
+    identify : {"auto", "all", "none"}, whether failing comparisons say which other model reference the test
+        matches (see :func:`compare`)
 
     Raises
     ------
@@ -353,7 +361,8 @@ def _validate(scene_args, engines, shadings, overrides, store, update, staged, w
     from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
-    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip)
+    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip,
+                                 identify=identify)
     frame_tasks = []
     if turntable:
         from shadecheck.validation.suite.turntable import turntable_tasks

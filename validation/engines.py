@@ -24,13 +24,16 @@ if TYPE_CHECKING:  # listing engines must not import numpy: the CLI's start-up s
     from shadecheck.shading.result import RenderResult
 
 __all__ = ["Engine", "ENGINES", "SHADING_MODES", "DEFAULT_ENGINES", "DEFAULT_STORE", "EngineUnavailable",
-           "FLIP_POLICIES", "check_flip", "register", "engine_names", "engine", "engine_modes", "resolve", "render_with", "optional_modules"]
+           "FLIP_POLICIES", "IDENTIFY_POLICIES", "check_flip", "check_identify", "register", "engine_names", "engine", "engine_modes", "resolve", "render_with", "optional_modules"]
 
 ENTRY_POINT_GROUP = "shadecheck.engines"
 # The reference store's folder when none is given (validate, compare, references, the API).
 DEFAULT_STORE = "references"
 # Which comparisons compute FLIP (validation.suite.judge.FLIP_SETTINGS says what each computes).
 FLIP_POLICIES = ("auto", "all", "none")
+# Which failing verdicts search the other model references an image matches (validation.suite.identify):
+# failing ones, stopping at an exact match | failing ones, every candidate | none.
+IDENTIFY_POLICIES = ("auto", "all", "none")
 
 _ALL_CONVENTIONS = tuple(CONVENTIONS)
 # Modules whose absence means "this part is not installed here", for every engine.
@@ -204,6 +207,13 @@ def check_flip(flip: str) -> str:
     if flip not in FLIP_POLICIES:
         raise ValueError(f"unknown FLIP policy {flip!r} (expected one of: {', '.join(FLIP_POLICIES)})")
     return flip
+
+
+def check_identify(identify: str) -> str:
+    """``identify`` if it names an identification policy; ValueError with the choices otherwise."""
+    if identify not in IDENTIFY_POLICIES:
+        raise ValueError(f"unknown identify policy {identify!r} (expected one of: {', '.join(IDENTIFY_POLICIES)})")
+    return identify
 
 
 def render_with(name: str, scene: Scene, *, shading: str | None = None, local_only: bool = False,
