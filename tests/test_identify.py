@@ -11,7 +11,7 @@ import pytest
 
 import shadecheck
 from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
-from shadecheck.shading.engine import SHADING_MODES
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.validation.cli.main import main
 from shadecheck.validation.suite.identify import EXACT, candidates, search_bound
 

@@ -343,26 +343,29 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         from shadecheck.validation.report.staging import StagedReport
 
         staged = StagedReport(report)
+    from shadecheck.validation.suite.runner import SuiteOptions
+
+    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip,
+                                 identify=identify)
     try:
-        return _validate(scene_args, engines, shadings, overrides, store, update, staged, workers, scheduler,
-                         threads, crosscheck, crosscheck_spp, cost, cost_quick, turntable, external, flip,
-                         show_progress, say, notes, on_result, on_crosscheck, on_cost, options, start)
+        return _validate(scene_args, engines, shadings, overrides, suite_options, staged, workers, scheduler,
+                         crosscheck, crosscheck_spp, cost, cost_quick, turntable, show_progress, say, notes,
+                         on_result, on_crosscheck, on_cost, options, start)
     except BaseException:
         if staged is not None:
             staged.discard()
         raise
 
 
-def _validate(scene_args, engines, shadings, overrides, store, update, staged, workers, scheduler, threads,
-              crosscheck, crosscheck_spp, cost, cost_quick, turntable, external, flip, show_progress, say,
-              notes, on_result, on_crosscheck, on_cost, options, start) -> ValidationRun:
+def _validate(scene_args, engines, shadings, overrides, suite_options, staged, workers, scheduler, crosscheck,
+              crosscheck_spp, cost, cost_quick, turntable, show_progress, say, notes, on_result, on_crosscheck,
+              on_cost, options, start) -> ValidationRun:
     """The run itself (see :func:`validate`), the report written into ``staged`` and then published."""
     from shadecheck.validation.parallel.distributed import run_tasks
-    from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_crosscheck, summary
+    from shadecheck.validation.suite.runner import make_tasks, run_crosscheck, summary
 
     tasks = make_tasks(scene_args, engines, shadings, overrides)
-    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip,
-                                 identify=identify)
+    threads = suite_options.threads
     frame_tasks = []
     if turntable:
         from shadecheck.validation.suite.turntable import turntable_tasks
@@ -396,7 +399,7 @@ def _validate(scene_args, engines, shadings, overrides, store, update, staged, w
     costs = _cost_sweeps(scene_args, staged and staged.folder, cost_quick, threads, say, on_cost,
                          raster=overrides.get("raster")) if cost else []
     seconds = time.perf_counter() - start
-    data = summary(results, crosschecks, seconds=seconds, store=store, options=options)
+    data = summary(results, crosschecks, seconds=seconds, store=suite_options.store, options=options)
     data["costs"] = [c.to_dict() for c in costs]
     series = []
     failures = [f"{r.task.id} at {dict(r.task.overrides)['turntable']:g}°: {r.message}"

@@ -32,7 +32,7 @@ import numpy as np
 
 from shadecheck.validation.engines import IDENTIFY_POLICIES
 from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
-from shadecheck.shading.engine import SHADING_MODES
+from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.image_io import srgb_decode
 
 # A match this close (max threshold error) is the answer: rounding level of a float render (the numpy

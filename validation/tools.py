@@ -1,0 +1,318 @@
+"""The public functions behind the other commands: scenes, export, cross-check, cost, bench, references, doctor.
+
+Each returns data (a dataclass with ``to_dict``, or plain dicts and lists); ``shadecheck.*`` exports
+them, and the CLI only parses its options, calls one of them and prints what it returns. Arguments
+are checked here, once: a bad value is a :class:`ValueError` (or :class:`SceneError`) whose message
+names the argument, never a traceback further down.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+from shadecheck.scenes.conventions import SHADING_MODES
+from shadecheck.scenes.model import Scene
+from shadecheck.validation.api import check_scene, load_scene
+from shadecheck.validation.engines import DEFAULT_STORE
+
+
+def scenes(*, hard: bool = False) -> list[dict]:
+    """The built-in scenes: ``[{"name", "description"}, ...]``; with ``hard`` the hard-case library too."""
+    from shadecheck.scenes.loader import builtin_names
+
+    return [{"name": n, "description": load_scene(n).description} for n in builtin_names(include_hard=hard)]
+
+
+@dataclass
+class ExportSummary:
+    """What :func:`export` wrote: ``scene.json``'s path and how many meshes and lights it has."""
+
+    scene: str
+    scene_json: Path
+    objects: int
+    lights: int
+
+    def to_dict(self) -> dict:
+        return {"scene": self.scene, "scene_json": str(self.scene_json), "objects": self.objects,
+                "lights": self.lights}
+
+
+def export(scene: str | Path | Scene, output: str | Path, *, profile: str | None = None,
+           **overrides) -> ExportSummary:
+    """Write ``output/scene.json``, ``output/meshes/*.ply`` and ``output/scene.glb`` for another renderer.
+
+    ``output`` must be absent, empty or a previous export (a user's files are never deleted); it is
+    checked before the scene's geometry is built. ``overrides`` as for :func:`load_scene`.
+
+    Raises
+    ------
+    ExportFolderError
+        ``output`` holds other files, or a file is in the way (a ValueError, one line).
+    SceneError
+    """
+    import json
+
+    from shadecheck.validation.interop.export import check_output_folder
+    from shadecheck.validation.interop.export import export as write_export
+
+    check_output_folder(output)
+    loaded = load_scene(scene, profile=profile, **overrides)
+    path = write_export(loaded, output)
+    data = json.loads(path.read_text(encoding="utf-8"))
+    return ExportSummary(loaded.name, path, len(data["objects"]), len(data["lights"]))
+
+
+def crosscheck(scene: str | Path | Scene, *, spp: int | None = None, seeds: int | None = None,
+               raytrace_spp: int | None = None, width: int | None = None, height: int | None = None,
+               threads: int | None = None):
+    """The ray tracer's diffuse term against Mitsuba 3 (:mod:`validation.groundtruth.crosscheck`).
+
+    Defaults are the cross-check's own (64 Mitsuba spp, 16 seeds, 16 ray-tracer spp); a scene is
+    checked at ≤ 3072 pixels unless ``width``/``height`` are given.
+
+    Returns
+    -------
+    CrosscheckResult (``passed``, ``to_dict()``)
+
+    Raises
+    ------
+    ValueError
+        ``seeds`` < 2 (the noise is estimated from them).
+    EngineUnavailable
+        Mitsuba cannot run here.
+    """
+    from shadecheck.validation.groundtruth import crosscheck as cc
+
+    seeds = cc.DEFAULT_SEEDS if seeds is None else seeds
+    if seeds < 2:
+        raise ValueError(f"seeds: expected at least 2 (the noise is estimated from them), got {seeds}")
+    loaded = load_scene(scene)
+    max_pixels = cc.DEFAULT_MAX_PIXELS
+    if width or height:
+        loaded = load_scene(loaded, width=width, height=height)
+        max_pixels = loaded.camera.width * loaded.camera.height
+    return cc.crosscheck(loaded, spp=cc.DEFAULT_SPP if spp is None else spp, seeds=seeds,
+                         raytrace_spp=cc.DEFAULT_RAYTRACE_SPP if raytrace_spp is None else raytrace_spp,
+                         max_pixels=max_pixels, threads=threads)
+
+
+def cost(scene: str | Path | Scene, knobs: Iterable[str] | None = None, *, quick: bool = False,
+         out: str | Path | None = None, threads: int | None = None, profile: str | None = None, **overrides):
+    """What accuracy costs in time: sweep ``knobs`` (default every one that applies) of ``scene``.
+
+    Writes ``out/cost.json`` and ``out/cost.png`` (default ``cost-SCENE``).
+
+    Returns
+    -------
+    CostResult (``measurements``, ``slopes``, ``pareto()``, ``to_dict()``)
+
+    Raises
+    ------
+    ValueError
+        An unknown knob.
+    """
+    from shadecheck.validation.performance.cost import KNOBS, run_cost
+
+    knobs = list(knobs) if knobs else None
+    for k in knobs or ():
+        if k not in KNOBS:
+            raise ValueError(f"knob: unknown knob {k!r} (expected one of: {', '.join(KNOBS)})")
+    loaded = load_scene(scene, profile=profile, **overrides)
+    return run_cost(loaded, knobs, quick, out_dir=out or f"cost-{loaded.name}", threads=threads)
+
+
+@dataclass
+class BenchRun:
+    """``shadecheck bench``'s rows (each a ratio against a baseline measured in the same run)."""
+
+    rows: list
+    quick: bool
+
+    def to_dict(self) -> dict:
+        from shadecheck.validation.performance.bench import to_dict
+
+        return to_dict(self.rows, self.quick)
+
+    def table(self) -> str:
+        from shadecheck.validation.performance.bench import format_table
+
+        return format_table(self.rows, self.quick)
+
+
+def bench(*, quick: bool = False, threads: int | None = None, rows: Iterable[str] | None = None,
+          progress: bool = False) -> BenchRun:
+    """Measure the performance table (``rows``: default every row; ``quick``: reduced sizes).
+
+    Raises
+    ------
+    ValueError
+        An unknown row name.
+    """
+    from shadecheck.validation.performance.bench import ROWS, run_bench
+
+    rows = tuple(rows) if rows else ROWS
+    for r in rows:
+        if r not in ROWS:
+            raise ValueError(f"rows: unknown bench row {r!r} (expected some of: {', '.join(ROWS)})")
+    return BenchRun(run_bench(quick=quick, threads=threads, rows=rows, progress=progress), quick)
+
+
+@dataclass
+class ReferencesRun:
+    """What :func:`references` did: one row per reference (``rendered``, ``current``, ``stale``, ``error``)."""
+
+    store: str
+    executor: str
+    seconds: float
+    rows: list
+    interrupted: bool = False
+    unfinished: int = 0
+
+    @property
+    def counts(self) -> dict[str, int]:
+        counts = {s: sum(r.state == s for r in self.rows) for s in ("rendered", "current", "stale", "error")}
+        if self.interrupted:
+            counts["unfinished"] = self.unfinished
+        return counts
+
+    @property
+    def exit_code(self) -> int:
+        return 130 if self.interrupted else 1 if self.counts["error"] else 0
+
+    def to_dict(self) -> dict:
+        return {"store": self.store, "executor": self.executor, "seconds": self.seconds,
+                "interrupted": self.interrupted, "counts": self.counts, "rows": [r.to_dict() for r in self.rows]}
+
+
+def references(scene_args: Iterable[str | Path] | None = None, *, store: str | Path = DEFAULT_STORE,
+               update: bool = False, shadings: Iterable[str] = SHADING_MODES, workers: int | None = None,
+               scheduler: str | None = None, profile: str | None = None, overrides: dict | None = None,
+               on_row: Callable | None = None, show_progress: bool = False) -> ReferencesRun:
+    """Render every reference the store lacks (with ``update`` also the stale ones) for ``scene_args``.
+
+    ``shadings``: the modes whose model references to render (empty: only the truth references).
+    Each reference is stored the moment it is complete, so an interrupted run (Ctrl-C) loses none:
+    the result then has ``interrupted`` set. ``on_row(row)`` is called as each row arrives.
+
+    Raises
+    ------
+    SceneError
+        A scene or its meshes cannot be loaded (before anything renders).
+    ValueError
+        An unknown shading mode.
+    ExecutorError
+        The scheduler cannot be reached.
+    """
+    from shadecheck.scenes.loader import builtin_names
+    from shadecheck.validation.parallel.executors import make_executor
+    from shadecheck.validation.parallel.references import fill_references, variants_for
+    from shadecheck.validation.progress import progress_bar
+    from shadecheck.validation.suite.judge import textbook_truths
+    from shadecheck.validation.suite.store import ReferenceStore
+
+    start = time.perf_counter()
+    modes = list(dict.fromkeys(shadings))
+    for m in modes:
+        if m not in SHADING_MODES:
+            raise ValueError(f"shading: unknown shading mode {m!r} (expected some of: {', '.join(SHADING_MODES)})")
+    over = {k: v for k, v in (overrides or {}).items() if v is not None}
+    loaded = [(str(arg), check_scene(load_scene(arg, profile=profile, **over)))
+              for arg in (list(scene_args) if scene_args else builtin_names())]
+    reference_store = ReferenceStore(store)
+    rows, interrupted = [], False
+    with make_executor(workers, scheduler) as executor:
+        wanted = {arg: variants_for(s, modes) for arg, s in loaded}
+        if modes:  # a profile's truth is measured against the textbook's: render that one too
+            for label, textbook, variant in textbook_truths(loaded):
+                loaded.append((label, textbook))
+                wanted[label] = [variant]
+        total = sum(s.camera.width * s.camera.height * len(wanted[arg]) for arg, s in loaded)
+        try:
+            with progress_bar(total, "references", enabled=show_progress) as advance:
+                rows += fill_references(loaded, reference_store, executor, update=update, on_row=on_row,
+                                        progress=advance, variants=wanted)
+        except KeyboardInterrupt as exc:
+            rows += getattr(exc, "rows", [])
+            interrupted = True
+        name = executor.name
+    unfinished = sum(len(wanted[arg]) for arg, _ in loaded) - sum(r.variant != "-" for r in rows)
+    return ReferencesRun(str(reference_store.root), name, time.perf_counter() - start, rows, interrupted,
+                         unfinished if interrupted else 0)
+
+
+def _check_embree() -> tuple[bool, str]:
+    import numpy as np
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+
+    scene = rtcore_scene.EmbreeScene()
+    TriangleMesh(scene, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32), np.array([[0, 1, 2]], np.int32))
+    hit = scene.run(np.array([[0.2, 0.2, 1]], np.float32), np.array([[0, 0, -1]], np.float32))
+    import embreex
+
+    return bool(hit[0] == 0), f"embreex {getattr(embreex, '__version__', '?')}: a test ray hit its triangle"
+
+
+def _optional(module: str, func: str) -> Callable[[], tuple[bool, str]]:
+    def check():
+        import importlib
+
+        return getattr(importlib.import_module(module), func)()
+
+    return check
+
+
+# The machine's optional parts: name → a probe returning (ok, detail). A probe never crashes the doctor.
+CHECKS: dict[str, Callable[[], tuple[bool, str]]] = {
+    "embree": _check_embree,
+    "opengl-egl": _optional("shadecheck.raster.gl_context", "probe"),
+    "opengl-ff": _optional("shadecheck.raster.fixed_function", "probe"),
+    "mitsuba": _optional("shadecheck.validation.groundtruth.mitsuba_variant", "probe"),
+}
+
+
+def _engine_checks() -> dict[str, dict]:
+    from shadecheck.validation.engines import EngineUnavailable, engine, engine_names, resolve
+
+    out = {}
+    for name in engine_names():
+        record = engine(name)
+        try:
+            fn = resolve(name)
+            ok, detail = True, f"{record.origin}: {getattr(fn, '__module__', '?')}.{getattr(fn, '__name__', '?')}"
+        except EngineUnavailable as exc:
+            ok, detail = False, f"{record.origin}: {exc}"
+        out[name] = {"ok": ok, "detail": detail, "modes": list(record.modes), "reference": record.reference,
+                     "conventions": list(record.conventions), "subpixel": record.subpixel}
+    return out
+
+
+@dataclass
+class DoctorReport:
+    """Which optional parts work here (``checks``: name → {ok, detail}) and every engine of the registry."""
+
+    checks: dict = field(default_factory=dict)
+    engines: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """The ray tracer works (everything else is optional)."""
+        return bool(self.checks.get("embree", {}).get("ok"))
+
+    def to_dict(self) -> dict:
+        return {**self.checks, "engines": self.engines}
+
+
+def doctor() -> DoctorReport:
+    """Probe every optional part of this machine (EGL, the fixed-function context, Mitsuba, each engine)."""
+    checks = {}
+    for name, check in CHECKS.items():
+        try:
+            ok, detail = check()
+        except Exception as exc:  # a probe's failure is information, not a crash
+            ok, detail = False, f"{type(exc).__name__}: {exc}"
+        checks[name] = {"ok": bool(ok), "detail": detail}
+    return DoctorReport(checks, _engine_checks())
