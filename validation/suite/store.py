@@ -4,9 +4,8 @@ A reference is ``ROOT/SCENE/VARIANT-DIGEST.exr``: ``VARIANT`` is ``shadows`` (th
 physical model with shadow rays), ``local`` (the same without shadow rays), or a shading mode
 ``flat`` / ``gouraud`` / ``phong`` (the model reference: what a rasterizer in that mode and the
 scene's pipeline conventions should compute, the one it is judged against); ``DIGEST`` is a
-short hash of the render settings (conventions included) and of the scene's content (the SHA-256 of
-its file and meshes), so two scene files that share a name never share a reference, while a scene
-file (or export folder) that is moved or copied keeps its references. The key that decides whether a stored file may be reused is
+short hash of the render settings (conventions included) and of the scene file's resolved path, so
+two scene files that share a name never share a reference. The key that decides whether a stored file may be reused is
 read back from the EXR header that :func:`shading.image_io.write_exr` wrote: the scene's
 SHA-256 (scene file and meshes), the engine and the settings. A file whose key does not
 match is **stale**: it is never used; the reference is re-rendered and the caller is told.
@@ -149,7 +148,8 @@ class ReferenceStore:
         self.root = Path(root)
 
     def path_for(self, scene, variant: str) -> Path:
-        key = {"settings": reference_settings(scene, variant), "scene_content": scene.source_hash}
+        where = str(scene.path) if getattr(scene, "path", None) else None  # resolved by the loader
+        key = {"settings": reference_settings(scene, variant), "scene_file": where}
         digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
         return self.root / _safe(scene.name) / f"{variant}-{digest[:12]}.exr"
 
