@@ -5,7 +5,9 @@ physical model with shadow rays), ``local`` (the same without shadow rays), or a
 ``flat`` / ``gouraud`` / ``phong`` (the model reference: what a rasterizer in that mode and the
 scene's pipeline conventions should compute, the one it is judged against); ``DIGEST`` is a
 short hash of the render settings (conventions included) and of the scene file's resolved path, so
-two scene files that share a name never share a reference. The key that decides whether a stored file may be reused is
+two scene files that share a name never share a reference (and an edited file finds its old
+references, stale). An export folder (a ``scene.json``, a snapshot made to be moved and handed
+around) is keyed by its content instead, so a moved or copied export keeps its references. The key that decides whether a stored file may be reused is
 read back from the EXR header that :func:`shading.image_io.write_exr` wrote: the scene's
 SHA-256 (scene file and meshes), the engine and the settings. A file whose key does not
 match is **stale**: it is never used; the reference is re-rendered and the caller is told.
@@ -148,7 +150,8 @@ class ReferenceStore:
         self.root = Path(root)
 
     def path_for(self, scene, variant: str) -> Path:
-        where = str(scene.path) if getattr(scene, "path", None) else None  # resolved by the loader
+        path = getattr(scene, "path", None)  # resolved by the loader
+        where = None if path is None else scene.source_hash if Path(path).suffix == ".json" else str(path)
         key = {"settings": reference_settings(scene, variant), "scene_file": where}
         digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
         return self.root / _safe(scene.name) / f"{variant}-{digest[:12]}.exr"
