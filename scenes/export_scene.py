@@ -54,7 +54,7 @@ class ExportDocument:
 def export_file(arg: str | Path) -> Path | None:
     """The ``scene.json`` that ``arg`` names (an export folder, or a ``.json`` file), else None."""
     p = Path(arg)
-    if p.is_dir() and (p / SCENE_FILE).is_file():
+    if p.is_dir() and (p / SCENE_FILE).is_file():  # else a built-in name may still mean it
         return p / SCENE_FILE
     if p.suffix.lower() == ".json":
         return p
@@ -137,7 +137,8 @@ def read_export(arg: str | Path, depth_cue_fields: dict[str, set[str]]) -> Expor
         raise SceneError(str(arg), "", f"expected an export folder (with {SCENE_FILE}) or a .json file")
     source = str(path)
     if not path.is_file():
-        raise SceneError(source, "", "no such file")
+        raise SceneError(source, "", "no such file (an export folder written by shadecheck export holds "
+                                     "scene.json, meshes/ and scene.glb)")
     try:
         raw = path.read_bytes()
     except OSError as exc:

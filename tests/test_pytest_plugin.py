@@ -209,9 +209,9 @@ def test_scene_reference_is_like_for_like_and_attributes_the_error(pytester, tmp
     result.stdout.fnmatch_lines(["*mostly interior: the phong shading differs inside triangles (diffuse term)*",
                                  "*approximation: * from the truth*", "*shadows: missing shadows would add*"])
     # the scene references went into the baseline folder's store: the model reference, the truth
-    # and its local twin
-    assert sorted(p.name.split("-")[0] for p in (tmp_path / "b" / "references" / "ball").iterdir()) == [
-        "local", "phong", "shadows"]
+    # and its local twin — and the model references the failing image's identification tried
+    variants = {p.name.split("-")[0] for p in (tmp_path / "b" / "references" / "ball").iterdir()}
+    assert {"local", "phong", "shadows"} <= variants <= {"local", "shadows", "flat", "gouraud", "phong"}
 
 
 def test_unknown_tolerance_names_are_rejected(images):

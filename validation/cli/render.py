@@ -15,7 +15,7 @@ from shadecheck.validation.cli.options import UsageError, add_scene_overrides, p
 def register(sub) -> None:
     p = sub.add_parser("render", help=COMMANDS["render"],
                        description="Render SCENE (a .toml path or a built-in scene name).")
-    p.add_argument("scene", help="scene file or built-in scene name")
+    p.add_argument("scene", help="scene file, built-in scene name, or a folder written by shadecheck export")
     p.add_argument("-o", "--output", required=True, help="output path ending in .exr or .png")
     p.add_argument("--engine", default="raytrace", help="raytrace (default), raster, gl or mitsuba")
     p.add_argument("--shading", choices=SHADING_MODES, help="rasterizer shading mode (default phong)")
