@@ -174,3 +174,24 @@ def test_the_pytest_plugin_failure_message_says_what_the_image_matches(pytester,
     run.assert_outcomes(failed=1)
     text = run.stdout.str()
     assert "matches phong" in text and "lights per fragment (interpolated normals) in its gouraud mode" in text
+
+
+def test_a_candidate_the_scene_cannot_follow_is_left_out_not_the_verdict(tmp_path):
+    from shadecheck.validation.comparison.compare import as_inputs
+    from shadecheck.validation.suite.identify import identify
+
+    scene = small()
+    phong = shadecheck.render(scene, engine="raster", shading="phong")
+    stated = shadecheck.render(scene, shading="gouraud", local_only=True).image
+
+    def references(variant, s):
+        if variant == "flat":
+            raise ValueError("cannot draw this")
+        return shadecheck.render(s, shading=variant, local_only=True).image, None
+
+    found = identify(as_inputs(phong, "test"), scene, "gouraud", stated, references=references, pixel_hits=None,
+                     tolerances=shadecheck.compare(phong, scene, shading="gouraud", store=tmp_path,
+                                                   identify="none").tolerances,
+                     ties=lambda image: None, exhaustive=False)
+    assert found.matches[0].candidate.shading == "phong" and found.matches[0].passed
+    assert any("flat: no reference (ValueError: cannot draw this)" in n for n in found.notes)

@@ -108,7 +108,7 @@ class Identification:
     def stats(self) -> dict:
         return {"bound": self.bound, "judged": self.judged, "identical_references": self.identical,
                 "references_rendered": self.rendered, "references_reused": self.reused,
-                "stopped_at_exact_match": self.exact, "seconds": self.seconds}
+                "stopped_at_exact_match": self.exact, "seconds": self.seconds, "notes": list(self.notes)}
 
 
 def search_bound(mode: str, stated: dict, encodings: tuple[str, ...] = ()) -> int:
@@ -216,6 +216,7 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, pixel_hi
     seen = {_digest(stated_reference, layers)}
     ids, depth = pixel_hits if pixel_hits is not None else (None, None)
     judged: list[Match] = []
+    notes: list[str] = []
     identical = rendered = reused = 0
     exact = False
     for c in todo:
@@ -223,8 +224,12 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, pixel_hi
         if c.kind == "encoding":
             image = stated_reference
         else:
-            variant_scene = scene.with_overrides(raster=dict(c.conventions)) if c.conventions else scene
-            image, record = references(c.shading, variant_scene)
+            try:
+                variant_scene = scene.with_overrides(raster=dict(c.conventions)) if c.conventions else scene
+                image, record = references(c.shading, variant_scene)
+            except Exception as exc:  # a rule this scene cannot follow: that candidate is out, not the verdict
+                notes.append(f"{Match(c, 0.0, False, 0.0, '').name}: no reference ({type(exc).__name__}: {exc})")
+                continue
             if record is not None and getattr(record, "state", "current") == "current":
                 reused += 1
             else:
@@ -244,4 +249,4 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, pixel_hi
             break
     ranked = sorted(judged, key=lambda m: (not m.passed, m.max_error))
     return Identification(ranked[:BEST], len(todo), len(judged), identical, rendered, reused, exact,
-                          time.perf_counter() - t0)
+                          time.perf_counter() - t0, notes)
