@@ -37,6 +37,18 @@ _API = {
     "Tolerances": "shadecheck.validation.comparison.tolerances",
     "TaskResult": "shadecheck.validation.suite.runner",
     "profiles": "shadecheck.validation.api",
+    "compare_image": "shadecheck.validation.tools",
+    "identify": "shadecheck.validation.tools",
+    "export": "shadecheck.validation.tools",
+    "crosscheck": "shadecheck.validation.tools",
+    "cost": "shadecheck.validation.tools",
+    "bench": "shadecheck.validation.tools",
+    "references": "shadecheck.validation.tools",
+    "doctor": "shadecheck.validation.tools",
+    "list_scenes": "shadecheck.validation.tools",
+    "engine": "shadecheck.validation.engines",
+    "Engine": "shadecheck.validation.engines",
+    "InvalidArgument": "shadecheck.validation.engines",
 }
 
 __all__ = sorted(_API)

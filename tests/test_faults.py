@@ -737,7 +737,7 @@ def test_the_api_overrides_obey_the_same_limits():
 
 def test_workers_are_capped(tmp_path, capsys, monkeypatch):
     from shadecheck.validation.parallel import distributed
-    from shadecheck.validation.parallel.limits import MAX_WORKERS
+    from shadecheck.validation.engines import MAX_WORKERS
 
     scene = write_scene(tmp_path)
     with pytest.raises(SystemExit) as exit_:  # argparse's own exit, one line

@@ -1,6 +1,7 @@
 """The public API, exported as ``shadecheck.*``: load a scene, render it, judge an image, run a suite.
 
-The CLI and the pytest plugin are thin layers on these functions.
+The CLI and the pytest plugin are thin layers on these functions (and on :mod:`.tools`). Importing
+this module costs no numpy: the CLI loads a scene, or exits on bad input, before anything heavy.
 """
 
 from __future__ import annotations
@@ -8,14 +9,16 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable
 
-from shadecheck.scenes.model import Scene
 from shadecheck.scenes.conventions import SHADING_MODES
-from shadecheck.shading.result import RenderResult
-from shadecheck.validation.comparison.compare import ComparisonResult
+from shadecheck.scenes.model import Scene
 from shadecheck.validation.engines import DEFAULT_ENGINES, DEFAULT_STORE, check_flip, check_identify
-from shadecheck.validation.suite.runner import TaskResult
+
+if TYPE_CHECKING:
+    from shadecheck.shading.result import RenderResult
+    from shadecheck.validation.comparison.compare import ComparisonResult
+    from shadecheck.validation.suite.runner import TaskResult
 
 
 def profiles(name: str | None = None, *, all_conventions: bool = False) -> dict[str, dict]:
@@ -198,6 +201,8 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
 
     check_flip(flip)
     check_identify(identify)
+
+    from shadecheck.shading.result import RenderResult
 
     if isinstance(test, RenderResult):
         shading = shading or (test.settings or {}).get("shading")

@@ -23,12 +23,16 @@ from shadecheck.shading.engine import EngineUnavailable
 if TYPE_CHECKING:  # listing engines must not import numpy: the CLI's start-up stays short
     from shadecheck.shading.result import RenderResult
 
-__all__ = ["Engine", "ENGINES", "SHADING_MODES", "DEFAULT_ENGINES", "DEFAULT_STORE", "EngineUnavailable",
-           "FLIP_POLICIES", "IDENTIFY_POLICIES", "check_flip", "check_identify", "register", "engine_names", "engine", "engine_modes", "resolve", "render_with", "optional_modules"]
+__all__ = ["Engine", "ENGINES", "DEFAULT_ENGINES", "DEFAULT_STORE", "MAX_WORKERS", "FLIP_POLICIES",
+           "IDENTIFY_POLICIES", "EngineUnavailable", "InvalidArgument", "check_flip", "check_identify", "register",
+           "engine_names", "engine", "engine_modes", "resolve", "render_with", "optional_modules"]
 
 ENTRY_POINT_GROUP = "shadecheck.engines"
 # The reference store's folder when none is given (validate, compare, references, the API).
 DEFAULT_STORE = "references"
+# Local worker processes a run may start: each holds a renderer (~100 MB); a run also never starts
+# more workers than it has tasks.
+MAX_WORKERS = 64
 # Which comparisons compute FLIP (validation.suite.judge.FLIP_SETTINGS says what each computes).
 FLIP_POLICIES = ("auto", "all", "none")
 # Which failing verdicts search the other model references an image matches (validation.suite.identify):
@@ -36,6 +40,18 @@ FLIP_POLICIES = ("auto", "all", "none")
 IDENTIFY_POLICIES = ("auto", "all", "none")
 
 _ALL_CONVENTIONS = tuple(CONVENTIONS)
+
+
+class InvalidArgument(ValueError):
+    """An argument of a public function that is not what it expects: one line naming the argument.
+
+    ``argument`` is the keyword's name (``"flip"``, ``"report"``); a front end may show its own
+    spelling of it (the CLI's ``--flip``).
+    """
+
+    def __init__(self, argument: str, message: str):
+        super().__init__(f"{argument}: {message}")
+        self.argument, self.message = argument, message
 # Modules whose absence means "this part is not installed here", for every engine.
 _GL_MODULES = ("shadecheck.raster.gl_context", "moderngl", "glcontext")
 
@@ -205,14 +221,15 @@ def resolve(name: str) -> Callable[..., RenderResult]:
 def check_flip(flip: str) -> str:
     """``flip`` if it names a FLIP policy; ValueError with the choices otherwise."""
     if flip not in FLIP_POLICIES:
-        raise ValueError(f"unknown FLIP policy {flip!r} (expected one of: {', '.join(FLIP_POLICIES)})")
+        raise InvalidArgument("flip", f"unknown FLIP policy {flip!r} (expected one of: {', '.join(FLIP_POLICIES)})")
     return flip
 
 
 def check_identify(identify: str) -> str:
     """``identify`` if it names an identification policy; ValueError with the choices otherwise."""
     if identify not in IDENTIFY_POLICIES:
-        raise ValueError(f"unknown identify policy {identify!r} (expected one of: {', '.join(IDENTIFY_POLICIES)})")
+        raise InvalidArgument("identify", f"unknown identify policy {identify!r} "
+                                          f"(expected one of: {', '.join(IDENTIFY_POLICIES)})")
     return identify
 
 

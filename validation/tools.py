@@ -1,9 +1,10 @@
-"""The public functions behind the other commands: scenes, export, cross-check, cost, bench, references, doctor.
+"""The public functions behind the other commands: compare with its report, identify, export,
+cross-check, cost, bench, references, doctor and the list of built-in scenes.
 
 Each returns data (a dataclass with ``to_dict``, or plain dicts and lists); ``shadecheck.*`` exports
 them, and the CLI only parses its options, calls one of them and prints what it returns. Arguments
-are checked here, once: a bad value is a :class:`ValueError` (or :class:`SceneError`) whose message
-names the argument, never a traceback further down.
+are checked here, once: a bad value is an :class:`InvalidArgument` (or a :class:`SceneError`) whose
+message names the argument, never a traceback further down.
 """
 
 from __future__ import annotations
@@ -15,11 +16,103 @@ from typing import Callable, Iterable
 
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.scenes.model import Scene
-from shadecheck.validation.api import check_scene, load_scene
-from shadecheck.validation.engines import DEFAULT_STORE
+from shadecheck.validation.api import ValidationRun, check_scene, compare_detailed, load_scene
+from shadecheck.validation.engines import DEFAULT_STORE, InvalidArgument, check_flip, check_identify
+
+ENCODINGS = ("srgb", "linear")  # how an integer image's codes map to values
 
 
-def scenes(*, hard: bool = False) -> list[dict]:
+def compare_image(image: str | Path, scene: str | Path | Scene, *, shading: str | None = None,
+                  encoding: str = "srgb", edge_tolerance_px: float | None = None, store: str | Path = DEFAULT_STORE,
+                  update: bool = False, flip: str = "auto", identify: str = "auto",
+                  report: str | Path | None = None, profile: str | None = None, **overrides) -> ValidationRun:
+    """Judge an image file rendered elsewhere against ``scene``, as ``validate`` judges an engine's render.
+
+    The verdict against the model-matched reference of ``shading`` (default: the image's own header,
+    else phong), the approximation's cost beside it, the summary and, with ``report``, an HTML report
+    (its folder checked before anything is compared; written into a temporary sibling and renamed
+    into place). ``overrides`` as for :func:`load_scene`.
+
+    Returns
+    -------
+    ValidationRun, with one result (engine ``"image"``); ``report_error`` says why a report could
+    not be written (the summary is complete all the same).
+
+    Raises
+    ------
+    InvalidArgument
+        An unreadable image, the wrong size, NaN, a bad option or report folder (one line each).
+    SceneError
+    """
+    from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
+    from shadecheck.validation.report.staging import ReportFolderError, StagedReport
+    from shadecheck.validation.suite.runner import Task, TaskResult, summary
+
+    if encoding not in ENCODINGS:
+        raise InvalidArgument("encoding", f"expected one of {', '.join(ENCODINGS)}, got {encoding!r}")
+    if edge_tolerance_px is not None and not edge_tolerance_px >= 0:
+        raise InvalidArgument("edge_tolerance_px", f"expected a number of pixels ≥ 0, got {edge_tolerance_px}")
+    check_flip(flip)
+    check_identify(identify)
+    staged = None
+    if report is not None:  # checked, and its temporary sibling made, before the comparison
+        try:
+            staged = StagedReport(report)
+        except ReportFolderError as exc:
+            raise InvalidArgument("report", str(exc)) from None
+    try:
+        loaded = load_scene(scene, profile=profile, **overrides)
+        try:
+            test = as_inputs(image, "test", encoding)
+            judgement = compare_detailed(test, loaded, shading=shading, store=store, update=update,
+                                         encoding=encoding, edge_tolerance_px=edge_tolerance_px, flip=flip,
+                                         identify=identify,
+                                         labels={"scene": loaded.name, "engine": "image", "image": str(image)})
+        except ComparisonError as exc:
+            text = str(exc).removeprefix("test: ")
+            raise InvalidArgument(str(image), text.removeprefix(f"{image}: ") if str(image) in text else
+                                  f"{text} (render it at the scene's size or give the size it was rendered "
+                                  f"at: --width/--height)") from None
+        c = judgement.comparison
+        mode = c.labels.get("shading")
+        result = TaskResult(Task(str(scene), "image", mode), "pass" if c.verdict_passed else "fail", c.summary(),
+                            scene_name=loaded.name, description=f"{image} judged as {mode}", comparison=c,
+                            references=judgement.records, test={"image": str(Path(image)), "encoding": encoding},
+                            timings={"compare": c.seconds}, test_image=test.image,
+                            reference_image=judgement.reference, truth_image=judgement.truth)
+        data = summary([result], options={"image": str(image), "scene": str(scene)})
+        data["tool"] = "shadecheck compare"
+        run = ValidationRun([result], summary=data)
+        if staged is not None:
+            from shadecheck.validation.report.html import write_report
+
+            try:
+                write_report(staged.folder, [result], data=data, title=f"shadecheck compare: {image}")
+                run.report = staged.publish() / "index.html"
+                data["report"] = str(run.report)
+            except OSError as exc:
+                run.report_error = data["report_error"] = (f"could not write the report: {report}: "
+                                                           f"{exc.strerror or exc}")
+        return run
+    finally:
+        if staged is not None:
+            staged.discard()  # nothing, once published
+
+
+def identify(image: str | Path, scene: str | Path | Scene, **options) -> list[dict]:
+    """Which model references ``image`` matches when it fails its verdict: every candidate judged.
+
+    The other shading modes, each profile, each value of each convention and, for an integer image,
+    the other encoding (:mod:`validation.suite.identify`), best first: ``[{"shading", "profile",
+    "conventions", "encoding", "max_error", "passed", "explanation", …}]``. Empty when the image
+    passes as it is (nothing to explain). ``options`` as for :func:`compare_image`.
+    """
+    options.pop("identify", None)
+    run = compare_image(image, scene, identify="all", **options)
+    return list(run.results[0].comparison.matches or [])
+
+
+def list_scenes(*, hard: bool = False) -> list[dict]:
     """The built-in scenes: ``[{"name", "description"}, ...]``; with ``hard`` the hard-case library too."""
     from shadecheck.scenes.loader import builtin_names
 

@@ -1,6 +1,9 @@
 """The ``shadecheck`` command line: one module per subcommand beside this one.
 
-Bad input exits with status 2 and one line ``FILE: FIELD: MESSAGE`` on stderr, never a traceback.
+Each subcommand parses its options, calls one function of the public API (``shadecheck.*``) and
+prints what it returns; nothing else (an import-linter contract keeps the CLI off everything but
+the public API and the registry). Bad input exits with status 2 and one line ``FILE: FIELD:
+MESSAGE`` on stderr, never a traceback.
 """
 
 from __future__ import annotations
@@ -11,11 +14,10 @@ import signal
 import sys
 import threading
 
-from shadecheck.scenes.errors import SceneError
-
-from shadecheck.shading.engine import EngineUnavailable
+from shadecheck import ComparisonError, EngineUnavailable, InvalidArgument, SceneError
 from shadecheck.validation.cli.commands import COMMANDS
-from shadecheck.validation.cli.options import UsageError
+from shadecheck.validation.cli.options import UsageError, option_name
+# Process set-up, before numpy loads (nothing above imports it): see validation.parallel.blas.
 from shadecheck.validation.parallel.blas import single_threaded_blas
 
 
@@ -60,7 +62,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    single_threaded_blas()  # before numpy loads (nothing above imports it): see validation.parallel.blas
+    single_threaded_blas()
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=command_of(argv) or "")
     args = parser.parse_args(argv)
@@ -71,14 +73,10 @@ def main(argv: list[str] | None = None) -> int:
     except SceneError as exc:
         print(f"shadecheck: {exc}", file=sys.stderr)
         return 2
-    except (UsageError, EngineUnavailable) as exc:
-        print(f"shadecheck: {exc}", file=sys.stderr)
+    except InvalidArgument as exc:  # the API's check of an argument, shown as the option that gave it
+        print(f"shadecheck: {option_name(exc.argument)}: {exc.message}", file=sys.stderr)
         return 2
-    except ValueError as exc:  # a comparison that cannot be made: an unreadable image, the wrong size
-        from shadecheck.validation.comparison.compare import ComparisonError
-
-        if not isinstance(exc, ComparisonError):
-            raise
+    except (UsageError, EngineUnavailable, ComparisonError) as exc:  # an unreadable image, the wrong size
         print(f"shadecheck: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # an unwritable output folder, a full disk: the user's to fix, not a crash

@@ -1,6 +1,8 @@
 """Command-line options that several subcommands share, and the one-line usage error.
 
-Kept free of heavy imports: every subcommand's parser is built from it at start-up.
+Kept free of heavy imports: every subcommand's parser is built from it at start-up. Choices come
+from the registry (:mod:`shadecheck.scenes.conventions`, :mod:`shadecheck.validation.engines`);
+everything else is the public API's (``shadecheck.*``).
 """
 
 from __future__ import annotations
@@ -10,6 +12,19 @@ import argparse
 
 class UsageError(Exception):
     """A bad command-line value; printed as one line, exit status 2."""
+
+
+# The API's argument names that the command line spells differently.
+_OPTIONS = {"output": "-o/--output", "edge_tolerance_px": "--edge-tolerance", "knobs": "--knob",
+            "shadings": "--shading"}
+
+
+def option_name(argument: str) -> str:
+    """How the command line spells the API's argument ``argument`` (``report`` → ``--report``); a
+    value the user gave positionally (an image's path, which the API names itself) is shown as it is."""
+    if not argument.isidentifier():
+        return argument
+    return _OPTIONS.get(argument, "--" + argument.replace("_", "-"))
 
 
 def positive_int(text: str) -> int:
@@ -39,9 +54,7 @@ def add_scene_overrides(p) -> None:
 
 def add_convention_options(p) -> None:
     """The pipeline conventions of the rasterizer under test, over the scene's ``[raster]`` table."""
-    from shadecheck.scenes.conventions import CONVENTIONS
-
-    from shadecheck.scenes.conventions import PROFILES
+    from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
 
     g = p.add_argument_group("pipeline conventions (over the scene's [raster] table)")
     g.add_argument("--profile", choices=tuple(PROFILES), metavar="NAME",
@@ -71,11 +84,11 @@ def scene_overrides(args) -> dict:
 
 def load_overridden(arg: str, overrides: dict):
     """Load the scene ``arg`` with ``overrides`` applied and its resolution checked."""
+    import shadecheck
     from shadecheck.scenes.conventions import CONVENTIONS
-    from shadecheck.scenes.loader import load_scene
 
-    loaded = load_scene(arg)
-    scene = loaded.with_overrides(**overrides)  # the file's limits hold for overrides too
+    loaded = shadecheck.load_scene(arg)
+    scene = shadecheck.load_scene(loaded, **overrides)  # the file's limits hold for overrides too
     dropped = profile_replaces(loaded.raster, dict(overrides.get("raster") or {}))
     if dropped:
         import sys
@@ -100,7 +113,7 @@ def scene_from_args(args):
     return load_overridden(args.scene, scene_overrides(args))
 
 
-from shadecheck.validation.parallel.limits import MAX_WORKERS  # noqa: E402 - import-free
+from shadecheck.validation.engines import MAX_WORKERS  # noqa: E402 - the registry is import-free
 
 
 def worker_count(text: str) -> int:
@@ -128,16 +141,6 @@ def add_flip_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flip", default="auto", choices=FLIP_POLICIES,
                         help="which comparisons compute FLIP: auto (default: the approximation's beauty and any "
                              "failing verdict), all (also passing verdicts and every term), none")
-
-
-def executor_from_args(args):
-    """The executor ``--workers`` / ``--scheduler`` ask for; a bad scheduler is a usage error."""
-    from shadecheck.validation.parallel.executors import ExecutorError, make_executor
-
-    try:
-        return make_executor(getattr(args, "workers", None), getattr(args, "scheduler", None))
-    except ExecutorError as exc:
-        raise UsageError(f"--scheduler: {exc}") from None
 
 
 def add_identify_option(parser: argparse.ArgumentParser) -> None:

@@ -309,7 +309,7 @@ class LocalExecutor(Executor):
     """
 
     def __init__(self, workers: int | None = None, *, threads: int | None = None):
-        from shadecheck.validation.parallel.limits import MAX_WORKERS
+        from shadecheck.validation.engines import MAX_WORKERS
 
         self.workers = max(1, min(workers or os.cpu_count() or 1, MAX_WORKERS))
         self.name = f"local ({self.workers} worker{'s' if self.workers > 1 else ''})"
