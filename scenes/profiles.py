@@ -51,20 +51,3 @@ def profile_table(name: str | None = None, *, all_conventions: bool = False) -> 
         out[profile.name] = {"name": profile.name, "description": profile.description,
                              "default": profile.name == DEFAULT_PROFILE, "conventions": conventions}
     return out
-
-
-def format_profiles(table: dict[str, dict]) -> str:
-    """The table of :func:`profile_table` as text: per profile a heading, then one line per convention
-    (its value, the textbook's where it differs, its source)."""
-    blocks = []
-    for p in table.values():
-        lines = [f"{p['name']}: {p['description']}"]
-        if not p["conventions"]:
-            lines.append("  every convention at its textbook value")
-        rows = [(key, c["value"], f"(textbook {c['textbook']})" if c["differs"] else "(as the textbook)",
-                 (c["source"] or "no source given") if c["differs"] else "")
-                for key, c in p["conventions"].items()]
-        widths = [max((len(r[i]) for r in rows), default=0) for i in range(3)]
-        lines += ["  " + "  ".join(col.ljust(w) for col, w in zip(r, widths + [0])).rstrip() for r in rows]
-        blocks.append("\n".join(lines))
-    return "\n\n".join(blocks)

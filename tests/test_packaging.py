@@ -93,13 +93,16 @@ def lint(site: Path, cwd: Path) -> subprocess.CompletedProcess:
 def test_imports_keep_the_layers(installed, tmp_path):
     proc = lint(installed, tmp_path)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
-    assert "2 kept, 0 broken" in proc.stdout
+    assert "3 kept, 0 broken" in proc.stdout
 
 
 @pytest.mark.parametrize("module, upward", [
     ("shading/camera.py", "from shadecheck.validation.comparison import metrics  # planted"),
     ("validation/comparison/metrics.py", "from shadecheck.validation.cli import options  # planted"),
     ("raytrace/offset.py", "from shadecheck.raster import zbuffer  # planted"),
+    # The front ends go through the public API: a CLI module reaching into the suite breaks that contract.
+    ("validation/cli/render.py", "from shadecheck.validation.suite import runner  # planted"),
+    ("validation/pytest_plugin.py", "from shadecheck.shading import image_io  # planted"),
 ])
 def test_an_import_against_the_layers_fails_the_contract(tmp_path, module, upward):
     """The contract can fail: one planted import that points up (or across) breaks it."""

@@ -180,7 +180,7 @@ def layers_of(result) -> dict:
 
 
 def test_probe_reports_the_renderer(gl):
-    from shadecheck.validation.cli.doctor import CHECKS
+    from shadecheck.validation.tools import CHECKS
 
     ok, detail = gl_context.probe()
     context = gl_context.get_context()

@@ -40,15 +40,16 @@ def profiles(name: str | None = None, *, all_conventions: bool = False) -> dict[
 
     Raises
     ------
-    ValueError
+    InvalidArgument
         Unknown profile (the message lists the names).
     """
+    from shadecheck.scenes.conventions import PROFILES, unknown_profile
     from shadecheck.scenes.profiles import profile_table
+    from shadecheck.validation.engines import InvalidArgument
 
-    try:
-        return profile_table(name, all_conventions=all_conventions)
-    except KeyError as exc:
-        raise ValueError(exc.args[0]) from None
+    if name is not None and name not in PROFILES:
+        raise InvalidArgument("name", unknown_profile(name))
+    return profile_table(name, all_conventions=all_conventions)
 
 
 def with_profile(overrides: dict, profile: str | None) -> dict:
@@ -268,7 +269,7 @@ class ValidationRun:
         return self.exit_code == 0
 
 
-def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[str] = DEFAULT_ENGINES,
+def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[str] | None = None,
              shadings: Iterable[str] = SHADING_MODES, overrides: dict | None = None, hard: bool = False,
              store: str | Path = DEFAULT_STORE, update: bool = False, report: str | Path | None = None,
              workers: int | None = 1, scheduler: str | None = None, threads: int | None = None,
@@ -283,7 +284,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     Parameters
     ----------
     scenes : scene paths or built-in names (default: the built-in library; ``hard`` adds hard cases)
-    engines, shadings : the engines under test and their modes
+    engines, shadings : the engines under test (default :data:`DEFAULT_ENGINES`, or only the external
+        programs when there are some) and their modes
     overrides : dict, keyword arguments of :meth:`Scene.with_overrides` for every scene
     store : the reference store folder; ``update`` rewrites stale references
     report : folder for ``index.html``, ``summary.json`` and images (None: no report)
@@ -306,32 +308,43 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
     ------
     SceneError
         A scene file or its ``[validation]`` table is bad (before anything renders).
-    ValueError
-        An unknown engine or shading mode.
-    ExecutorError
-        The scheduler cannot be reached.
+    InvalidArgument
+        An unknown engine or shading mode, a bad external program, report folder or scheduler (before
+        anything renders).
     """
     from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.engines import Engine, engine_names, register
+    from shadecheck.validation.engines import Engine, InvalidArgument, engine_names, register
 
     from shadecheck.validation.interop.external import DEFAULT_TIMEOUT, ExternalEngine, parse_external
 
     start = time.perf_counter()
-    engines, shadings = list(engines), list(shadings)
+    if external_timeout is not None and not external_timeout > 0:
+        raise InvalidArgument("external_timeout", f"expected seconds > 0, got {external_timeout:g}")
+    parsed = []
+    for n, c in (externals or {}).items():
+        try:
+            parsed.append(parse_external(f"{n}={c}"))
+        except ValueError as exc:
+            raise InvalidArgument("external", str(exc)) from None
     # External programs are engines like any other: one record each, registered here and, through
-    # the suite options, in every worker.
+    # the suite options, in every worker. A user who brings programs validates those by default.
     external = tuple(register(Engine(name, ExternalEngine(name, command, external_timeout or DEFAULT_TIMEOUT),
-                                     origin="external program"))
-                     for name, command in (parse_external(f"{n}={c}") for n, c in (externals or {}).items()))
-    engines += [e.name for e in external if e.name not in engines]
+                                     origin="external program")) for name, command in parsed)
+    engines = list(dict.fromkeys(engines if engines is not None else () if external else DEFAULT_ENGINES))
     known = engine_names()
     for e in engines:
         if e not in known:
-            raise ValueError(f"unknown engine {e!r} (expected one of: {', '.join(known)})")
+            raise InvalidArgument("engines", f"unknown engine {e!r} (expected one of: {', '.join(known)})")
+    engines += [e.name for e in external if e.name not in engines]
     check_flip(flip)
+    check_identify(identify)
+    shadings = list(dict.fromkeys(shadings))
     for s in shadings:
         if s not in SHADING_MODES:
-            raise ValueError(f"unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
+            raise InvalidArgument("shadings", f"unknown shading mode {s!r} "
+                                              f"(expected one of: {', '.join(SHADING_MODES)})")
+    if turntable is not None and turntable < 2:
+        raise InvalidArgument("turntable", f"expected at least 2 frames, got {turntable}")
     scene_args = [str(s) for s in scenes] if scenes else builtin_names(include_hard=hard)
     overrides = with_profile({k: v for k, v in (overrides or {}).items() if v is not None}, profile)
     for arg in scene_args:  # bad input fails here, before anything is rendered
@@ -345,9 +358,12 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
 
     staged = None
     if report is not None:  # its folder is checked, and its temporary sibling made, before any work
-        from shadecheck.validation.report.staging import StagedReport
+        from shadecheck.validation.report.staging import ReportFolderError, StagedReport
 
-        staged = StagedReport(report)
+        try:
+            staged = StagedReport(report)
+        except ReportFolderError as exc:
+            raise InvalidArgument("report", str(exc)) from None
     from shadecheck.validation.suite.runner import SuiteOptions
 
     suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip,
@@ -375,8 +391,6 @@ def _validate(scene_args, engines, shadings, overrides, suite_options, staged, w
     if turntable:
         from shadecheck.validation.suite.turntable import turntable_tasks
 
-        if turntable < 2:
-            raise ValueError(f"turntable: expected at least 2 frames, got {turntable}")
         frame_tasks = turntable_tasks(tasks, turntable)
     main_ids = {t.id for t in tasks}
     frames: list = []
@@ -392,8 +406,14 @@ def _validate(scene_args, engines, shadings, overrides, suite_options, staged, w
         else:  # a later frame: only its errors are kept, not its images
             result.test_image = result.reference_image = result.truth_image = None
 
-    everything = run_tasks(tasks + frame_tasks, suite_options, workers=workers, scheduler=scheduler, log=say,
-                           show_progress=show_progress, on_result=arrived)
+    from shadecheck.validation.engines import InvalidArgument
+    from shadecheck.validation.parallel.executors import ExecutorError
+
+    try:
+        everything = run_tasks(tasks + frame_tasks, suite_options, workers=workers, scheduler=scheduler, log=say,
+                               show_progress=show_progress, on_result=arrived)
+    except ExecutorError as exc:  # found by the handshake, before any job started
+        raise InvalidArgument("scheduler", str(exc)) from None
     results, frame_results = everything[:len(tasks)], everything[len(tasks):]
     crosschecks = []
     for arg in scene_args if crosscheck else ():

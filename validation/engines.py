@@ -33,6 +33,18 @@ DEFAULT_STORE = "references"
 # Local worker processes a run may start: each holds a renderer (~100 MB); a run also never starts
 # more workers than it has tasks.
 MAX_WORKERS = 64
+# The cross-check's defaults (validation.groundtruth.crosscheck): Mitsuba samples per pixel per render,
+# independent renders per engine (the dof of the standard-error estimate), the ray tracer's stratified
+# rays per pixel per render, and the pixel count above which a scene is checked at a reduced size.
+CROSSCHECK_SPP = 64
+CROSSCHECK_SEEDS = 16
+CROSSCHECK_RAYTRACE_SPP = 16
+CROSSCHECK_MAX_PIXELS = 64 * 48
+# The knobs ``shadecheck cost`` sweeps (validation.performance.cost) and the rows of ``shadecheck bench``
+# (validation.performance.bench), as their options name them.
+COST_KNOBS = ("area-samples", "spp", "tessellation", "shading", "mitsuba-spp")
+BENCH_ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers",
+              "startup", "validate")
 # Which comparisons compute FLIP (validation.suite.judge.FLIP_SETTINGS says what each computes).
 FLIP_POLICIES = ("auto", "all", "none")
 # Which failing verdicts search the other model references an image matches (validation.suite.identify):
@@ -52,6 +64,8 @@ class InvalidArgument(ValueError):
     def __init__(self, argument: str, message: str):
         super().__init__(f"{argument}: {message}")
         self.argument, self.message = argument, message
+
+
 # Modules whose absence means "this part is not installed here", for every engine.
 _GL_MODULES = ("shadecheck.raster.gl_context", "moderngl", "glcontext")
 

@@ -111,7 +111,7 @@ def pytest_sessionfinish(session, exitstatus):
     target = session.config.getoption("shadecheck_report", None)
     if state is None or not target or not state.records:
         return
-    from shadecheck.validation.report.html import write_report
+    from shadecheck.validation.tools import write_report
 
     notes = [f"scene references: {state._store} ({state.store_origin})"] if state._store is not None else []
     state.report_index = write_report(target, state.records, title="shadecheck: pytest comparisons", notes=notes)
@@ -176,8 +176,8 @@ class ShadecheckCompare:
         **tolerances
             ``fail``, ``failpercent``, ``hardfail``, ``flip``, ``nonnegative`` (over the marker's).
         """
-        from shadecheck.shading.result import RenderResult
-        from shadecheck.validation.comparison.compare import as_inputs
+        from shadecheck import RenderResult
+        from shadecheck.validation.tools import image_inputs
 
         unknown = set(tolerances) - set(TOLERANCE_KEYS)
         if unknown:
@@ -192,7 +192,7 @@ class ShadecheckCompare:
         if isinstance(image_or_exr, RenderResult):
             engine = engine or image_or_exr.engine
             shading = shading or (image_or_exr.settings or {}).get("shading")
-        test = as_inputs(image_or_exr, "test")
+        test = image_inputs(image_or_exr, "test")
         overrides = {**self.marker_tolerances, **tolerances}
         from shadecheck.validation.api import as_scene
 
@@ -213,10 +213,10 @@ class ShadecheckCompare:
                 return None  # a baseline was generated
             result, ref_image, records = outcome
         else:
-            from shadecheck.validation.comparison.compare import compare
+            from shadecheck.validation.tools import compare_images
 
-            ref = as_inputs(reference, "reference")
-            result = compare(test, ref, scene=scene, shading=shading, tolerances=overrides or None,
+            ref = image_inputs(reference, "reference")
+            result = compare_images(test, ref, scene=scene, shading=shading, tolerances=overrides or None,
                              labels={"test_name": label, "engine": engine, "shading": shading})
             ref_image, records = ref.image, []
         self._record(label, engine, shading, result, test.image, ref_image, records)
@@ -232,8 +232,7 @@ class ShadecheckCompare:
                                 labels={"test_name": label, "engine": engine})
 
     def _against_baseline(self, test, scene, shading, overrides, engine, label):
-        from shadecheck.shading.image_io import write_exr
-        from shadecheck.validation.comparison.compare import as_inputs, compare
+        from shadecheck.validation.tools import compare_images, image_inputs, write_exr
 
         base = self.state.baseline_dir
         if base is None:
@@ -248,8 +247,8 @@ class ShadecheckCompare:
                 return None
             pytest.fail(f"shadecheck: baseline {path} is missing; run with --shadecheck-generate to write it",
                         pytrace=False)
-        ref = as_inputs(path, "baseline")
-        result = compare(test, ref, scene=scene, shading=shading, tolerances=overrides or None,
+        ref = image_inputs(path, "baseline")
+        result = compare_images(test, ref, scene=scene, shading=shading, tolerances=overrides or None,
                          reference_has_shadows=False,
                          labels={"test_name": label, "engine": engine, "shading": shading, "reference": str(path)})
         if not result.passed and self.state.option("shadecheck_update"):
@@ -265,18 +264,18 @@ class ShadecheckCompare:
         warnings.warn(line, UserWarning, stacklevel=3)
 
     def _record(self, label, engine, shading, result, test_image, ref_image, records):
-        from shadecheck.validation.suite.runner import Task, TaskResult
+        from shadecheck.validation.tools import comparison_record
 
-        task = Task(label, engine or "image", shading)
-        self.state.records.append(TaskResult(
-            task, "pass" if result.verdict_passed else "fail", result.summary(), scene_name=label,
-            description=self.request.node.nodeid, comparison=result, references=records,
-            timings={"compare": result.seconds}, test_image=test_image, reference_image=ref_image))
+        self.state.records.append(comparison_record(
+            label, result, engine=engine, shading=shading, test_image=test_image, reference_image=ref_image,
+            references=records, description=self.request.node.nodeid))
 
     def _fail(self, label, result, test_image, ref_image):
         where = ""
         target = self.state.option("shadecheck_results")
         if target:
+            from shadecheck.validation.tools import write_failure_images
+
             where = "\n  images: " + str(write_failure_images(Path(target) / label, result, test_image, ref_image))
         pytest.fail(f"shadecheck: {label}: {result.message()}{where}", pytrace=False)
 
@@ -287,23 +286,6 @@ def _check_profile(profile, where: str) -> None:
 
     if profile is not None and profile not in PROFILES:
         raise ValueError(f"{where}: {unknown_profile(profile)}")
-
-
-def write_failure_images(directory: Path, result, test_image, ref_image) -> Path:
-    """``test.png``, ``reference.png``, ``diff.png`` (heat map), ``flip.png`` and ``test.exr`` of a failure."""
-    from shadecheck.shading.image_io import write_exr, write_png, write_png_rgb8
-    from shadecheck.validation.report.html import FLIP_COLORMAP, HEAT_COLORMAP, colorize, heat_scale_max
-
-    directory.mkdir(parents=True, exist_ok=True)
-    write_png(directory / "test.png", test_image.beauty)
-    write_png(directory / "reference.png", ref_image.beauty)
-    write_exr(directory / "test.exr", test_image, {"comparison": result.to_dict()})
-    if result.error_map is not None:
-        vmax = heat_scale_max(result.error_map, result.tolerances.fail)
-        write_png_rgb8(directory / "diff.png", colorize(result.error_map, vmax, HEAT_COLORMAP))
-    if result.flip_map is not None:
-        write_png_rgb8(directory / "flip.png", colorize(result.flip_map, 1.0, FLIP_COLORMAP))
-    return directory
 
 
 @pytest.fixture

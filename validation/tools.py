@@ -142,18 +142,21 @@ def export(scene: str | Path | Scene, output: str | Path, *, profile: str | None
 
     Raises
     ------
-    ExportFolderError
-        ``output`` holds other files, or a file is in the way (a ValueError, one line).
+    InvalidArgument
+        ``output`` holds other files, or a file is in the way.
     SceneError
     """
     import json
 
-    from shadecheck.validation.interop.export import check_output_folder
+    from shadecheck.validation.interop.export import ExportFolderError, check_output_folder
     from shadecheck.validation.interop.export import export as write_export
 
-    check_output_folder(output)
-    loaded = load_scene(scene, profile=profile, **overrides)
-    path = write_export(loaded, output)
+    try:
+        check_output_folder(output)  # before the scene's geometry is built
+        loaded = load_scene(scene, profile=profile, **overrides)
+        path = write_export(loaded, output)
+    except ExportFolderError as exc:
+        raise InvalidArgument("output", str(exc)) from None
     data = json.loads(path.read_text(encoding="utf-8"))
     return ExportSummary(loaded.name, path, len(data["objects"]), len(data["lights"]))
 
@@ -172,7 +175,7 @@ def crosscheck(scene: str | Path | Scene, *, spp: int | None = None, seeds: int 
 
     Raises
     ------
-    ValueError
+    InvalidArgument
         ``seeds`` < 2 (the noise is estimated from them).
     EngineUnavailable
         Mitsuba cannot run here.
@@ -181,7 +184,7 @@ def crosscheck(scene: str | Path | Scene, *, spp: int | None = None, seeds: int 
 
     seeds = cc.DEFAULT_SEEDS if seeds is None else seeds
     if seeds < 2:
-        raise ValueError(f"seeds: expected at least 2 (the noise is estimated from them), got {seeds}")
+        raise InvalidArgument("seeds", f"expected at least 2 (the noise is estimated from them), got {seeds}")
     loaded = load_scene(scene)
     max_pixels = cc.DEFAULT_MAX_PIXELS
     if width or height:
@@ -204,7 +207,7 @@ def cost(scene: str | Path | Scene, knobs: Iterable[str] | None = None, *, quick
 
     Raises
     ------
-    ValueError
+    InvalidArgument
         An unknown knob.
     """
     from shadecheck.validation.performance.cost import KNOBS, run_cost
@@ -212,7 +215,7 @@ def cost(scene: str | Path | Scene, knobs: Iterable[str] | None = None, *, quick
     knobs = list(knobs) if knobs else None
     for k in knobs or ():
         if k not in KNOBS:
-            raise ValueError(f"knob: unknown knob {k!r} (expected one of: {', '.join(KNOBS)})")
+            raise InvalidArgument("knobs", f"unknown knob {k!r} (expected one of: {', '.join(KNOBS)})")
     loaded = load_scene(scene, profile=profile, **overrides)
     return run_cost(loaded, knobs, quick, out_dir=out or f"cost-{loaded.name}", threads=threads)
 
@@ -241,7 +244,7 @@ def bench(*, quick: bool = False, threads: int | None = None, rows: Iterable[str
 
     Raises
     ------
-    ValueError
+    InvalidArgument
         An unknown row name.
     """
     from shadecheck.validation.performance.bench import ROWS, run_bench
@@ -249,7 +252,7 @@ def bench(*, quick: bool = False, threads: int | None = None, rows: Iterable[str
     rows = tuple(rows) if rows else ROWS
     for r in rows:
         if r not in ROWS:
-            raise ValueError(f"rows: unknown bench row {r!r} (expected some of: {', '.join(ROWS)})")
+            raise InvalidArgument("rows", f"unknown bench row {r!r} (expected some of: {', '.join(ROWS)})")
     return BenchRun(run_bench(quick=quick, threads=threads, rows=rows, progress=progress), quick)
 
 
@@ -294,13 +297,11 @@ def references(scene_args: Iterable[str | Path] | None = None, *, store: str | P
     ------
     SceneError
         A scene or its meshes cannot be loaded (before anything renders).
-    ValueError
-        An unknown shading mode.
-    ExecutorError
-        The scheduler cannot be reached.
+    InvalidArgument
+        An unknown shading mode; a scheduler that cannot be reached.
     """
     from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.parallel.executors import make_executor
+    from shadecheck.validation.parallel.executors import ExecutorError, make_executor
     from shadecheck.validation.parallel.references import fill_references, variants_for
     from shadecheck.validation.progress import progress_bar
     from shadecheck.validation.suite.judge import textbook_truths
@@ -310,13 +311,18 @@ def references(scene_args: Iterable[str | Path] | None = None, *, store: str | P
     modes = list(dict.fromkeys(shadings))
     for m in modes:
         if m not in SHADING_MODES:
-            raise ValueError(f"shading: unknown shading mode {m!r} (expected some of: {', '.join(SHADING_MODES)})")
+            raise InvalidArgument("shadings", f"unknown shading mode {m!r} (expected some of: "
+                                              f"{', '.join(SHADING_MODES)}, or none)")
     over = {k: v for k, v in (overrides or {}).items() if v is not None}
     loaded = [(str(arg), check_scene(load_scene(arg, profile=profile, **over)))
               for arg in (list(scene_args) if scene_args else builtin_names())]
     reference_store = ReferenceStore(store)
     rows, interrupted = [], False
-    with make_executor(workers, scheduler) as executor:
+    try:
+        executor = make_executor(workers, scheduler)
+    except ExecutorError as exc:
+        raise InvalidArgument("scheduler", str(exc)) from None
+    with executor:
         wanted = {arg: variants_for(s, modes) for arg, s in loaded}
         if modes:  # a profile's truth is measured against the textbook's: render that one too
             for label, textbook, variant in textbook_truths(loaded):
@@ -409,3 +415,71 @@ def doctor() -> DoctorReport:
             ok, detail = False, f"{type(exc).__name__}: {exc}"
         checks[name] = {"ok": bool(ok), "detail": detail}
     return DoctorReport(checks, _engine_checks())
+
+
+# What the pytest plugin (and any other test harness) builds on: images in, records and reports out.
+
+def image_inputs(image, role: str = "test", encoding: str = "srgb"):
+    """An image to judge as the comparison reads it: a RenderResult, RenderImage, EXR/PNG/TIFF/JPEG path
+    or (H, W, 3) linear array → its ``image`` (RenderImage), ``metadata`` and ``has_layers``.
+
+    Raises
+    ------
+    ComparisonError
+        An unreadable file, NaN, the wrong shape (one line naming ``role`` and the file).
+    """
+    from shadecheck.validation.comparison.compare import as_inputs
+
+    return as_inputs(image, role, encoding)
+
+
+def compare_images(test, reference, **options):
+    """Judge ``test`` against a reference *image* (:func:`validation.comparison.compare.compare`; the inputs
+    as :func:`image_inputs` returns them); ``options``: ``scene``, ``shading``, ``tolerances``, ``labels``,
+    ``reference_has_shadows``. Returns a ComparisonResult."""
+    from shadecheck.validation.comparison.compare import compare
+
+    return compare(test, reference, **options)
+
+
+def write_exr(path: str | Path, image, metadata: dict | None = None) -> None:
+    """Write ``image`` (a RenderImage: every layer, float32) to ``path`` atomically, ``metadata`` in its header."""
+    from shadecheck.shading.image_io import write_exr as write
+
+    write(path, image, metadata or {})
+
+
+def comparison_record(label: str, result, *, engine: str | None, shading: str | None, test_image, reference_image,
+                      references=(), description: str = ""):
+    """One comparison as a row of a report or summary (a TaskResult), as ``validate`` makes them."""
+    from shadecheck.validation.suite.runner import Task, TaskResult
+
+    return TaskResult(Task(label, engine or "image", shading), "pass" if result.verdict_passed else "fail",
+                      result.summary(), scene_name=label, description=description, comparison=result,
+                      references=list(references), timings={"compare": result.seconds}, test_image=test_image,
+                      reference_image=reference_image)
+
+
+def write_report(folder: str | Path, records: list, *, title: str, notes: list[str] = ()) -> Path:
+    """The HTML report of ``records`` (TaskResults) in ``folder``; returns its ``index.html``."""
+    from shadecheck.validation.report.html import write_report as write
+
+    return write(folder, records, title=title, notes=list(notes))
+
+
+def write_failure_images(folder: str | Path, result, test_image, reference_image) -> Path:
+    """``test.png``, ``reference.png``, ``diff.png`` (heat map), ``flip.png`` and ``test.exr`` of a comparison."""
+    from shadecheck.shading.image_io import write_exr as write, write_png, write_png_rgb8
+    from shadecheck.validation.report.html import FLIP_COLORMAP, HEAT_COLORMAP, colorize, heat_scale_max
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_png(folder / "test.png", test_image.beauty)
+    write_png(folder / "reference.png", reference_image.beauty)
+    write(folder / "test.exr", test_image, {"comparison": result.to_dict()})
+    if result.error_map is not None:
+        vmax = heat_scale_max(result.error_map, result.tolerances.fail)
+        write_png_rgb8(folder / "diff.png", colorize(result.error_map, vmax, HEAT_COLORMAP))
+    if result.flip_map is not None:
+        write_png_rgb8(folder / "flip.png", colorize(result.flip_map, 1.0, FLIP_COLORMAP))
+    return folder

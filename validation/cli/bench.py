@@ -22,11 +22,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from shadecheck.validation.performance.bench import format_table, run_bench, to_dict
+    import shadecheck
 
-    rows = run_bench(quick=args.quick, threads=args.threads)
-    if args.json:
-        print(json.dumps(to_dict(rows, args.quick), sort_keys=True))
-    else:
-        print(format_table(rows, args.quick))
+    run = shadecheck.bench(quick=args.quick, threads=args.threads, progress=True)
+    print(json.dumps(run.to_dict(), sort_keys=True) if args.json else run.table())
     return 0

@@ -44,87 +44,22 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from shadecheck.validation.api import compare_detailed
-    from shadecheck.validation.cli.options import UsageError, scene_from_args
-    from shadecheck.validation.cli.validate import _line
-    from shadecheck.validation.suite.runner import Task, TaskResult, exit_code, summary
-
-    if args.edge_tolerance is not None and not args.edge_tolerance >= 0:
-        raise UsageError(f"--edge-tolerance: expected a number of pixels ≥ 0, got {args.edge_tolerance}")
-    from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
-
-    staged = None
-    if args.report:  # checked, and its temporary sibling made, before the comparison
-        from shadecheck.validation.report.staging import ReportFolderError, StagedReport
-
-        try:
-            staged = StagedReport(args.report)
-        except ReportFolderError as exc:
-            raise UsageError(f"--report: {exc}") from None
-    try:
-        return _run(args, staged)
-    finally:
-        if staged is not None:
-            staged.discard()  # nothing, once published
-
-
-def _run(args, staged) -> int:
-    from pathlib import Path
-
-    from shadecheck.validation.api import compare_detailed
-    from shadecheck.validation.cli.options import UsageError, scene_from_args
-    from shadecheck.validation.cli.validate import _line
-    from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
-    from shadecheck.validation.suite.runner import Task, TaskResult, exit_code, summary
+    import shadecheck
+    from shadecheck.validation.cli.lines import print_matches, result_line
+    from shadecheck.validation.cli.options import scene_from_args
 
     scene = scene_from_args(args)
-    try:
-        test = as_inputs(args.image, "test", args.encoding)
-        judgement = compare_detailed(test, scene, shading=args.shading, store=args.store, update=args.update,
-                                     encoding=args.encoding, edge_tolerance_px=args.edge_tolerance, flip=args.flip,
-                                     identify=args.identify,
-                                     labels={"scene": scene.name, "engine": "image", "image": str(args.image)})
-    except ComparisonError as exc:
-        text = str(exc).removeprefix("test: ")
-        raise UsageError(text if str(args.image) in text else f"{args.image}: {text} "
-                         f"(render it at the scene's size or give --width/--height)") from None
-    c = judgement.comparison
-    task = Task(str(args.scene), "image", c.labels.get("shading"))
-    result = TaskResult(task, "pass" if c.verdict_passed else "fail", c.summary(), scene_name=scene.name,
-                        description=f"{args.image} judged as {c.labels.get('shading')}", comparison=c,
-                        references=judgement.records, test={"image": str(Path(args.image)), "encoding": args.encoding},
-                        timings={"compare": c.seconds}, test_image=test.image, reference_image=judgement.reference,
-                        truth_image=judgement.truth)
-    data = summary([result], options={"image": str(args.image), "scene": str(args.scene)})
-    data["tool"] = "shadecheck compare"
-    report_error = None
-    if staged is not None:
-        from shadecheck.validation.report.html import write_report
-
-        try:
-            write_report(staged.folder, [result], data=data, title=f"shadecheck compare: {args.image}")
-            data["report"] = str(staged.publish() / "index.html")
-        except OSError as exc:
-            report_error = data["report_error"] = (f"could not write the report: {args.report}: "
-                                                   f"{exc.strerror or exc}")
+    run = shadecheck.compare_image(args.image, scene, shading=args.shading, encoding=args.encoding,
+                                   edge_tolerance_px=args.edge_tolerance, store=args.store, update=args.update,
+                                   flip=args.flip, identify=args.identify, report=args.report)
     if args.json:  # whatever happened to the report
-        print(json.dumps(data, sort_keys=True, allow_nan=False), flush=True)
+        print(json.dumps(run.summary, sort_keys=True, allow_nan=False), flush=True)
     else:
-        print(_line(result), flush=True)
-        for m in c.matches or ():
-            verdict = "passes" if m["passed"] else "fails"
-            print(f"  {m['name']}: max error {m['max_error']:.3g}, {m['percent_over_fail']:.3g} % over fail, {verdict}"
-                  f" — {m['explanation']}")
-        if c.identification:
-            i = c.identification
-            print(f"  identify: {i['judged']} of at most {i['bound']} candidates judged "
-                  f"({i['identical_references']} identical to another, {i['references_rendered']} rendered, "
-                  f"{i['references_reused']} from the store) in {i['seconds']:.2f} s", file=sys.stderr)
-        if data.get("report"):
-            print(f"report: {data['report']}", file=sys.stderr)
-    if report_error:
-        print(f"shadecheck: {report_error}", file=sys.stderr)
+        print(result_line(run.results[0]), flush=True)
+        print_matches(run.results[0].comparison)
+        if run.report:
+            print(f"report: {run.report}", file=sys.stderr)
+    if run.report_error:
+        print(f"shadecheck: {run.report_error}", file=sys.stderr)
         return 2
-    return exit_code([result])
+    return run.exit_code

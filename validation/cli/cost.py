@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import json
 
-from shadecheck.scenes.loader import load_scene
 from shadecheck.validation.cli.commands import COMMANDS
 
 
 def register(sub) -> None:
     from shadecheck.validation.cli.options import add_convention_options
-    from shadecheck.validation.performance.cost import KNOBS
+    from shadecheck.validation.engines import COST_KNOBS as KNOBS
 
     p = sub.add_parser("cost", help=COMMANDS["cost"],
                        description="Sweep knobs of SCENE (a .toml path or a built-in scene name); for each "
@@ -54,14 +53,12 @@ def format_table(result) -> str:
 
 
 def run(args) -> int:
-    from shadecheck.validation.performance.cost import run_cost
-
+    import shadecheck
     from shadecheck.validation.cli.options import convention_overrides
 
     raster = convention_overrides(args)
-    scene = load_scene(args.scene).with_overrides(raster=raster) if raster else load_scene(args.scene)
-    out = args.out or f"cost-{scene.name}"
-    result = run_cost(scene, args.knob, args.quick, out_dir=out)
+    result = shadecheck.cost(args.scene, args.knob, quick=args.quick, out=args.out,
+                             **({"raster": raster} if raster else {}))
     if args.json:
         print(json.dumps(result.to_dict(), sort_keys=True))
     else:

@@ -9,21 +9,22 @@ from shadecheck.validation.cli.commands import COMMANDS
 
 
 def register(sub) -> None:
-    from shadecheck.validation.groundtruth import crosscheck as cc
+    from shadecheck.validation.engines import (CROSSCHECK_MAX_PIXELS, CROSSCHECK_RAYTRACE_SPP, CROSSCHECK_SEEDS,
+                                               CROSSCHECK_SPP)
 
     p = sub.add_parser(
         "crosscheck", help=COMMANDS["crosscheck"],
         description="Render SCENE's diffuse term with the ray tracer and with Mitsuba, several times with "
                     "independent seeds, and judge every pixel with a z-test against the estimated noise.")
     p.add_argument("scene", help="scene file or built-in scene name")
-    p.add_argument("--spp", type=positive_int, default=cc.DEFAULT_SPP,
-                   help=f"Mitsuba samples per pixel in each render (default {cc.DEFAULT_SPP})")
-    p.add_argument("--seeds", type=positive_int, default=cc.DEFAULT_SEEDS,
-                   help=f"independent renders per engine, at least 2 (default {cc.DEFAULT_SEEDS})")
-    p.add_argument("--raytrace-spp", type=positive_int, default=cc.DEFAULT_RAYTRACE_SPP,
-                   help=f"ray tracer's stratified rays per pixel in each render (default {cc.DEFAULT_RAYTRACE_SPP})")
+    p.add_argument("--spp", type=positive_int, default=CROSSCHECK_SPP,
+                   help=f"Mitsuba samples per pixel in each render (default {CROSSCHECK_SPP})")
+    p.add_argument("--seeds", type=positive_int, default=CROSSCHECK_SEEDS,
+                   help=f"independent renders per engine, at least 2 (default {CROSSCHECK_SEEDS})")
+    p.add_argument("--raytrace-spp", type=positive_int, default=CROSSCHECK_RAYTRACE_SPP,
+                   help=f"ray tracer's stratified rays per pixel in each render (default {CROSSCHECK_RAYTRACE_SPP})")
     p.add_argument("--width", type=positive_int, help="image width (default: the scene's, reduced to "
-                   f"{cc.DEFAULT_MAX_PIXELS} pixels)")
+                   f"{CROSSCHECK_MAX_PIXELS} pixels)")
     p.add_argument("--height", type=positive_int, help="image height")
     p.add_argument("--threads", type=positive_int, help="ray tracer worker threads (default: all cores)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -61,20 +62,10 @@ def format_result(r) -> list[str]:
 
 
 def run(args) -> int:
-    from shadecheck.scenes.loader import check_resolution, load_scene
-    from shadecheck.validation.cli.options import UsageError
-    from shadecheck.validation.groundtruth.crosscheck import DEFAULT_MAX_PIXELS, crosscheck
+    import shadecheck
 
-    if args.seeds < 2:
-        raise UsageError(f"--seeds: expected at least 2 (the noise is estimated from them), got {args.seeds}")
-    scene = load_scene(args.scene)
-    max_pixels = DEFAULT_MAX_PIXELS
-    if args.width or args.height:
-        scene = scene.with_overrides(width=args.width, height=args.height)
-        check_resolution("command line", "--width/--height", scene.camera.width, scene.camera.height)
-        max_pixels = scene.camera.width * scene.camera.height
-    result = crosscheck(scene, spp=args.spp, seeds=args.seeds, raytrace_spp=args.raytrace_spp,
-                        max_pixels=max_pixels, threads=args.threads)
+    result = shadecheck.crosscheck(args.scene, spp=args.spp, seeds=args.seeds, raytrace_spp=args.raytrace_spp,
+                                   width=args.width, height=args.height, threads=args.threads)
     if args.json:
         print(json.dumps(result.to_dict(), sort_keys=True))
     else:

@@ -1,76 +1,10 @@
-"""``shadecheck doctor``: which optional parts work on this machine.
-
-Each check is a function returning ``(ok, detail)``; optional modules add theirs to
-``CHECKS``. A check never crashes the command: an exception becomes a failed line.
-"""
+"""``shadecheck doctor``: which optional parts work on this machine (:func:`shadecheck.doctor`)."""
 
 from __future__ import annotations
 
 import json
-from typing import Callable
 
 from shadecheck.validation.cli.commands import COMMANDS
-
-
-def check_embree() -> tuple[bool, str]:
-    import numpy as np
-    from embreex import rtcore_scene
-    from embreex.mesh_construction import TriangleMesh
-
-    scene = rtcore_scene.EmbreeScene()
-    TriangleMesh(scene, np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32), np.array([[0, 1, 2]], np.int32))
-    hit = scene.run(np.array([[0.2, 0.2, 1]], np.float32), np.array([[0, 0, -1]], np.float32))
-    import embreex
-
-    return bool(hit[0] == 0), f"embreex {getattr(embreex, '__version__', '?')}: a test ray hit its triangle"
-
-
-def _optional(module: str, func: str) -> Callable[[], tuple[bool, str]]:
-    def check():
-        import importlib
-
-        return getattr(importlib.import_module(module), func)()
-
-    return check
-
-
-CHECKS: dict[str, Callable[[], tuple[bool, str]]] = {
-    "embree": check_embree,
-    "opengl-egl": _optional("shadecheck.raster.gl_context", "probe"),
-    "opengl-ff": _optional("shadecheck.raster.fixed_function", "probe"),
-    "mitsuba": _optional("shadecheck.validation.groundtruth.mitsuba_variant", "probe"),
-}
-
-
-def engine_checks() -> dict[str, dict]:
-    """Every engine of the registry (built-in and ``shadecheck.engines`` plugins) and whether it imports."""
-    from shadecheck.validation.engines import EngineUnavailable, engine, engine_names, resolve
-
-    out = {}
-    for name in engine_names():
-        record = engine(name)
-        try:
-            fn = resolve(name)
-            ok, detail = True, f"{record.origin}: {getattr(fn, '__module__', '?')}.{getattr(fn, '__name__', '?')}"
-        except EngineUnavailable as exc:
-            ok, detail = False, f"{record.origin}: {exc}"
-        modes = ", ".join(record.modes) if record.modes else "a reference, no shading modes"
-        out[name] = {"ok": ok, "detail": detail, "modes": list(record.modes), "reference": record.reference,
-                     "conventions": list(record.conventions), "subpixel": record.subpixel,
-                     "summary": f"modes: {modes}; follows {len(record.conventions)} conventions; "
-                                f"sub-pixel precision: {record.subpixel}"}
-    return out
-
-
-def run_checks() -> dict[str, dict]:
-    out = {}
-    for name, check in CHECKS.items():
-        try:
-            ok, detail = check()
-        except Exception as exc:  # a probe's failure is information, not a crash
-            ok, detail = False, f"{type(exc).__name__}: {exc}"
-        out[name] = {"ok": bool(ok), "detail": detail}
-    return out
 
 
 def register(sub) -> None:
@@ -80,13 +14,15 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    results = run_checks()
-    engines = engine_checks()
+    import shadecheck
+
+    report = shadecheck.doctor()
+    results, engines = report.checks, report.engines
     if args.json:
-        print(json.dumps({**results, "engines": engines}, sort_keys=True))
+        print(json.dumps(report.to_dict(), sort_keys=True))
     else:
         for name, r in results.items():
             print(f"{'ok  ' if r['ok'] else 'MISSING'} {name:<11} {r['detail']}")
         for name, r in engines.items():
             print(f"{'ok  ' if r['ok'] else 'MISSING'} engine {name:<10} {r['detail']}")
-    return 0 if results["embree"]["ok"] else 1
+    return 0 if report.ok else 1

@@ -25,19 +25,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from shadecheck.validation.cli.options import UsageError, scene_from_args
-    from shadecheck.validation.interop.export import ExportFolderError, check_output_folder, export
+    import shadecheck
+    from shadecheck.validation.cli.options import scene_from_args
 
-    try:
-        check_output_folder(args.output)  # before the scene's geometry is built
-        scene = scene_from_args(args)
-        path = export(scene, args.output)
-    except ExportFolderError as exc:
-        raise UsageError(f"-o/--output: {exc}") from None
-    data = json.loads(path.read_text(encoding="utf-8"))
+    summary = shadecheck.export(scene_from_args(args), args.output)
     if args.json:
-        print(json.dumps({"scene_json": str(path), "objects": len(data["objects"]), "lights": len(data["lights"])}))
+        print(json.dumps({k: v for k, v in summary.to_dict().items() if k != "scene"}))
     else:
-        print(f"export: {scene.name} → {path} ({len(data['objects'])} meshes, {len(data['lights'])} lights, "
+        print(f"export: {summary.scene} → {summary.scene_json} ({summary.objects} meshes, {summary.lights} lights, "
               f"scene.glb beside it)")
     return 0

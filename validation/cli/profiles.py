@@ -21,12 +21,30 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from shadecheck.scenes.conventions import PROFILES, unknown_profile
-    from shadecheck.scenes.profiles import format_profiles, profile_table
+    import shadecheck
     from shadecheck.validation.cli.options import UsageError
 
-    if args.name is not None and args.name not in PROFILES:
-        raise UsageError(f"profiles: {unknown_profile(args.name)}")
-    table = profile_table(args.name, all_conventions=args.all_conventions)
+    try:
+        table = shadecheck.profiles(args.name, all_conventions=args.all_conventions)
+    except shadecheck.InvalidArgument as exc:
+        raise UsageError(f"profiles: {exc.message}") from None
     print(json.dumps(table, sort_keys=False) if args.json else format_profiles(table))
     return 0
+
+
+def format_profiles(table: dict[str, dict]) -> str:
+    """The table of :func:`profile_table` as text: per profile a heading, then one line per convention
+    (its value, the textbook's where it differs, its source)."""
+    blocks = []
+    for p in table.values():
+        lines = [f"{p['name']}: {p['description']}"]
+        if not p["conventions"]:
+            lines.append("  every convention at its textbook value")
+        rows = [(key, c["value"], f"(textbook {c['textbook']})" if c["differs"] else "(as the textbook)",
+                 (c["source"] or "no source given") if c["differs"] else "")
+                for key, c in p["conventions"].items()]
+        widths = [max((len(r[i]) for r in rows), default=0) for i in range(3)]
+        lines += ["  " + "  ".join(col.ljust(w) for col, w in zip(r, widths + [0])).rstrip() for r in rows]
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
+

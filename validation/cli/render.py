@@ -14,11 +14,11 @@ from shadecheck.validation.cli.options import UsageError, add_scene_overrides, p
 
 def register(sub) -> None:
     p = sub.add_parser("render", help=COMMANDS["render"],
-                       description="Render SCENE (a .toml path or a built-in scene name).")
+                       description="Render SCENE (a .toml path, a built-in scene name or an export folder).")
     p.add_argument("scene", help="scene file, built-in scene name, or a folder written by shadecheck export")
     p.add_argument("-o", "--output", required=True, help="output path ending in .exr or .png")
-    p.add_argument("--engine", default="raytrace", help="raytrace (default), raster, gl or mitsuba")
-    p.add_argument("--shading", choices=SHADING_MODES, help="rasterizer shading mode (default phong)")
+    p.add_argument("--engine", default="raytrace", help="an engine of shadecheck doctor (default raytrace)")
+    p.add_argument("--shading", choices=SHADING_MODES, help="rasterizer shading mode (default: the engine's)")
     p.add_argument("--threads", type=positive_int, help="worker threads (default: all cores)")
     add_scene_overrides(p)
     p.add_argument("--json", action="store_true", help="print one JSON object describing the render")
@@ -26,7 +26,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from shadecheck.validation.engines import engine_names, render_with
+    import shadecheck
+    from shadecheck.validation.engines import engine_names
     from shadecheck.validation.progress import progress_bar
 
     out = Path(args.output)
@@ -37,7 +38,7 @@ def run(args) -> int:
     scene = scene_from_args(args)
     start = time.perf_counter()
     with progress_bar(scene.camera.width * scene.camera.height, f"render {scene.name}") as advance:
-        result = render_with(args.engine, scene, shading=args.shading, threads=args.threads, progress=advance)
+        result = shadecheck.render(scene, args.engine, shading=args.shading, threads=args.threads, progress=advance)
     saved = result.save(out)
     seconds = time.perf_counter() - start
     summary = {

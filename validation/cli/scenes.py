@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from shadecheck.scenes.loader import builtin_names, load_scene
 from shadecheck.validation.cli.commands import COMMANDS
 
 
@@ -13,9 +12,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    names = builtin_names(include_hard=args.hard)
-    width = max(map(len, names), default=0)
-    for name in names:
-        scene = load_scene(name)
-        print(f"{name:<{width}}  {scene.description}")
+    import shadecheck
+
+    scenes = shadecheck.list_scenes(hard=args.hard)
+    width = max((len(s["name"]) for s in scenes), default=0)
+    for s in scenes:
+        print(f"{s['name']:<{width}}  {s['description']}")
     return 0

@@ -77,69 +77,22 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _check_inputs(args):
-    """Everything that makes the run bad input, checked before anything renders."""
-    from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.cli.options import UsageError, load_overridden, scene_overrides
-    from shadecheck.scenes.conventions import SHADING_MODES
-    from shadecheck.validation.engines import engine_names
-
-    from shadecheck.validation.interop.external import parse_external
-
-    externals = {}
-    for text in args.external:
-        try:
-            name, command = parse_external(text)
-        except ValueError as exc:
-            raise UsageError(f"--external: {exc}") from None
-        externals[name] = command
-    if args.external_timeout is not None and not args.external_timeout > 0:
-        raise UsageError(f"--external-timeout: expected seconds > 0, got {args.external_timeout:g}")
-    if args.engines is not None:
-        engines = _names(args.engines, "--engines")
-    else:  # a user who brings programs validates those
-        engines = [] if externals else list(DEFAULT_ENGINES)
-    known = engine_names() + list(externals)
-    for e in engines:
-        if e not in known:
-            raise UsageError(f"--engines: unknown engine {e!r} (expected one of: {', '.join(known)})")
-    engines += [n for n in externals if n not in engines]
-    shadings = _names(args.shading, "--shading")
-    for s in shadings:
-        if s not in SHADING_MODES:
-            raise UsageError(f"--shading: unknown shading mode {s!r} (expected one of: {', '.join(SHADING_MODES)})")
-    scene_args = list(args.scenes) or builtin_names(include_hard=args.hard)
-    overrides = scene_overrides(args)
-    from shadecheck.validation.api import check_scene
-
-    for arg in scene_args:  # a bad scene, mesh, [validation] or budget value → exit 2
-        check_scene(load_overridden(arg, overrides))
-    return scene_args, engines, shadings, overrides, externals
-
-
-def _line(r) -> str:
-    t = r.task
-    head = f"{r.status.upper():<11} {r.scene_name or t.scene:<10} {t.engine:<8} {t.shading or '-':<8}"
-    return f"{head} {r.message}"
-
-
 def run(args) -> int:
     from tqdm import tqdm
 
-    from shadecheck.validation.api import validate
+    import shadecheck
     from shadecheck.validation.cli.cost import format_table
-    from shadecheck.validation.cli.options import UsageError
-    from shadecheck.validation.parallel.executors import ExecutorError
-    from shadecheck.validation.report.staging import ReportFolderError
+    from shadecheck.validation.cli.lines import result_line
+    from shadecheck.validation.cli.options import scene_overrides
 
-    scene_args, engines, shadings, overrides, externals = _check_inputs(args)
+    externals = dict(_external(text) for text in args.external)
 
     def log(line: str) -> None:
         tqdm.write(line, file=sys.stderr)  # above the progress bar, never on stdout
 
     def show(result) -> None:
         if not args.json:
-            tqdm.write(_line(result), file=sys.stdout)
+            tqdm.write(result_line(result), file=sys.stdout)
 
     def show_crosscheck(outcome) -> None:
         if not args.json:
@@ -150,22 +103,15 @@ def run(args) -> int:
             print(f"cost {result.scene}:\n{format_table(result)}")
 
     given = {k: v for k, v in vars(args).items() if k not in ("func", "command") and v not in (None, False, [])}
-    try:
-        run = validate(scene_args, engines=[e for e in engines if e not in externals], shadings=shadings,
-                       overrides=overrides, store=args.store, externals=externals,
-                       external_timeout=args.external_timeout, flip=args.flip,
-                       update=args.update, report=None if args.no_report else args.report, workers=args.workers,
-                       scheduler=args.scheduler, threads=args.threads, crosscheck=args.crosscheck,
-                       crosscheck_spp=args.crosscheck_spp, cost=args.cost, cost_quick=args.cost_quick,
-                       turntable=args.turntable, identify=args.identify,
-                       show_progress=True, log=log, on_result=show, on_crosscheck=show_crosscheck,
-                       on_cost=show_cost, options=given)
-    except ExecutorError as exc:
-        raise UsageError(f"--scheduler: {exc}") from None
-    except ReportFolderError as exc:  # found before any work started
-        raise UsageError(f"--report: {exc}") from None
-    except ValueError as exc:  # the API's own check of an option (e.g. --turntable 1)
-        raise UsageError(str(exc)) from None
+    run = shadecheck.validate(
+        args.scenes or None, engines=_names(args.engines, "--engines") if args.engines is not None else None,
+        shadings=_names(args.shading, "--shading"), overrides=scene_overrides(args), hard=args.hard,
+        store=args.store, externals=externals, external_timeout=args.external_timeout, flip=args.flip,
+        update=args.update, report=None if args.no_report else args.report, workers=args.workers,
+        scheduler=args.scheduler, threads=args.threads, crosscheck=args.crosscheck,
+        crosscheck_spp=args.crosscheck_spp, cost=args.cost, cost_quick=args.cost_quick, turntable=args.turntable,
+        identify=args.identify, show_progress=True, log=log, on_result=show, on_crosscheck=show_crosscheck,
+        on_cost=show_cost, options=given)
     data = run.summary
     if args.json:  # whatever happened to the report: the results are never lost
         print(json.dumps(data, sort_keys=True, allow_nan=False), flush=True)
@@ -190,3 +136,13 @@ def run(args) -> int:
         print(f"shadecheck: {run.report_error}", file=sys.stderr)
         return 2
     return run.exit_code
+
+
+def _external(text: str) -> tuple[str, str]:
+    """``NAME=COMMAND`` split at its first ``=`` (the API checks the name and the placeholders)."""
+    from shadecheck.validation.cli.options import UsageError
+
+    name, sep, command = text.partition("=")
+    if not sep:
+        raise UsageError(f"--external: expected NAME=COMMAND, got {text!r}")
+    return name, command

@@ -28,6 +28,8 @@ from statistics import NormalDist
 import numpy as np
 
 from shadecheck.scenes.model import AreaLight, DirectionalLight, Scene
+from shadecheck.validation.engines import (CROSSCHECK_MAX_PIXELS, CROSSCHECK_RAYTRACE_SPP, CROSSCHECK_SEEDS,
+                                           CROSSCHECK_SPP)
 
 ALPHA = 0.01  # family-wise significance of the per-pixel z-tests
 MIN_SHARE = 0.995  # share of compared pixels that must accept
@@ -35,10 +37,9 @@ MAX_MEAN_RELATIVE_ERROR = 0.01  # allowed beyond the noise's own share (see comp
 # A standard-error floor: float32 rounding makes noiseless pixels (a flat wall under a
 # directional light) differ by ~1e-6 relative; differences below this are not bugs.
 RELATIVE_SE_FLOOR = 1e-4
-DEFAULT_SPP = 64  # Mitsuba samples per pixel, per render
-DEFAULT_SEEDS = 16  # independent renders per engine: dof of the standard-error estimate
-DEFAULT_RAYTRACE_SPP = 16  # stratified primary rays per pixel, per render
-DEFAULT_MAX_PIXELS = 64 * 48  # larger scenes are cross-checked at a reduced resolution
+# The defaults live in the registry, where the command line reads them too.
+DEFAULT_SPP, DEFAULT_SEEDS = CROSSCHECK_SPP, CROSSCHECK_SEEDS
+DEFAULT_RAYTRACE_SPP, DEFAULT_MAX_PIXELS = CROSSCHECK_RAYTRACE_SPP, CROSSCHECK_MAX_PIXELS
 QUADRATIC = (0.0, 0.0, 1.0)
 
 

@@ -23,6 +23,7 @@ from typing import Callable
 import numpy as np
 
 from shadecheck.scenes.conventions import SHADING_MODES
+from shadecheck.validation.engines import BENCH_ROWS
 from shadecheck.scenes.loader import load_scene, loads_scene
 from shadecheck.scenes.model import Scene
 
@@ -550,8 +551,7 @@ def row_mitsuba(quick: bool, threads: int) -> Row:
 # The two rasterizers the raster-gl row sets against each other.
 SOFTWARE = "raster"
 GL = "gl"
-ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers", "startup",
-        "validate")
+ROWS = BENCH_ROWS
 
 
 def row_workers(quick: bool) -> Row:

@@ -36,9 +36,9 @@ import numpy as np
 from shadecheck.scenes.conventions import AREA_ESTIMATORS
 from shadecheck.scenes.model import AreaLight, Scene
 from shadecheck.shading.image_io import atomic_write
-from shadecheck.validation.engines import DEFAULT_ENGINES
+from shadecheck.validation.engines import COST_KNOBS, DEFAULT_ENGINES
 
-KNOBS = ("area-samples", "spp", "tessellation", "shading", "mitsuba-spp")
+KNOBS = COST_KNOBS
 MIN_REPEATS = 3
 FULL_PIXELS = 128 * 128  # the sweeps' image size: big enough to be typical, small enough for 1024 samples
 QUICK_PIXELS = 40 * 40
