@@ -33,7 +33,7 @@ _API = {
     "RenderImage": "shadecheck.shading.image_io",
     "EngineUnavailable": "shadecheck.shading.engine",
     "ComparisonResult": "shadecheck.validation.comparison.compare",
-    "ComparisonError": "shadecheck.validation.comparison.compare",
+    "ComparisonError": "shadecheck.validation.engines",
     "Tolerances": "shadecheck.validation.comparison.tolerances",
     "TaskResult": "shadecheck.validation.suite.runner",
     "profiles": "shadecheck.validation.api",

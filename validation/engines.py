@@ -23,7 +23,7 @@ from shadecheck.shading.engine import EngineUnavailable
 if TYPE_CHECKING:  # listing engines must not import numpy: the CLI's start-up stays short
     from shadecheck.shading.result import RenderResult
 
-__all__ = ["Engine", "ENGINES", "DEFAULT_ENGINES", "DEFAULT_STORE", "MAX_WORKERS", "FLIP_POLICIES",
+__all__ = ["Engine", "ENGINES", "ComparisonError", "DEFAULT_ENGINES", "DEFAULT_STORE", "MAX_WORKERS", "FLIP_POLICIES",
            "IDENTIFY_POLICIES", "EngineUnavailable", "InvalidArgument", "check_flip", "check_identify", "register",
            "engine_names", "engine", "engine_modes", "resolve", "render_with", "optional_modules"]
 
@@ -64,6 +64,11 @@ class InvalidArgument(ValueError):
     def __init__(self, argument: str, message: str):
         super().__init__(f"{argument}: {message}")
         self.argument, self.message = argument, message
+
+
+class ComparisonError(ValueError):
+    """The two images cannot be compared (different sizes, unreadable file, wrong shape); defined here,
+    import-free, so that a front end can catch it without loading the comparison."""
 
 
 # Modules whose absence means "this part is not installed here", for every engine.

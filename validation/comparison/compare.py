@@ -21,6 +21,7 @@ import numpy as np
 
 from shadecheck.shading.image_io import RenderImage
 
+from shadecheck.validation.engines import ComparisonError  # noqa: F401 - raised here, caught by front ends
 from shadecheck.validation.comparison.attribution import (
     REGIONS,
     TERMS,
@@ -39,10 +40,6 @@ from shadecheck.validation.comparison.truth_distance import TruthDistance
 
 # Region codes of ComparisonResult.region_map (the report colours them).
 REGION_CODES = {name: code for code, name in enumerate(("background", "interior", "edge", "shadowed"))}
-
-
-class ComparisonError(ValueError):
-    """The two images cannot be compared (different sizes, unreadable file, wrong shape)."""
 
 
 def _is_grey(rgb: np.ndarray) -> bool:
