@@ -22,6 +22,7 @@ from shadecheck.shading.area_estimators import estimator_notes
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
+from shadecheck.shading.light_sampler import SamplerKind
 from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.samplers import light_samplers
@@ -176,7 +177,7 @@ class _Tracer:
                                        fixed_area_samples=mode is not None and scene.raster.area_sampling == "fixed")
         shadowed = {lp.index for lp in plan.lights if lp.shadow_rays}
         for sampler in self.samplers:
-            if getattr(sampler, "analytic", False):  # it samples only for shadows or highlights
+            if sampler.kind is SamplerKind.ANALYTIC:  # it samples only for shadows or highlights
                 sampler.samples_per_point = sampler.samples_needed(sampler.index in shadowed, plan.specular)
         self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
         self.shader = Shader(scene, geometry, plan, self.samplers, self.camera.position)

@@ -28,6 +28,7 @@ import numpy as np
 
 from shadecheck.scenes.model import AreaLight
 
+from shadecheck.shading.light_sampler import SamplerKind
 from shadecheck.shading.lights import AreaLightSampler
 from shadecheck.shading.polygon_irradiance import parallelogram, polygon_irradiance
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, uniform
@@ -50,7 +51,7 @@ class AnalyticAreaLight(AreaLightSampler):
     the shadow rays and the specular term, but only when those are needed.
     """
 
-    analytic = True
+    kind = SamplerKind.ANALYTIC
 
     def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float):
         super().__init__(index, light, seed, min_distance)

@@ -20,6 +20,7 @@ import numpy as np
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight
 
 from shadecheck.shading.illumination import attenuation_factor
+from shadecheck.shading.light_sampler import SamplerKind
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, stratified_2d
 
 
@@ -54,6 +55,8 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class PointLights:
     """All point lights of a scene as one batch of delta samples."""
 
+    kind = SamplerKind.DELTA
+
     def __init__(self, lights: list[tuple[int, PointLight]], min_distance: float):
         self.index = np.array([i for i, _ in lights])
         self.position = np.array([l.position for _, l in lights], np.float64)  # (P, 3)
@@ -77,6 +80,8 @@ class PointLights:
 
 class DirectionalLights:
     """All directional lights as one batch; L = −direction, no attenuation."""
+
+    kind = SamplerKind.DELTA
 
     def __init__(self, lights: list[tuple[int, DirectionalLight]], min_distance: float = 0.0):
         self.index = np.array([i for i, _ in lights])
@@ -126,6 +131,8 @@ def fixed_area_samples(light: AreaLight) -> tuple[np.ndarray, np.ndarray, np.nda
 
 class AreaLightSampler:
     """A one-sided parallelogram light sampled at ``samples`` stratified points per shaded point."""
+
+    kind = SamplerKind.SAMPLED
 
     def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float, fixed: bool = False):
         self.light = light

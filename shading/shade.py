@@ -27,6 +27,7 @@ from shadecheck.shading.illumination import (
     n_dot_l,
     viewer_distance,
 )
+from shadecheck.shading.light_sampler import AnalyticLightSampler, LightSampler, SamplerKind
 from shadecheck.shading.plan import RenderPlan
 
 
@@ -72,7 +73,8 @@ class Visibility(Protocol):
         """(N,) bool: whether the light sample at ``distance`` along unit ``to_light`` (N, 3)
         from point ``point`` (N,) of ``points`` is blocked."""
 
-    def visible_fraction(self, sampler, points: SurfacePoints, ids: np.ndarray) -> tuple[np.ndarray, int]:
+    def visible_fraction(self, sampler: AnalyticLightSampler, points: SurfacePoints,
+                         ids: np.ndarray) -> tuple[np.ndarray, int]:
         """The ratio Σ w·V / Σ w of each point for an analytic area light, and the rays cast."""
 
 
@@ -82,7 +84,7 @@ class Shader:
     Parameters
     ----------
     scene, geometry, plan : the scene, its triangles (for the material table) and the render plan
-    samplers : list, :func:`shading.samplers.light_samplers` of the planned lights
+    samplers : list of LightSampler, :func:`shading.samplers.light_samplers` of the planned lights
     eye : (3,) float64, the camera position (viewer-distance attenuation, depth cue)
     """
 
@@ -90,7 +92,7 @@ class Shader:
     # (a planted bug) while the reference keeps the real one.
     direct_terms = staticmethod(direct_terms)
 
-    def __init__(self, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, samplers: list,
+    def __init__(self, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, samplers: list[LightSampler],
                  eye: np.ndarray):
         m = geometry.materials
         self.plan = plan
@@ -102,8 +104,7 @@ class Shader:
         self.all_blinn = plan.specular_models == ("blinn-phong",)
         self.any_blinn = "blinn-phong" in plan.specular_models
         self.depth_cue = scene.depth_cue if plan.depth_cue else None
-        self.needs_eye_distance = self.depth_cue is not None or any(
-            getattr(s, "viewer_attenuated", False) for s in samplers)
+        self.needs_eye_distance = self.depth_cue is not None or any(s.viewer_attenuated for s in samplers)
         self.n_lights = len(scene.lights)
 
     def _blinn(self, material: np.ndarray):
@@ -159,7 +160,7 @@ class Shader:
         """One sampler's diffuse (M, 3) and specular (M, 3) or None, and the seconds spent on shadow rays."""
         plan = self.plan
         seconds = 0.0
-        analytic = getattr(sampler, "analytic", False)
+        analytic = sampler.kind is SamplerKind.ANALYTIC  # pbrt's IsDeltaLight(light.Type()): asked, not found
         irradiance = None
         if analytic:
             # Lambert's closed form for the unshadowed diffuse term (shading.area_estimators).

@@ -1,0 +1,93 @@
+"""The light interface: every sampler declares its kind, and the shader asks the kind, not the class."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shadecheck.scenes.geometry import build_geometry
+from shadecheck.shading.area_estimators import AnalyticAreaLight
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
+from shadecheck.shading.light_sampler import AnalyticLightSampler, LightSampler, SamplerKind
+from shadecheck.shading.lights import AreaLightSampler, DirectionalLights, PointLights
+from shadecheck.shading.plan import make_plan
+from shadecheck.shading.samplers import light_samplers
+from shadecheck.shading.shade import Shader, SurfacePoints
+
+SCENE = """
+[camera]
+position = [0, 2, 3]
+look_at = [0, 0, 0]
+width = 16
+height = 12
+[materials.m]
+kd = 0.5
+[[objects]]
+shape = "plane"
+size = [4, 4]
+material = "m"
+[[lights]]
+type = "point"
+position = [1, 2, 1]
+intensity = 1.0
+[[lights]]
+type = "directional"
+direction = [0, -1, 0]
+intensity = 0.5
+[[lights]]
+type = "area"
+corner = [-0.5, 1.5, -0.5]
+edge1 = [1, 0, 0]
+edge2 = [0, 0, 1]
+radiance = 2.0
+samples = 9
+shadows = false
+[render]
+area_estimator = "analytic"
+"""
+
+
+def test_every_sampler_class_declares_its_kind():
+    assert PointLights.kind is DirectionalLights.kind is SamplerKind.DELTA
+    assert AreaLightSampler.kind is SamplerKind.SAMPLED
+    assert AnalyticAreaLight.kind is SamplerKind.ANALYTIC
+
+
+def test_the_samplers_of_a_scene_satisfy_the_protocol(scene_from_toml):
+    scene = scene_from_toml(SCENE)
+    geometry = build_geometry(scene)
+    samplers = light_samplers(scene.lights, 0, MIN_DISTANCE_FRACTION * geometry.extent, area_estimator="analytic")
+    assert [s.kind for s in samplers] == [SamplerKind.DELTA, SamplerKind.DELTA, SamplerKind.ANALYTIC]
+    assert all(isinstance(s, LightSampler) for s in samplers)
+    assert isinstance(samplers[2], AnalyticLightSampler) and not isinstance(samplers[0], AnalyticLightSampler)
+
+
+def floor_points(m: int = 64) -> SurfacePoints:
+    rng = np.random.default_rng(3)
+    position = np.column_stack([rng.uniform(-1.5, 1.5, m), np.zeros(m), rng.uniform(-1.5, 1.5, m)])
+    up = np.broadcast_to(np.float32([0, 1, 0]), (m, 3)).copy()
+    to_viewer = np.float32([0, 2, 3]) - position.astype(np.float32)
+    to_viewer /= np.linalg.norm(to_viewer, axis=1, keepdims=True)
+    return SurfacePoints(position, up, up.copy(), to_viewer.astype(np.float32), np.zeros(m, np.intp))
+
+
+@pytest.mark.parametrize("kind", [SamplerKind.ANALYTIC, SamplerKind.SAMPLED])
+def test_the_shader_takes_the_path_the_kind_names(scene_from_toml, kind):
+    """The same analytic sampler object, told it is SAMPLED, is shaded from its samples: the
+    shader branches on the declared kind, not on the class or an attribute's presence."""
+    scene = scene_from_toml(SCENE.replace('type = "point"', 'type = "point"\nshadows = false'))
+    geometry = build_geometry(scene)
+    plan = make_plan(scene, geometry, "raster", shadows_supported=False)
+    d_min = MIN_DISTANCE_FRACTION * geometry.extent
+    analytic = light_samplers(scene.lights, 0, d_min, include={2}, area_estimator="analytic")[0]
+    sampled = light_samplers(scene.lights, 0, d_min, include={2})[0]
+    analytic.samples_per_point = sampled.samples_per_point  # both draw the same 9 samples per point
+    analytic.kind = kind
+    points, ids = floor_points(), np.arange(64, dtype=np.int64)
+    got = Shader(scene, geometry, plan, [analytic], np.float64([0, 2, 3])).shade(points, ids).diffuse
+    if kind is SamplerKind.SAMPLED:
+        want = Shader(scene, geometry, plan, [sampled], np.float64([0, 2, 3])).shade(points, ids).diffuse
+    else:
+        want = np.float32(0.5) * analytic.irradiance(points.position, points.normal)
+    np.testing.assert_array_equal(got, want)
+    assert got.max() > 0
