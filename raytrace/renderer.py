@@ -22,7 +22,6 @@ from shadecheck.shading.area_estimators import estimator_notes
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
-from shadecheck.shading.light_sampler import SamplerKind
 from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.samplers import light_samplers
@@ -169,16 +168,12 @@ class _Tracer:
         self.caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
         self.faces = FaceTable.build(geometry)
         self.offsets = self.faces.offsets  # = face_offsets(geometry)
-        planned = {lp.index for lp in plan.lights if lp.contributes}
+        planned = {lp.index: lp.samples for lp in plan.lights if lp.contributes}
         # A model reference samples area lights as the rasterizer under test does (its convention).
         self.samplers = light_samplers(scene.lights, scene.render.seed,
-                                       MIN_DISTANCE_FRACTION * geometry.extent, include=planned,
-                                       area_estimator=scene.render.area_estimator,
-                                       fixed_area_samples=mode is not None and scene.raster.area_sampling == "fixed")
-        shadowed = {lp.index for lp in plan.lights if lp.shadow_rays}
-        for sampler in self.samplers:
-            if sampler.kind is SamplerKind.ANALYTIC:  # it samples only for shadows or highlights
-                sampler.samples_per_point = sampler.samples_needed(sampler.index in shadowed, plan.specular)
+                                       MIN_DISTANCE_FRACTION * geometry.extent, include=set(planned),
+                                       area_estimator=plan.area_estimator,
+                                       fixed_area_samples=fixed_area_samples(scene, mode), samples=planned)
         self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
         self.shader = Shader(scene, geometry, plan, self.samplers, self.camera.position)
         self.layers = layer_names(plan)
@@ -288,6 +283,11 @@ class PixelBlock:
     seconds: dict
 
 
+def fixed_area_samples(scene: Scene, shading: str | None) -> bool:
+    """Whether area lights are sampled on the fixed lattice: only in a model reference whose pipeline does."""
+    return shading is not None and scene.raster.area_sampling == "fixed"
+
+
 def model_scene(scene: Scene, shading: str | None) -> Scene:
     """The scene a reference is traced for: a model reference (``shading`` set) samples pixel centres only."""
     return scene if shading is None or scene.render.spp == 1 else scene.with_overrides(spp=1)
@@ -304,8 +304,9 @@ def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = 
     t0 = time.perf_counter()
     geometry = build_geometry(scene)
     plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only and shading is None,
-                     area_estimator="sampled" if shading is not None else scene.render.area_estimator,
-                     highlight=scene.raster.highlight if shading is not None else "scene")
+                     area_estimator=scene.render.area_estimator,
+                     highlight=scene.raster.highlight if shading is not None else "scene",
+                     fixed_area_samples=fixed_area_samples(scene, shading))
     t1 = time.perf_counter()
     tracer = _Tracer(scene, geometry, plan, shading)
     t2 = time.perf_counter()

@@ -48,20 +48,22 @@ class AnalyticAreaLight(AreaLightSampler):
     """An area light whose diffuse term is Lambert's closed form (ratio-estimated shadows).
 
     It still samples like :class:`AreaLightSampler` — the same deterministic streams — for
-    the shadow rays and the specular term, but only when those are needed.
+    the shadow rays and the specular term, but only when those are needed: ``samples`` is
+    the render plan's count for the light (0 or ``light.samples``; None: ``light.samples``).
     """
 
     kind = SamplerKind.ANALYTIC
 
-    def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float):
+    def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float, samples: int | None = None):
         super().__init__(index, light, seed, min_distance)
+        # The render plan decides (shading.plan.make_plan): the light's samples where shadow rays
+        # or the highlight need them, else 0 — Lambert's formula alone gives the diffuse term.
+        if samples not in (None, 0, light.samples):
+            raise ValueError(f"an analytic area light draws 0 or its {light.samples} samples per point, not {samples}")
+        self.samples_per_point = light.samples if samples is None else samples
         self.polygon = parallelogram(light.corner, light.edge1, light.edge2)  # (4, 3) float64
         # f_att = 1/(c2·d²): the inverse-square part is in Lambert's formula, 1/c2 is a factor.
         self.scaled_radiance = np.asarray(light.radiance, np.float64) / light.attenuation[2]
-
-    def samples_needed(self, shadows: bool, specular: bool) -> int:
-        """Light samples per shaded point: none when neither shadows nor specular need them."""
-        return self.light.samples if (shadows or specular) else 0
 
     def irradiance(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """Unshadowed irradiance E at points (M, 3) with unit normals (M, 3): (M, 3) float32."""

@@ -12,7 +12,7 @@ import numpy as np
 
 from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import AreaLight, Scene
-from shadecheck.shading.area_estimators import analytic_supported
+from shadecheck.shading.samplers import analytic_sampler
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,8 @@ class RenderPlan:
 
 
 def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_supported: bool = True,
-              area_estimator: str = "sampled", highlight: str = "scene") -> RenderPlan:
+              area_estimator: str = "sampled", highlight: str = "scene",
+              fixed_area_samples: bool = False) -> RenderPlan:
     """Decide which terms and lights matter, from the materials actually used by triangles.
 
     Parameters
@@ -62,6 +63,12 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
     highlight : str
         "scene" (each material's ``specular_model``) or the one highlight model a pipeline
         computes for every material (``[raster] highlight``).
+    fixed_area_samples : bool
+        Area lights sampled on the fixed lattice (``[raster] area_sampling = "fixed"``), which
+        the analytic estimator does not replace.
+
+    The light samples decided here are the only count: the samplers are built to draw them
+    (:func:`shading.samplers.light_samplers` ``samples``), nobody changes them afterwards.
     """
     used = np.unique(geometry.face_material)
     mats = geometry.materials
@@ -74,8 +81,7 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
         contributes = max(emission) > 0 and (any_kd or any_ks)
         shadow_rays = contributes and light.shadows and shadows_supported
         samples = (light.samples if isinstance(light, AreaLight) else 1) if contributes else 0
-        if (isinstance(light, AreaLight) and area_estimator == "analytic" and analytic_supported(light)
-                and not shadow_rays and not any_ks):
+        if analytic_sampler(light, area_estimator, fixed_area_samples) and not shadow_rays and not any_ks:
             samples = 0  # the diffuse term is Lambert's closed form: nothing to sample
         lights.append(LightPlan(i, light.type, samples, shadow_rays, contributes, light.attenuation_distance))
     any_light = any(l.contributes for l in lights)

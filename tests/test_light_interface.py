@@ -91,3 +91,38 @@ def test_the_shader_takes_the_path_the_kind_names(scene_from_toml, kind):
         want = np.float32(0.5) * analytic.irradiance(points.position, points.normal)
     np.testing.assert_array_equal(got, want)
     assert got.max() > 0
+
+
+# ---- one decision: the plan's light samples are what the samplers draw --------------------------
+
+PLAN_CASES = [(name, estimator, local, shading)
+              for name in ("cornell", "disco", "spheres", "sun")
+              for estimator in ("sampled", "analytic")
+              for local, shading in ((False, None), (True, None), (True, "gouraud"))]
+
+
+@pytest.mark.parametrize("name, estimator, local, shading", PLAN_CASES)
+def test_the_plan_decides_the_samples_every_sampler_draws(name, estimator, local, shading):
+    """Plan, samplers and stats agree for the physical, local and model references (the model
+    reference of an analytic scene used to plan 16 samples while its sampler drew none)."""
+    from shadecheck.raytrace import render
+    from shadecheck.raytrace.renderer import model_scene, prepare_frame
+    from shadecheck.scenes.loader import load_scene
+
+    scene = model_scene(load_scene(name).with_overrides(width=8, height=6, area_estimator=estimator), shading)
+    frame = prepare_frame(scene, local, shading)
+    planned = sum(lp.samples for lp in frame.plan.lights if lp.contributes)
+    assert sum(s.samples_per_point for s in frame.tracer.samplers) == planned == frame.samples_per_ray
+    for sampler in frame.tracer.samplers:
+        if sampler.kind is not SamplerKind.DELTA:
+            assert sampler.samples_per_point == frame.plan.lights[sampler.index].samples
+    result = render(scene, local_only=local, shading=shading, threads=1)
+    assert result.stats["light_samples_per_hit"] == (planned if frame.tracer.samplers else 0)
+
+
+def test_an_analytic_light_draws_none_or_all_of_its_samples(scene_from_toml):
+    light = scene_from_toml(SCENE).lights[2]
+    assert AnalyticAreaLight(2, light, 0, 1e-6, 0).samples_per_point == 0
+    assert AnalyticAreaLight(2, light, 0, 1e-6).samples_per_point == 9
+    with pytest.raises(ValueError, match="0 or its 9 samples"):
+        AnalyticAreaLight(2, light, 0, 1e-6, 4)
