@@ -26,16 +26,17 @@ from pathlib import Path
 
 import numpy as np
 
-from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
+from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.lights import AreaLightSampler, DirectionalLights, PointLights
-from shadecheck.shading.samplers import light_samplers
-from shadecheck.shading.plan import RenderPlan, make_plan
+from shadecheck.shading.light_sampler import LightSampler
+from shadecheck.shading.plan import RenderPlan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.settings import render_settings
+from shadecheck.shading.setup import render_setup
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT
 from shadecheck.shading.engine import SHADING_MODES, EngineUnavailable
 
@@ -315,14 +316,14 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     if max(width, height) > gl.max_size:
         raise EngineUnavailable(f"the gl engine cannot render {width}×{height}: {gl.renderer} "
                                 f"allows framebuffers up to {gl.max_size} pixels a side")
-    geometry = build_geometry(scene)
-    plan = make_plan(scene, geometry, "gl", shadows_supported=False, highlight=scene.raster.highlight)
-    camera = PinholeCamera.from_scene(scene.camera)
+    setup = render_setup(scene, "gl", highlight=scene.raster.highlight,
+                         fixed_area_samples=scene.raster.area_sampling == "fixed")
+    geometry, plan, camera = setup.geometry, setup.plan, setup.camera
     vertex_src, fragment_src = program_sources(shading, load_shader_sources(shader_overrides))
     t_geometry = time.perf_counter()
 
     with gl.lock, gl.ctx:
-        layers, stage = _draw(gl, scene, geometry, plan, camera, shading, vertex_src, fragment_src)
+        layers, stage = _draw(gl, scene, geometry, plan, camera, setup.samplers, shading, vertex_src, fragment_src)
     t_end = time.perf_counter()
     if progress is not None:
         progress(width * height)
@@ -368,7 +369,7 @@ def _depth_cue_uniforms(plan: RenderPlan) -> dict:
 
 
 def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, camera: PinholeCamera,
-          shading: str, vertex_src: str, fragment_src: str) -> tuple[dict, dict]:
+          samplers: list[LightSampler], shading: str, vertex_src: str, fragment_src: str) -> tuple[dict, dict]:
     """Upload, draw and read back, with the context current; returns layers and stage seconds."""
     import moderngl
 
@@ -376,9 +377,6 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
     t0 = time.perf_counter()
     program = _program(gl, shading, vertex_src, fragment_src)
     t_compile = time.perf_counter()
-    planned = {lp.index for lp in plan.lights if lp.contributes}
-    samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
-                              include=planned, fixed_area_samples=scene.raster.area_sampling == "fixed")
     lights = pack_lights(samplers)
     storage = [np.ascontiguousarray(lights["point"][0]), np.ascontiguousarray(lights["directional"][0]),
                np.ascontiguousarray(lights["area"][0]), pack_materials(geometry, scene.raster.highlight), pack_faces(geometry)]

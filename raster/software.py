@@ -36,15 +36,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
+from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.camera import PinholeCamera
-from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
-from shadecheck.shading.plan import RenderPlan, make_plan
+from shadecheck.shading.plan import RenderPlan
 from shadecheck.shading.result import RenderResult
-from shadecheck.shading.samplers import light_samplers
 from shadecheck.shading.settings import render_settings
+from shadecheck.shading.setup import render_setup
 from shadecheck.shading.shade import Shader, SurfacePoints
 
 from shadecheck.raster.clipping import clip_near
@@ -87,18 +86,15 @@ class Frame:
 
     @classmethod
     def build(cls, scene: Scene) -> "Frame":
-        geometry = build_geometry(scene)
-        plan = make_plan(scene, geometry, "raster", shadows_supported=False, highlight=scene.raster.highlight)
-        planned = {lp.index for lp in plan.lights if lp.contributes}
-        samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
-                                  include=planned, fixed_area_samples=scene.raster.area_sampling == "fixed")
-        camera = PinholeCamera.from_scene(scene.camera)
+        # Shader as this module names it: the mutation tests plant a broken equation here.
+        setup = render_setup(scene, "raster", highlight=scene.raster.highlight,
+                             fixed_area_samples=scene.raster.area_sampling == "fixed", shader=Shader)
+        geometry, plan, camera = setup.geometry, setup.plan, setup.camera
         world = geometry.vertices.astype(np.float64)
         corners = np.ascontiguousarray(geometry.faces.T, dtype=np.int64)
         cam_vertices = np.ascontiguousarray(camera.to_camera_space(world).T)  # (3, V)
-        shader = Shader(scene, geometry, plan, samplers, camera.position)
         layers = ("ambient", "diffuse", "specular") + (("depth_cue",) if plan.depth_cue else ())
-        return cls(scene, geometry, plan, camera, samplers, shader, layers, world,
+        return cls(scene, geometry, plan, camera, setup.samplers, setup.shader, layers, world,
                    corners, np.take(cam_vertices, corners, axis=1))
 
     @property

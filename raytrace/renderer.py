@@ -16,17 +16,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
+from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.area_estimators import estimator_notes
-from shadecheck.shading.camera import PinholeCamera
-from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.image_io import RenderImage
-from shadecheck.shading.plan import RenderPlan, make_plan
+from shadecheck.shading.plan import RenderPlan
 from shadecheck.shading.result import RenderResult
-from shadecheck.shading.samplers import light_samplers
-from shadecheck.shading.shade import Shader, SurfacePoints
+from shadecheck.shading.shade import SurfacePoints
 from shadecheck.shading.settings import render_settings as base_settings
+from shadecheck.shading.setup import RenderSetup, render_setup
 
 from shadecheck.raytrace.caster import RayCaster
 from shadecheck.raytrace.model_reference import ModelShading
@@ -157,25 +155,21 @@ class _Tracer:
     (:mod:`raytrace.model_reference`) under the scene's pipeline conventions.
     """
 
-    def __init__(self, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, mode: str | None = None):
+    def __init__(self, setup: RenderSetup, mode: str | None = None):
+        scene, geometry, plan = setup.scene, setup.geometry, setup.plan
         self.scene = scene
         self.geometry = geometry
         self.plan = plan
-        self.camera = PinholeCamera.from_scene(scene.camera)
+        self.camera = setup.camera
         self.caster = RayCaster(geometry)
         # Embree builds the BVH on the first query; do it here, once, so that the chunks'
         # threads never race to build it and the "bvh" stage time is the build's.
         self.caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
         self.faces = FaceTable.build(geometry)
         self.offsets = self.faces.offsets  # = face_offsets(geometry)
-        planned = {lp.index: lp.samples for lp in plan.lights if lp.contributes}
-        # A model reference samples area lights as the rasterizer under test does (its convention).
-        self.samplers = light_samplers(scene.lights, scene.render.seed,
-                                       MIN_DISTANCE_FRACTION * geometry.extent, include=set(planned),
-                                       area_estimator=plan.area_estimator,
-                                       fixed_area_samples=fixed_area_samples(scene, mode), samples=planned)
+        self.samplers = setup.samplers
         self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
-        self.shader = Shader(scene, geometry, plan, self.samplers, self.camera.position)
+        self.shader = setup.shader
         self.layers = layer_names(plan)
         self.model = None
         if mode is not None:
@@ -302,17 +296,17 @@ def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = 
     if shading is not None and scene.render.spp != 1:
         raise ValueError("a model reference samples pixel centres: give model_scene(scene, shading)")
     t0 = time.perf_counter()
-    geometry = build_geometry(scene)
-    plan = make_plan(scene, geometry, "raytrace", shadows_supported=not local_only and shading is None,
-                     area_estimator=scene.render.area_estimator,
-                     highlight=scene.raster.highlight if shading is not None else "scene",
-                     fixed_area_samples=fixed_area_samples(scene, shading))
+    # A model reference samples area lights as the rasterizer under test does (its convention).
+    setup = render_setup(scene, "raytrace", shadows_supported=not local_only and shading is None,
+                         area_estimator=scene.render.area_estimator,
+                         highlight=scene.raster.highlight if shading is not None else "scene",
+                         fixed_area_samples=fixed_area_samples(scene, shading))
     t1 = time.perf_counter()
-    tracer = _Tracer(scene, geometry, plan, shading)
+    tracer = _Tracer(setup, shading)
     t2 = time.perf_counter()
-    samples_per_ray = sum(s.samples_per_point for s in tracer.samplers)  # 0: nothing sampled
-    ranges = chunk_ranges(scene.camera.width * scene.camera.height, plan.spp, samples_per_ray)
-    return Frame(geometry, plan, tracer, samples_per_ray, ranges, {"geometry": t1 - t0, "bvh": t2 - t1})
+    samples_per_ray = setup.samples_per_point  # 0: nothing sampled
+    ranges = chunk_ranges(scene.camera.width * scene.camera.height, setup.plan.spp, samples_per_ray)
+    return Frame(setup.geometry, setup.plan, tracer, samples_per_ray, ranges, {"geometry": t1 - t0, "bvh": t2 - t1})
 
 
 def trace_pixels(frame: Frame, first: int, stop: int, threads: int, progress=None) -> PixelBlock:

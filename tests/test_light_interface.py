@@ -126,3 +126,25 @@ def test_an_analytic_light_draws_none_or_all_of_its_samples(scene_from_toml):
     assert AnalyticAreaLight(2, light, 0, 1e-6).samples_per_point == 9
     with pytest.raises(ValueError, match="0 or its 9 samples"):
         AnalyticAreaLight(2, light, 0, 1e-6, 4)
+
+
+# ---- one set-up: the ray tracer's model reference and the rasterizer sample lights alike --------
+
+@pytest.mark.parametrize("name", ["cornell", "disco", "spheres", "fog", "hard/many_lights"])
+def test_model_reference_and_rasterizer_share_their_light_samplers(name):
+    from shadecheck.raster.software import Frame
+    from shadecheck.raytrace.renderer import model_scene, prepare_frame
+    from shadecheck.scenes.loader import load_scene
+
+    scene = load_scene(name).with_overrides(width=8, height=6, spp=1)
+    raster = Frame.build(scene)
+    traced = prepare_frame(model_scene(scene, "phong"), True, "phong").tracer
+    assert [(type(s), s.kind, s.samples_per_point) for s in raster.samplers] == \
+        [(type(s), s.kind, s.samples_per_point) for s in traced.samplers]
+    points = floor_points(16)
+    ids = np.arange(16, dtype=np.int64)
+    for a, b in zip(raster.samplers, traced.samplers):
+        sa, sb = a.sample(points.position, ids, np.ones(16, np.float32)), b.sample(points.position, ids,
+                                                                                   np.ones(16, np.float32))
+        np.testing.assert_array_equal(sa.intensity, sb.intensity)
+        np.testing.assert_array_equal(sa.to_light, sb.to_light)
