@@ -258,6 +258,11 @@ class Frame:
     ranges: list[tuple[int, int]]
     seconds: dict  # {"geometry", "bvh"}
 
+    @property
+    def scene(self) -> Scene:
+        """The scene traced: the one given, or its :func:`model_scene` for a model reference."""
+        return self.tracer.scene
+
 
 @dataclass
 class PixelBlock:
@@ -291,10 +296,10 @@ def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = 
     """Build the geometry, plan, BVH and chunk grid of ``scene`` (nothing traced yet).
 
     ``shading`` set: the model reference of that rasterizer mode (local illumination, one ray
-    per pixel centre — ``scene`` must already have spp = 1, see :func:`model_scene`).
+    per pixel centre): the frame traces :func:`model_scene` of ``scene`` (``Frame.scene``), made
+    here and nowhere else.
     """
-    if shading is not None and scene.render.spp != 1:
-        raise ValueError("a model reference samples pixel centres: give model_scene(scene, shading)")
+    scene = model_scene(scene, shading)
     t0 = time.perf_counter()
     # A model reference samples area lights as the rasterizer under test does (its convention).
     setup = render_setup(scene, "raytrace", shadows_supported=not local_only and shading is None,
@@ -359,8 +364,8 @@ def render(scene: Scene, *, threads: int | None = None, local_only: bool = False
     """
     t_start = time.perf_counter()
     local_only = local_only or shading is not None
-    scene = model_scene(scene, shading)
     frame = prepare_frame(scene, local_only, shading)
+    scene = frame.scene
     t_bvh = time.perf_counter()
     workers = threads or os.cpu_count() or 1
     block = trace_pixels(frame, 0, scene.camera.width * scene.camera.height, workers, progress)

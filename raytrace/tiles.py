@@ -24,8 +24,7 @@ import numpy as np
 from shadecheck.scenes.model import AreaLight, Scene
 from shadecheck.shading.result import RenderResult
 
-from shadecheck.raytrace.renderer import (MAX_CHUNK_RAYS, Frame, PixelBlock, frame_result, model_scene, prepare_frame,
-                                          trace_pixels)
+from shadecheck.raytrace.renderer import MAX_CHUNK_RAYS, Frame, PixelBlock, frame_result, prepare_frame, trace_pixels
 
 # Primary rays × (1 + light samples per hit) per tile: big enough that a tile's scheduling and
 # transfer cost (a few ms, ~40 bytes per pixel back) is small next to its tracing time.
@@ -130,7 +129,6 @@ def render_tile(scene: Scene, index: int, count: int, *, local_only: bool = Fals
         Its block covers pixels ``ranges[a][0] … ranges[b − 1][1] − 1``; empty when the grid
         has fewer chunks than ``count``.
     """
-    scene = model_scene(scene, shading)
     local_only = local_only or shading is not None
     key = frame_key(scene, local_only, shading)
     t0 = time.perf_counter()
@@ -177,7 +175,6 @@ def assemble(scene: Scene, tiles: list[Tile], *, local_only: bool = False, threa
     """
     if not tiles:
         raise ValueError("no tiles to assemble")
-    scene = model_scene(scene, shading)
     local_only = local_only or shading is not None
     count = tiles[0].count
     key = frame_key(scene, local_only, shading)

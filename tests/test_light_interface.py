@@ -106,10 +106,10 @@ def test_the_plan_decides_the_samples_every_sampler_draws(name, estimator, local
     """Plan, samplers and stats agree for the physical, local and model references (the model
     reference of an analytic scene used to plan 16 samples while its sampler drew none)."""
     from shadecheck.raytrace import render
-    from shadecheck.raytrace.renderer import model_scene, prepare_frame
+    from shadecheck.raytrace.renderer import prepare_frame
     from shadecheck.scenes.loader import load_scene
 
-    scene = model_scene(load_scene(name).with_overrides(width=8, height=6, area_estimator=estimator), shading)
+    scene = load_scene(name).with_overrides(width=8, height=6, area_estimator=estimator)
     frame = prepare_frame(scene, local, shading)
     planned = sum(lp.samples for lp in frame.plan.lights if lp.contributes)
     assert sum(s.samples_per_point for s in frame.tracer.samplers) == planned == frame.samples_per_ray
@@ -133,12 +133,12 @@ def test_an_analytic_light_draws_none_or_all_of_its_samples(scene_from_toml):
 @pytest.mark.parametrize("name", ["cornell", "disco", "spheres", "fog", "hard/many_lights"])
 def test_model_reference_and_rasterizer_share_their_light_samplers(name):
     from shadecheck.raster.software import Frame
-    from shadecheck.raytrace.renderer import model_scene, prepare_frame
+    from shadecheck.raytrace.renderer import prepare_frame
     from shadecheck.scenes.loader import load_scene
 
     scene = load_scene(name).with_overrides(width=8, height=6, spp=1)
     raster = Frame.build(scene)
-    traced = prepare_frame(model_scene(scene, "phong"), True, "phong").tracer
+    traced = prepare_frame(scene, True, "phong").tracer
     assert [(type(s), s.kind, s.samples_per_point) for s in raster.samplers] == \
         [(type(s), s.kind, s.samples_per_point) for s in traced.samplers]
     points = floor_points(16)
@@ -148,3 +148,25 @@ def test_model_reference_and_rasterizer_share_their_light_samplers(name):
                                                                                    np.ones(16, np.float32))
         np.testing.assert_array_equal(sa.intensity, sb.intensity)
         np.testing.assert_array_equal(sa.to_light, sb.to_light)
+
+
+def test_a_tiled_model_reference_is_the_whole_one(monkeypatch):
+    """The model scene (spp 1) is made once, by prepare_frame: tiles, their key and the assembled
+    result all start from the scene as given."""
+    from shadecheck.raytrace import render, renderer
+    from shadecheck.raytrace.renderer import prepare_frame
+    from shadecheck.raytrace.tiles import render_tiled
+    from shadecheck.scenes.loader import load_scene
+
+    monkeypatch.setattr(renderer, "MIN_CHUNK_RAYS", 96)  # a grid of several chunks, so tiles differ
+    monkeypatch.setattr(renderer, "MAX_CHUNK_RAYS", 96)
+    scene = load_scene("cornell").with_overrides(width=24, height=18, spp=4, area_samples=4)
+    assert prepare_frame(scene, True, "gouraud").scene.render.spp == 1
+    assert prepare_frame(scene).scene is scene
+    whole = render(scene, shading="gouraud", threads=1)
+    tiled = render_tiled(scene, 3, shading="gouraud")
+    for layer in ("beauty", "diffuse", "specular", "edge_distance"):
+        np.testing.assert_array_equal(getattr(tiled.image, layer), getattr(whole.image, layer))
+    assert tiled.stats["primary_rays"] == whole.stats["primary_rays"] == 24 * 18
+    assert tiled.stats["chunks"] == whole.stats["chunks"] == 5
+    assert tiled.settings == whole.settings and tiled.plan == whole.plan
