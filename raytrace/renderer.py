@@ -13,6 +13,7 @@ import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -147,6 +148,21 @@ class RayVisibility:
                                         self.caster.occluded, shadow_gap)
 
 
+class Caster(Protocol):
+    """What the tracer casts rays with: :class:`raytrace.caster.RayCaster` or a hook's wrapper of it."""
+
+    def intersect(self, origins: np.ndarray, directions: np.ndarray):
+        """The closest hits of rays (N, 3) float32: ``face`` (N,) (−1: none), ``u``, ``v``."""
+
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, tfar: np.ndarray) -> np.ndarray:
+        """(N,) bool: whether each ray is blocked before ``tfar``."""
+
+
+# Given the render's caster (BVH built), the caster its rays go through instead: a tool that
+# records or counts rays wraps it (validation.performance.bench.recorded_rays).
+CasterHook = Callable[[RayCaster], Caster]
+
+
 class _Tracer:
     """The state one render shares across chunks (read-only while chunks run).
 
@@ -155,16 +171,18 @@ class _Tracer:
     (:mod:`raytrace.model_reference`) under the scene's pipeline conventions.
     """
 
-    def __init__(self, setup: RenderSetup, mode: str | None = None):
+    def __init__(self, setup: RenderSetup, mode: str | None = None, caster_hook: CasterHook | None = None):
         scene, geometry, plan = setup.scene, setup.geometry, setup.plan
         self.scene = scene
         self.geometry = geometry
         self.plan = plan
         self.camera = setup.camera
-        self.caster = RayCaster(geometry)
+        caster = RayCaster(geometry)
         # Embree builds the BVH on the first query; do it here, once, so that the chunks'
         # threads never race to build it and the "bvh" stage time is the build's.
-        self.caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
+        caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
+        # Every primary and shadow ray of the render goes through this one caster (the hook's, if given).
+        self.caster = caster if caster_hook is None else caster_hook(caster)
         self.faces = FaceTable.build(geometry)
         self.offsets = self.faces.offsets  # = face_offsets(geometry)
         self.samplers = setup.samplers
@@ -263,6 +281,25 @@ class Frame:
         """The scene traced: the one given, or its :func:`model_scene` for a model reference."""
         return self.tracer.scene
 
+    def summary(self) -> "FrameSummary":
+        """What the result of a render of this frame reports about it, whoever traced its pixels."""
+        return FrameSummary(self.plan.to_dict(), self.geometry.triangle_count, self.samples_per_ray,
+                            list(self.geometry.notes) + list(self.tracer.notes))
+
+
+@dataclass(frozen=True)
+class FrameSummary:
+    """The frame's part of a :class:`RenderResult` (plain data, so a tile can carry it between processes).
+
+    plan : :meth:`shading.plan.RenderPlan.to_dict`; triangles; light_samples_per_hit (0: nothing
+    sampled); notes : geometry notes, then the tracer's (estimators).
+    """
+
+    plan: dict
+    triangles: int
+    light_samples_per_hit: int
+    notes: list[str]
+
 
 @dataclass
 class PixelBlock:
@@ -292,12 +329,14 @@ def model_scene(scene: Scene, shading: str | None) -> Scene:
     return scene if shading is None or scene.render.spp == 1 else scene.with_overrides(spp=1)
 
 
-def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = None) -> Frame:
+def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = None, *,
+                  caster_hook: CasterHook | None = None) -> Frame:
     """Build the geometry, plan, BVH and chunk grid of ``scene`` (nothing traced yet).
 
     ``shading`` set: the model reference of that rasterizer mode (local illumination, one ray
     per pixel centre): the frame traces :func:`model_scene` of ``scene`` (``Frame.scene``), made
-    here and nowhere else.
+    here and nowhere else. ``caster_hook`` wraps the caster every ray of the render goes
+    through (called once, after the BVH is built; see :data:`CasterHook`).
     """
     scene = model_scene(scene, shading)
     t0 = time.perf_counter()
@@ -307,7 +346,7 @@ def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = 
                          highlight=scene.raster.highlight if shading is not None else "scene",
                          fixed_area_samples=fixed_area_samples(scene, shading))
     t1 = time.perf_counter()
-    tracer = _Tracer(setup, shading)
+    tracer = _Tracer(setup, shading, caster_hook)
     t2 = time.perf_counter()
     samples_per_ray = setup.samples_per_point  # 0: nothing sampled
     ranges = chunk_ranges(scene.camera.width * scene.camera.height, setup.plan.spp, samples_per_ray)
@@ -371,19 +410,18 @@ def render(scene: Scene, *, threads: int | None = None, local_only: bool = False
     block = trace_pixels(frame, 0, scene.camera.width * scene.camera.height, workers, progress)
     t_end = time.perf_counter()
     seconds = {"geometry": frame.seconds["geometry"], "bvh": frame.seconds["bvh"], "trace": t_end - t_bvh}
-    return frame_result(scene, frame.plan.to_dict(), frame.geometry.triangle_count,
-                        frame.samples_per_ray if frame.tracer.samplers else 0,
-                        list(frame.geometry.notes) + frame.tracer.notes,
-                        block, workers, seconds, t_end - t_start, local_only, shading)
+    return frame_result(scene, frame.summary(), block, threads=workers, seconds=seconds, wall=t_end - t_start,
+                        local_only=local_only, shading=shading)
 
 
-def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit: int, notes: list[str],
-                 block: PixelBlock, threads: int, seconds: dict, wall: float,
-                 local_only: bool = False, shading: str | None = None) -> RenderResult:
+def frame_result(scene: Scene, summary: FrameSummary, block: PixelBlock, *, threads: int, seconds: dict,
+                 wall: float, local_only: bool = False, shading: str | None = None) -> RenderResult:
     """The :class:`RenderResult` of a whole image traced as ``block`` (pixels 0 … W·H − 1).
 
-    ``seconds`` holds the wall-clock ``geometry``, ``bvh`` and ``trace`` stage times.
+    ``summary`` is the frame's (:meth:`Frame.summary`); ``seconds`` holds the wall-clock
+    ``geometry``, ``bvh`` and ``trace`` stage times and ``wall`` the whole render's.
     """
+    plan, notes = summary.plan, summary.notes
     w, h = scene.camera.width, scene.camera.height
     layers = {k: v.reshape(h, w, -1) for k, v in block.layers.items()}
     beauty = layers.pop("beauty", None)  # a model reference with vertex clamping: not the sum of the layers
@@ -401,8 +439,8 @@ def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit
         "hits": block.hits,
         "shadow_rays": int(shadow_counts.sum()),
         "shadow_rays_per_light": [int(c) for c in shadow_counts],
-        "light_samples_per_hit": light_samples_per_hit,
-        "triangles": triangles,
+        "light_samples_per_hit": summary.light_samples_per_hit,
+        "triangles": summary.triangles,
         "threads": threads,
         "chunks": block.chunks,
         "seconds": {

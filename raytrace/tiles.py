@@ -24,7 +24,8 @@ import numpy as np
 from shadecheck.scenes.model import AreaLight, Scene
 from shadecheck.shading.result import RenderResult
 
-from shadecheck.raytrace.renderer import MAX_CHUNK_RAYS, Frame, PixelBlock, frame_result, prepare_frame, trace_pixels
+from shadecheck.raytrace.renderer import (MAX_CHUNK_RAYS, Frame, FrameSummary, PixelBlock, frame_result, prepare_frame,
+                                          trace_pixels)
 
 # Primary rays × (1 + light samples per hit) per tile: big enough that a tile's scheduling and
 # transfer cost (a few ms, ~40 bytes per pixel back) is small next to its tracing time.
@@ -40,9 +41,7 @@ class Tile:
     index, count : int, this is tile ``index`` of ``count``
     key : str, digest of the scene and settings the tile was traced for
     block : PixelBlock, the layers of pixels ``block.first … block.stop − 1``
-    plan : dict, :meth:`shading.plan.RenderPlan.to_dict`
-    triangles, light_samples_per_hit : int
-    notes : list of str, geometry notes
+    summary : FrameSummary, the frame's plan, triangles, light samples per hit and notes
     seconds : dict, ``geometry``/``bvh`` (0 when the frame came from the cache) and ``trace``
     """
 
@@ -50,10 +49,7 @@ class Tile:
     count: int
     key: str
     block: PixelBlock
-    plan: dict
-    triangles: int
-    light_samples_per_hit: int
-    notes: list[str]
+    summary: FrameSummary
     seconds: dict = field(default_factory=dict)
 
 
@@ -97,11 +93,6 @@ def _frame(scene: Scene, local_only: bool, key: str, shading: str | None = None)
         return frame, False
 
 
-def frame_notes(frame: Frame) -> list[str]:
-    """The notes a whole render of this frame reports: geometry, then the tracer's (estimators)."""
-    return list(frame.geometry.notes) + list(getattr(frame.tracer, "notes", []))
-
-
 def tile_chunks(n_chunks: int, index: int, count: int) -> tuple[int, int]:
     """Chunk indices ``[a, b)`` of tile ``index`` of ``count``: an even split of the grid."""
     if not 0 <= index < count:
@@ -141,9 +132,7 @@ def render_tile(scene: Scene, index: int, count: int, *, local_only: bool = Fals
     seconds = {"geometry": 0.0 if cached else frame.seconds["geometry"],
                "bvh": 0.0 if cached else frame.seconds["bvh"],
                "trace": time.perf_counter() - t1, "setup": t1 - t0}
-    return Tile(index, count, key, block, frame.plan.to_dict(), frame.geometry.triangle_count,
-                frame.samples_per_ray if frame.tracer.samplers else 0,
-                frame_notes(frame), seconds)
+    return Tile(index, count, key, block, frame.summary(), seconds)
 
 
 def assemble(scene: Scene, tiles: list[Tile], *, local_only: bool = False, threads: int | None = None,
@@ -197,11 +186,9 @@ def assemble(scene: Scene, tiles: list[Tile], *, local_only: bool = False, threa
         {k: sum(b.seconds[k] for b in blocks) for k in ("intersect", "shade", "shadow")},
     )
     seconds = {k: sum(t.seconds[k] for t in order) for k in ("geometry", "bvh", "trace")}
-    first = order[0]
-    result = frame_result(scene, first.plan, first.triangles, first.light_samples_per_hit, list(first.notes),
-                          whole, threads or count, seconds,
-                          wall if wall is not None else sum(t.seconds["trace"] + t.seconds["setup"] for t in order),
-                          local_only, shading)
+    result = frame_result(scene, order[0].summary, whole, threads=threads or count, seconds=seconds,
+                          wall=wall if wall is not None else sum(t.seconds["trace"] + t.seconds["setup"] for t in order),
+                          local_only=local_only, shading=shading)
     result.stats["tiles"] = count
     return result
 

@@ -170,3 +170,27 @@ def test_a_tiled_model_reference_is_the_whole_one(monkeypatch):
     assert tiled.stats["primary_rays"] == whole.stats["primary_rays"] == 24 * 18
     assert tiled.stats["chunks"] == whole.stats["chunks"] == 5
     assert tiled.settings == whole.settings and tiled.plan == whole.plan
+
+
+# ---- the caster hook: a tool sees every ray without reaching into the tracer ---------------------
+
+def test_the_caster_hook_sees_every_ray_of_the_render():
+    from shadecheck.raytrace import render
+    from shadecheck.raytrace.renderer import frame_result, prepare_frame, trace_pixels
+    from shadecheck.scenes.loader import load_scene
+    from shadecheck.validation.performance.bench import RecordingCaster, recorded_rays
+
+    scene = load_scene("cornell").with_overrides(width=24, height=18, area_samples=4)
+    wrapped = []
+    frame = prepare_frame(scene, caster_hook=lambda c: wrapped.append(RecordingCaster(c)) or wrapped[-1])
+    assert len(wrapped) == 1 and frame.tracer.caster is wrapped[0]
+    block = trace_pixels(frame, 0, 24 * 18, 1)
+    hooked = frame_result(scene, frame.summary(), block, threads=1, seconds=dict(geometry=0, bvh=0, trace=0), wall=0)
+    plain = render(scene, threads=1)
+    np.testing.assert_array_equal(hooked.image.beauty, plain.image.beauty)
+    batches = wrapped[0].batches
+    assert sum(len(b[1]) for b in batches if b[0] == "intersect") == plain.stats["primary_rays"]
+    assert sum(len(b[1]) for b in batches if b[0] == "occluded") == plain.stats["shadow_rays"] > 0
+    geometry, recorded, stats = recorded_rays(scene)
+    assert len(recorded) == len(batches) and stats["shadow_rays"] == plain.stats["shadow_rays"]
+    assert all(np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2]) for a, b in zip(recorded, batches))

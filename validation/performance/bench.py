@@ -145,14 +145,17 @@ def recorded_rays(scene: Scene) -> tuple[object, list, dict]:
     """
     from shadecheck.raytrace.renderer import frame_result, prepare_frame, trace_pixels
 
-    frame = prepare_frame(scene)
-    rec = RecordingCaster(frame.tracer.caster)
-    frame.tracer.caster = rec
+    recorders: list[RecordingCaster] = []
+
+    def record(caster):  # the renderer's caster hook: every ray of the render goes through it
+        recorders.append(RecordingCaster(caster))
+        return recorders[-1]
+
+    frame = prepare_frame(scene, caster_hook=record)
     block = trace_pixels(frame, 0, scene.camera.width * scene.camera.height, 1)  # 1 thread: one ordered list
-    batches = rec.batches
-    result = frame_result(scene, frame.plan.to_dict(), frame.geometry.triangle_count, frame.samples_per_ray,
-                          [], block, 1, {"geometry": 0, "bvh": 0, "trace": 0}, 0.0)
-    return frame.geometry, batches, result.stats
+    result = frame_result(scene, frame.summary(), block, threads=1, seconds={"geometry": 0, "bvh": 0, "trace": 0},
+                          wall=0.0)
+    return frame.geometry, recorders[0].batches, result.stats
 
 
 def cast_batches(geometry, batches: list, threads: int, build: bool = True, caster=None) -> float:
