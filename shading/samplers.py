@@ -2,7 +2,8 @@
 
 :mod:`shading.lights` has the samplers of point, directional and (sampled) area lights,
 :mod:`shading.area_estimators` the analytic area-light estimator built on them; the renderers
-ask this module for a scene's samplers and never which kind a light is.
+get a scene's samplers from this module (through :func:`shading.setup.render_setup`) and ask a
+sampler only its kind (:mod:`shading.light_sampler`), never which kind of light it is.
 """
 
 from __future__ import annotations
