@@ -107,7 +107,8 @@ float attenuation_factor(float distance, vec3 coefficients, float min_distance)
     vec3 c = coefficients;
     // c1*d and c2*d^2 are skipped when zero, as in numpy (there so that d = inf stays finite)
     float denom = c.x + (c.y > 0.0 ? c.y * d : 0.0) + (c.z > 0.0 ? c.z * d * d : 0.0);
-    return 1.0 / denom;
+    // stop at the smallest normal float32 (numpy's _TINY): c2 = 1e-40 must not give 1/0 = inf
+    return 1.0 / max(denom, 1.17549435e-38);
 }
 
 float viewer_distance(vec3 point, vec3 eye)
@@ -186,6 +187,13 @@ void apply_depth_cue(inout vec3 ambient, inout vec3 diffuse, inout vec3 specular
 vec3 unit_vector(vec3 v, out float d)
 {
     d = length(v);
+    if (!(d > 1e-18 && d < 1e18)) {
+        // x*x under- or overflows float32 out there; numpy's _unit works in float64, so does this
+        dvec3 w = dvec3(v);
+        double dd = sqrt(w.x * w.x + w.y * w.y + w.z * w.z);
+        d = float(dd);
+        return dd > 0.0LF ? vec3(w / dd) : vec3(0.0);
+    }
     // A light exactly at the point has no direction: L = 0 gives N.L = 0, no contribution.
     return d > 0.0 ? v / d : vec3(0.0);
 }

@@ -1,0 +1,68 @@
+"""GLSL conformance per function: each GLSL function that mirrors numpy, run on the GL driver over
+hard inputs, stays within its ulp bound of the numpy function (the table: tests/glsl_conformance.py).
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from shadecheck.raster import gl_context
+from shadecheck.raster.gl import load_shader_sources
+from tests.conftest import skip_optional
+from tests.glsl_conformance import MIRRORS, NOT_MIRRORED, measure
+from tests.glsl_harness import LIGHTING, functions
+
+
+@pytest.fixture(scope="module")
+def gl():
+    ok, detail = gl_context.probe()
+    if not ok:
+        skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+
+
+@pytest.mark.parametrize("mirror", MIRRORS, ids=lambda m: m.glsl)
+def test_the_glsl_function_matches_numpy_within_its_ulp_bound(gl, mirror):
+    worst, failures = measure(mirror)
+    assert not failures, f"{len(failures)} rows outside {mirror.why!r}:\n" + "\n".join(failures[:10])
+
+
+def test_every_glsl_function_has_a_conformance_row_or_a_reason():
+    """Runs without GL: a new GLSL function (say, a Fresnel term mirroring shading/illumination.py)
+    fails here until MIRRORS has its row, or NOT_MIRRORED says why it mirrors nothing."""
+    sources = load_shader_sources()
+    defined = {name for text in sources.values() for name in functions(text)}
+    covered = {m.glsl for m in MIRRORS}
+    header = sources[LIGHTING].split("// ---- scene-wide inputs")[0]
+    mirrored = set(re.findall(r"^//   (\w+)\s+shading/\w+\.py", header, re.MULTILINE))
+    assert mirrored, "the header table of phong_lighting.glsl was not found"
+    assert not mirrored - covered - set(NOT_MIRRORED), f"mirrored in the header but no conformance row: " \
+                                                       f"{sorted(mirrored - covered - set(NOT_MIRRORED))}"
+    assert not defined - covered - set(NOT_MIRRORED), f"GLSL functions with neither a conformance row nor a " \
+                                                      f"reason in NOT_MIRRORED: {sorted(defined - covered - set(NOT_MIRRORED))}"
+    assert not covered - defined, f"rows for functions the shaders no longer define: {sorted(covered - defined)}"
+    assert not set(NOT_MIRRORED) - defined, sorted(set(NOT_MIRRORED) - defined)
+    assert covered.isdisjoint(NOT_MIRRORED), sorted(covered & set(NOT_MIRRORED))
+
+
+PLANTED = [
+    # the drift this test was written for: the clamp of attenuation_factor's denominator removed
+    ("attenuation_factor", "return 1.0 / max(denom, 1.17549435e-38);", "return 1.0 / denom;"),
+    ("hash_u32", "x = x * 0x7FEB352Du;", "x = x * 0x7FEB352Cu;"),
+    ("lattice_2d", "(double(k) + 0.5LF)", "(double(k) + 0.5000001LF)"),
+    ("reflection_cosine", "2.0 * cos_theta * normal", "2.0001 * cos_theta * normal"),
+    ("depth_cue_factor", "f = (far - distance) / (far - near);", "f = (far - distance) / (far - near + 1e-5);"),
+    ("unit_vector", "d = length(v);", "d = length(v) * 1.000001;"),
+]
+
+
+@pytest.mark.parametrize("name, right, wrong", PLANTED, ids=[p[0] for p in PLANTED])
+def test_a_planted_drift_fails_naming_the_function(gl, name, right, wrong):
+    sources = load_shader_sources()
+    assert sources[LIGHTING].count(right) == 1, f"the planted line is no longer in {LIGHTING}: {right}"
+    planted = {**sources, LIGHTING: sources[LIGHTING].replace(right, wrong)}
+    rows = [m for m in MIRRORS if m.glsl == name]
+    failures = [f for m in rows for f in measure(m, planted)[1]]
+    assert failures, f"a wrong {name} passed its conformance rows"
+    assert all(f.startswith(f"{name} ") for f in failures), failures[:3]
