@@ -18,7 +18,7 @@ from shadecheck.raytrace import render
 from shadecheck.scenes.loader import load_scene
 from tests.test_tiles import assert_same_render
 from shadecheck.validation.parallel import executors as dist
-from shadecheck.validation.parallel.distributed import RenderRequest, render_all
+from shadecheck.validation.parallel.render_jobs import RenderRequest, render_all
 from shadecheck.validation.parallel.executors import DaskExecutor, Job, LocalExecutor
 
 distributed = pytest.importorskip("distributed")

@@ -13,7 +13,7 @@ from contextlib import closing
 from dataclasses import asdict, dataclass
 
 from shadecheck.scenes.model import Scene
-from shadecheck.validation.parallel.distributed import RenderRequest, render_all
+from shadecheck.validation.parallel.render_jobs import RenderRequest, render_all
 from shadecheck.validation.suite.store import MODEL_VARIANTS, VARIANTS, ReferenceStore
 
 

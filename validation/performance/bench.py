@@ -17,13 +17,16 @@ import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from typing import Callable
 
 import numpy as np
 
 from shadecheck.scenes.loader import load_scene, loads_scene
 from shadecheck.scenes.model import Scene
+
+from shadecheck.validation.performance.bench_row import Row
+from shadecheck.validation.performance.bench_usage import row_startup, row_validate_compare
 
 REPEATS = 3
 GIB = 1 << 30
@@ -75,22 +78,6 @@ def bench_scene(width: int, height: int, subdivisions: int, spheres: int = 2) ->
         head, _, tail = text.rpartition("[[objects]]\nshape = \"sphere\"")
         text = head + tail[tail.index("[[lights]]"):]
     return loads_scene(text, source="bench.toml")
-
-
-@dataclass
-class Row:
-    """One line of the table: ``value`` in ``unit`` against its target.
-
-    ``met`` is None when the row could not be measured (``detail`` says why).
-    """
-
-    name: str
-    value: float | None
-    unit: str
-    target: str
-    met: bool | None
-    detail: str
-    data: dict = field(default_factory=dict)
 
 
 def median_time(fn: Callable[[], object], repeats: int = REPEATS, warm: bool = True) -> tuple[float, object]:
@@ -388,7 +375,7 @@ def row_resolution(quick: bool, threads: int) -> Row:
               + "; end to end per primary ray (fixed geometry/BVH cost spread over fewer rays): "
               + ", ".join(f"{s}² {end_to_end[s] * 1e9:.0f} ns" for s in sizes))
     return Row(f"time per ray, {sizes[0]}² → {sizes[-1]}²", growth, "x growth",
-               "<= 2 (the triangle row's bound; issue 6 sets none)", growth <= 2, detail,
+               "<= 2 (the triangle row's bound: this row has no target of its own)", growth <= 2, detail,
                {"ns_per_ray": {str(s): per_ray[s] * 1e9 for s in sizes},
                 "end_to_end_ns_per_primary_ray": {str(s): end_to_end[s] * 1e9 for s in sizes}})
 
@@ -559,8 +546,6 @@ def row_workers(quick: bool) -> Row:
 def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progress: bool = True) -> list[Row]:
     """Measure every row (``rows`` names a subset); a row that cannot run says why instead of failing."""
     from tqdm import tqdm
-
-    from shadecheck.validation.performance.bench_usage import row_startup, row_validate_compare
 
     threads = threads or min(2, os.cpu_count() or 1)
     makers = {

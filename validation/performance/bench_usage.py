@@ -13,6 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from shadecheck.validation.performance.bench_row import Row
+
 # A scene the loader rejects at its first field: the exit every typo pays.
 BAD_SCENE = '[camera]\nposition = [0, 0, 1]\nlook_at = [0, 0, 0]\nfov = -3\n'
 
@@ -31,8 +33,6 @@ def _process_seconds(argv: list[str], repeats: int) -> list[float]:
 
 def row_startup(quick: bool):
     """``shadecheck --help`` and a bad-input exit against a bare ``python -c "import numpy"``."""
-    from shadecheck.validation.performance.bench import Row
-
     repeats = 3 if quick else 7
     with tempfile.TemporaryDirectory(prefix="shadecheck-bench-") as folder:
         bad = Path(folder) / "bad.toml"
@@ -65,7 +65,6 @@ def row_validate_compare(quick: bool):
     approximations and their FLIPs computed) and then again with the store that run left (the next run)."""
     from shadecheck.scenes.loader import builtin_names
     from shadecheck.validation.engines import engine_names
-    from shadecheck.validation.performance.bench import Row
     from shadecheck.validation.suite.runner import SuiteOptions, make_tasks, run_suite
 
     engines = [e for e in ("raster", "gl") if e in engine_names()]

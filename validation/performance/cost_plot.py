@@ -6,7 +6,7 @@ from pathlib import Path
 
 from shadecheck.shading.image_io import atomic_write
 
-from shadecheck.validation.performance.cost import EXACT_FLOOR, CostResult
+from shadecheck.validation.performance.cost_result import EXACT_FLOOR, CostResult
 
 
 def plot_cost(result: CostResult, path: Path) -> None:
