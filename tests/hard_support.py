@@ -19,7 +19,8 @@ from shadecheck.shading.camera import PinholeCamera
 from tests.conftest import skip_optional
 
 # Rasterizer engines, the module that must exist for them, and the relative tolerance
-# issue 3 gives them against the ray tracer with shadows off (spp = 1).
+# each must keep against the ray tracer with shadows off (spp = 1): the numpy rasterizer shares the
+# equation and its float32 arithmetic, GL differs by float32 rounding in the driver.
 RASTER_ENGINES = {"raster": ("shadecheck.raster.software", 1e-4), "gl": ("shadecheck.raster.gl", 2e-3)}
 LAYERS = ("ambient", "diffuse", "specular", "beauty")
 

@@ -5,5 +5,6 @@
 ``interop`` (export, external programs as engines) →
 ``groundtruth`` (Mitsuba, closed forms) → ``comparison`` (metrics, tolerances, attribution,
 compare) → ``engines`` and ``progress``. The contract is stated in ``pyproject.toml``
-(import-linter) and checked by ``tests/test_import_layers.py``.
+(import-linter) and checked on the built wheel by ``tests/test_packaging.py``; cycles inside a
+room, which a layer does not see, by ``tests/test_import_cycles.py``.
 """

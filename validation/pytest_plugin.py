@@ -160,8 +160,8 @@ class ShadecheckCompare:
         shading, engine : str, optional
             Default: read from a RenderResult (labels, mode defaults, attribution wording).
         raster : dict, optional
-            Pipeline conventions over the scene's ``[raster]`` table (``interpolation``,
-            ``clamp``, ``viewer``, ``flat``) when the reference is a scene.
+            Pipeline conventions over the scene's ``[raster]`` table (name → value, every
+            convention of ``scenes/conventions.py`` ``CONVENTIONS``) when the reference is a scene.
         **tolerances
             ``fail``, ``failpercent``, ``hardfail``, ``flip``, ``nonnegative`` (over the marker's).
         """
