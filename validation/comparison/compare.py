@@ -59,7 +59,7 @@ class Inputs:
 def as_inputs(x, what: str, encoding: str = "srgb") -> Inputs:
     """Accept a RenderResult, a RenderImage, an image path (EXR, PNG, JPEG, TIFF) or an (H, W, 3) array
     (or Inputs, unchanged). ``encoding`` says how an integer image file's codes map to values."""
-    from shadecheck.shading.image_files import ImageFileError, read_image
+    from shadecheck.validation.comparison.image_files import ImageFileError, read_image
     from shadecheck.shading.result import RenderResult
 
     if isinstance(x, Inputs):

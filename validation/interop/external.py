@@ -60,7 +60,7 @@ class ExternalEngine:
     timeout: float = DEFAULT_TIMEOUT
 
     def __call__(self, scene: Scene, *, shading=None, local_only=False, threads=None, progress=None) -> RenderResult:
-        from shadecheck.shading.image_files import ImageFileError, read_image
+        from shadecheck.validation.comparison.image_files import ImageFileError, read_image
         from shadecheck.validation.interop.export import export
 
         mode = shading or "phong"
