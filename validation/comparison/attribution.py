@@ -35,31 +35,6 @@ SHADOW_FRACTION = 1e-3
 SHADOW_ABSOLUTE = 1e-4
 
 
-def pixel_center_hits(scene) -> tuple[np.ndarray, np.ndarray]:
-    """The object and the hit distance seen through each pixel centre (one Embree ray per pixel).
-
-    Returns
-    -------
-    object_ids : (H, W) int32, index into ``scene.objects``; −1 where the ray misses
-    depth : (H, W) float32, hit distance; ``inf`` where it misses
-    """
-    from shadecheck.raytrace.caster import RayCaster
-    from shadecheck.scenes.geometry import build_geometry
-    from shadecheck.shading.camera import PinholeCamera
-
-    geometry = build_geometry(scene)
-    camera = PinholeCamera.from_scene(scene.camera)
-    h, w = scene.camera.height, scene.camera.width
-    i, j = np.divmod(np.arange(h * w, dtype=np.int64), w)
-    dirs = camera.directions(j + 0.5, i + 0.5)
-    origins = np.broadcast_to(camera.position.astype(np.float32), dirs.shape)
-    hits = RayCaster(geometry).intersect(origins, dirs)
-    hit = hits.face >= 0
-    ids = np.where(hit, geometry.face_object[np.maximum(hits.face, 0)], -1).astype(np.int32)
-    depth = np.where(hit, hits.t, np.inf).astype(np.float32)
-    return ids.reshape(h, w), depth.reshape(h, w)
-
-
 def _neighbours_differ(a: np.ndarray, differ) -> np.ndarray:
     """True where ``differ(a[p], a[q])`` for any of the 8 neighbours q of p."""
     h, w = a.shape
@@ -80,8 +55,9 @@ def edge_mask(reference_alpha: np.ndarray, test_alpha: np.ndarray | None = None,
     ----------
     reference_alpha : (H, W) float32, reference coverage
     test_alpha : (H, W) float32, optional
-    object_ids, depth : (H, W), optional, from :func:`pixel_center_hits`; without them only
-        coverage edges (alpha differing between neighbours) are found.
+    object_ids, depth : (H, W), optional
+        What each pixel centre sees (:func:`raytrace.pixel_hits.pixel_center_hits`); without them
+        only coverage edges (alpha differing between neighbours) are found.
 
     Returns
     -------

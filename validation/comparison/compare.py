@@ -27,7 +27,6 @@ from shadecheck.validation.comparison.attribution import (
     Attribution,
     attribute,
     edge_mask,
-    pixel_center_hits,
     region_masks,
     shadow_mask,
     term_error_maps,
@@ -310,7 +309,7 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         approximation is measured against): names the shadowed region for the attribution and
         gives the :class:`ShadowEffect` of the shadows the test leaves out.
     object_ids, depth : (H, W), optional
-        From :func:`validation.comparison.attribution.pixel_center_hits` (computed from ``scene`` if absent).
+        From :func:`raytrace.pixel_hits.pixel_center_hits` (computed from ``scene`` if absent).
     reference_has_shadows : bool, optional
         Default: read from the reference's metadata (its settings' ``shadows``).
     exempt : (H, W) bool, optional
@@ -401,6 +400,8 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
 
     h, w = r.image.shape
     if object_ids is None and scene is not None and (scene.camera.height, scene.camera.width) == (h, w):
+        from shadecheck.raytrace.pixel_hits import pixel_center_hits  # Embree only when no hits were given
+
         object_ids, depth = pixel_center_hits(scene)
     ref_alpha = r.alpha if r.alpha is not None else (test_alpha_in if test_alpha_in is not None
                                                      else np.ones((h, w), np.float32))

@@ -170,7 +170,7 @@ class SuiteCache:
     def pixel_hits(self, task: Task, scene):
         key = (task.scene, task.overrides)
         if key not in self.hits:
-            from shadecheck.validation.comparison.attribution import pixel_center_hits
+            from shadecheck.raytrace.pixel_hits import pixel_center_hits
 
             self.hits[key] = pixel_center_hits(scene)
         return self.hits[key]
