@@ -44,7 +44,8 @@ class Mirror:
     rows : list of tuples, the in/inout arguments of each case, in GLSL order
     ulp : float, or callable(row) -> float: the bound (0 = bit-exact)
     why : str, where the bound comes from
-    scale : callable(row) -> float, optional: results are judged in ulps of max(|result|, scale)
+    scale : callable(row) -> float or tuple (one per result), optional: results are judged in ulps of
+        max(|result|, scale), the size of the terms a cancelling sum was made of
     uniforms : dict, the ``u_*`` uniforms the function reads
     """
 
@@ -227,8 +228,8 @@ MIRRORS = [
     Mirror("direct_terms", np_direct_terms,
            [(n, v, l, v3(1, 0.5, 3e38), v3(0.8, 0.1, 1e-30), v3(0.5, 1, 0), F32(e), spec, blinn)
             for n, v, l in GEOMETRY[:14] for e in EXPONENTS for spec in (True, False) for blinn in (False, True)],
-           pow_ulp(16), "N·L and the highlight cosine as above; the lobe is GLSL pow (see pow_ulp)",
-           scale=lambda row: 1.0),
+           pow_ulp(16), "N·L and the highlight cosine as above, in ulps of I·kd and I·ks; the lobe is GLSL pow "
+           "(see pow_ulp)", scale=lambda row: (np.abs(np.float64(1) * row[3] * row[4]), np.abs(np.float64(1) * row[3] * row[5]))),
     Mirror("depth_cue_factor", np_depth_cue,
            [(d, 1, 4.0, 24.0, 1.0) for d in (0.0, 4.0, 10.0, 24.0, 1e30, INF)]
            + [(d, m, 0.0, 1.0, rho) for m in (2, 3) for d in (0.0, 0.5, 10.0, 1e30, INF) for rho in (0.0, 0.05, 1.0)
@@ -296,13 +297,15 @@ def flush_row(row):
     return tuple(one(v) for v in row)
 
 
-def _ulps(mirror: Mirror, row, g: np.ndarray, w) -> np.ndarray:
+def _ulps(mirror: Mirror, row, k: int, g: np.ndarray, w) -> np.ndarray:
     w = flush(np.asarray(w).astype(g.dtype).reshape(g.shape))
     if g.dtype.kind != "f":
         return np.where(g == w, 0.0, np.inf)
     ulps = ulp_distance(g, w)
     if mirror.scale is not None:
-        spacing = np.spacing(np.maximum(np.abs(w), g.dtype.type(mirror.scale(row))))
+        scale = mirror.scale(row)
+        scale = np.asarray(scale[k] if isinstance(scale, tuple) else scale, g.dtype)
+        spacing = np.spacing(np.maximum(np.abs(w), scale))
         finite = np.isfinite(g) & np.isfinite(w)
         with np.errstate(invalid="ignore", over="ignore"):
             ulps = np.where(finite, np.minimum(ulps, np.abs(g.astype(np.float64) - w) / spacing), ulps)
@@ -322,7 +325,7 @@ def measure(mirror: Mirror, sources: dict[str, str] | None = None) -> tuple[floa
         bound = mirror.ulp(row) if callable(mirror.ulp) else mirror.ulp
         for k, g in enumerate(got):
             g = flush(g[r])
-            ulps = np.minimum(*(_ulps(mirror, row, g, want[k]) for want in wants))
+            ulps = np.minimum(*(_ulps(mirror, row, k, g, want[k]) for want in wants))
             worst = max(worst, float(ulps.max()))
             w = np.asarray(wants[0][k])
             if ulps.max() > bound:
