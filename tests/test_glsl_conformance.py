@@ -66,3 +66,40 @@ def test_a_planted_drift_fails_naming_the_function(gl, name, right, wrong):
     failures = [f for m in rows for f in measure(m, planted)[1]]
     assert failures, f"a wrong {name} passed its conformance rows"
     assert all(f.startswith(f"{name} ") for f in failures), failures[:3]
+
+
+TINY_C2 = """
+[camera]
+position = [0.0, 1.0, 3.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 40.0
+width = 16
+height = 12
+[materials.m]
+kd = 0.5
+[[objects]]
+shape = "plane"
+size = [4.0, 4.0]
+material = "m"
+[[lights]]
+type = "point"
+position = [0.0, 0.5, 0.0]
+intensity = 1.0
+attenuation = [0.0, 0.0, 1e-40]
+shadows = false
+"""
+
+
+def test_a_light_with_c2_1e_40_renders_finite_and_as_numpy(gl, scene_from_toml):
+    """The drift the table found, end to end: c2·d² is subnormal or 0 (flushed), 1/denominator
+    overflows; numpy stops at the smallest normal float, and so must GL (it gave inf)."""
+    import numpy as np
+
+    from shadecheck.validation.engines import render_with
+
+    scene = scene_from_toml(TINY_C2)
+    gl_image = render_with("gl", scene, shading="phong").image.beauty
+    numpy_image = render_with("raster", scene, shading="phong").image.beauty
+    assert np.isfinite(gl_image).all() and np.isfinite(numpy_image).all()
+    assert gl_image.max() > 1e30  # the clamp's 8.5e37 times kd·N·L: finite, and as numpy gives it
+    np.testing.assert_allclose(gl_image, numpy_image, rtol=2e-3)
