@@ -227,7 +227,7 @@ def evaluate(name: str, rows: list[tuple], uniforms: dict | None = None,
     lighting = expand_includes(sources[LIGHTING], sources)
     layout = Layout(functions(lighting)[name], structs(lighting))
     gl = get_context()
-    with gl.lock:
+    with gl.lock, gl.ctx:  # made current: another engine (the fixed-function one) may have its own context current
         ctx = gl.ctx
         program = ctx.compute_shader(layout.kernel(lighting))
         inputs = ctx.buffer(encode(layout, rows).tobytes())
