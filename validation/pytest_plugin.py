@@ -168,8 +168,9 @@ class ShadecheckCompare:
         shading, engine : str, optional
             Default: read from a RenderResult (labels, mode defaults, attribution wording).
         raster : dict, optional
-            Pipeline conventions over the scene's ``[raster]`` table (``interpolation``,
-            ``clamp``, ``viewer``, ``flat`` …) when the reference is a scene; they override the profile's.
+            Pipeline conventions over the scene's ``[raster]`` table (name → value, every
+            convention of ``scenes/conventions.py`` ``CONVENTIONS``) when the reference is a scene; they
+            override the profile's.
         profile : str, optional
             A pipeline profile (``shadecheck profiles``) replacing the scene's ``[raster]`` conventions
             when the reference is a scene (default: the marker's ``profile``, else the scene's own).
