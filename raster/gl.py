@@ -378,7 +378,8 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
     t_compile = time.perf_counter()
     planned = {lp.index for lp in plan.lights if lp.contributes}
     samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
-                              include=planned, fixed_area_samples=scene.raster.area_sampling == "fixed")
+                              include=planned, fixed_area_samples=scene.raster.area_sampling == "fixed",
+                              falloff=scene.raster.falloff)
     lights = pack_lights(samplers)
     storage = [np.ascontiguousarray(lights["point"][0]), np.ascontiguousarray(lights["directional"][0]),
                np.ascontiguousarray(lights["area"][0]), pack_materials(geometry, scene.raster.highlight), pack_faces(geometry)]

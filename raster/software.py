@@ -91,12 +91,13 @@ class Frame:
         plan = make_plan(scene, geometry, "raster", shadows_supported=False, highlight=scene.raster.highlight)
         planned = {lp.index for lp in plan.lights if lp.contributes}
         samplers = light_samplers(scene.lights, scene.render.seed, MIN_DISTANCE_FRACTION * geometry.extent,
-                                  include=planned, fixed_area_samples=scene.raster.area_sampling == "fixed")
+                                  include=planned, fixed_area_samples=scene.raster.area_sampling == "fixed",
+                                  falloff=scene.raster.falloff)
         camera = PinholeCamera.from_scene(scene.camera)
         world = geometry.vertices.astype(np.float64)
         corners = np.ascontiguousarray(geometry.faces.T, dtype=np.int64)
         cam_vertices = np.ascontiguousarray(camera.to_camera_space(world).T)  # (3, V)
-        shader = Shader(scene, geometry, plan, samplers, camera.position)
+        shader = Shader(scene, geometry, plan, samplers, camera.position, camera.forward)
         layers = ("ambient", "diffuse", "specular") + (("depth_cue",) if plan.depth_cue else ())
         return cls(scene, geometry, plan, camera, samplers, shader, layers, world,
                    corners, np.take(cam_vertices, corners, axis=1))

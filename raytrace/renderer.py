@@ -25,7 +25,7 @@ from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.samplers import light_samplers
-from shadecheck.shading.shade import Shader, SurfacePoints
+from shadecheck.shading.shade import Shader, SurfacePoints, equation_conventions
 from shadecheck.shading.settings import render_settings as base_settings
 
 from shadecheck.raytrace.caster import RayCaster
@@ -173,13 +173,14 @@ class _Tracer:
         self.samplers = light_samplers(scene.lights, scene.render.seed,
                                        MIN_DISTANCE_FRACTION * geometry.extent, include=planned,
                                        area_estimator=scene.render.area_estimator,
-                                       fixed_area_samples=mode is not None and scene.raster.area_sampling == "fixed")
+                                       fixed_area_samples=mode is not None and scene.raster.area_sampling == "fixed",
+                                       falloff=scene.raster.falloff)
         shadowed = {lp.index for lp in plan.lights if lp.shadow_rays}
         for sampler in self.samplers:
             if getattr(sampler, "analytic", False):  # it samples only for shadows or highlights
                 sampler.samples_per_point = sampler.samples_needed(sampler.index in shadowed, plan.specular)
         self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
-        self.shader = Shader(scene, geometry, plan, self.samplers, self.camera.position)
+        self.shader = Shader(scene, geometry, plan, self.samplers, self.camera.position, self.camera.forward)
         self.layers = layer_names(plan)
         self.model = None
         if mode is not None:
@@ -437,4 +438,7 @@ def render_settings(scene: Scene, local_only: bool = False, shading: str | None 
     settings = {"renderer_version": RENDERER_VERSION, **base_settings(scene, local_only)}
     if shading is not None and not (shading == "phong" and scene.raster.is_default):
         settings["model"] = {"shading": shading, **scene.raster.to_dict()}
+    elif shading is None and equation_conventions(scene.raster):
+        # The physical reference computes the pipeline's own equation (shading.shade.EQUATION_CONVENTIONS).
+        settings["equation"] = equation_conventions(scene.raster)
     return settings

@@ -30,6 +30,7 @@ from shadecheck.scenes.model import (
     RenderSettings,
     Scene,
     SceneObject,
+    falloff_problem,
 )
 
 LIBRARY = Path(__file__).parent / "library"
@@ -297,13 +298,15 @@ def _light(r: _Reader, doc: Any, f: str):
         return r.choice(t.get("attenuation_distance", "light"), f"{f}.attenuation_distance", ATTENUATION_DISTANCES)
 
     if kind == "point":
-        t = r.table(doc, f, {"type", "position", "intensity", "attenuation", "shadows", "attenuation_distance"})
+        t = r.table(doc, f, {"type", "position", "intensity", "attenuation", "shadows", "attenuation_distance",
+                             "range"})
         return PointLight(
             position=r.vector(need(t, "position", "3 numbers"), f"{f}.position", 3),
             intensity=r.vector(t.get("intensity", 1.0), f"{f}.intensity", 3, minimum=0.0, scalar_ok=True),
             attenuation=r.attenuation(t.get("attenuation", "none"), f"{f}.attenuation"),
             shadows=r.boolean(t.get("shadows", True), f"{f}.shadows"),
             attenuation_distance=distance(t),
+            range=r.number(t["range"], f"{f}.range", positive=True) if "range" in t else None,
         )
     if kind == "directional":
         t = r.table(doc, f, {"type", "direction", "intensity", "shadows", "attenuation", "attenuation_distance"})
@@ -428,10 +431,15 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     description = top.get("description", "")
     if not isinstance(description, str):
         raise r.fail("description", f"expected a string, got {_fmt(description)}")
+    render, depth_cue = _render(r, top.get("render", {})), _depth_cue(r, top.get("depth_cue"))
+    raster = _raster(r, top.get("raster", {}))
+    problem = falloff_problem(lights, raster.falloff)
+    if problem is not None:
+        raise r.fail(*problem)
     return Scene(
         name=scene_name, camera=camera, ambient=ambient, materials=materials, objects=objects,
-        lights=lights, render=_render(r, top.get("render", {})), depth_cue=_depth_cue(r, top.get("depth_cue")),
-        raster=_raster(r, top.get("raster", {})), validation=validation, approximation_budget=budget,
+        lights=lights, render=render, depth_cue=depth_cue,
+        raster=raster, validation=validation, approximation_budget=budget,
         path=None, source_hash=source_hash, description=description,
     )
 

@@ -72,7 +72,9 @@ class PointLight:
     """Isotropic point light; ``attenuation`` holds (c0, c1, c2) of 1/(c0 + c1·d + c2·d²).
 
     ``attenuation_distance``: d is the distance to the light (``"light"``) or, the lecture's
-    atmospheric heuristic, to the viewer (``"viewer"``).
+    atmospheric heuristic, to the viewer (``"viewer"``). ``range`` (None: unlimited) windows the
+    falloff by saturate(1 − (d/range)⁴)² of the light distance, whatever the ``falloff``
+    convention (glTF KHR_lights_punctual's ``range``, three.js's ``distance``).
     """
 
     position: Vec3
@@ -81,6 +83,7 @@ class PointLight:
     shadows: bool = True
     attenuation_distance: str = "light"
     type: str = field(default="point", init=False)
+    range: float | None = None
 
 
 @dataclass(frozen=True)
@@ -260,5 +263,27 @@ class Scene:
                 light = replace(light, samples=area_samples)
             lights.append(light)
         conventions = replace(self.raster, **{k: v for k, v in dict(raster or {}).items() if v is not None})
+        problem = falloff_problem(tuple(lights), conventions.falloff)
+        if problem is not None:  # e.g. --falloff inverse-power on a scene with 1/(1 + d²)
+            from shadecheck.scenes.errors import SceneError
+
+            raise SceneError(self.path or self.name, *problem)
         return replace(self, camera=camera, render=render, lights=tuple(lights), raster=conventions,
                        turntable=self.turntable if turntable is None else float(turntable))
+
+
+def falloff_problem(lights: tuple, falloff: str) -> tuple[str, str] | None:
+    """(field, message) of the first light the ``falloff`` convention cannot express, or None.
+
+    ``inverse-power`` is 1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k (three.js's
+    decay k): an attenuation with two or more non-zero terms has no such form.
+    """
+    if falloff != "inverse-power":
+        return None
+    for i, light in enumerate(lights):
+        terms = sum(1 for c in getattr(light, "attenuation", (1.0, 0.0, 0.0)) if c != 0)
+        if terms > 1:
+            return (f"lights[{i}].attenuation",
+                    "expected one non-zero term (c0, c1·d or c2·d²) under [raster] falloff = 'inverse-power' "
+                    f"(1/(c_k·max(d^k, 0.01))), got {list(light.attenuation)}")
+    return None

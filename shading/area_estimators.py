@@ -37,10 +37,11 @@ ESTIMATORS = ("sampled", "analytic")
 VISIBILITY_BATCH = 1 << 15
 
 
-def analytic_supported(light: AreaLight) -> bool:
-    """Whether Lambert's formula is exact for ``light``: attenuation 1/(c2·d²) of the light distance, c2 > 0."""
+def analytic_supported(light: AreaLight, falloff: str = "polynomial") -> bool:
+    """Whether Lambert's formula is exact for ``light``: attenuation 1/(c2·d²) of the light distance, c2 > 0
+    (not under ``falloff = "inverse-power"``, whose floor max(d², 0.01) has no closed form)."""
     c0, c1, c2 = light.attenuation
-    return c0 == 0 and c1 == 0 and c2 > 0 and light.attenuation_distance == "light"
+    return c0 == 0 and c1 == 0 and c2 > 0 and light.attenuation_distance == "light" and falloff == "polynomial"
 
 
 class AnalyticAreaLight(AreaLightSampler):

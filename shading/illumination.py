@@ -16,6 +16,8 @@ so they shade a whole batch of points against a whole batch of light samples at 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 # A light closer than this fraction of the scene's extent is treated as at this distance:
@@ -79,6 +81,7 @@ def direct_terms(
     shininess: np.ndarray,
     specular: bool = True,
     blinn: bool | np.ndarray = False,
+    form: "HighlightForm | None" = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Diffuse and specular reflection of one light sample per (point, sample) pair.
 
@@ -98,6 +101,9 @@ def direct_terms(
     blinn : bool or (M, 1) bool
         The highlight model: False Phong ks·max(0, R·V)^n everywhere, True Blinn-Phong
         ks·max(0, N·H)^n everywhere, an array per point (only the models used are computed).
+    form : HighlightForm, optional
+        The pipeline's weighting of the highlight (N·L factor, normalization, Fresnel in place of
+        ks); None or plain: ks·lobe, the textbook term.
 
     Returns
     -------
@@ -117,6 +123,10 @@ def direct_terms(
         half = half_vector_cosine(normal, to_viewer, to_light)
         cosine = half if cosine is None else np.where(blinn, half, cosine)
     lobe = np.power(cosine, shininess, dtype=np.float32)  # 0**0 = 1 by convention
+    if form is not None and not form.is_plain:
+        lobe = highlight_weight(lobe, shininess, cos_theta, form)
+        if form.fresnel != "none":
+            ks = fresnel_reflectance(ks, view_half_cosine(to_viewer, to_light), form.fresnel)
     spec = np.where(lit[..., None], incident * ks * lobe[..., None], np.float32(0))
     return diffuse.astype(np.float32), spec.astype(np.float32)
 
@@ -172,3 +182,172 @@ def apply_depth_cue(ambient: np.ndarray, diffuse: np.ndarray, specular: np.ndarr
     cue = (np.float32(1) - f) * np.asarray(color, np.float32)
     return ((ambient * f).astype(np.float32), (diffuse * f).astype(np.float32),
             (specular * f).astype(np.float32), cue.astype(np.float32))
+
+
+# ---- the conventions of real pipelines (scenes/conventions.py): each term as they compute it ----------
+
+RECIPROCAL_PI = np.float32(1.0 / np.pi)  # three.js's RECIPROCAL_PI, rounded once to float32
+# three.js's floor of d^decay in getDistanceAttenuation: 1/max(d^k, 0.01) stays ≤ 100 at the light.
+INVERSE_POWER_FLOOR = np.float32(0.01)
+
+
+@dataclass(frozen=True)
+class HighlightForm:
+    """How the highlight is weighted beyond ks·lobe (``[raster]`` specular_cosine, specular_normalization, fresnel).
+
+    Attributes
+    ----------
+    cosine : bool
+        × max(0, N·L): the BRDF lit by the irradiance (``specular_cosine = "n-dot-l"``).
+    normalized : bool
+        × (n + 2)/(8π), computed as three.js's G·D = 0.25 · (0.5·n + 1)/π.
+    fresnel : {"none", "schlick", "schlick-sg"}
+        ks replaced by F(V·H) with F0 = ks, F90 = 1.
+    """
+
+    cosine: bool = False
+    normalized: bool = False
+    fresnel: str = "none"
+
+    @property
+    def is_plain(self) -> bool:
+        """True for the textbook ks·lobe (nothing to do beyond it)."""
+        return not (self.cosine or self.normalized) and self.fresnel == "none"
+
+
+def diffuse_reflectance(kd: np.ndarray, over_pi: bool) -> np.ndarray:
+    """The diffuse coefficient the equation multiplies by cos θ·I: kd, or kd/π (``diffuse = "kd-over-pi"``).
+
+    kd/π is kd × RECIPROCAL_PI, three.js's BRDF_Lambert. (..., 3) float32 to (..., 3) float32.
+    """
+    kd = np.asarray(kd, np.float32)
+    return (kd * RECIPROCAL_PI).astype(np.float32) if over_pi else kd
+
+
+def ambient_reflectance(ka: np.ndarray, kd: np.ndarray, from_kd: bool) -> np.ndarray:
+    """What Ia multiplies: ka, or kd/π (``ambient = "kd-over-pi"``, three.js's AmbientLight × BRDF_Lambert)."""
+    return diffuse_reflectance(kd, True) if from_kd else np.asarray(ka, np.float32)
+
+
+def specular_normalization(shininess: np.ndarray) -> np.ndarray:
+    """Normalized Blinn-Phong's (n + 2)/(8π), as three.js computes it: 0.25 · (0.5·n + 1) · (1/π).
+
+    (...,) float32 exponents to (...,) float32 factors (G_BlinnPhong_Implicit · D_BlinnPhong without the lobe).
+    """
+    n = np.asarray(shininess, np.float32)
+    return (np.float32(0.25) * (RECIPROCAL_PI * (n * np.float32(0.5) + np.float32(1)))).astype(np.float32)
+
+
+def view_half_cosine(to_viewer: np.ndarray, to_light: np.ndarray) -> np.ndarray:
+    """Fresnel's v = max(0, V·H) with H = normalize(L + V): (..., 3) to (...,) float32 in [0, 1].
+
+    Where L = −V exactly, H has no direction and v is taken as 0 (F = F90: no such light reaches V anyway).
+    """
+    half = to_light + to_viewer
+    length = np.sqrt(np.einsum("...i,...i->...", half, half))
+    dot = np.einsum("...i,...i->...", to_viewer, half)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.where(length > 0, dot / length, np.float32(0))
+    return np.clip(cos, 0, 1).astype(np.float32)
+
+
+def fresnel_reflectance(ks: np.ndarray, cos_vh: np.ndarray, form: str) -> np.ndarray:
+    """Schlick's F(v) = F0·(1 − s) + F90·s with F0 = ks, F90 = 1 (three.js's F_Schlick order of operations).
+
+    ``schlick``: s = (1 − v)^5; ``schlick-sg``: three.js's spherical-Gaussian s = exp2((−5.55473·v − 6.98316)·v).
+
+    Parameters
+    ----------
+    ks : (..., 1, 3) or (..., 3) float32
+    cos_vh : (..., K) float32, :func:`view_half_cosine`
+
+    Returns
+    -------
+    (..., K, 3) float32
+    """
+    v = np.asarray(cos_vh, np.float32)
+    if form == "schlick":
+        one_minus = np.float32(1) - v
+        s = (one_minus * one_minus) * (one_minus * one_minus) * one_minus
+    elif form == "schlick-sg":
+        s = np.exp2((np.float32(-5.55473) * v - np.float32(6.98316)) * v)
+    else:
+        raise ValueError(f"fresnel: expected 'schlick' or 'schlick-sg', got {form!r}")
+    s = s.astype(np.float32)[..., None]
+    return (ks * (np.float32(1) - s) + s).astype(np.float32)
+
+
+def highlight_weight(lobe: np.ndarray, shininess: np.ndarray, cos_theta: np.ndarray, form: HighlightForm) -> np.ndarray:
+    """The lobe (M, K) float32 times the normalization and the N·L factor that ``form`` asks for."""
+    if form.normalized:
+        lobe = lobe * specular_normalization(shininess)
+    if form.cosine:
+        lobe = lobe * np.maximum(cos_theta, np.float32(0))
+    return lobe.astype(np.float32)
+
+
+def inverse_power_factor(distance: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+    """three.js's getDistanceAttenuation without the window: 1/(c_k·max(d^k, 0.01)) (``falloff = "inverse-power"``).
+
+    Parameters
+    ----------
+    distance : (...,) float32
+        Distance to the light (or to the viewer); 0 is allowed (the floor keeps f ≤ 100/c_k),
+        ``inf`` gives 0 for k > 0 and 1/c0 for k = 0.
+    coefficients : (..., 3) float32
+        (c0, c1, c2) with exactly one non-zero term c_k (the loader refuses others): the decay k is its index.
+    """
+    d = np.asarray(distance, np.float32)
+    c = np.asarray(coefficients, np.float32)
+    # d^k for k = 0, 1, 2 as products (pow(d, 2.0) is d·d in every IEEE library, so is this).
+    power = np.where(c[..., 2] > 0, d * d, np.where(c[..., 1] > 0, d, np.float32(1)))
+    ck = c[..., 0] + c[..., 1] + c[..., 2]  # the one non-zero term
+    with np.errstate(over="ignore"):
+        return (np.float32(1) / (ck * np.maximum(power, INVERSE_POWER_FLOOR))).astype(np.float32)
+
+
+def range_window(distance: np.ndarray, light_range: np.ndarray) -> np.ndarray:
+    """three.js's (and glTF KHR_lights_punctual's) cut-off: saturate(1 − (d/range)^4)^2, 1 where range is 0 (none).
+
+    (...,) float32 distances to the light and ranges, broadcast; returns (...,) float32 in [0, 1].
+    """
+    d = np.asarray(distance, np.float32)
+    r = np.asarray(light_range, np.float32)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = d / np.where(r > 0, r, np.float32(1))
+        x2 = x * x
+        w = np.clip(np.float32(1) - x2 * x2, 0, 1)
+    return np.where(r > 0, w * w, np.float32(1)).astype(np.float32)
+
+
+def light_falloff(distance: np.ndarray, coefficients: np.ndarray, min_distance: float,
+                  inverse_power: bool = False) -> np.ndarray:
+    """The distance falloff of the ``falloff`` convention: :func:`attenuation_factor` or :func:`inverse_power_factor`.
+
+    ``min_distance`` is the polynomial's clamp; the inverse power has three.js's own floor instead.
+    """
+    if inverse_power:
+        return inverse_power_factor(distance, coefficients)
+    return attenuation_factor(distance, coefficients, min_distance)
+
+
+def smoothstep(edge0: float, edge1: float, x: np.ndarray) -> np.ndarray:
+    """GLSL's smoothstep: t = clamp((x − e0)/(e1 − e0), 0, 1), t²·(3 − 2t); (...,) float32."""
+    t = np.clip((np.asarray(x, np.float32) - np.float32(edge0)) / np.float32(edge1 - edge0), 0, 1)
+    return (t * t * (np.float32(3) - np.float32(2) * t)).astype(np.float32)
+
+
+def smoothstep_depth_cue_factor(distance: np.ndarray, near: float, far: float) -> np.ndarray:
+    """three.js's Fog as a depth-cue weight: f = 1 − smoothstep(near, far, d) (``depth_cue_curve = "smoothstep"``)."""
+    return (np.float32(1) - smoothstep(near, far, distance)).astype(np.float32)
+
+
+def view_depth(points: np.ndarray, eye: np.ndarray, forward: np.ndarray) -> np.ndarray:
+    """−z_view = (P − eye)·forward: (M, 3) float64 points to (M,) float32 depths (``depth_cue_distance = "view-depth"``).
+
+    Summed x, y, z left to right in float64, as :func:`viewer_distance`.
+    """
+    p = np.asarray(points, np.float64)
+    e = np.asarray(eye, np.float64)
+    f = np.asarray(forward, np.float64)
+    return ((p[:, 0] - e[0]) * f[0] + (p[:, 1] - e[1]) * f[1] + (p[:, 2] - e[2]) * f[2]).astype(np.float32)

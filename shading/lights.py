@@ -9,6 +9,10 @@ light contributes ``samples`` stratified points with intensity L_e·A·cos θ_li
 A light with ``attenuation_distance = "viewer"`` is attenuated by f_att of the distance from
 the point to the viewer (``eye_distance``) instead of its own distance; samplers with such a
 light have ``viewer_attenuated`` set, so the shader computes that distance only when needed.
+
+The ``falloff`` convention picks f_att: 1/(c0 + c1·d + c2·d²) (``polynomial``) or three.js's
+1/(c_k·max(d^k, 0.01)) (``inverse-power``); a point light's ``range`` windows either by the
+light distance (:func:`shading.illumination.range_window`).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import numpy as np
 
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight
 
-from shadecheck.shading.illumination import attenuation_factor
+from shadecheck.shading.illumination import light_falloff, range_window
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, stratified_2d
 
 
@@ -54,8 +58,11 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class PointLights:
     """All point lights of a scene as one batch of delta samples."""
 
-    def __init__(self, lights: list[tuple[int, PointLight]], min_distance: float):
+    def __init__(self, lights: list[tuple[int, PointLight]], min_distance: float, inverse_power: bool = False):
         self.index = np.array([i for i, _ in lights])
+        self.inverse_power = inverse_power
+        self.range = np.array([l.range or 0.0 for _, l in lights], np.float32)  # 0: no range
+        self.windowed = bool((self.range > 0).any())
         self.position = np.array([l.position for _, l in lights], np.float64)  # (P, 3)
         self.intensity = np.array([l.intensity for _, l in lights], np.float32)
         self.coefficients = np.array([l.attenuation for _, l in lights], np.float32)
@@ -70,7 +77,9 @@ class PointLights:
         to_light, dist = _unit(self.position[None] - points.astype(np.float64)[:, None])
         dist = dist.astype(np.float32)
         att_distance = np.where(self.viewer[None], eye_distance[:, None], dist) if self.viewer_attenuated else dist
-        att = attenuation_factor(att_distance, self.coefficients[None], self.min_distance)
+        att = light_falloff(att_distance, self.coefficients[None], self.min_distance, self.inverse_power)
+        if self.windowed:
+            att = att * range_window(dist, self.range[None])
         return LightSamples(to_light.astype(np.float32), dist, att[..., None] * self.intensity[None],
                             self.index, self.shadows)
 
@@ -78,8 +87,10 @@ class PointLights:
 class DirectionalLights:
     """All directional lights as one batch; L = −direction, no attenuation."""
 
-    def __init__(self, lights: list[tuple[int, DirectionalLight]], min_distance: float = 0.0):
+    def __init__(self, lights: list[tuple[int, DirectionalLight]], min_distance: float = 0.0,
+                 inverse_power: bool = False):
         self.index = np.array([i for i, _ in lights])
+        self.inverse_power = inverse_power
         self.to_light = -np.array([l.direction for _, l in lights], np.float32)  # (D, 3)
         self.intensity = np.array([l.intensity for _, l in lights], np.float32)
         self.shadows = np.array([l.shadows for _, l in lights], bool)
@@ -94,7 +105,7 @@ class DirectionalLights:
         m, k = len(points), len(self.index)
         intensity = np.broadcast_to(self.intensity, (m, k, 3))
         if self.viewer_attenuated:
-            att = attenuation_factor(eye_distance[:, None], self.coefficients[None], self.min_distance)
+            att = light_falloff(eye_distance[:, None], self.coefficients[None], self.min_distance, self.inverse_power)
             intensity = np.where(self.viewer[None, :, None], att[..., None] * self.intensity[None],
                                  intensity).astype(np.float32)
         return LightSamples(
@@ -127,8 +138,10 @@ def fixed_area_samples(light: AreaLight) -> tuple[np.ndarray, np.ndarray, np.nda
 class AreaLightSampler:
     """A one-sided parallelogram light sampled at ``samples`` stratified points per shaded point."""
 
-    def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float, fixed: bool = False):
+    def __init__(self, index: int, light: AreaLight, seed: int, min_distance: float, fixed: bool = False,
+                 inverse_power: bool = False):
         self.light = light
+        self.inverse_power = inverse_power
         self.fixed = fixed  # the unshifted lattice for every point: the light as fixed point lights
         self.index = index
         self.corner = np.asarray(light.corner, np.float64)
@@ -158,8 +171,8 @@ class AreaLightSampler:
         weight = (self.area / self.light.samples) * cos_light  # (M, K)
         dist = dist.astype(np.float32)
         # Viewer distance: the same for every sample of a point (its (M, 1) column broadcasts).
-        att = attenuation_factor(eye_distance[:, None] if self.viewer_attenuated else dist, self.coefficients,
-                                 self.min_distance)
+        att = light_falloff(eye_distance[:, None] if self.viewer_attenuated else dist, self.coefficients,
+                            self.min_distance, self.inverse_power)
         intensity = (weight * att)[..., None].astype(np.float32) * self.radiance
         k = self.light.samples
         return LightSamples(to_light.astype(np.float32), dist, intensity.astype(np.float32),

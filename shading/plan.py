@@ -74,19 +74,23 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
         contributes = max(emission) > 0 and (any_kd or any_ks)
         shadow_rays = contributes and light.shadows and shadows_supported
         samples = (light.samples if isinstance(light, AreaLight) else 1) if contributes else 0
-        if (isinstance(light, AreaLight) and area_estimator == "analytic" and analytic_supported(light)
-                and not shadow_rays and not any_ks):
+        if (isinstance(light, AreaLight) and area_estimator == "analytic"
+                and analytic_supported(light, scene.raster.falloff)
+                and not shadow_rays and not (any_ks and scene.raster.specular != "none")):
             samples = 0  # the diffuse term is Lambert's closed form: nothing to sample
         lights.append(LightPlan(i, light.type, samples, shadow_rays, contributes, light.attenuation_distance))
     any_light = any(l.contributes for l in lights)
-    specular = any_ks and any_light
+    # specular = "none": the pipeline's mode computes no highlight, so none is scheduled.
+    specular = any_ks and any_light and scene.raster.specular != "none"
+    # ambient = "kd-over-pi": Ia lights the diffuse colour (three.js's AmbientLight), not ka.
+    ambient_coefficient = any_kd if scene.raster.ambient == "kd-over-pi" else any_ka
     shiny = used[mats.ks[used].max(axis=1) > 0] if specular else used[:0]
     models = sorted({("blinn-phong" if mats.blinn[i] else "phong") if highlight == "scene" else highlight
                      for i in shiny})
     cue = scene.depth_cue
     return RenderPlan(
         engine=engine,
-        ambient=any_ka and max(scene.ambient) > 0,
+        ambient=ambient_coefficient and max(scene.ambient) > 0,
         diffuse=any_kd and any_light,
         specular=specular,
         lights=tuple(lights),

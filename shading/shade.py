@@ -20,14 +20,32 @@ from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.area_estimators import ratio_visibility, sample_weights
 from shadecheck.shading.illumination import (
+    HighlightForm,
+    ambient_reflectance,
     ambient_term,
     apply_depth_cue,
     depth_cue_factor,
+    diffuse_reflectance,
     direct_terms,
     n_dot_l,
+    smoothstep_depth_cue_factor,
+    view_depth,
     viewer_distance,
 )
 from shadecheck.shading.plan import RenderPlan
+
+# The conventions that change the equation itself (not where a mode evaluates it): the physical
+# reference honours them too, so that a pipeline's mode is measured against its own equation.
+EQUATION_CONVENTIONS = ("specular", "specular_cosine", "specular_normalization", "fresnel", "diffuse", "ambient",
+                        "falloff", "depth_cue_curve", "depth_cue_distance")
+
+
+def equation_conventions(conventions) -> dict[str, str]:
+    """The :data:`EQUATION_CONVENTIONS` of a :class:`scenes.model.RasterConventions` that differ from their default."""
+    from shadecheck.scenes.conventions import CONVENTIONS
+
+    return {name: getattr(conventions, name) for name in EQUATION_CONVENTIONS
+            if getattr(conventions, name) != CONVENTIONS[name].default}
 
 
 @dataclass
@@ -91,8 +109,9 @@ class Shader:
     direct_terms = staticmethod(direct_terms)
 
     def __init__(self, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, samplers: list,
-                 eye: np.ndarray):
+                 eye: np.ndarray, forward: np.ndarray | None = None):
         m = geometry.materials
+        conv = scene.raster
         self.plan = plan
         self.samplers = samplers
         self.eye = np.asarray(eye, np.float64)
@@ -101,10 +120,39 @@ class Shader:
         # Only the highlight models of the shiny materials in use are computed.
         self.all_blinn = plan.specular_models == ("blinn-phong",)
         self.any_blinn = "blinn-phong" in plan.specular_models
+        # The pipeline's equation (scenes/conventions.py); the defaults are the textbook terms.
+        self.form = HighlightForm(cosine=conv.specular_cosine == "n-dot-l",
+                                  normalized=conv.specular_normalization == "normalized", fresnel=conv.fresnel)
+        self.diffuse_over_pi = conv.diffuse == "kd-over-pi"
+        self.ambient_from_kd = conv.ambient == "kd-over-pi"
         self.depth_cue = scene.depth_cue if plan.depth_cue else None
-        self.needs_eye_distance = self.depth_cue is not None or any(
+        self.cue_smoothstep = (self.depth_cue is not None and self.depth_cue.mode == "linear"
+                               and conv.depth_cue_curve == "smoothstep")
+        self.cue_view_depth = conv.depth_cue_distance == "view-depth"
+        if self.depth_cue is not None and self.cue_view_depth and forward is None:
+            raise ValueError("depth_cue_distance = 'view-depth' needs the camera's forward axis")
+        self.forward = None if forward is None else np.asarray(forward, np.float64)
+        self.needs_eye_distance = (self.depth_cue is not None and not self.cue_view_depth) or any(
             getattr(s, "viewer_attenuated", False) for s in samplers)
         self.n_lights = len(scene.lights)
+
+    def _form_kwargs(self) -> dict:
+        # Passed only when not the textbook term, so a planted direct_terms with the old signature still runs.
+        return {} if self.form.is_plain else {"form": self.form}
+
+    def depth_cue_weight(self, position: np.ndarray, eye_distance: np.ndarray | None = None) -> np.ndarray:
+        """The depth-cue weight f (M,) float32 at (M, 3) float64 points, by the scene's cue and the conventions.
+
+        ``eye_distance`` (M,) is reused when given (it is the cue's distance unless ``view-depth``).
+        """
+        c = self.depth_cue
+        if self.cue_view_depth:
+            d = view_depth(position, self.eye, self.forward)
+        else:
+            d = viewer_distance(position, self.eye) if eye_distance is None else eye_distance
+        if self.cue_smoothstep:
+            return smoothstep_depth_cue_factor(d, c.near, c.far)
+        return depth_cue_factor(d, c.mode, c.near, c.far, c.density)
 
     def _blinn(self, material: np.ndarray):
         # Mixed models are looked up per material; one model (a pipeline's, or the only one in use) is a constant.
@@ -112,7 +160,8 @@ class Shader:
             return self.all_blinn
         return np.take(self.blinn_table, material)[:, None]
 
-    def shade(self, points: SurfacePoints, ids: np.ndarray, visibility: Visibility | None = None) -> ShadedTerms:
+    def shade(self, points: SurfacePoints, ids: np.ndarray, visibility: Visibility | None = None,
+              depth_cue: bool = True) -> ShadedTerms:
         """Ambient, diffuse, specular and depth cue at ``points``, with shadow rays from ``visibility``.
 
         Parameters
@@ -121,19 +170,27 @@ class Shader:
             The random streams of the area-light samples (ray, pixel, vertex or triangle index).
         visibility : Visibility, optional
             None: local illumination, every light sample visible, no shadow rays.
+        depth_cue : bool
+            False leaves the terms un-cued (``depth_cue`` zero): a mode that cues per fragment
+            (``depth_cue_at = "fragment"``) applies :meth:`depth_cue_weight` after interpolating them.
         """
         m = len(ids)
         plan = self.plan
         mat = points.material
-        ambient = (ambient_term(self.ambient, np.take(self.ka, mat, axis=0)) if plan.ambient
-                   else np.zeros((m, 3), np.float32))
+        if plan.ambient:
+            ka = np.take(self.ka, mat, axis=0)
+            if self.ambient_from_kd:
+                ka = ambient_reflectance(ka, np.take(self.kd, mat, axis=0), True)
+            ambient = ambient_term(self.ambient, ka)
+        else:
+            ambient = np.zeros((m, 3), np.float32)
         diffuse = np.zeros((m, 3), np.float32)
         specular = np.zeros((m, 3), np.float32)
         counts = np.zeros(self.n_lights, np.int64)
         shadow_seconds = 0.0
         eye_distance = viewer_distance(points.position, self.eye) if self.needs_eye_distance else None
         if self.samplers:
-            kd = np.take(self.kd, mat, axis=0)
+            kd = diffuse_reflectance(np.take(self.kd, mat, axis=0), self.diffuse_over_pi)
             ks = np.take(self.ks, mat, axis=0)[:, None, :]
             shininess = np.take(self.n, mat)[:, None]
             blinn = self._blinn(mat)
@@ -148,10 +205,11 @@ class Shader:
                     specular += s
                 shadow_seconds += seconds
         cue = None
-        if self.depth_cue is not None:
-            c = self.depth_cue
-            f = depth_cue_factor(eye_distance, c.mode, c.near, c.far, c.density)
-            ambient, diffuse, specular, cue = apply_depth_cue(ambient, diffuse, specular, f, c.color)
+        if self.depth_cue is not None and depth_cue:
+            f = self.depth_cue_weight(points.position, eye_distance)
+            ambient, diffuse, specular, cue = apply_depth_cue(ambient, diffuse, specular, f, self.depth_cue.color)
+        elif self.depth_cue is not None:
+            cue = np.zeros((m, 3), np.float32)
         return ShadedTerms(ambient, diffuse, specular, cue, counts, shadow_seconds)
 
     def _light(self, sampler, points, ids, eye_distance, visibility, shadow_lights, normal, to_viewer, kd, ks,
@@ -205,11 +263,11 @@ class Shader:
             spec = None
             if plan.specular:  # no closed form for the highlight: it stays sampled
                 _, sp = self.direct_terms(normal, to_viewer, s.to_light, incident, kd[:, None, :], ks, shininess,
-                                     blinn=blinn)
+                                          blinn=blinn, **self._form_kwargs())
                 spec = sp.sum(axis=1, dtype=np.float32)
             return diffuse, spec, seconds
         d, sp = self.direct_terms(normal, to_viewer, s.to_light, incident, kd[:, None, :], ks, shininess,
-                             specular=plan.specular, blinn=blinn)
+                                  specular=plan.specular, blinn=blinn, **self._form_kwargs())
         # One sample per point (delta lights): its value is the sum, exactly; no reduction needed.
         diffuse = d[:, 0] if d.shape[1] == 1 else d.sum(axis=1, dtype=np.float32)
         spec = None if sp is None else (sp[:, 0] if sp.shape[1] == 1 else sp.sum(axis=1, dtype=np.float32))
