@@ -39,7 +39,7 @@ import numpy as np
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.camera import PinholeCamera
-from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, apply_depth_cue
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.plan import RenderPlan, make_plan
 from shadecheck.shading.result import RenderResult
@@ -114,13 +114,22 @@ class Frame:
 
     def clamps(self, shading: str) -> bool:
         """Whether vertex (or flat triangle) colours are clamped: ``clamp = "vertex"`` in a mode that has them."""
-        return self.scene.raster.clamp == "vertex" and shading != "phong"
+        return self.scene.raster.clamp == "vertex" and not self.per_pixel(shading)
 
     def clamped(self, terms: Terms, shading: str) -> Terms:
         """``terms`` plus, where :meth:`clamps`, their beauty clamped to [0, 1] (interpolated as a layer)."""
         if not self.clamps(shading):
             return terms
         return terms + (np.clip(sum(terms[1:], terms[0]), 0, 1).astype(np.float32),)
+
+    def per_pixel(self, shading: str) -> bool:
+        """Whether the mode evaluates the equation at every pixel: phong, and flat under ``flat = "fragment"``."""
+        return shading == "phong" or (shading == "flat" and self.scene.raster.flat == "fragment")
+
+    def fragment_cue(self, shading: str) -> bool:
+        """``depth_cue_at = "fragment"`` in a mode with vertex or triangle colours: the cue is applied per pixel."""
+        return (self.scene.raster.depth_cue_at == "fragment" and not self.per_pixel(shading)
+                and self.shader.depth_cue is not None)
 
     def chunk_points(self) -> int:
         """Points per shading chunk, so (points, samples, 3) arrays stay within the budget."""
@@ -132,7 +141,7 @@ Terms = tuple[np.ndarray, ...]  # one (M, 3) float32 array per layer of Frame.la
 
 
 def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer: np.ndarray,
-               material: np.ndarray, ids: np.ndarray) -> Terms:
+               material: np.ndarray, ids: np.ndarray, depth_cue: bool = True) -> Terms:
     """The shared equation at M points, local illumination (every light sample visible).
 
     Parameters
@@ -143,23 +152,26 @@ def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer
     material : (M,) int
     ids : (M,) int64
         Random streams of the area-light samples.
+    depth_cue : bool
+        False: un-cued terms (the mode cues per fragment, :func:`fragment_depth_cue`).
 
     Returns
     -------
     One (M, 3) float32 array per layer of ``frame.layers``.
     """
     points = SurfacePoints(position, normal, normal, to_viewer, np.asarray(material, np.intp))
-    shaded = frame.shader.shade(points, ids)
+    shaded = frame.shader.shade(points, ids, depth_cue=depth_cue)
     return tuple(getattr(shaded, name) for name in frame.layers)
 
 
-def illuminate_chunked(frame: Frame, position, normal, to_viewer, material, ids) -> Terms:
+def illuminate_chunked(frame: Frame, position, normal, to_viewer, material, ids, depth_cue: bool = True) -> Terms:
     """:func:`illuminate` over bounded chunks of points."""
     out = [np.zeros((len(ids), 3), np.float32) for _ in frame.layers]
     step = frame.chunk_points()
     for a in range(0, len(ids), step):
         s = slice(a, a + step)
-        for layer, term in zip(out, illuminate(frame, position[s], normal[s], to_viewer[s], material[s], ids[s])):
+        for layer, term in zip(out, illuminate(frame, position[s], normal[s], to_viewer[s], material[s], ids[s],
+                                               depth_cue)):
             layer[s] = term
     return tuple(out)
 
@@ -216,11 +228,13 @@ def barycentrics(frame: Frame, vis: VisibleTriangles, tri: np.ndarray, px: np.nd
     return vis.rays.weights(vis.row[tri], dx, dy)[0]
 
 
-def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.ndarray) -> Terms:
+def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.ndarray,
+                face_normal: bool = False) -> Terms:
     """Per-pixel Phong: reconstruct the surface point as the ray tracer does and shade it.
 
     The point is where the pixel's ray meets the triangle's plane; the normal is the
-    interpolated vertex normal, renormalized (the face normal where it is flat or cancels).
+    interpolated vertex normal, renormalized (the face normal where it is flat or cancels), or
+    with ``face_normal`` (``flat = "fragment"``, three.js's flatShading) the face normal.
     """
     g, cam = frame.geometry, frame.camera
     rows = vis.row[tri]
@@ -228,10 +242,14 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     d = cam.ray_components(dx, dy)
     geometric = np.take(g.face_normals, tri, axis=0)
     if frame.scene.raster.interpolation == "screen":
-        return _shade_phong_screen(frame, vis, pixel, tri, dx, dy, d, geometric)
+        return _shade_phong_screen(frame, vis, pixel, tri, dx, dy, d, geometric, face_normal)
     denom = dot_ray(vis.rays.total, rows, dx, dy)
     z = vis.rays.depth(rows, denom)  # forward depth of the ray–plane hit
     position = np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
+    if face_normal:
+        to_viewer = toward_viewer(d)
+        normal = two_sided(geometric, geometric, to_viewer)
+        return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
     scaled = dot_ray(vis.normal_map, rows, dx, dy)  # (3, M): interpolated normal × denom
     scaled_len = np.sqrt(scaled[0] * scaled[0] + scaled[1] * scaled[1] + scaled[2] * scaled[2])
     usable = g.face_smooth[tri] & (scaled_len > NORMAL_EPSILON * np.abs(denom))
@@ -242,16 +260,20 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
 
 
-def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, dx, dy, d, geometric) -> Terms:
+def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, dx, dy, d, geometric,
+                        face_normal: bool = False) -> Terms:
     """Phong with position and normal interpolated linearly in the image plane (the lecture's scanline)."""
     g = frame.geometry
     a = screen_weights(frame, tri, vis.rays.weights(vis.row[tri], dx, dy)[0])  # (3, M)
     corners = frame.corners[:, tri]  # (3, M) vertex indices
     position = sum(a[k][:, None] * frame.world[corners[k]] for k in range(3))
-    interp = sum(a[k][:, None] * g.vertex_normals[corners[k]].astype(np.float64) for k in range(3))
-    length = np.sqrt((interp * interp).sum(axis=1))
-    usable = g.face_smooth[tri] & (length > NORMAL_EPSILON)
-    normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
+    if face_normal:
+        normal = geometric
+    else:
+        interp = sum(a[k][:, None] * g.vertex_normals[corners[k]].astype(np.float64) for k in range(3))
+        length = np.sqrt((interp * interp).sum(axis=1))
+        usable = g.face_smooth[tri] & (length > NORMAL_EPSILON)
+        normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
     normal = two_sided(normal, geometric, toward_viewer(d))  # the side: the pixel's own view ray
     to_viewer = frame.lobe_viewer(_unit(frame.camera.position - position).astype(np.float32))
     return illuminate(frame, position, normal, to_viewer, g.face_material[tri], pixel)
@@ -298,7 +320,8 @@ def vertex_terms(frame: Frame, vis: VisibleTriangles) -> VertexTerms:
     sign = np.where(side == 0, 1.0, -1.0)[:, None]
     normal = (g.vertex_normals[vert] * sign).astype(np.float32)
     to_viewer = frame.lobe_viewer(_unit(frame.camera.position - frame.world[vert]).astype(np.float32))
-    terms = illuminate_chunked(frame, frame.world[vert], normal, to_viewer, material[vert], vert.astype(np.int64))
+    terms = illuminate_chunked(frame, frame.world[vert], normal, to_viewer, material[vert], vert.astype(np.int64),
+                               depth_cue=not frame.fragment_cue("gouraud"))
     corner_row = np.where(facing, row[0, corners], row[1, corners])
     return VertexTerms(_term_table(frame.clamped(terms, "gouraud")), corner_row, len(vert))
 
@@ -350,8 +373,37 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
     # The side is the triangle's (its face normal against the eye); the highlight's V is the convention's.
     facing = np.einsum("ij,ij->i", geometric, toward_eye) >= 0
     normal = np.where(facing[:, None], normal, -normal).astype(np.float32)
-    terms = illuminate_chunked(frame, point, normal, frame.lobe_viewer(toward_eye), g.face_material[tris], ids)
+    terms = illuminate_chunked(frame, point, normal, frame.lobe_viewer(toward_eye), g.face_material[tris], ids,
+                               depth_cue=not frame.fragment_cue("flat"))
     return _term_table(frame.clamped(terms, "flat"))
+
+
+def pixel_positions(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """The surface point (M, 3) float64 seen at each pixel centre, as the mode interpolates it: the ray–plane
+    hit (perspective-correct) or the image-plane-linear blend of the corners (``interpolation = "screen"``)."""
+    cam = frame.camera
+    dx, dy = cam.image_plane(*pixel_centres(pixel, cam.width))
+    rows = vis.row[tri]
+    if frame.scene.raster.interpolation == "screen":
+        a = screen_weights(frame, tri, vis.rays.weights(rows, dx, dy)[0])
+        corners = frame.corners[:, tri]
+        return sum(a[k][:, None] * frame.world[corners[k]] for k in range(3))
+    d = cam.ray_components(dx, dy)
+    z = vis.rays.depth(rows, dot_ray(vis.rays.total, rows, dx, dy))
+    return np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
+
+
+def fragment_depth_cue(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.ndarray,
+                       terms: Terms) -> Terms:
+    """``depth_cue_at = "fragment"``: the depth cue at each pixel's point applied to its interpolated, un-cued
+    layers (and to the interpolated clamped beauty), as three.js's fog_fragment does after the lighting."""
+    f = frame.shader.depth_cue_weight(pixel_positions(frame, vis, pixel, tri))
+    ambient, diffuse, specular, cue = apply_depth_cue(terms[0], terms[1], terms[2], f,
+                                                      frame.shader.depth_cue.color)
+    out = (ambient, diffuse, specular, cue)
+    if len(terms) > 4:  # the clamped beauty
+        out += (((terms[4] * f[:, None]) + cue).astype(np.float32),)
+    return out
 
 
 def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
@@ -431,14 +483,16 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
     w, h = camera.width, camera.height
     covered = np.flatnonzero(owner >= 0)
     vis = VisibleTriangles.from_owner(frame, owner, with_normals=shading == "phong")
-    if shading == "gouraud":
+    per_pixel = frame.per_pixel(shading)
+    fragment_cue = frame.fragment_cue(shading)
+    if per_pixel:
+        evaluations = len(covered)
+    elif shading == "gouraud":
         vterms = vertex_terms(frame, vis)
         evaluations = vterms.evaluations
-    elif shading == "flat":
+    else:
         fterms = face_terms(frame, vis)
         evaluations = len(vis.tris)
-    else:
-        evaluations = len(covered)
     t_prepare = time.perf_counter()
 
     columns = frame.layers + (("beauty",) if frame.clamps(shading) else ())
@@ -448,12 +502,14 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
     for a in range(0, len(covered), step):
         pixel = covered[a:a + step]
         tri = owner[pixel]
-        if shading == "phong":
-            terms = shade_phong(frame, vis, pixel, tri)
+        if per_pixel:
+            terms = shade_phong(frame, vis, pixel, tri, face_normal=shading == "flat")
         elif shading == "gouraud":
             terms = shade_gouraud(frame, vis, vterms, pixel, tri)
         else:
             terms = _table_terms(np.take(fterms, vis.row[tri], axis=1))
+        if fragment_cue:
+            terms = fragment_depth_cue(frame, vis, pixel, tri, terms)
         for layer, term in zip(layers, terms):
             layer[pixel] = term
         if progress is not None:

@@ -10,7 +10,11 @@ illumination, with the rasterizers' light-sample streams), combined as the conve
   interpolated with the hit's barycentrics;
 * ``flat``: once per triangle — at its centroid with its face normal (streams = triangle
   index), or (``flat = "provoking"``) at its last vertex with that vertex's normal (streams =
-  vertex index), as OpenGL's provoking vertex.
+  vertex index), as OpenGL's provoking vertex; or (``flat = "fragment"``, three.js's
+  flatShading) per pixel at the hit with the hit triangle's face normal facing the viewer.
+
+``depth_cue_at = "fragment"`` (gouraud and per-triangle flat): the terms are interpolated
+un-cued and the depth cue is applied at each pixel's hit (three.js's fog_fragment).
 
 Conventions (:class:`scenes.model.RasterConventions`): Embree's u, v are the perspective-correct
 weights; ``screen`` weights are a_k ∝ b_k·z_k (z_k the vertex's camera depth) — the lecture's
@@ -27,6 +31,7 @@ import numpy as np
 from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import RasterConventions
 from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.illumination import apply_depth_cue
 from shadecheck.shading.shade import Shader, SurfacePoints
 
 MODES = ("flat", "gouraud", "phong")
@@ -59,7 +64,11 @@ class ModelShading:
         self.vertices = geometry.vertices.astype(np.float64)
         # Camera depth of every vertex: the screen-space weights need it.
         self.depth = (self.vertices - camera.position) @ camera.forward
-        self.clamped = conventions.clamp == "vertex" and mode != "phong"
+        self.per_pixel = mode == "phong" or (mode == "flat" and conventions.flat == "fragment")
+        self.clamped = conventions.clamp == "vertex" and not self.per_pixel  # no vertex colours per pixel
+        # The depth cue per fragment on the interpolated (or flat) colour, not at the shaded points.
+        self.fragment_cue = (conventions.depth_cue_at == "fragment" and not self.per_pixel
+                             and shader.depth_cue is not None)
 
     def _to_viewer(self, position: np.ndarray) -> np.ndarray:
         if self.conv.viewer == "infinite":
@@ -70,7 +79,7 @@ class ModelShading:
         """The layers (and, clamped, the beauty) at points: (L, N, 3) float32 stacked per :attr:`columns`."""
         pts = SurfacePoints(position, normal.astype(np.float32), normal.astype(np.float32),
                             self._to_viewer(position), material)
-        shaded = self.shader.shade(pts, ids)
+        shaded = self.shader.shade(pts, ids, depth_cue=not self.fragment_cue)
         out = [getattr(shaded, name) for name in self.layers]
         if self.clamped:
             beauty = out[0] + out[1] + out[2] + (out[3] if len(out) > 3 else 0)
@@ -129,13 +138,35 @@ class ModelShading:
         # The two-sided rule of every hit, per triangle: the face normal against the view ray.
         front = np.einsum("ij,ij->i", geometric, -dirs) >= 0
         sign = np.where(front, 1.0, -1.0)
-        if self.mode == "phong":
+        if self.per_pixel:
             pts = surface(face, u, v, dirs, None if self.conv.interpolation == "perspective"
                           else self.weights(face, u, v).T)
             pts.to_viewer = self._to_viewer(pts.position) if (self.conv.viewer == "infinite"
                                                                or self.conv.interpolation == "screen") else pts.to_viewer
+            if self.mode == "flat":  # flat = "fragment": the face normal, facing the viewer, at every pixel
+                pts.normal = pts.geometric.copy()
             shaded = self.shader.shade(pts, ids)
             return np.stack([getattr(shaded, name) for name in self.layers])
+        return self._cued(self._interpolated(face, u, v, front), face, u, v)
+
+    def _cued(self, values: np.ndarray, face: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``depth_cue_at = "fragment"``: the depth cue of each hit applied to its interpolated layers (L, M, 3)."""
+        if not self.fragment_cue:
+            return values
+        w = self.weights(face, u, v)  # the hit, as the rasterizer interpolates its position
+        corners = self.vertices[self.g.faces[face]]  # (M, 3 corners, 3)
+        position = sum(corners[:, k] * w[:, k, None] for k in range(3))
+        f = self.shader.depth_cue_weight(position)
+        color = self.shader.depth_cue.color
+        ambient, diffuse, specular, cue = apply_depth_cue(values[0], values[1], values[2], f, color)
+        out = [ambient, diffuse, specular, cue]
+        if self.clamped:  # the clamped colour, fogged after interpolation
+            out.append(((values[4] * f[:, None]) + cue).astype(np.float32))
+        return np.stack(out)
+
+    def _interpolated(self, face: np.ndarray, u: np.ndarray, v: np.ndarray, front: np.ndarray) -> np.ndarray:
+        """Flat (centroid, provoking) and gouraud: the layers evaluated where the mode says, spread over the hits."""
+        g = self.g
         if self.mode == "flat" and self.conv.flat == "centroid":
             key = face * 2 + (~front)  # (triangle, side)
             uniq, inverse = np.unique(key, return_inverse=True)

@@ -70,6 +70,9 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
                "a linear depth cue as the scene's ramp, or three.js's Fog: 1 − smoothstep(near, far, d)"),
     Convention("depth_cue_distance", ("eye", "view-depth"), "eye",
                "depth cue by the distance to the eye, or by the view depth −z_view (three.js's fog depth)"),
+    Convention("depth_cue_at", ("shading", "fragment"), "shading",
+               "the depth cue where the mode shades (per vertex in gouraud, per triangle in flat), or per "
+               "fragment on the interpolated colour (three.js's fog_fragment, even for MeshGouraudMaterial)"),
 )}
 
 
@@ -140,12 +143,14 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
         "threejs-gouraud",
         "three.js r171 examples/jsm/materials/MeshGouraudMaterial (Lambert per vertex), WebGL2",
         {"specular": "none", "diffuse": "kd-over-pi", "ambient": "kd-over-pi", "falloff": "inverse-power",
-         "depth_cue_curve": "smoothstep", "depth_cue_distance": "view-depth"},
+         "depth_cue_curve": "smoothstep", "depth_cue_distance": "view-depth", "depth_cue_at": "fragment"},
         {"specular": "MeshGouraudMaterial.js: the vertex shader sums only Lambert irradiance (vLightFront)",
          "diffuse": "MeshGouraudMaterial.js: vLightFront × BRDF_Lambert(diffuseColor) in the fragment shader",
          "ambient": "MeshGouraudMaterial.js: vIndirectFront = ambientLightColor, × BRDF_Lambert",
          "falloff": "ShaderChunk/lights_pars_begin getDistanceAttenuation, per vertex",
          "depth_cue_curve": "ShaderChunk/fog_fragment: smoothstep(fogNear, fogFar, vFogDepth), per fragment",
-         "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z"},
+         "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z",
+         "depth_cue_at": "MeshGouraudMaterial.js: #include <fog_fragment> after the interpolated colour; "
+                         "vFogDepth (linear in the position) is interpolated, smoothstep is per fragment"},
     ),
 )}

@@ -183,6 +183,7 @@ class RasterConventions:
     falloff: str = CONVENTIONS["falloff"].default
     depth_cue_curve: str = CONVENTIONS["depth_cue_curve"].default
     depth_cue_distance: str = CONVENTIONS["depth_cue_distance"].default
+    depth_cue_at: str = CONVENTIONS["depth_cue_at"].default
 
     def to_dict(self) -> dict:
         """Every convention's value, keyed by its ``[raster]`` name (the registry's order)."""
