@@ -160,7 +160,9 @@ def pack_lights(samplers: list) -> dict[str, tuple[np.ndarray, int]]:
         n = len(p.index)
         att = _vec4(p.coefficients, n)
         att[:, 3] = p.viewer  # 1: f_att of the viewer distance
-        out["point"] = (np.hstack([_vec4(p.position.astype(np.float32), n), _vec4(p.intensity, n), att]), n)
+        position = _vec4(p.position.astype(np.float32), n)
+        position[:, 3] = p.range  # 0: no range window
+        out["point"] = (np.hstack([position, _vec4(p.intensity, n), att]), n)
     else:
         out["point"] = (np.zeros((1, 12), np.float32), 0)
     if directional:
@@ -367,6 +369,28 @@ def _depth_cue_uniforms(plan: RenderPlan) -> dict:
             "u_depth_cue_density": float(cue.get("density", 0.0))}
 
 
+FRESNEL_FORMS = {"none": 0, "schlick": 1, "schlick-sg": 2}  # u_fresnel
+
+
+def _convention_uniforms(scene: Scene, plan: RenderPlan, shading: str) -> dict:
+    """The uniforms of the equation conventions and the per-mode ones (flat = fragment, depth_cue_at)."""
+    conv = scene.raster
+    per_pixel = shading == "phong" or (shading == "flat" and conv.flat == "fragment")
+    return {
+        "u_specular_cosine": conv.specular_cosine == "n-dot-l",
+        "u_specular_normalized": conv.specular_normalization == "normalized",
+        "u_fresnel": FRESNEL_FORMS[conv.fresnel],
+        "u_diffuse_over_pi": conv.diffuse == "kd-over-pi",
+        "u_ambient_from_kd": conv.ambient == "kd-over-pi",
+        "u_inverse_power": conv.falloff == "inverse-power",
+        "u_depth_cue_smoothstep": (plan.depth_cue is not None and plan.depth_cue["mode"] == "linear"
+                                   and conv.depth_cue_curve == "smoothstep"),
+        "u_depth_cue_view_depth": conv.depth_cue_distance == "view-depth",
+        "u_depth_cue_fragment": conv.depth_cue_at == "fragment" and not per_pixel and plan.depth_cue is not None,
+        "u_flat_fragment": shading == "flat" and conv.flat == "fragment",
+    }
+
+
 def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, camera: PinholeCamera,
           shading: str, vertex_src: str, fragment_src: str) -> tuple[dict, dict]:
     """Upload, draw and read back, with the context current; returns layers and stage seconds."""
@@ -384,6 +408,7 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
     storage = [np.ascontiguousarray(lights["point"][0]), np.ascontiguousarray(lights["directional"][0]),
                np.ascontiguousarray(lights["area"][0]), pack_materials(geometry, scene.raster.highlight), pack_faces(geometry)]
     near = near_plane(camera, geometry)
+    per_pixel = shading == "phong" or (shading == "flat" and scene.raster.flat == "fragment")
     frame = _Frame(gl, camera.width, camera.height)
     buffers = []
     vao = None
@@ -403,11 +428,12 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
             "u_width": camera.width, "u_height": camera.height,
             "u_infinite_viewer": scene.raster.viewer == "infinite",
             "u_forward": tuple(float(c) for c in camera.forward),
-            "u_clamp_vertex": scene.raster.clamp == "vertex" and shading != "phong",
+            "u_clamp_vertex": scene.raster.clamp == "vertex" and not per_pixel,
             "u_flat_provoking": scene.raster.flat == "provoking",
             "u_screen_interpolation": scene.raster.interpolation == "screen",
             "u_fixed_area_samples": scene.raster.area_sampling == "fixed",
             **_depth_cue_uniforms(plan),
+            **_convention_uniforms(scene, plan, shading),
         })
         if geometry.triangle_count:
             vao, mesh_buffers = _mesh_buffers(ctx, program, shading, geometry,

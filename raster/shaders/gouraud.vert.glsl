@@ -12,7 +12,7 @@ in vec3 in_position;   // world space
 in vec3 in_normal;     // unit vertex normal
 in uint in_material;
 
-out vec3 v_position;   // not weighted: it only picks the side
+out vec3 v_position;   // times v_weight: it picks the side and places the fragment depth cue
 out float v_weight;
 out vec3 v_ambient;    // every term times v_weight
 out vec3 v_diffuse_front;
@@ -26,7 +26,7 @@ out vec3 v_cue;
 void main()
 {
     gl_Position = in_clip;
-    v_position = in_position;
+    defer_depth_cue = u_depth_cue_fragment;  // depth_cue_at = "fragment": the fragment stage cues
     vec3 to_viewer = lobe_viewer(normalize(u_camera - in_position));
     Material m = materials[in_material];
     uint id = uint(gl_VertexID);
@@ -36,6 +36,7 @@ void main()
     shade(in_position, -in_normal, to_viewer, m, id, same_ambient, diffuse_back, specular_back, same_cue);
     float w = interpolation_weight(in_clip);
     v_weight = w;
+    v_position = in_position * w;
     v_ambient = ambient * w;
     v_diffuse_front = diffuse_front * w;
     v_specular_front = specular_front * w;

@@ -16,6 +16,20 @@
 //   half_vector_cosine  shading/illumination.py  half_vector_cosine  (Blinn-Phong's N.H)
 //   depth_cue_factor    shading/illumination.py  depth_cue_factor
 //   apply_depth_cue     shading/illumination.py  apply_depth_cue
+//   diffuse_reflectance shading/illumination.py  diffuse_reflectance      (diffuse = "kd-over-pi")
+//   ambient_reflectance shading/illumination.py  ambient_reflectance      (ambient = "kd-over-pi")
+//   specular_normalization shading/illumination.py specular_normalization (normalized Blinn-Phong)
+//   view_half_cosine    shading/illumination.py  view_half_cosine         (Fresnel's V.H)
+//   fresnel_reflectance shading/illumination.py  fresnel_reflectance      (schlick, schlick-sg)
+//   highlight_weight    shading/illumination.py  highlight_weight         (normalization, N.L factor)
+//   inverse_power_factor shading/illumination.py inverse_power_factor     (falloff = "inverse-power")
+//   range_window        shading/illumination.py  range_window             (a point light's range)
+//   light_falloff       shading/illumination.py  light_falloff
+//   smoothstep_curve    shading/illumination.py  smoothstep               (GLSL's own, spelled out)
+//   smoothstep_depth_cue_factor shading/illumination.py smoothstep_depth_cue_factor
+//   view_depth          shading/illumination.py  view_depth               (depth_cue_distance = "view-depth")
+//   depth_cue_weight    shading/shade.py         Shader.depth_cue_weight
+//   fragment_depth_cue  raster/software.py       fragment_depth_cue       (depth_cue_at = "fragment")
 //   unit_vector         shading/lights.py        _unit
 //   point_light_sample  shading/lights.py        PointLights.sample        (one light of the batch)
 //   directional_sample  shading/lights.py        DirectionalLights.sample  (one light of the batch)
@@ -46,8 +60,22 @@ uniform vec3 u_depth_cue_color;
 uniform float u_depth_cue_near;
 uniform float u_depth_cue_far;
 uniform float u_depth_cue_density;
+// The equation conventions of real pipelines (scenes/conventions.py; Shader's HighlightForm and flags).
+uniform bool u_specular_cosine;       // specular_cosine = "n-dot-l"
+uniform bool u_specular_normalized;   // specular_normalization = "normalized"
+uniform int u_fresnel;                // fresnel: 0 none, 1 schlick, 2 schlick-sg
+uniform bool u_diffuse_over_pi;       // diffuse = "kd-over-pi"
+uniform bool u_ambient_from_kd;       // ambient = "kd-over-pi"
+uniform bool u_inverse_power;         // falloff = "inverse-power"
+uniform bool u_depth_cue_smoothstep;  // depth_cue_curve = "smoothstep" on a linear depth cue
+uniform bool u_depth_cue_view_depth;  // depth_cue_distance = "view-depth"
+uniform bool u_depth_cue_fragment;    // depth_cue_at = "fragment" (gouraud; flat per triangle)
+// Set by a vertex stage under depth_cue_at = "fragment": shade() leaves the terms un-cued, the
+// fragment stage cues the interpolated colour (Shader.shade's depth_cue=False). Per invocation.
+bool defer_depth_cue = false;
 
 // attenuation.xyz = (c0, c1, c2); attenuation.w = 1 where d is the distance to the viewer
+// PointLight.position.w = the light's range (0: none)
 struct PointLight { vec4 position; vec4 intensity; vec4 attenuation; };
 struct DirectionalLight { vec4 to_light; vec4 intensity; vec4 attenuation; };  // to_light = -direction
 struct AreaLight {
@@ -142,6 +170,101 @@ float half_vector_cosine(vec3 normal, vec3 to_viewer, vec3 to_light)
     return clamp(len > 0.0 ? dot(normal, half_vector) / len : 0.0, 0.0, 1.0);
 }
 
+// ---- shading/illumination.py: the conventions of real pipelines ---------------------------
+const float RECIPROCAL_PI = 0.3183098861837907;  // illumination.RECIPROCAL_PI (three.js's)
+
+vec3 diffuse_reflectance(vec3 kd, bool over_pi)
+{
+    return over_pi ? kd * RECIPROCAL_PI : kd;
+}
+
+vec3 ambient_reflectance(vec3 ka, vec3 kd, bool from_kd)
+{
+    return from_kd ? diffuse_reflectance(kd, true) : ka;
+}
+
+float specular_normalization(float shininess)
+{
+    // three.js's G * D without the lobe: 0.25 * (1/pi) * (0.5 n + 1) = (n + 2) / (8 pi)
+    return 0.25 * (RECIPROCAL_PI * (shininess * 0.5 + 1.0));
+}
+
+float view_half_cosine(vec3 to_viewer, vec3 to_light)
+{
+    vec3 half_vector = to_light + to_viewer;
+    float len = length(half_vector);
+    // L = -V exactly: H has no direction, v is taken as 0
+    return clamp(len > 0.0 ? dot(to_viewer, half_vector) / len : 0.0, 0.0, 1.0);
+}
+
+vec3 fresnel_reflectance(vec3 ks, float cos_vh, int form)
+{
+    float s;
+    if (form == 1) {
+        float one_minus = 1.0 - cos_vh;
+        s = (one_minus * one_minus) * (one_minus * one_minus) * one_minus;
+    } else {
+        s = exp2((-5.55473 * cos_vh - 6.98316) * cos_vh);  // three.js's F_Schlick
+    }
+    return ks * (1.0 - s) + s;  // F0 (1 - s) + F90 s with F90 = 1
+}
+
+float highlight_weight(float lobe, float shininess, float cos_theta, bool cosine, bool normalized)
+{
+    if (normalized) {
+        lobe = lobe * specular_normalization(shininess);
+    }
+    if (cosine) {
+        lobe = lobe * max(cos_theta, 0.0);
+    }
+    return lobe;
+}
+
+float inverse_power_factor(float distance, vec3 coefficients)
+{
+    vec3 c = coefficients;
+    // d^k for the one non-zero term c_k, as products
+    float power = c.z > 0.0 ? distance * distance : (c.y > 0.0 ? distance : 1.0);
+    float ck = c.x + c.y + c.z;
+    return 1.0 / (ck * max(power, 0.01));  // three.js's getDistanceAttenuation floor
+}
+
+float range_window(float distance, float light_range)
+{
+    if (!(light_range > 0.0)) {
+        return 1.0;
+    }
+    float x = distance / light_range;
+    float x2 = x * x;
+    float w = clamp(1.0 - x2 * x2, 0.0, 1.0);
+    return w * w;
+}
+
+float light_falloff(float distance, vec3 coefficients, float min_distance, bool inverse_power)
+{
+    return inverse_power ? inverse_power_factor(distance, coefficients)
+                         : attenuation_factor(distance, coefficients, min_distance);
+}
+
+float smoothstep_curve(float edge0, float edge1, float x)
+{
+    float t = clamp((x - edge0) / (edge1 - edge0), 0.0, 1.0);
+    return t * t * (3.0 - 2.0 * t);
+}
+
+float smoothstep_depth_cue_factor(float distance, float near, float far)
+{
+    return 1.0 - smoothstep_curve(near, far, distance);
+}
+
+float view_depth(vec3 point, vec3 eye, vec3 forward)
+{
+    // float64 like numpy's, then rounded to float32
+    dvec3 d = dvec3(point) - dvec3(eye);
+    dvec3 f = dvec3(forward);
+    return float(d.x * f.x + d.y * f.y + d.z * f.z);
+}
+
 void direct_terms(vec3 normal, vec3 to_viewer, vec3 to_light, vec3 incident, vec3 kd, vec3 ks,
                   float shininess, bool specular, bool blinn, out vec3 diffuse, out vec3 spec)
 {
@@ -156,7 +279,14 @@ void direct_terms(vec3 normal, vec3 to_viewer, vec3 to_light, vec3 incident, vec
                          : reflection_cosine(normal, to_viewer, to_light, cos_theta);
     // numpy's 0**0 = 1 and 0**n = 0; GLSL leaves pow(0, y) undefined for y <= 0, so spell it out.
     float lobe = shininess == 0.0 ? 1.0 : (cosine > 0.0 ? pow(cosine, shininess) : 0.0);
-    spec = lit ? incident * ks * lobe : vec3(0.0);
+    vec3 reflect_ks = ks;
+    if (u_specular_cosine || u_specular_normalized || u_fresnel != 0) {
+        lobe = highlight_weight(lobe, shininess, cos_theta, u_specular_cosine, u_specular_normalized);
+        if (u_fresnel != 0) {
+            reflect_ks = fresnel_reflectance(ks, view_half_cosine(to_viewer, to_light), u_fresnel);
+        }
+    }
+    spec = lit ? incident * reflect_ks * lobe : vec3(0.0);
 }
 
 float depth_cue_factor(float distance, int mode, float near, float far, float density)
@@ -195,7 +325,10 @@ void point_light_sample(PointLight light, vec3 point, float eye_distance, out ve
     float dist;
     to_light = unit_vector(light.position.xyz - point, dist);
     float att_distance = light.attenuation.w != 0.0 ? eye_distance : dist;
-    float att = attenuation_factor(att_distance, light.attenuation.xyz, u_min_distance);
+    float att = light_falloff(att_distance, light.attenuation.xyz, u_min_distance, u_inverse_power);
+    if (light.position.w > 0.0) {
+        att = att * range_window(dist, light.position.w);
+    }
     intensity = att * light.intensity.rgb;
 }
 
@@ -203,7 +336,8 @@ void directional_sample(DirectionalLight light, float eye_distance, out vec3 to_
 {
     to_light = light.to_light.xyz;
     // A light at infinity is attenuated only by the viewer distance (when asked for).
-    float att = light.attenuation.w != 0.0 ? attenuation_factor(eye_distance, light.attenuation.xyz, u_min_distance)
+    float att = light.attenuation.w != 0.0 ? light_falloff(eye_distance, light.attenuation.xyz, u_min_distance,
+                                                           u_inverse_power)
                                            : 1.0;
     intensity = light.attenuation.w != 0.0 ? att * light.intensity.rgb : light.intensity.rgb;
 }
@@ -219,18 +353,30 @@ void area_light_sample(AreaLight light, uint k, vec3 point, uint id, float eye_d
     // Lambertian emitter, one-sided: cos theta at the light, zero behind it.
     float cos_light = max(0.0, -dot(to_light, light.normal.xyz));
     float weight = light.normal.w * cos_light;  // (area / samples) * cos_light
-    float att = attenuation_factor(light.attenuation.w != 0.0 ? eye_distance : dist, light.attenuation.xyz,
-                                   u_min_distance);
+    float att = light_falloff(light.attenuation.w != 0.0 ? eye_distance : dist, light.attenuation.xyz,
+                              u_min_distance, u_inverse_power);
     intensity = (weight * att) * light.radiance.rgb;
 }
 
 // ---- shading/shade.py ----------------------------------------------------------------------
+// Shader.depth_cue_weight: the cue's distance (eye distance or view depth) and curve.
+float depth_cue_weight(vec3 position, float eye_distance)
+{
+    float d = u_depth_cue_view_depth ? view_depth(position, u_camera, u_forward) : eye_distance;
+    if (u_depth_cue_smoothstep) {
+        return smoothstep_depth_cue_factor(d, u_depth_cue_near, u_depth_cue_far);
+    }
+    return depth_cue_factor(d, u_depth_cue_mode, u_depth_cue_near, u_depth_cue_far, u_depth_cue_density);
+}
+
 // Ambient, diffuse, specular and depth cue at one point: N already faces the viewer, V is unit,
 // id picks the area-light random streams (pixel index, vertex index or triangle index).
 void shade(vec3 position, vec3 normal, vec3 to_viewer, Material m, uint id,
            out vec3 ambient, out vec3 diffuse, out vec3 specular, out vec3 cue)
 {
-    ambient = u_ambient_on ? ambient_term(u_ambient, m.ka.rgb) : vec3(0.0);
+    ambient = u_ambient_on ? ambient_term(u_ambient, ambient_reflectance(m.ka.rgb, m.kd.rgb, u_ambient_from_kd))
+                           : vec3(0.0);
+    vec3 kd = diffuse_reflectance(m.kd.rgb, u_diffuse_over_pi);
     diffuse = vec3(0.0);
     specular = vec3(0.0);
     cue = vec3(0.0);
@@ -239,14 +385,14 @@ void shade(vec3 position, vec3 normal, vec3 to_viewer, Material m, uint id,
     vec3 to_light, incident, d, s;
     for (int i = 0; i < u_point_count; ++i) {
         point_light_sample(point_lights[i], position, eye_distance, to_light, incident);
-        direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, blinn,
+        direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, m.shininess.x, u_specular_on, blinn,
                      d, s);
         diffuse += d;
         specular += s;
     }
     for (int i = 0; i < u_directional_count; ++i) {
         directional_sample(directional_lights[i], eye_distance, to_light, incident);
-        direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on, blinn,
+        direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, m.shininess.x, u_specular_on, blinn,
                      d, s);
         diffuse += d;
         specular += s;
@@ -255,17 +401,26 @@ void shade(vec3 position, vec3 normal, vec3 to_viewer, Material m, uint id,
         AreaLight light = area_lights[i];
         for (uint k = 0u; k < light.info.x; ++k) {
             area_light_sample(light, k, position, id, eye_distance, to_light, incident);
-            direct_terms(normal, to_viewer, to_light, incident, m.kd.rgb, m.ks.rgb, m.shininess.x, u_specular_on,
+            direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, m.shininess.x, u_specular_on,
                          blinn, d, s);
             diffuse += d;
             specular += s;
         }
     }
-    if (u_depth_cue_mode != 0) {
-        float f = depth_cue_factor(eye_distance, u_depth_cue_mode, u_depth_cue_near, u_depth_cue_far,
-                                   u_depth_cue_density);
+    if (u_depth_cue_mode != 0 && !defer_depth_cue) {
+        float f = depth_cue_weight(position, eye_distance);
         apply_depth_cue(ambient, diffuse, specular, f, u_depth_cue_color, cue);
     }
+}
+
+// raster/software.py fragment_depth_cue: the cue at the pixel's point, on the interpolated un-cued
+// layers and the interpolated (clamped) beauty.
+void fragment_depth_cue(vec3 position, inout vec3 ambient, inout vec3 diffuse, inout vec3 specular,
+                        inout vec3 beauty, out vec3 cue)
+{
+    float f = depth_cue_weight(position, viewer_distance(position, u_camera));
+    apply_depth_cue(ambient, diffuse, specular, f, u_depth_cue_color, cue);
+    beauty = beauty * f + cue;
 }
 
 // raster/software.py Frame.lobe_viewer: the V of the highlight under the [raster] viewer convention.
