@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shadecheck.scenes.conventions import PROFILES
+from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import PinholeCamera
@@ -142,6 +142,18 @@ def stated_conventions(scene: Scene) -> dict:
     return conv
 
 
+# The equation conventions glLight/glMaterial cannot compute (any value but the default), and why.
+UNSUPPORTED_CONVENTIONS = {
+    "specular": "glMaterial's GL_SPECULAR always adds the highlight where ks > 0",
+    "specular_cosine": "the fixed-function highlight is not multiplied by N·L (OpenGL 4.6 compatibility §12.2.1.1)",
+    "specular_normalization": "glMaterial's highlight is ks·(N·H)^s, never normalized",
+    "fresnel": "the fixed-function highlight has no Fresnel term",
+    "diffuse": "the fixed-function diffuse term is kd·cos θ·I (no 1/π)",
+    "ambient": "the fixed-function ambient term is Ia·ka (GL_AMBIENT of the material)",
+    "falloff": "glLight attenuates by 1/(c0 + c1·d + c2·d²) only (no floored inverse power)",
+}
+
+
 def refusal(scene: Scene, geometry: TriangleGeometry, shading: str, max_lights: int) -> str | None:
     """Why the fixed-function pipeline cannot render ``scene`` in ``shading`` (None: it can)."""
     if shading not in MODES:
@@ -152,6 +164,13 @@ def refusal(scene: Scene, geometry: TriangleGeometry, shading: str, max_lights: 
         return "depth cueing: GL fog blends per fragment by the eye-space depth, not the model's per-vertex distance"
     if any(l.attenuation_distance != "light" for l in scene.lights):
         return "attenuation by the viewer distance: glLight attenuates by the distance to the light only"
+    for name, why in UNSUPPORTED_CONVENTIONS.items():
+        value = getattr(scene.raster, name)
+        if value != CONVENTIONS[name].default:
+            return f"{name} = {value}: {why}"
+    ranged = [i for i, l in enumerate(scene.lights) if getattr(l, "range", None) is not None]
+    if ranged:
+        return f"lights[{ranged[0]}].range: glLight has no range window (its falloff never reaches zero)"
     used = np.unique(geometry.face_material)
     mats = geometry.materials
     shiny = [i for i in used if mats.ks[i].max() > 0]

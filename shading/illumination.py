@@ -331,15 +331,15 @@ def light_falloff(distance: np.ndarray, coefficients: np.ndarray, min_distance: 
     return attenuation_factor(distance, coefficients, min_distance)
 
 
-def smoothstep(edge0: float, edge1: float, x: np.ndarray) -> np.ndarray:
-    """GLSL's smoothstep: t = clamp((x − e0)/(e1 − e0), 0, 1), t²·(3 − 2t); (...,) float32."""
+def smoothstep_curve(edge0: float, edge1: float, x: np.ndarray) -> np.ndarray:
+    """GLSL's smoothstep (a GLSL built-in, hence the name): t = clamp((x − e0)/(e1 − e0), 0, 1), t²·(3 − 2t); (...,) float32."""
     t = np.clip((np.asarray(x, np.float32) - np.float32(edge0)) / np.float32(edge1 - edge0), 0, 1)
     return (t * t * (np.float32(3) - np.float32(2) * t)).astype(np.float32)
 
 
 def smoothstep_depth_cue_factor(distance: np.ndarray, near: float, far: float) -> np.ndarray:
     """three.js's Fog as a depth-cue weight: f = 1 − smoothstep(near, far, d) (``depth_cue_curve = "smoothstep"``)."""
-    return (np.float32(1) - smoothstep(near, far, distance)).astype(np.float32)
+    return (np.float32(1) - smoothstep_curve(near, far, distance)).astype(np.float32)
 
 
 def view_depth(points: np.ndarray, eye: np.ndarray, forward: np.ndarray) -> np.ndarray:

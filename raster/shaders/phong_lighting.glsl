@@ -16,20 +16,20 @@
 //   half_vector_cosine  shading/illumination.py  half_vector_cosine  (Blinn-Phong's N.H)
 //   depth_cue_factor    shading/illumination.py  depth_cue_factor
 //   apply_depth_cue     shading/illumination.py  apply_depth_cue
-//   diffuse_reflectance shading/illumination.py  diffuse_reflectance      (diffuse = "kd-over-pi")
-//   ambient_reflectance shading/illumination.py  ambient_reflectance      (ambient = "kd-over-pi")
-//   specular_normalization shading/illumination.py specular_normalization (normalized Blinn-Phong)
-//   view_half_cosine    shading/illumination.py  view_half_cosine         (Fresnel's V.H)
-//   fresnel_reflectance shading/illumination.py  fresnel_reflectance      (schlick, schlick-sg)
-//   highlight_weight    shading/illumination.py  highlight_weight         (normalization, N.L factor)
-//   inverse_power_factor shading/illumination.py inverse_power_factor     (falloff = "inverse-power")
-//   range_window        shading/illumination.py  range_window             (a point light's range)
-//   light_falloff       shading/illumination.py  light_falloff
-//   smoothstep_curve    shading/illumination.py  smoothstep               (GLSL's own, spelled out)
-//   smoothstep_depth_cue_factor shading/illumination.py smoothstep_depth_cue_factor
-//   view_depth          shading/illumination.py  view_depth               (depth_cue_distance = "view-depth")
-//   depth_cue_weight    shading/shade.py         Shader.depth_cue_weight
-//   fragment_depth_cue  raster/software.py       fragment_depth_cue       (depth_cue_at = "fragment")
+//   diffuse_reflectance  shading/illumination.py  diffuse_reflectance  (diffuse = "kd-over-pi")
+//   ambient_reflectance  shading/illumination.py  ambient_reflectance  (ambient = "kd-over-pi")
+//   specular_normalization  shading/illumination.py  specular_normalization  ((n + 2) / (8 pi))
+//   view_half_cosine     shading/illumination.py  view_half_cosine     (Fresnel's V.H)
+//   fresnel_reflectance  shading/illumination.py  fresnel_reflectance  (schlick, schlick-sg)
+//   highlight_weight     shading/illumination.py  highlight_weight     (normalization, N.L factor)
+//   inverse_power_factor  shading/illumination.py  inverse_power_factor  (falloff = "inverse-power")
+//   range_window         shading/illumination.py  range_window         (a point light's range)
+//   light_falloff        shading/illumination.py  light_falloff        (the falloff convention)
+//   smoothstep_curve     shading/illumination.py  smoothstep_curve     (GLSL's smoothstep, spelled out)
+//   smoothstep_depth_cue_factor  shading/illumination.py  smoothstep_depth_cue_factor
+//   view_depth           shading/illumination.py  view_depth           (depth_cue_distance = "view-depth")
+//   depth_cue_weight     shading/shade.py         Shader.depth_cue_weight
+//   fragment_depth_cue   raster/software.py       fragment_depth_cue   (depth_cue_at = "fragment")
 //   unit_vector         shading/lights.py        _unit
 //   point_light_sample  shading/lights.py        PointLights.sample        (one light of the batch)
 //   directional_sample  shading/lights.py        DirectionalLights.sample  (one light of the batch)

@@ -27,6 +27,7 @@ from statistics import NormalDist
 
 import numpy as np
 
+from shadecheck.scenes.conventions import CONVENTIONS
 from shadecheck.scenes.model import AreaLight, DirectionalLight, Scene
 
 ALPHA = 0.01  # family-wise significance of the per-pixel z-tests
@@ -114,6 +115,7 @@ def physical_scene(scene: Scene) -> tuple[Scene, list[str]]:
     forced_att: dict[tuple, list[int]] = {}
     forced_shadow = []
     forced_distance = []
+    forced_range = []
     for i, light in enumerate(scene.lights):
         if light.attenuation_distance != "light":
             # Viewer-distance attenuation is a heuristic, not light transport: compare physics.
@@ -127,6 +129,9 @@ def physical_scene(scene: Scene) -> tuple[Scene, list[str]]:
         if not light.shadows:
             forced_shadow.append(i)
             light = replace(light, shadows=True)
+        if getattr(light, "range", None) is not None:
+            forced_range.append(i)
+            light = replace(light, range=None)
         lights.append(light)
     notes = [f"quadratic attenuation forced on both sides for {_lights(idx, len(lights))} (was {list(att)})"
              for att, idx in forced_att.items()]
@@ -145,12 +150,23 @@ def physical_scene(scene: Scene) -> tuple[Scene, list[str]]:
     if scene.depth_cue is not None:
         notes.append(f"depth cue ({scene.depth_cue.mode}) forced off on both sides: the diffuse term is "
                      "compared before fog")
+    if forced_range:
+        notes.append(f"no range window on both sides for {_lights(forced_range, len(lights))} "
+                     "(Mitsuba's point lights fall off without a cut-off)")
+    # Mitsuba's diffuse BSDF is the textbook term, lit by radiometric intensities: the pipeline
+    # conventions of the equation (kd/π, three.js's falloff …) are forced to their defaults.
+    forced_conventions = {name: CONVENTIONS[name].default for name in ("diffuse", "falloff")
+                          if getattr(scene.raster, name) != CONVENTIONS[name].default}
+    for name, value in forced_conventions.items():
+        notes.append(f"[raster] {name} = {getattr(scene.raster, name)} forced to {value} on both sides "
+                     "(Mitsuba computes the textbook diffuse term)")
     areas = [l for l in lights if isinstance(l, AreaLight)]
     if areas:
         notes.append(f"the ray tracer's area-light estimator: {scene.render.area_estimator}")
     if areas and len(lights) > 1:
         notes.append("Mitsuba's area-light rectangles also occlude the other lights (the project's do not)")
-    return replace(scene, lights=tuple(lights), depth_cue=None), notes
+    raster = replace(scene.raster, **forced_conventions)
+    return replace(scene, lights=tuple(lights), depth_cue=None, raster=raster), notes
 
 
 def reduced_resolution(scene: Scene, max_pixels: int) -> tuple[Scene, list[str]]:
