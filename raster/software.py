@@ -502,8 +502,10 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
     for a in range(0, len(covered), step):
         pixel = covered[a:a + step]
         tri = owner[pixel]
-        if per_pixel:
-            terms = shade_phong(frame, vis, pixel, tri, face_normal=shading == "flat")
+        if shading == "phong":
+            terms = shade_phong(frame, vis, pixel, tri)
+        elif per_pixel:  # flat = "fragment"
+            terms = shade_phong(frame, vis, pixel, tri, face_normal=True)
         elif shading == "gouraud":
             terms = shade_gouraud(frame, vis, vterms, pixel, tri)
         else:
