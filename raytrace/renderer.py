@@ -179,7 +179,7 @@ class _Tracer:
         for sampler in self.samplers:
             if getattr(sampler, "analytic", False):  # it samples only for shadows or highlights
                 sampler.samples_per_point = sampler.samples_needed(sampler.index in shadowed, plan.specular)
-        self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
+        self.notes = estimator_notes(scene.lights, scene.render.area_estimator, scene.raster.falloff)
         self.shader = Shader(scene, geometry, plan, self.samplers, self.camera.position, self.camera.forward)
         self.layers = layer_names(plan)
         self.model = None

@@ -175,14 +175,16 @@ def sample_weights(intensity: np.ndarray, cos_theta: np.ndarray) -> np.ndarray:
     return (intensity.sum(axis=-1, dtype=np.float32) * np.maximum(cos_theta, np.float32(0))).astype(np.float32)
 
 
-def estimator_notes(lights, estimator: str) -> list[str]:
+def estimator_notes(lights, estimator: str, falloff: str = "polynomial") -> list[str]:
     """Why an area light of ``lights`` (scene lights) cannot use the requested estimator."""
     if estimator != "analytic":
         return []
     def why(light) -> str:
         if light.attenuation_distance != "light":
             return "is attenuated by the viewer distance"
+        if falloff != "polynomial":
+            return f"falls off as [raster] falloff = {falloff!r} (its floor has no closed form)"
         return f"has attenuation {tuple(light.attenuation)}, not 1/(c2·d²)"
 
     return [f"light {i}: {why(light)}, so Lambert's formula does not apply; its diffuse term stays sampled"
-            for i, light in enumerate(lights) if isinstance(light, AreaLight) and not analytic_supported(light)]
+            for i, light in enumerate(lights) if isinstance(light, AreaLight) and not analytic_supported(light, falloff)]

@@ -79,7 +79,8 @@ def _light(index: int, light) -> dict:
     common = {"index": index, "shadows": light.shadows, "attenuation_distance": light.attenuation_distance}
     if isinstance(light, PointLight):
         return {"type": "point", "position": _vec(light.position), "intensity": _vec(light.intensity),
-                "attenuation": _vec(light.attenuation), **common}
+                "attenuation": _vec(light.attenuation), **common,
+                "range": light.range}  # null: none; else f_att × saturate(1 − (d/range)⁴)² of the light distance
     if isinstance(light, DirectionalLight):
         return {"type": "directional", "direction": _vec(light.direction), "intensity": _vec(light.intensity),
                 "attenuation": _vec(light.attenuation), **common}
