@@ -287,7 +287,8 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     scene : Scene
         With any command-line overrides applied; rendered at one sample per pixel centre.
     shading : {"flat", "gouraud", "phong"}
-        Flat: the equation once per triangle at its centroid. Gouraud: at the vertices, each
+        Flat: the equation once per triangle at its centroid (or provoking vertex; or, under
+        ``flat = "fragment"``, per fragment with the face normal). Gouraud: at the vertices, each
         term interpolated. Phong: at every pixel centre with the interpolated normal.
     progress : callable, optional
         Called once with the number of pixels when the image is done.

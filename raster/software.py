@@ -21,7 +21,11 @@ shadows. Shading modes:
 The scene's pipeline conventions (``[raster]``) are honoured: ``interpolation = "screen"``
 interpolates linearly in the image plane (weights a_k ∝ b_k·z_k from the perspective ones),
 ``clamp = "vertex"`` clamps each vertex's (or flat triangle's) beauty to [0, 1] before it is
-interpolated, ``viewer = "infinite"`` takes V = −forward everywhere.
+interpolated, ``viewer = "infinite"`` takes V = −forward everywhere, ``flat = "fragment"`` lights
+flat mode at every pixel with the face normal (:func:`shade_phong` with ``face_normal``), and
+``depth_cue_at = "fragment"`` cues the interpolated gouraud (or flat) layers per pixel
+(:func:`fragment_depth_cue`). The equation's own conventions (kd/π, Fresnel, falloff …) are the
+shared :class:`shading.shade.Shader`'s.
 
 Normals are two-sided like the ray tracer's: where the geometric normal faces away from
 the viewer (seen from the pixel, vertex or centroid being shaded), both are flipped.

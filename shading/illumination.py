@@ -12,6 +12,11 @@ diagonal of its bounding box) is treated as being at that distance, so f_att sta
 a light on, or 1e-9 from, a surface: f_att ≤ 1/(c0 + c1·d_min + c2·d_min²). All functions take and return float32 arrays and broadcast over leading axes,
 so they shade a whole batch of points against a whole batch of light samples at once.
 ``raster/shaders/phong_lighting.glsl`` mirrors these functions line for line.
+
+The last section holds the terms as real pipelines compute them (``[raster]`` conventions,
+:mod:`scenes.conventions`): the highlight's N·L factor, (n + 2)/(8π) normalization and Fresnel
+(:class:`HighlightForm`), kd/π reflectances, three.js's floored inverse-power falloff and range
+window, smoothstep fog by view depth. Their defaults leave the textbook equation bit for bit.
 """
 
 from __future__ import annotations
@@ -254,7 +259,8 @@ def view_half_cosine(to_viewer: np.ndarray, to_light: np.ndarray) -> np.ndarray:
 def fresnel_reflectance(ks: np.ndarray, cos_vh: np.ndarray, form: str) -> np.ndarray:
     """Schlick's F(v) = F0·(1 − s) + F90·s with F0 = ks, F90 = 1 (three.js's F_Schlick order of operations).
 
-    ``schlick``: s = (1 − v)^5; ``schlick-sg``: three.js's spherical-Gaussian s = exp2((−5.55473·v − 6.98316)·v).
+    ``schlick``: s = (1 − v)^5; ``schlick-sg``: three.js's spherical-Gaussian
+    s = exp2((−5.55473·v − 6.98316)·v).
 
     Parameters
     ----------
@@ -332,7 +338,10 @@ def light_falloff(distance: np.ndarray, coefficients: np.ndarray, min_distance: 
 
 
 def smoothstep_curve(edge0: float, edge1: float, x: np.ndarray) -> np.ndarray:
-    """GLSL's smoothstep (a GLSL built-in, hence the name): t = clamp((x − e0)/(e1 − e0), 0, 1), t²·(3 − 2t); (...,) float32."""
+    """GLSL's smoothstep (a GLSL built-in, hence the name): t = clamp((x − e0)/(e1 − e0), 0, 1), t²·(3 − 2t).
+
+    (...,) float32 to (...,) float32.
+    """
     t = np.clip((np.asarray(x, np.float32) - np.float32(edge0)) / np.float32(edge1 - edge0), 0, 1)
     return (t * t * (np.float32(3) - np.float32(2) * t)).astype(np.float32)
 
@@ -343,7 +352,7 @@ def smoothstep_depth_cue_factor(distance: np.ndarray, near: float, far: float) -
 
 
 def view_depth(points: np.ndarray, eye: np.ndarray, forward: np.ndarray) -> np.ndarray:
-    """−z_view = (P − eye)·forward: (M, 3) float64 points to (M,) float32 depths (``depth_cue_distance = "view-depth"``).
+    """−z_view = (P − eye)·forward: (M, 3) float64 points to (M,) float32 depths (``view-depth``).
 
     Summed x, y, z left to right in float64, as :func:`viewer_distance`.
     """

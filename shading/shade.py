@@ -6,6 +6,11 @@ references their vertices — and gets the ambient, diffuse, specular and depth-
 Shadows are the only difference, and they come from outside: the ray tracer passes a
 :class:`Visibility` that casts shadow rays, the rasterizers pass none (every sample visible).
 ``raster/shaders/phong_lighting.glsl``'s ``shade`` mirrors :meth:`Shader.shade` line for line.
+
+The scene's pipeline conventions that change the equation (:data:`EQUATION_CONVENTIONS`: the
+highlight's form, kd/π diffuse and ambient, the falloff, the depth cue's curve and distance) are
+read here once, so every renderer computes the same pipeline's terms; where a mode evaluates them
+(flat = fragment, depth_cue_at) is the renderers' business.
 """
 
 from __future__ import annotations

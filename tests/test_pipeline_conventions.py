@@ -1,4 +1,4 @@
-"""The conventions of real pipelines (three.js and the like) against closed forms and an independent three.js evaluation.
+"""The conventions of real pipelines (three.js and the like) against closed forms and a transcription of three.js.
 
 One triangle with three different vertex normals (tests/test_conventions.py's), lit by a point
 light, seen at a slant. The test computes in float64, from the formulas alone, what each convention
@@ -98,7 +98,8 @@ def make(tmp_path):
         fog_table = "" if fog is None else (
             f'[depth_cue]\nmode = "linear"\nnear = {fog[0]}\nfar = {fog[1]}\ncolor = {list(FOG)}\n')
         return loads_scene(SCENE.format(
-            ambient=AMBIENT, ka=KA, kd=KD, ks=ks, n=N, model=model, light=[float(x) for x in light], intensity=intensity,
+            ambient=AMBIENT, ka=KA, kd=KD, ks=ks, n=N, model=model, light=[float(x) for x in light],
+            intensity=intensity,
             attenuation=attenuation, range="" if light_range is None else f"range = {light_range}", fog=fog_table,
             raster=raster), source="tri.toml", base=tmp_path)
 
