@@ -485,6 +485,9 @@ GL_CONVENTIONS = {
     "schlick, phong lobe": {"fresnel": "schlick", "specular_cosine": "n-dot-l", "highlight": "phong"},
     "fog per fragment, vertex clamp": {"depth_cue_at": "fragment", "clamp": "vertex", "flat": "provoking",
                                        "depth_cue_curve": "smoothstep"},
+    "screen-space, infinite viewer": {"interpolation": "screen", "viewer": "infinite", "flat": "fragment",
+                                      "depth_cue_at": "fragment", "depth_cue_distance": "view-depth",
+                                      "fresnel": "schlick-sg", "diffuse": "kd-over-pi", "falloff": "inverse-power"},
 }
 
 
