@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shadecheck.scenes.conventions import CONVENTIONS
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import PinholeCamera
@@ -342,6 +343,12 @@ def render(scene: Scene, *, shading=None, local_only=False, threads=None, progre
     notes = list(geometry.notes) + loaded.notes + ["mitsuba renders the diffuse term only (ambient and specular are 0)"]
     if scene.depth_cue is not None:
         notes.append("mitsuba renders no depth cue (the scene's [depth_cue] is not applied)")
+    for name in ("diffuse", "falloff"):
+        if getattr(scene.raster, name) != CONVENTIONS[name].default:
+            notes.append(f"mitsuba computes the textbook diffuse term: [raster] {name} = "
+                         f"{getattr(scene.raster, name)} is not applied")
+    if any(getattr(l, "range", None) is not None for l in scene.lights):
+        notes.append("mitsuba's point lights have no range window (the lights' range is not applied)")
     if scene.render.spp < MIN_ENGINE_SPP:
         notes.append(f"mitsuba used {spp} samples per pixel (the scene asks for {scene.render.spp}; "
                      f"Mitsuba renders at least {MIN_ENGINE_SPP})")
