@@ -187,7 +187,7 @@ class _Tracer:
         self.faces = FaceTable.build(geometry)
         self.offsets = self.faces.offsets  # = face_offsets(geometry)
         self.samplers = setup.samplers
-        self.notes = estimator_notes(scene.lights, scene.render.area_estimator)
+        self.notes = estimator_notes(scene.lights, scene.render.area_estimator, scene.raster.falloff)
         self.shader = setup.shader
         self.layers = layer_names(plan)
         self.model = None
