@@ -28,22 +28,37 @@ def test_the_glsl_function_matches_numpy_within_its_ulp_bound(gl, mirror):
     assert not failures, f"{len(failures)} rows outside {mirror.why!r}:\n" + "\n".join(failures[:10])
 
 
+def coverage_problems(sources: dict[str, str]) -> list[str]:
+    """What the table lacks for these shader sources: one line per problem (none: complete)."""
+    defined = {name for text in sources.values() for name in functions(text)}
+    covered, reasons = {m.glsl for m in MIRRORS}, set(NOT_MIRRORED)
+    header = sources[LIGHTING].split("// ---- scene-wide inputs")[0]
+    mirrored = set(re.findall(r"^//   (\w+)\s+shading/\w+\.py", header, re.MULTILINE))
+    problems = [] if mirrored else ["the header table of phong_lighting.glsl was not found"]
+    problems += [f"{n}: mirrored in the header but no conformance row" for n in sorted(mirrored - covered - reasons)]
+    problems += [f"{n}: neither a conformance row nor a reason in NOT_MIRRORED"
+                 for n in sorted(defined - covered - reasons - mirrored)]
+    problems += [f"{n}: a row for a function the shaders no longer define" for n in sorted(covered - defined)]
+    problems += [f"{n}: a reason for a function the shaders no longer define" for n in sorted(reasons - defined)]
+    problems += [f"{n}: both a row and a reason" for n in sorted(covered & reasons)]
+    return problems
+
+
 def test_every_glsl_function_has_a_conformance_row_or_a_reason():
     """Runs without GL: a new GLSL function (say, a Fresnel term mirroring shading/illumination.py)
     fails here until MIRRORS has its row, or NOT_MIRRORED says why it mirrors nothing."""
+    problems = coverage_problems(load_shader_sources())
+    assert not problems, "\n".join(problems)
+
+
+def test_a_new_mirrored_function_without_a_row_fails_the_completeness_check():
     sources = load_shader_sources()
-    defined = {name for text in sources.values() for name in functions(text)}
-    covered = {m.glsl for m in MIRRORS}
-    header = sources[LIGHTING].split("// ---- scene-wide inputs")[0]
-    mirrored = set(re.findall(r"^//   (\w+)\s+shading/\w+\.py", header, re.MULTILINE))
-    assert mirrored, "the header table of phong_lighting.glsl was not found"
-    assert not mirrored - covered - set(NOT_MIRRORED), f"mirrored in the header but no conformance row: " \
-                                                       f"{sorted(mirrored - covered - set(NOT_MIRRORED))}"
-    assert not defined - covered - set(NOT_MIRRORED), f"GLSL functions with neither a conformance row nor a " \
-                                                      f"reason in NOT_MIRRORED: {sorted(defined - covered - set(NOT_MIRRORED))}"
-    assert not covered - defined, f"rows for functions the shaders no longer define: {sorted(covered - defined)}"
-    assert not set(NOT_MIRRORED) - defined, sorted(set(NOT_MIRRORED) - defined)
-    assert covered.isdisjoint(NOT_MIRRORED), sorted(covered & set(NOT_MIRRORED))
+    text = sources[LIGHTING].replace("//   hash_u32 ", "//   fresnel_schlick     shading/illumination.py  fresnel_schlick\n//   hash_u32 ", 1)
+    text += "\nfloat fresnel_schlick(float f0, float c)\n{\n    return f0 + (1.0 - f0) * pow(1.0 - c, 5.0);\n}\n"
+    text += "\nfloat unlisted_helper(float x)\n{\n    return x;\n}\n"
+    problems = coverage_problems({**sources, LIGHTING: text})
+    assert problems == ["fresnel_schlick: mirrored in the header but no conformance row",
+                        "unlisted_helper: neither a conformance row nor a reason in NOT_MIRRORED"], problems
 
 
 PLANTED = [
