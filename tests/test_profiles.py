@@ -367,3 +367,23 @@ def test_the_readme_table_is_the_registry():
     for p in PROFILES.values():
         expected = ", ".join(f"{k} = {v}" for k, v in p.conventions.items()) or "nothing"
         assert rows[p.name] == expected, p.name
+
+
+def test_compare_prints_the_textbook_distance_under_a_profile_only(tmp_path):
+    path = scene_file(tmp_path)
+    image = tmp_path / "gouraud.png"
+    r = run("render", path, "-o", image, "--engine", "raster", "--shading", "gouraud")
+    assert r.returncode == 0, r.stderr
+    store = tmp_path / "store"
+    line = run("compare", image, path, "--shading", "gouraud", "--store", store, "--profile", "threejs-lambert")
+    assert line.returncode in (0, 1), line.stderr
+    assert "from the threejs-lambert truth" in line.stdout
+    assert "threejs-lambert truth vs textbook: rel RMSE" in line.stdout
+    data = json.loads(run("compare", image, path, "--shading", "gouraud", "--store", store, "--profile",
+                          "threejs-lambert", "--json").stdout)
+    c = data["results"][0]["comparison"]
+    assert c["labels"]["conventions"] == "threejs-lambert"
+    assert c["approximation"]["truth_vs_textbook"]["label"] == "threejs-lambert"
+    plain = run("compare", image, path, "--shading", "gouraud", "--store", store, "--json")
+    c = json.loads(plain.stdout)["results"][0]["comparison"]
+    assert c["labels"]["conventions"] == "textbook" and c["approximation"]["truth_vs_textbook"] is None
