@@ -117,8 +117,8 @@ def render(scene: str | Path | Scene, engine: str = "raytrace", *, shading: str 
 
     if shading is not None and shading not in SHADING_MODES:
         raise ValueError(f"shading: expected one of {', '.join(SHADING_MODES)}, got {shading!r}")
-    return render_with(engine, load_scene(scene, profile=profile), shading=shading, local_only=local_only, threads=threads,
-                       progress=progress, **options)
+    return render_with(engine, load_scene(scene, profile=profile), shading=shading, local_only=local_only,
+                       threads=threads, progress=progress, **options)
 
 
 IMAGE_SUFFIXES = (".exr", ".png", ".jpg", ".jpeg", ".tif", ".tiff")

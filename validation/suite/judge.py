@@ -11,8 +11,8 @@ Two questions, never mixed:
 2. **How far is that mode from the truth?** The mode's model reference (under the test's
    conventions) against the physical reference (per-pixel Phong with shadows, the scene's spp and
    area-light sampling — under a pipeline profile, the profile's own equation, :func:`truth_scene`,
-   and beside it that truth's distance to the textbook model's): the same metrics and attribution (variation inside triangles, facets,
-   silhouettes, shadows), as information — a gate only where the scene sets an
+   and beside it that truth's distance to the textbook model's): the same metrics and attribution
+   (variation inside triangles, facets, silhouettes, shadows), as information — a gate only where the scene sets an
    ``[approximation_budget]``. It is the mode's cost, not the test's: a bug in the test cannot
    leak into it (that is the verdict's business), and a test that passes the verdict is within
    the verdict's gate of it. Being a function of the references alone, it is computed once per
