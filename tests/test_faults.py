@@ -584,7 +584,10 @@ def test_no_single_bit_flip_of_a_stored_reference_is_trusted(stored):
     scene, store, image, path = stored
     original = path.read_bytes()
     rng = np.random.default_rng(20)
-    positions = rng.choice(len(original) * 8, size=48, replace=False)
+    positions = list(rng.choice(len(original) * 8, size=48, replace=False))
+    for name in (b"ambient.G", b"diffuse.R", b"specular.B", b"A\x00"):  # every bit of some channel names
+        at = original.index(name)
+        positions += range(at * 8, (at + len(name)) * 8)
     from shadecheck.raytrace import render
 
     rendered = render(scene, local_only=True)
