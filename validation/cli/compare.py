@@ -41,16 +41,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from shadecheck.validation.api import compare_detailed
-    from shadecheck.validation.cli.options import UsageError, scene_from_args
-    from shadecheck.validation.cli.validate import _line
-    from shadecheck.validation.suite.runner import Task, TaskResult, exit_code, summary
+    from shadecheck.validation.cli.options import UsageError
 
     if args.edge_tolerance is not None and not args.edge_tolerance >= 0:
         raise UsageError(f"--edge-tolerance: expected a number of pixels ≥ 0, got {args.edge_tolerance}")
-    from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
     from shadecheck.validation.suite.judge import FLIP_POLICIES
 
     if args.flip not in FLIP_POLICIES:
