@@ -4,6 +4,7 @@ missing engines are rows, bad input exits 2, references are reused or re-rendere
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -266,3 +267,4 @@ def test_cost_sweep_goes_into_the_report_and_the_summary(tmp_path, capsys):
     page = (tmp_path / "report" / "index.html").read_text()
     assert "What accuracy costs in time" in page and "cost/cornell/cost.png" in page
     assert (tmp_path / "report" / "cost" / "cornell" / "cost.png").stat().st_size > 1000
+    assert Path(costs[0]["plot"]) == (tmp_path / "report" / "cost" / "cornell" / "cost.png").resolve()

@@ -334,6 +334,9 @@ def _validate(scene_args, engines, shadings, overrides, store, update, staged, w
     seconds = time.perf_counter() - start
     data = summary(results, crosschecks, seconds=seconds, store=store, options=options)
     data["costs"] = [c.to_dict() for c in costs]
+    for c in data["costs"]:  # the plots are in the staged report: name them where they will be
+        if staged is not None and c.get("plot") and Path(c["plot"]).is_relative_to(staged.folder):
+            c["plot"] = str(staged.target / Path(c["plot"]).relative_to(staged.folder))
     series = []
     failures = [f"{r.task.id} at {dict(r.task.overrides)['turntable']:g}°: {r.message}"
                 for r in frame_results if r.status in ("fail", "error")]
