@@ -140,6 +140,18 @@ def test_a_report_path_that_is_a_file_is_refused_before_any_work(tmp_path, capsy
     assert not (tmp_path / "refs").exists()  # nothing was rendered
 
 
+def test_compare_checks_its_report_folder_first_and_stages_it(tmp_path, capsys):
+    scene = write_scene(tmp_path)
+    assert cli(capsys, "render", scene, "--engine", "raster", "--shading", "phong", "-o", tmp_path / "t.exr")[0] == 0
+    (tmp_path / "notadir").write_text("x")
+    args = ("compare", tmp_path / "t.exr", scene, "--shading", "phong", "--store", tmp_path / "refs", "--json")
+    code, out, err = cli(capsys, *args, "--report", tmp_path / "notadir")
+    assert code == 2 and out == "" and one_line(err) and "--report" in err and not (tmp_path / "refs").exists()
+    code, out, err = cli(capsys, *args, "--report", tmp_path / "report")
+    assert code == 0 and json.loads(out)["report"] == str(tmp_path / "report" / "index.html")
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
 def test_a_report_folder_holding_other_files_is_refused(tmp_path, capsys):
     scene = write_scene(tmp_path)
     (tmp_path / "mine").mkdir()
