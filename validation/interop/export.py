@@ -75,7 +75,24 @@ def area_sample_points(light: AreaLight) -> list[dict]:
     return [{"position": _vec(p), "intensity": _vec(intensity), "emitter_normal": _vec(normal)} for p in positions]
 
 
+def _model_fields(obj, written: dict) -> dict:
+    """``written`` plus every field of the model dataclass ``obj`` it lacks (a light's ``range`` …), so that
+    the export stays a complete scene (:mod:`scenes.export_scene`) as the model grows."""
+    import dataclasses
+
+    extra = {}
+    for f in dataclasses.fields(obj):
+        if f.name not in written and f.name != "name":
+            value = getattr(obj, f.name)
+            extra[f.name] = _vec(value) if isinstance(value, tuple) else value
+    return {**written, **extra}
+
+
 def _light(index: int, light) -> dict:
+    return _model_fields(light, _light_entry(index, light))
+
+
+def _light_entry(index: int, light) -> dict:
     common = {"index": index, "shadows": light.shadows, "attenuation_distance": light.attenuation_distance}
     if isinstance(light, PointLight):
         return {"type": "point", "position": _vec(light.position), "intensity": _vec(light.intensity),
@@ -108,8 +125,9 @@ def scene_description(scene: Scene, geometry: TriangleGeometry) -> dict:
                           "reference's pixel centres; row 0 of a reference image is the top row (GL's last)",
         },
         "ambient": _vec(scene.ambient),
-        "materials": {name: {"ka": _vec(m.ka), "kd": _vec(m.kd), "ks": _vec(m.ks), "n": m.n,
-                             "specular_model": m.specular_model} for name, m in sorted(scene.materials.items())},
+        "materials": {name: _model_fields(m, {"ka": _vec(m.ka), "kd": _vec(m.kd), "ks": _vec(m.ks), "n": m.n,
+                                              "specular_model": m.specular_model})
+                      for name, m in sorted(scene.materials.items())},
         "objects": [{"name": name, "mesh": f"meshes/{name}.ply", "material": o.material, "normals": o.normals}
                     for name, o in zip(object_names(scene), scene.objects)],
         "lights": [_light(i, l) for i, l in enumerate(scene.lights)],
