@@ -189,7 +189,7 @@ def test_a_candidate_the_scene_cannot_follow_is_left_out_not_the_verdict(tmp_pat
             raise ValueError("cannot draw this")
         return shadecheck.render(s, shading=variant, local_only=True).image, None
 
-    found = identify(as_inputs(phong, "test"), scene, "gouraud", stated, references=references, pixel_hits=None,
+    found = identify(as_inputs(phong, "test"), scene, "gouraud", stated, references=references,
                      tolerances=shadecheck.compare(phong, scene, shading="gouraud", store=tmp_path,
                                                    identify="none").tolerances,
                      ties=lambda image: None, exhaustive=False)

@@ -473,6 +473,38 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     )
 
 
+def gate(test: Inputs, reference: RenderImage, tolerances: Tolerances, *, exempt: np.ndarray | None = None,
+         terms: dict[str, ImageMetrics] | None = None) -> tuple[list[str], ImageMetrics]:
+    """:func:`compare`'s verdict alone — the same quantization allowance, exempt pixels and :func:`verdict` on the
+    beauty's metrics, without the attribution, per-term metrics or FLIP — for judging many references cheaply
+    (an identification's candidates). FLIP is not evaluated, so a ``flip`` tolerance does not gate here.
+
+    Parameters
+    ----------
+    test : Inputs
+    reference : RenderImage
+    tolerances : Tolerances, the gate
+    exempt : (H, W) bool, optional, pixels not judged (they take the reference's value)
+    terms : dict, optional, the test's per-term metrics from a full comparison: their negative values (a
+        property of the test alone) fail the gate as in :func:`compare`
+
+    Returns
+    -------
+    failures : list of str, empty when it passes
+    beauty : ImageMetrics
+    """
+    test_beauty, ref_beauty = test.image.beauty, reference.beauty
+    if test_beauty.shape != ref_beauty.shape:
+        raise ComparisonError("test and reference differ in size")
+    if test.quantization is not None:
+        codes, bits, encoding = test.quantization
+        test_beauty, ref_beauty, _ = quantized_pair(codes, bits, encoding, test_beauty, ref_beauty)
+    if exempt is not None and exempt.any():
+        test_beauty = np.where(exempt[..., None], ref_beauty, test_beauty)
+    beauty, _, _ = image_metrics(test_beauty, ref_beauty, tolerances.fail, with_flip=False)
+    return verdict(beauty, tolerances, terms), beauty
+
+
 def _shadow_effect(with_shadows, without, shadowed: np.ndarray, fail: float) -> ShadowEffect:
     m, _, _ = image_metrics(with_shadows.beauty, without.beauty, fail, with_flip=False)
     return ShadowEffect(int(shadowed.sum()), 100.0 * float(shadowed.mean()), m.rmse, m.max_abs,

@@ -4,7 +4,7 @@ A failing verdict says that the image is not what its mode and conventions shoul
 exactly what *another* pipeline rule computes — a Gouraud mode that lights per fragment, flat shading by
 the provoking vertex, three.js's profile, a PNG holding linear values. :func:`identify` tries the other
 model references that could have produced the image, each judged by the same gate (the verdict's
-tolerances, exact ties exempt) and says which match, with one line per kind of match.
+tolerances and quantization allowance, exact ties exempt: :func:`comparison.compare.gate`) and says which match, with one line per kind of match.
 
 The search is bounded and data-driven (nothing here spells a convention's values; new conventions and
 profiles in :mod:`scenes.conventions` are searched automatically). The candidates, in the order tried:
@@ -182,8 +182,8 @@ def _redecoded(inputs, encoding: str):
     return replace(inputs, image=image, quantization=(codes, bits, encoding))
 
 
-def identify(inputs, scene, mode: str, stated_reference, *, references, pixel_hits, tolerances,
-             ties, exhaustive: bool = False) -> Identification:
+def identify(inputs, scene, mode: str, stated_reference, *, references, tolerances, ties,
+             terms: dict | None = None, exhaustive: bool = False) -> Identification:
     """The other model references ``inputs`` matches, best first (at most :data:`BEST`).
 
     Parameters
@@ -193,13 +193,13 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, pixel_hi
     mode : str, the mode it was judged in
     stated_reference : RenderImage, the model reference the verdict used
     references : callable ``(variant, scene) → (RenderImage, ReferenceRecord)``, e.g. the store
-    pixel_hits : (object_ids, depth), for the comparison's edge regions
-    tolerances : Tolerances, the verdict's gate
+    tolerances : Tolerances, the verdict's gate (:func:`comparison.compare.gate`)
     ties : callable ``(RenderImage) → (H, W) bool or None``, the pixels not judged against that reference
         (exact edge ties within the test pipeline's precision, as the verdict's)
+    terms : dict, optional, the verdict's per-term metrics: negative test values fail every candidate alike
     exhaustive : bool, judge every candidate (no stop at the first exact match)
     """
-    from shadecheck.validation.comparison.compare import compare
+    from shadecheck.validation.comparison.compare import gate
 
     t0 = time.perf_counter()
     stated = scene.raster.to_dict()
@@ -214,7 +214,6 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, pixel_hi
     todo = candidates(mode, stated, encodings)
     layers = inputs.has_layers
     seen = {_digest(stated_reference, layers)}
-    ids, depth = pixel_hits if pixel_hits is not None else (None, None)
     judged: list[Match] = []
     notes: list[str] = []
     identical = rendered = reused = 0
@@ -239,9 +238,8 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, pixel_hi
                 identical += 1
                 continue
             seen.add(digest)
-        result = compare(test, image, scene=scene, shading=c.shading, tolerances=tolerances, object_ids=ids,
-                         depth=depth, exempt=ties(image), with_flip=False, flip_terms=False)
-        m = Match(c, float(result.beauty.max_error), bool(result.passed), float(result.beauty.percent_over_fail),
+        failures, beauty = gate(test, image, tolerances, exempt=ties(image), terms=terms)
+        m = Match(c, float(beauty.max_error), not failures, float(beauty.percent_over_fail),
                   explain(c, mode, stated, stated_encoding))
         judged.append(m)
         if m.passed and m.max_error <= EXACT and not exhaustive:

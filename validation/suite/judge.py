@@ -176,8 +176,8 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
                       exempt=ties, with_flip=settings.verdict, flip_terms=settings.verdict_terms, labels=labels,
                       flip_cache=flip_cache, flip_hdr=settings.hdr)
     if identify != "none" and mode is not None and not verdict.passed:
-        _explain(verdict, inputs, tested, mode, images["model"], candidate_references or references, (ids, depth),
-                 tolerance, exhaustive=identify == "all")
+        _explain(verdict, inputs, tested, mode, images["model"], candidate_references or references, tolerance,
+                 exhaustive=identify == "all")
     truth = images.get("truth")
     if truth is not None:
         verdict.approximation = approximation(
@@ -186,14 +186,13 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     return Judgement(verdict, images["model"], truth, records)
 
 
-def _explain(verdict: ComparisonResult, inputs, tested, mode: str, reference: RenderImage, references, pixel_hits,
+def _explain(verdict: ComparisonResult, inputs, tested, mode: str, reference: RenderImage, references,
              tolerance_px: float, exhaustive: bool) -> None:
     """Attach to a failing ``verdict`` the other model references the test matches (:mod:`.identify`)."""
     from shadecheck.validation.suite.identify import identify as search
 
-    found = search(inputs, tested, mode, reference, references=references, pixel_hits=pixel_hits,
-                   tolerances=verdict.tolerances, ties=lambda image: tie_mask(image, tolerance_px),
-                   exhaustive=exhaustive)
+    found = search(inputs, tested, mode, reference, references=references, tolerances=verdict.tolerances,
+                   ties=lambda image: tie_mask(image, tolerance_px), terms=verdict.terms, exhaustive=exhaustive)
     verdict.matches = [m.to_dict() for m in found.matches]
     verdict.identification = found.stats()
 
