@@ -296,11 +296,10 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
         term = max(region_terms, key=region_terms.get)
     negative = {t: int(c) for t, c in (negative_pixels or {}).items() if c}
     worst = _worst_pixel(finite_err, test_beauty, ref_beauty, masks, term_errors)
-    if passed and role == "implementation":
-        cause = _nothing_wrong(shading, n_failing, dominant)
-    else:
-        cause = _cause(dominant, term, shading, reference_has_shadows, negative, role)
-    if not (passed and role == "implementation") and term and worst.get("term") and worst["term"] != term and worst["region"] == dominant:
+    nothing_wrong = bool(passed) and role == "implementation"
+    cause = (_nothing_wrong(shading, n_failing, dominant) if nothing_wrong
+             else _cause(dominant, term, shading, reference_has_shadows, negative, role))
+    if not nothing_wrong and term and worst.get("term") and worst["term"] != term and worst["region"] == dominant:
         # Spread-out error and peak error can come from different terms (Gouraud: the diffuse
         # gradient everywhere, the missed highlight at one spot); say both.
         cause += f"; the largest single error is in the {worst['term']} term"

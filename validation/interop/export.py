@@ -4,8 +4,10 @@
 the pipeline conventions and every other model option), ``DIR/meshes/*.ply`` (world-space
 triangles after transforms, degenerate-triangle removal and normal repair, with the vertex normals
 the reference shades with; flat objects as unshared corners carrying the face normal) and
-``DIR/scene.glb`` (the same as glTF 2.0, camera included, point and directional lights as
-``KHR_lights_punctual``, the Phong coefficients in ``extras``). Everything is written to a
+``DIR/scene.glb`` (the same as glTF 2.0, camera included, materials a glTF viewer renders as closely as
+glTF allows — :func:`gltf_material` — and point and directional lights as ``KHR_lights_punctual`` with the
+falloff glTF can express — :func:`gltf_light` —, the exact Phong coefficients in ``extras``). ``scene.json``
+is complete enough to be read back as the scene (:mod:`scenes.export_scene`). Everything is written to a
 temporary folder and renamed into place, so a failed export leaves no half-written one.
 """
 
