@@ -33,6 +33,7 @@ ENGINES: dict[str, Callable[..., RenderResult] | str] = {
     "gl": "shadecheck.raster.engines:gl",
     "opengl": "shadecheck.raster.engines:opengl",
     "mitsuba": "shadecheck.validation.groundtruth.mitsuba_engine:mitsuba",
+    "threejs": "shadecheck.validation.interop.threejs.engine:threejs",
 }
 # Where each engine came from ("built-in" or the distribution that provides the plugin).
 ORIGINS: dict[str, str] = {name: "built-in" for name in ENGINES}

@@ -26,6 +26,7 @@ from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.lights import fixed_area_samples
 from shadecheck.shading.sampling import GOLDEN, STREAM_AREA_LIGHT
+from shadecheck.validation.interop.threejs.mapping import threejs_pipeline
 
 FORMAT_VERSION = 1
 
@@ -223,6 +224,7 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
     geometry = build_geometry(scene)
     description = scene_description(scene, geometry)
     description["notes"] = list(geometry.notes)
+    description["pipelines"] = {"threejs": threejs_pipeline(scene, description["camera"]["near"], description["camera"]["far"])}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
