@@ -14,7 +14,7 @@ What three.js cannot express (area lights, attenuations of more than one term, a
 viewer distance, ``exponential`` depth cueing) makes the engine unavailable for the scene, with the
 reason. ``SHADECHECK_THREEJS_MISTAKE`` (or the ``mistake`` keyword) plants one set-up mistake in the
 page — ``intensity-pi``, ``decay``, ``flat-shading-off``, ``shininess`` — for the tests that prove
-they are caught.
+they are caught (and ``output-srgb``, the canvas's colour space, which must change nothing).
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ from shadecheck.shading.settings import render_settings
 from shadecheck.validation.interop.threejs import browser
 from shadecheck.validation.interop.threejs.mapping import THREE_VERSION, modes, threejs_pipeline
 
-MISTAKES = ("intensity-pi", "decay", "flat-shading-off", "shininess")
+MISTAKES = ("intensity-pi", "decay", "flat-shading-off", "shininess",
+            "output-srgb")  # the last changes nothing: outputColorSpace applies to the canvas only
 MISTAKE_VARIABLE = "SHADECHECK_THREEJS_MISTAKE"
 TIMEOUT_VARIABLE = "SHADECHECK_THREEJS_TIMEOUT"
 

@@ -30,6 +30,8 @@ function plant(mistake, mapping) {
   for (const mode of Object.values(mapping.modes)) {
     if (mistake === 'flat-shading-off' && mode.flatShading) mode.flatShading = false;
   }
+  // Not a mistake: the canvas's colour space, which must leave a render target's linear values alone.
+  if (mistake === 'output-srgb') mapping.renderer.parameters.outputColorSpace = 'SRGBColorSpace';
 }
 
 // Faces wound counter-clockwise about their vertex normals: three.js takes a triangle's side from its

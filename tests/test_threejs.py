@@ -1,0 +1,415 @@
+"""The threejs engine: three.js r171's own materials in headless Chromium, checked against a closed-form
+evaluation of three.js's documented shader formulas written here (not shadecheck's equation).
+
+Formulas (three/src/renderers/shaders/ShaderChunk, r171):
+- bsdfs BRDF_Lambert = kd/π; BRDF_BlinnPhong = F_Schlick(ks, 1, V·H)·0.25·(1/π)(0.5·n + 1)·(N·H)^n;
+- common F_Schlick: f = exp2((−5.55473·v − 6.98316)·v), F = F0·(1 − f) + f;
+- lights_phong_pars_fragment: irradiance = saturate(N·L)·color, diffuse += irradiance·BRDF_Lambert,
+  specular += irradiance·BRDF_BlinnPhong; lights_fragment_begin: ambient irradiance·BRDF_Lambert;
+- lights_pars_begin getDistanceAttenuation = 1/max(d^decay, 0.01)·saturate(1 − (d/distance)^4)^2;
+- MeshGouraudMaterial: Σ saturate(N·L)·color per vertex, interpolated, × BRDF_Lambert; no specular;
+- fog_fragment: mix(colour, fogColor, smoothstep(near, far, −z_view)).
+
+The engine's image is compared at pixel centres away from the plane's edges. SwiftShader computes in
+float32: the measured worst relative error is printed by each test (``-s``) and bounded at 1e-3.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import skip_optional
+
+from shadecheck.scenes.geometry import build_geometry
+from shadecheck.scenes.loader import loads_scene
+from shadecheck.validation.engines import EngineUnavailable, render_with
+from shadecheck.validation.interop.threejs import browser
+from shadecheck.validation.interop.threejs.mapping import threejs_pipeline
+
+RELATIVE = 1e-3  # SwiftShader's float32 shading against float64 closed forms
+FLOOR = 1e-3  # values below this are compared absolutely (the relative error of ~0 is meaningless)
+
+PLANE = """
+[camera]
+position = [0.0, 2.5, 3.0]
+look_at = [0.0, 0.0, -0.3]
+fov = 45
+width = 96
+height = 72
+[ambient]
+intensity = [0.1, 0.12, 0.15]
+[materials.m]
+ka = 0.3
+kd = [0.6, 0.5, 0.4]
+ks = [0.5, 0.4, 0.3]
+n = 20
+[[objects]]
+shape = "plane"
+size = [3.0, 3.0]
+material = "m"
+[[lights]]
+type = "directional"
+direction = [-0.3, -1.0, -0.2]
+intensity = [0.7, 0.6, 0.5]
+[[lights]]
+type = "point"
+position = [0.4, 0.8, 0.3]
+intensity = [1.0, 0.9, 0.8]
+attenuation = "quadratic"
+"""
+FOG = """
+[depth_cue]
+mode = "linear"
+near = 2.5
+far = 5.0
+color = [0.3, 0.32, 0.36]
+"""
+
+
+@pytest.fixture(scope="module")
+def threejs_here():
+    reason = browser.missing()
+    if reason is not None:
+        skip_optional(f"threejs engine unavailable: {reason}")
+    yield
+    browser.close()
+
+
+def with_profile(scene, profile: str):
+    """The scene under ``[raster] profile`` (the model's field where it exists; set directly otherwise)."""
+    try:
+        return scene.with_overrides(raster={"profile": profile})
+    except Exception:
+        raster = dataclasses.replace(scene.raster)
+        object.__setattr__(raster, "profile", profile)
+        return dataclasses.replace(scene, raster=raster)
+
+
+def with_range(scene, index: int, value: float):
+    """The scene with point light ``index`` given a ``range`` (the model's field where it exists)."""
+    light = dataclasses.replace(scene.lights[index])
+    object.__setattr__(light, "range", value)
+    lights = list(scene.lights)
+    lights[index] = light
+    return dataclasses.replace(scene, lights=tuple(lights))
+
+
+# ---- the closed form --------------------------------------------------------------------------------
+
+def pixel_points(scene):
+    """World points where each pixel centre's ray meets the plane y = 0, and the view depth: (H, W, 3), (H, W)."""
+    cam = scene.camera
+    eye, target, up = (np.asarray(v, np.float64) for v in (cam.position, cam.look_at, cam.up))
+    z = (eye - target) / np.linalg.norm(eye - target)
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    tan = np.tan(np.radians(cam.fov) / 2)
+    j, i = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+    px = (2 * j / cam.width - 1) * tan * cam.width / cam.height
+    py = (1 - 2 * i / cam.height) * tan
+    d = px[..., None] * x + py[..., None] * y - z
+    t = -eye[1] / d[..., 1]
+    return eye + t[..., None] * d, t  # d has unit forward component: t is the view depth
+
+
+def f_schlick(f0, v):
+    fresnel = np.exp2((-5.55473 * v - 6.98316) * v)
+    return f0 * (1 - fresnel) + fresnel
+
+
+def light_terms(scene, p, normal, index):
+    """(L (…, 3), colour (…, 3)) of light ``index`` at points ``p`` as three.js's getXLightInfo gives them."""
+    light = scene.lights[index]
+    if light.type == "directional":
+        direction = -np.asarray(light.direction, np.float64)
+        direction /= np.linalg.norm(direction)
+        return np.broadcast_to(direction, p.shape), np.broadcast_to(np.asarray(light.intensity), p.shape)
+    to = np.asarray(light.position) - p
+    d = np.linalg.norm(to, axis=-1, keepdims=True)
+    k = int(np.flatnonzero(light.attenuation)[0])
+    c = float(light.attenuation[k])
+    falloff = 1.0 / np.maximum(d**k, 0.01)
+    reach = getattr(light, "range", None) or 0.0
+    if reach > 0:
+        falloff = falloff * np.clip(1 - (d / reach) ** 4, 0, 1) ** 2
+    return to / d, np.asarray(light.intensity) / c * falloff
+
+
+def fragment_closed_form(scene, specular: bool):
+    """MeshPhongMaterial (``specular``) or MeshLambertMaterial at each pixel centre of the plane: (H, W, 3)."""
+    m = scene.materials["m"]
+    kd, ks, n = (np.asarray(m.kd), np.asarray(m.ks), m.n)
+    p, depth = pixel_points(scene)
+    normal = np.array([0.0, 1.0, 0.0])
+    view = np.asarray(scene.camera.position) - p
+    view /= np.linalg.norm(view, axis=-1, keepdims=True)
+    out = np.asarray(scene.ambient) * kd / np.pi + np.zeros_like(p)
+    for index in range(len(scene.lights)):
+        ldir, colour = light_terms(scene, p, normal, index)
+        irradiance = np.clip(ldir @ normal, 0, 1)[..., None] * colour
+        out = out + irradiance * kd / np.pi
+        if specular:
+            h = ldir + view
+            h /= np.linalg.norm(h, axis=-1, keepdims=True)
+            nh = np.clip(h @ normal, 0, 1)[..., None]
+            vh = np.clip(np.sum(view * h, axis=-1), 0, 1)[..., None]
+            out = out + irradiance * f_schlick(ks, vh) * 0.25 / np.pi * (0.5 * n + 1) * nh**n
+    return fog(scene, out, depth)
+
+
+def fog(scene, colour, depth):
+    cue = scene.depth_cue
+    if cue is None:
+        return colour
+    t = np.clip((depth - cue.near) / (cue.far - cue.near), 0, 1)[..., None]
+    s = t * t * (3 - 2 * t)
+    return colour * (1 - s) + np.asarray(cue.color) * s
+
+
+def gouraud_closed_form(scene):
+    """MeshGouraudMaterial: the vertex irradiances, interpolated at the pixel's point (world barycentrics,
+    i.e. perspective-correct), times kd/π: (H, W, 3)."""
+    geometry = build_geometry(scene)
+    v = geometry.vertices.astype(np.float64)
+    normal = np.array([0.0, 1.0, 0.0])
+    kd = np.asarray(scene.materials["m"].kd)
+    vertex = np.asarray(scene.ambient) + np.zeros_like(v)
+    for index in range(len(scene.lights)):
+        ldir, colour = light_terms(scene, v, normal, index)
+        vertex = vertex + np.clip(ldir @ normal, 0, 1)[..., None] * colour
+    p, depth = pixel_points(scene)
+    out = np.full(p.shape, np.nan)
+    for face in geometry.faces:
+        a, b, c = v[face][:, [0, 2]]  # the plane's xz coordinates
+        m = np.array([b - a, c - a]).T
+        w = np.einsum("ij,hwj->hwi", np.linalg.inv(m), p[..., [0, 2]] - a)
+        bary = np.concatenate([1 - w.sum(-1, keepdims=True), w], axis=-1)
+        inside = (bary >= -1e-9).all(-1)
+        out[inside] = (bary[inside] @ vertex[face]) * kd / np.pi
+    return fog(scene, out, depth)
+
+
+def interior(result) -> np.ndarray:
+    """Covered pixels whose 3×3 neighbourhood is covered too (away from the plane's silhouette)."""
+    a = result.image.alpha > 0.5
+    keep = a.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            keep &= np.roll(np.roll(a, dy, 0), dx, 1)
+    keep[[0, -1], :] = keep[:, [0, -1]] = False
+    return keep
+
+
+def worst_error(result, expected, mask) -> float:
+    got = result.image.beauty[mask].astype(np.float64)
+    want = expected[mask]
+    assert np.isfinite(want).all()
+    return float(np.max(np.abs(got - want) / np.maximum(np.abs(want), FLOOR)))
+
+
+# ---- tests that need no browser ---------------------------------------------------------------------
+
+def test_mapping_is_the_identity_where_threejs_has_the_parameter():
+    scene = loads_scene(PLANE + FOG, source="plane.toml")
+    section = threejs_pipeline(scene, 0.5, 20.0)
+    sun, lamp = section["lights"]
+    assert sun["class"] == "DirectionalLight" and lamp["class"] == "PointLight"
+    assert np.allclose(np.multiply(sun["parameters"]["color"], sun["parameters"]["intensity"]), [0.7, 0.6, 0.5])
+    assert lamp["parameters"]["decay"] == 2 and lamp["parameters"]["distance"] == 0.0
+    assert np.allclose(np.multiply(lamp["parameters"]["color"], lamp["parameters"]["intensity"]), [1.0, 0.9, 0.8])
+    mat = section["materials"]["m"]["parameters"]
+    assert mat["color"] == [0.6, 0.5, 0.4] and mat["specular"] == [0.5, 0.4, 0.3] and mat["shininess"] == 20.0
+    assert mat["emissive"] == [0.0, 0.0, 0.0]
+    assert np.allclose(np.multiply(section["ambient"]["parameters"]["color"], section["ambient"]["parameters"]["intensity"]),
+                       [0.1, 0.12, 0.15])
+    assert section["fog"]["class"] == "Fog" and section["fog"]["parameters"]["near"] == 2.5
+    assert section["camera"]["parameters"]["near"] == 0.5 and section["unsupported"] == []
+    assert {m["material"] for m in section["modes"].values()} == {"MeshPhongMaterial", "MeshGouraudMaterial"}
+    assert section["modes"]["flat"]["flatShading"] is True
+    for entry in [sun, lamp, section["materials"]["m"], section["ambient"], section["fog"], section["camera"]]:
+        assert set(entry["parameters"]) <= set(entry["explain"]), "every parameter has its line of explanation"
+    assert "ka" in section["materials"]["m"]["explain"]
+
+
+def test_mapping_folds_one_term_attenuations_and_refuses_the_rest():
+    base = PLANE.replace('attenuation = "quadratic"', "attenuation = ATT")
+    for att, decay, scale in (("[2.0, 0.0, 0.0]", 0, 0.5), ("[0.0, 4.0, 0.0]", 1, 0.25), ("[0.0, 0.0, 0.5]", 2, 2.0)):
+        lamp = threejs_pipeline(loads_scene(base.replace("ATT", att), source="a.toml"), 0.5, 20)["lights"][1]
+        assert lamp["parameters"]["decay"] == decay
+        assert np.allclose(np.multiply(lamp["parameters"]["color"], lamp["parameters"]["intensity"]),
+                           np.multiply([1.0, 0.9, 0.8], scale))
+    section = threejs_pipeline(loads_scene(base.replace("ATT", "[1.0, 0.1, 0.0]"), source="a.toml"), 0.5, 20)
+    assert "one term" in section["unsupported"][0]
+    ranged = with_range(loads_scene(PLANE, source="r.toml"), 1, 2.5)
+    assert threejs_pipeline(ranged, 0.5, 20)["lights"][1]["parameters"]["distance"] == 2.5
+
+
+def test_mapping_refuses_what_threejs_cannot_express():
+    scene = loads_scene(PLANE + FOG.replace('mode = "linear"\nnear = 2.5\nfar = 5.0', 'mode = "exponential"\ndensity = 0.2')
+                        + '[[lights]]\ntype = "area"\ncorner = [0, 2, 0]\nedge1 = [1, 0, 0]\nedge2 = [0, 0, 1]\n'
+                          'radiance = 1\n', source="x.toml")
+    reasons = " ".join(threejs_pipeline(scene, 0.5, 20)["unsupported"])
+    assert "Lambertian emitter" in reasons and "e^(−density·d)" in reasons
+    lambert = threejs_pipeline(with_profile(loads_scene(PLANE, source="l.toml"), "threejs-lambert"), 0.5, 20)
+    assert lambert["modes"]["phong"]["material"] == "MeshLambertMaterial" and "unsupported" in lambert["modes"]["gouraud"]
+
+
+def test_export_writes_the_threejs_section(tmp_path):
+    from shadecheck.validation.interop.export import export
+
+    path = export(loads_scene(PLANE, source="plane.toml"), tmp_path / "out")
+    section = json.loads(path.read_text())["pipelines"]["threejs"]
+    assert section["three"] == "0.171.0" and section["lights"][1]["class"] == "PointLight"
+
+
+def test_missing_chromium_makes_the_engine_unavailable(monkeypatch):
+    monkeypatch.setenv("SHADECHECK_CHROMIUM", "/nonexistent/chromium")
+    with pytest.raises(EngineUnavailable, match="SHADECHECK_CHROMIUM=/nonexistent/chromium is not an executable"):
+        render_with("threejs", loads_scene(PLANE, source="plane.toml"))
+
+
+def test_missing_three_makes_the_engine_unavailable(monkeypatch, tmp_path):
+    monkeypatch.setenv("SHADECHECK_THREE_DIR", str(tmp_path))
+    with pytest.raises(EngineUnavailable, match="npm ci"):
+        render_with("threejs", loads_scene(PLANE, source="plane.toml"))
+
+
+# ---- renders ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("fogged", [False, True])
+@pytest.mark.parametrize("mode", ["phong", "flat"])
+def test_phong_material_matches_threejs_formulas(threejs_here, mode, fogged):
+    scene = loads_scene(PLANE + (FOG if fogged else ""), source="plane.toml")
+    result = render_with("threejs", scene, shading=mode)
+    mask = interior(result)
+    assert mask.sum() > 2000
+    error = worst_error(result, fragment_closed_form(scene, specular=True), mask)
+    print(f"MeshPhongMaterial {mode} fog={fogged}: worst relative error {error:.2e} over {mask.sum()} pixels")
+    assert error < RELATIVE
+    assert result.stats["material"] == "MeshPhongMaterial" and result.stats["flat_shading"] == (mode == "flat")
+    assert result.settings["raster"]["profile"] == "threejs-phong"
+    assert result.settings["raster"]["subpixel_bits"] == result.stats["subpixel_bits"] >= 1
+    assert result.stats["edge_tolerance_px"] == max(1e-3, 2.0 ** -result.stats["subpixel_bits"])
+    assert not result.has_layers
+
+
+def test_point_light_range_is_the_distance_window(threejs_here):
+    scene = with_range(loads_scene(PLANE, source="plane.toml"), 1, 1.6)
+    result = render_with("threejs", scene, shading="phong")
+    mask = interior(result)
+    error = worst_error(result, fragment_closed_form(scene, specular=True), mask)
+    print(f"PointLight.distance = range: worst relative error {error:.2e}")
+    assert error < RELATIVE
+
+
+def test_gouraud_material_matches_threejs_formulas(threejs_here):
+    scene = loads_scene(PLANE + FOG, source="plane.toml")
+    result = render_with("threejs", scene, shading="gouraud")
+    mask = interior(result)
+    error = worst_error(result, gouraud_closed_form(scene), mask)
+    print(f"MeshGouraudMaterial: worst relative error {error:.2e} over {mask.sum()} pixels")
+    assert error < RELATIVE
+    assert result.settings["raster"]["profile"] == "threejs-gouraud" and result.settings["raster"]["specular"] == "none"
+
+
+def test_lambert_material_matches_threejs_formulas(threejs_here):
+    scene = with_profile(loads_scene(PLANE, source="plane.toml"), "threejs-lambert")
+    result = render_with("threejs", scene, shading="phong")
+    mask = interior(result)
+    error = worst_error(result, fragment_closed_form(scene, specular=False), mask)
+    print(f"MeshLambertMaterial: worst relative error {error:.2e}")
+    assert error < RELATIVE
+    assert result.stats["material"] == "MeshLambertMaterial"
+    assert result.settings["raster"]["profile"] == "threejs-lambert"
+    with pytest.raises(EngineUnavailable, match="no per-vertex Lambert"):
+        render_with("threejs", scene, shading="gouraud")
+
+
+def test_renders_are_deterministic(threejs_here):
+    import shadecheck
+
+    scene = shadecheck.load_scene("spheres", width=96, height=72)
+    first = render_with("threejs", scene, shading="phong")
+    second = render_with("threejs", scene, shading="phong")
+    assert np.array_equal(first.image.beauty, second.image.beauty)
+    assert np.array_equal(first.image.alpha, second.image.alpha)
+
+
+@pytest.mark.parametrize("mistake,mode", [("intensity-pi", "phong"), ("decay", "phong"),
+                                          ("flat-shading-off", "flat"), ("shininess", "phong")])
+def test_planted_setup_mistakes_change_the_image(threejs_here, mistake, mode, monkeypatch):
+    import shadecheck
+
+    scene = shadecheck.load_scene("torus", width=96, height=72)  # a point light with quadratic attenuation
+    clean = render_with("threejs", scene, shading=mode)
+    monkeypatch.setenv("SHADECHECK_THREEJS_MISTAKE", mistake)
+    planted = render_with("threejs", scene, shading=mode)
+    covered = clean.image.alpha > 0.5
+    change = np.abs(planted.image.beauty - clean.image.beauty)[covered].max()
+    print(f"{mistake} ({mode}): largest change {change:.3g}")
+    assert change > 0.02, f"{mistake} left the image unchanged"
+    assert planted.stats["mistake"] == mistake
+
+
+def test_output_colour_space_does_not_touch_the_render_target(threejs_here, monkeypatch):
+    scene = loads_scene(PLANE, source="plane.toml")
+    linear = render_with("threejs", scene, shading="phong")
+    monkeypatch.setenv("SHADECHECK_THREEJS_MISTAKE", "output-srgb")
+    srgb = render_with("threejs", scene, shading="phong")
+    assert np.array_equal(linear.image.beauty, srgb.image.beauty)
+
+
+def test_scene_threejs_cannot_express_is_refused(threejs_here):
+    import shadecheck
+
+    with pytest.raises(EngineUnavailable, match="Lambertian emitter"):
+        render_with("threejs", shadecheck.load_scene("cornell", width=32, height=24))
+
+
+def _chromium_children(pid: int) -> list[int]:
+    """Chromium processes below ``pid`` (from /proc)."""
+    parents = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+                parents[int(entry.name)] = (int(stat.rsplit(")", 1)[1].split()[1]), stat.split("(", 1)[1].rsplit(")", 1)[0])
+            except (OSError, IndexError, ValueError):
+                pass
+    found, frontier = [], {pid}
+    while frontier:
+        nxt = {p for p, (pp, _) in parents.items() if pp in frontier}
+        found += [p for p in nxt if "chrom" in parents[p][1]]
+        frontier = nxt
+    return found
+
+
+def test_no_chromium_outlives_its_process(threejs_here):
+    code = ("import os, shadecheck\n"
+            "from shadecheck.validation.engines import render_with\n"
+            "from tests.test_threejs import _chromium_children\n"
+            "render_with('threejs', shadecheck.load_scene('spheres', width=32, height=24))\n"
+            "print(' '.join(map(str, _chromium_children(os.getpid()))))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    pids = [int(p) for p in proc.stdout.split()]
+    assert pids, "the render started no chromium?"
+    deadline = time.time() + 10
+    while time.time() < deadline and any(Path(f"/proc/{p}").exists() for p in pids):
+        time.sleep(0.2)
+    alive = [p for p in pids if Path(f"/proc/{p}").exists()
+             and "chrom" in Path(f"/proc/{p}/stat").read_text(errors="replace")]
+    assert not alive, f"chromium processes {alive} outlived the process that started them"
+    browser.close()
+    assert _chromium_children(os.getpid()) == []
