@@ -39,6 +39,7 @@ CHECKS: dict[str, Callable[[], tuple[bool, str]]] = {
     "opengl-egl": _optional("shadecheck.raster.gl_context", "probe"),
     "opengl-ff": _optional("shadecheck.raster.fixed_function", "probe"),
     "mitsuba": _optional("shadecheck.validation.groundtruth.mitsuba_variant", "probe"),
+    "threejs": _optional("shadecheck.validation.interop.threejs.engine", "probe"),
 }
 
 

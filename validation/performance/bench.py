@@ -547,7 +547,7 @@ def row_mitsuba(quick: bool, threads: int) -> Row:
 
 
 ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers", "startup",
-        "validate")
+        "validate", "threejs")
 
 
 def row_workers(quick: bool) -> Row:
@@ -560,6 +560,7 @@ def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progre
     """Measure every row (``rows`` names a subset); a row that cannot run says why instead of failing."""
     from tqdm import tqdm
 
+    from shadecheck.validation.performance.bench_threejs import row_threejs
     from shadecheck.validation.performance.bench_usage import row_startup, row_validate_compare
 
     threads = threads or min(2, os.cpu_count() or 1)
@@ -574,6 +575,7 @@ def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progre
         "workers": lambda: row_workers(quick),
         "startup": lambda: row_startup(quick),
         "validate": lambda: row_validate_compare(quick),
+        "threejs": lambda: row_threejs(quick),
     }
     out = []
     for key in tqdm(rows, desc="bench", unit="row", leave=False, file=sys.stderr,
