@@ -1,7 +1,8 @@
 """One headless Chromium per process, driven by Playwright, that renders exports with the pinned three.js.
 
-The browser starts on the first render and is reused by every later one (a fresh page each
-render, so nothing carries over between scenes); it is closed when the process exits — by
+The browser starts on the first render and is reused by every later one, with one page that
+loads three.js once (each render makes its own WebGL renderer and context and reads its export
+from its own URL, so nothing carries over between scenes); it is closed when the process exits — by
 ``atexit`` and, in a multiprocessing worker (which skips ``atexit``), by a multiprocessing
 finalizer — and Playwright's driver ends it too when its parent dies. Playwright's synchronous
 API belongs to the thread that started it, so a dedicated thread owns it and renders arrive
@@ -76,8 +77,11 @@ def missing() -> str | None:
     try:
         version = json.loads((three / "package.json").read_text(encoding="utf-8")).get("version")
     except (OSError, ValueError):
-        return (f"three.js {THREE_VERSION} is not installed at {three} (run `npm ci` in {REPOSITORY}, which needs "
-                "apt-get install nodejs npm; or set SHADECHECK_THREE_DIR)")
+        if (REPOSITORY / "package.json").is_file():
+            return (f"three.js {THREE_VERSION} is not installed at {three} (run `npm ci` in {REPOSITORY}, which needs "
+                    "apt-get install nodejs npm; or set SHADECHECK_THREE_DIR)")
+        return (f"three.js {THREE_VERSION} is not installed at {three}: outside a checkout, `npm install "
+                f"three@{THREE_VERSION}` somewhere and set SHADECHECK_THREE_DIR to its node_modules/three")
     if version != THREE_VERSION:
         return f"{three} holds three.js {version}, the engine is pinned to {THREE_VERSION} (run `npm ci`)"
     for part in ("build/three.module.js", "examples/jsm/materials/MeshGouraudMaterial.js",
