@@ -41,6 +41,9 @@ MISTAKES = ("intensity-pi", "decay", "flat-shading-off", "shininess",
             "output-srgb")  # the last changes nothing: outputColorSpace applies to the canvas only
 MISTAKE_VARIABLE = "SHADECHECK_THREEJS_MISTAKE"
 TIMEOUT_VARIABLE = "SHADECHECK_THREEJS_TIMEOUT"
+# three.js unrolls its light loops (#pragma unroll_loop_start): one copy of the lighting code per light.
+# Measured on SwiftShader: 64 lights compile and draw in 2.4 s, 256 in 15 s, 1,000 not within 120 s.
+MAX_LIGHTS = 256
 
 
 def stated_conventions(profile: str, subpixel_bits: int | None) -> dict:
@@ -61,6 +64,9 @@ def refusal(scene: Scene, shading: str) -> str | None:
         return entry["unsupported"]
     # The lights, depth cue … (camera planes do not matter for what three.js can express).
     reasons = threejs_pipeline(scene, 0.1, 1.0)["unsupported"]
+    if len(scene.lights) > MAX_LIGHTS:
+        reasons.append(f"{len(scene.lights)} lights: three.js compiles one copy of its lighting code per light, and "
+                       f"above {MAX_LIGHTS} its shaders take minutes to compile (SwiftShader: 256 lights 15 s)")
     return "; ".join(reasons) if reasons else None
 
 
