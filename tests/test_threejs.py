@@ -413,3 +413,23 @@ def test_no_chromium_outlives_its_process(threejs_here):
     assert not alive, f"chromium processes {alive} outlived the process that started them"
     browser.close()
     assert _chromium_children(os.getpid()) == []
+
+
+def test_doctor_row(monkeypatch):
+    from shadecheck.validation.cli.doctor import run_checks
+
+    monkeypatch.setenv("SHADECHECK_CHROMIUM", "/nonexistent/chromium")
+    row = run_checks()["threejs"]
+    assert row == {"ok": False, "detail": "SHADECHECK_CHROMIUM=/nonexistent/chromium is not an executable"}
+    monkeypatch.delenv("SHADECHECK_CHROMIUM")
+    if browser.missing() is not None:
+        skip_optional(f"threejs engine unavailable: {browser.missing()}")
+    row = run_checks()["threejs"]
+    assert row["ok"] and "three.js r171" in row["detail"] and "sub-pixel bits" in row["detail"], row
+
+
+def test_many_lights_are_refused_before_the_browser_starts():
+    import shadecheck
+
+    with pytest.raises(EngineUnavailable, match="1000 lights|lights: three.js compiles"):
+        render_with("threejs", shadecheck.load_scene("hard/many_lights", width=32, height=24))
