@@ -31,6 +31,7 @@ from tests.conftest import skip_optional
 
 from shadecheck.scenes.geometry import build_geometry
 from shadecheck.scenes.loader import loads_scene
+from shadecheck.validation.comparison.tolerances import TIGHT
 from shadecheck.validation.engines import EngineUnavailable, render_with
 from shadecheck.validation.interop.threejs import browser
 from shadecheck.validation.interop.threejs.mapping import threejs_pipeline
@@ -322,14 +323,15 @@ def test_gouraud_material_matches_threejs_formulas(threejs_here):
     assert result.settings["raster"]["profile"] == "threejs-gouraud" and result.settings["raster"]["specular"] == "none"
 
 
-def test_lambert_material_matches_threejs_formulas(threejs_here):
-    scene = with_profile(loads_scene(PLANE, source="plane.toml"), "threejs-lambert")
-    result = render_with("threejs", scene, shading="phong")
+@pytest.mark.parametrize("mode", ["phong", "flat"])
+def test_lambert_material_matches_threejs_formulas(threejs_here, mode):
+    scene = with_profile(loads_scene(PLANE + FOG, source="plane.toml"), "threejs-lambert")
+    result = render_with("threejs", scene, shading=mode)
     mask = interior(result)
     error = worst_error(result, fragment_closed_form(scene, specular=False), mask)
-    print(f"MeshLambertMaterial: worst relative error {error:.2e}")
+    print(f"MeshLambertMaterial {mode}: worst relative error {error:.2e}")
     assert error < RELATIVE
-    assert result.stats["material"] == "MeshLambertMaterial"
+    assert result.stats["material"] == "MeshLambertMaterial" and result.stats["flat_shading"] == (mode == "flat")
     assert result.settings["raster"]["profile"] == "threejs-lambert"
     with pytest.raises(EngineUnavailable, match="no per-vertex Lambert"):
         render_with("threejs", scene, shading="gouraud")
@@ -355,9 +357,11 @@ def test_planted_setup_mistakes_change_the_image(threejs_here, mistake, mode, mo
     monkeypatch.setenv("SHADECHECK_THREEJS_MISTAKE", mistake)
     planted = render_with("threejs", scene, shading=mode)
     covered = clean.image.alpha > 0.5
-    change = np.abs(planted.image.beauty - clean.image.beauty)[covered].max()
-    print(f"{mistake} ({mode}): largest change {change:.3g}")
-    assert change > 0.02, f"{mistake} left the image unchanged"
+    change = np.abs(planted.image.beauty - clean.image.beauty).max(axis=-1)[covered]
+    share = 100 * np.mean(change > TIGHT.fail)
+    print(f"{mistake} ({mode}): largest change {change.max():.3g}, {share:.1f} % of covered pixels over {TIGHT.fail}")
+    # More than the verdict's default allows (TIGHT: failpercent of the pixels over fail): validate fails it.
+    assert share > 5 * TIGHT.failpercent, f"{mistake} barely changed the image"
     assert planted.stats["mistake"] == mistake
 
 

@@ -28,6 +28,7 @@ import subprocess
 import threading
 import time
 from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
 from pathlib import Path
 
 from shadecheck.validation.interop.threejs.mapping import THREE_VERSION
@@ -121,7 +122,11 @@ class _Host:
             future: Future = Future()
             self._queue.put((request, export_dir, timeout, future))
         # The page's own timeout fires first; this one guards against a stuck driver.
-        return future.result(timeout=timeout + START_TIMEOUT + 30)
+        limit = timeout + START_TIMEOUT + 30
+        try:
+            return future.result(timeout=limit)
+        except FutureTimeout:
+            raise RenderFailed(f"the browser did not answer within {limit:g} s") from None
 
     def close(self, wait: float = 30.0) -> None:
         thread = self._thread
