@@ -16,7 +16,7 @@ hand. What three.js cannot express is listed under ``unsupported`` (the engine r
 from __future__ import annotations
 
 from shadecheck.scenes.conventions import PROFILES
-from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
+from shadecheck.scenes.model import AreaLight, DirectionalLight, Scene
 
 THREE_VERSION = "0.171.0"  # the release package.json pins; the profiles describe r171
 # What three.js computes per mode with the standard materials, and under profile threejs-lambert.
