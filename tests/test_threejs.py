@@ -10,8 +10,10 @@ Formulas (three/src/renderers/shaders/ShaderChunk, r171):
 - MeshGouraudMaterial: Σ saturate(N·L)·color per vertex, interpolated, × BRDF_Lambert; no specular;
 - fog_fragment: mix(colour, fogColor, smoothstep(near, far, −z_view)).
 
-The engine's image is compared at pixel centres away from the plane's edges. SwiftShader computes in
-float32: the measured worst relative error is printed by each test (``-s``) and bounded at 1e-3.
+The engine's image is compared at pixel centres away from edges, with the attributes interpolated as the
+rasterizer does after snapping window coordinates to 1/2^GL_SUBPIXEL_BITS pixel (4 bits on SwiftShader:
+without the snapping a sharp highlight is off by 4e-3, with it by 2e-5). The measured worst relative
+error is printed by each test (``-s``).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from shadecheck.validation.comparison.tolerances import TIGHT
 from shadecheck.validation.engines import EngineUnavailable, render_with
 from shadecheck.validation.interop.threejs import browser
 
-RELATIVE = 1e-3  # SwiftShader's float32 shading against float64 closed forms
+RELATIVE = 1e-4  # SwiftShader's float32 shading against float64 closed forms (measured: 4e-6 to 2.4e-5)
 FLOOR = 1e-3  # values below this are compared absolutely (the relative error of ~0 is meaningless)
 
 PLANE = """
@@ -104,29 +106,12 @@ def with_range(scene, index: int, value: float):
 
 # ---- the closed form --------------------------------------------------------------------------------
 
-def pixel_points(scene):
-    """World points where each pixel centre's ray meets the plane y = 0, and the view depth: (H, W, 3), (H, W)."""
-    cam = scene.camera
-    eye, target, up = (np.asarray(v, np.float64) for v in (cam.position, cam.look_at, cam.up))
-    z = (eye - target) / np.linalg.norm(eye - target)
-    x = np.cross(up, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    tan = np.tan(np.radians(cam.fov) / 2)
-    j, i = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
-    px = (2 * j / cam.width - 1) * tan * cam.width / cam.height
-    py = (1 - 2 * i / cam.height) * tan
-    d = px[..., None] * x + py[..., None] * y - z
-    t = -eye[1] / d[..., 1]
-    return eye + t[..., None] * d, t  # d has unit forward component: t is the view depth
-
-
 def f_schlick(f0, v):
     fresnel = np.exp2((-5.55473 * v - 6.98316) * v)
     return f0 * (1 - fresnel) + fresnel
 
 
-def light_terms(scene, p, normal, index):
+def light_terms(scene, p, index):
     """(L (…, 3), colour (…, 3)) of light ``index`` at points ``p`` as three.js's getXLightInfo gives them."""
     light = scene.lights[index]
     if light.type == "directional":
@@ -144,28 +129,6 @@ def light_terms(scene, p, normal, index):
     return to / d, np.asarray(light.intensity) / c * falloff
 
 
-def fragment_closed_form(scene, specular: bool):
-    """MeshPhongMaterial (``specular``) or MeshLambertMaterial at each pixel centre of the plane: (H, W, 3)."""
-    m = scene.materials["m"]
-    kd, ks, n = (np.asarray(m.kd), np.asarray(m.ks), m.n)
-    p, depth = pixel_points(scene)
-    normal = np.array([0.0, 1.0, 0.0])
-    view = np.asarray(scene.camera.position) - p
-    view /= np.linalg.norm(view, axis=-1, keepdims=True)
-    out = np.asarray(scene.ambient) * kd / np.pi + np.zeros_like(p)
-    for index in range(len(scene.lights)):
-        ldir, colour = light_terms(scene, p, normal, index)
-        irradiance = np.clip(ldir @ normal, 0, 1)[..., None] * colour
-        out = out + irradiance * kd / np.pi
-        if specular:
-            h = ldir + view
-            h /= np.linalg.norm(h, axis=-1, keepdims=True)
-            nh = np.clip(h @ normal, 0, 1)[..., None]
-            vh = np.clip(np.sum(view * h, axis=-1), 0, 1)[..., None]
-            out = out + irradiance * f_schlick(ks, vh) * 0.25 / np.pi * (0.5 * n + 1) * nh**n
-    return fog(scene, out, depth)
-
-
 def fog(scene, colour, depth):
     cue = scene.depth_cue
     if cue is None:
@@ -175,45 +138,133 @@ def fog(scene, colour, depth):
     return colour * (1 - s) + np.asarray(cue.color) * s
 
 
-def gouraud_closed_form(scene):
-    """MeshGouraudMaterial: the vertex irradiances, interpolated at the pixel's point (world barycentrics,
-    i.e. perspective-correct), times kd/π: (H, W, 3)."""
+def camera_frame(scene):
+    """Eye, three.js's camera axes (x right, y up, z backwards) and tan(fov/2)."""
+    cam = scene.camera
+    eye, target, up = (np.asarray(v, np.float64) for v in (cam.position, cam.look_at, cam.up))
+    z = (eye - target) / np.linalg.norm(eye - target)
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    return eye, x, np.cross(z, x), z, np.tan(np.radians(cam.fov) / 2)
+
+
+def pixel_faces(scene, geometry) -> np.ndarray:
+    """The triangle each pixel centre's ray hits first (Embree), −1 for none: (H·W,)."""
+    from shadecheck.raytrace.caster import RayCaster
+
+    cam = scene.camera
+    eye, x, y, z, tan = camera_frame(scene)
+    j, i = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+    d = ((2 * j / cam.width - 1) * tan * cam.width / cam.height)[..., None] * x \
+        + ((1 - 2 * i / cam.height) * tan)[..., None] * y - z
+    d = d.reshape(-1, 3).astype(np.float32)
+    return RayCaster(geometry).intersect(np.broadcast_to(eye, d.shape).astype(np.float32), d).face.astype(np.int64)
+
+
+def snapped_barycentrics(scene, geometry, face: np.ndarray, bits: int) -> np.ndarray:
+    """Perspective-correct barycentrics at each pixel centre in its triangle ``face`` after the rasterizer
+    snaps window coordinates to 1/2**bits pixel (GL_SUBPIXEL_BITS): (N, 3) for the N pixels with face ≥ 0."""
+    cam = scene.camera
+    eye, x, y, z, tan = camera_frame(scene)
+    rel = geometry.vertices.astype(np.float64) - eye
+    w = -(rel @ z)
+    q = 2.0**bits
+    wx = np.round((rel @ x / (w * tan * cam.width / cam.height) + 1) * cam.width / 2 * q) / q
+    wy = np.round((1 - rel @ y / (w * tan)) * cam.height / 2 * q) / q  # rows top first
+    pixel = np.flatnonzero(face >= 0)
+    f = geometry.faces[face[pixel]]
+    px, py = pixel % cam.width + 0.5, pixel // cam.width + 0.5
+    ax, ay = wx[f], wy[f]
+    det = (ax[:, 1] - ax[:, 0]) * (ay[:, 2] - ay[:, 0]) - (ax[:, 2] - ax[:, 0]) * (ay[:, 1] - ay[:, 0])
+    l1 = ((px - ax[:, 0]) * (ay[:, 2] - ay[:, 0]) - (ax[:, 2] - ax[:, 0]) * (py - ay[:, 0])) / det
+    l2 = ((ax[:, 1] - ax[:, 0]) * (py - ay[:, 0]) - (px - ax[:, 0]) * (ay[:, 1] - ay[:, 0])) / det
+    lam = np.stack([1 - l1 - l2, l1, l2], axis=-1) / w[f]
+    return lam / lam.sum(axis=-1, keepdims=True)
+
+
+def threejs_closed_form(scene, mode: str, bits: int, specular: bool = True):
+    """three.js's formulas at every pixel centre (see the module docstring): MeshPhongMaterial (phong; flat
+    with the face normal, L and V per pixel), MeshLambertMaterial (``specular=False``), MeshGouraudMaterial
+    (gouraud: Lambert per vertex, interpolated), with the rasterizer's snapped interpolation.
+    Returns (H, W, 3) and the triangle per pixel (H, W), −1 for the background."""
+    cam = scene.camera
     geometry = build_geometry(scene)
+    face = pixel_faces(scene, geometry)
+    hit = face >= 0
+    f = geometry.faces[face[hit]]
+    bary = snapped_barycentrics(scene, geometry, face, bits)
     v = geometry.vertices.astype(np.float64)
-    normal = np.array([0.0, 1.0, 0.0])
-    kd = np.asarray(scene.materials["m"].kd)
-    vertex = np.asarray(scene.ambient) + np.zeros_like(v)
-    for index in range(len(scene.lights)):
-        ldir, colour = light_terms(scene, v, normal, index)
-        vertex = vertex + np.clip(ldir @ normal, 0, 1)[..., None] * colour
-    p, depth = pixel_points(scene)
-    out = np.full(p.shape, np.nan)
-    for face in geometry.faces:
-        a, b, c = v[face][:, [0, 2]]  # the plane's xz coordinates
-        m = np.array([b - a, c - a]).T
-        w = np.einsum("ij,hwj->hwi", np.linalg.inv(m), p[..., [0, 2]] - a)
-        bary = np.concatenate([1 - w.sum(-1, keepdims=True), w], axis=-1)
-        inside = (bary >= -1e-9).all(-1)
-        out[inside] = (bary[inside] @ vertex[face]) * kd / np.pi
-    return fog(scene, out, depth)
+    eye, _, _, z, _ = camera_frame(scene)
+    p = np.einsum("nk,nkc->nc", bary, v[f])
+    view = eye - p
+    view /= np.linalg.norm(view, axis=-1, keepdims=True)
+    face_n = geometry.face_normals[face[hit]].astype(np.float64)
+    side = np.where(np.sum(face_n * view, axis=-1) < 0, -1.0, 1.0)[:, None]  # the face toward the viewer
+    mat = geometry.face_material[face[hit]]
+    m = geometry.materials
+    kd, ks, n = m.kd[mat].astype(np.float64), m.ks[mat].astype(np.float64), m.n[mat].astype(np.float64)[:, None]
+    ambient = np.asarray(scene.ambient, np.float64)
+    if mode == "gouraud":
+        vn = geometry.vertex_normals.astype(np.float64)
+        front, back = ambient + np.zeros_like(v), ambient + np.zeros_like(v)
+        for index in range(len(scene.lights)):
+            ldir, colour = light_terms(scene, v, index)
+            dot = np.sum(vn * ldir, axis=-1)[:, None]
+            front, back = front + np.clip(dot, 0, 1) * colour, back + np.clip(-dot, 0, 1) * colour
+        # vLightFront or vLightBack by the side the triangle shows (the page winds faces with the normals).
+        out = np.einsum("nk,nkc->nc", bary, np.where(side[:, :, None] > 0, front[f], back[f])) * kd / np.pi
+    else:
+        if mode == "flat":
+            normal = face_n * side
+        else:
+            normal = np.einsum("nk,nkc->nc", bary, geometry.vertex_normals[f].astype(np.float64))
+            normal = normal / np.linalg.norm(normal, axis=-1, keepdims=True) * side
+        out = ambient * kd / np.pi
+        for index in range(len(scene.lights)):
+            ldir, colour = light_terms(scene, p, index)
+            irradiance = np.clip(np.sum(normal * ldir, axis=-1), 0, 1)[:, None] * colour
+            out = out + irradiance * kd / np.pi
+            if specular:
+                h = ldir + view
+                h /= np.linalg.norm(h, axis=-1, keepdims=True)
+                nh = np.clip(np.sum(normal * h, axis=-1), 0, 1)[:, None]
+                vh = np.clip(np.sum(view * h, axis=-1), 0, 1)[:, None]
+                out = out + irradiance * f_schlick(ks, vh) * 0.25 / np.pi * (0.5 * n + 1) * nh**n
+    out = fog(scene, out, (p - eye) @ -z)  # vFogDepth = −z_view, interpolated
+    image = np.zeros((cam.height * cam.width, 3))
+    image[hit] = out
+    return image.reshape(cam.height, cam.width, 3), face.reshape(cam.height, cam.width)
 
 
-def interior(result) -> np.ndarray:
-    """Covered pixels whose 3×3 neighbourhood is covered too (away from the plane's silhouette)."""
-    a = result.image.alpha > 0.5
-    keep = a.copy()
+def judged(result, face, group=None) -> np.ndarray:
+    """Pixels whose 3×3 neighbourhood shows one triangle (or one ``group``), in both images."""
+    group = face if group is None else group
+    keep = (group >= 0) & (result.image.alpha > 0.5)
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
-            keep &= np.roll(np.roll(a, dy, 0), dx, 1)
+            keep &= np.roll(np.roll(group, dy, 0), dx, 1) == group
     keep[[0, -1], :] = keep[:, [0, -1]] = False
     return keep
 
 
 def worst_error(result, expected, mask) -> float:
+    """The largest relative error (absolute below FLOOR) over ``mask``."""
     got = result.image.beauty[mask].astype(np.float64)
     want = expected[mask]
     assert np.isfinite(want).all()
     return float(np.max(np.abs(got - want) / np.maximum(np.abs(want), FLOOR)))
+
+
+def check_plane(scene, mode, specular=True, label=""):
+    result = render_with("threejs", scene, shading=mode)
+    bits = result.stats["subpixel_bits"]
+    expected, face = threejs_closed_form(scene, mode, bits, specular=specular)
+    mask = judged(result, face, np.where(face >= 0, 0, -1))  # the plane's two triangles are one surface
+    assert mask.sum() > 2000
+    error = worst_error(result, expected, mask)
+    print(f"{label or mode}: worst relative error {error:.2e} over {mask.sum()} pixels ({bits} sub-pixel bits)")
+    assert error < RELATIVE
+    return result
 
 
 # ---- engine availability ---------------------------------------------------------------------------
@@ -236,12 +287,7 @@ def test_missing_three_makes_the_engine_unavailable(monkeypatch, tmp_path):
 @pytest.mark.parametrize("mode", ["phong", "flat"])
 def test_phong_material_matches_threejs_formulas(threejs_here, mode, fogged):
     scene = loads_scene(PLANE + (FOG if fogged else ""), source="plane.toml")
-    result = render_with("threejs", scene, shading=mode)
-    mask = interior(result)
-    assert mask.sum() > 2000
-    error = worst_error(result, fragment_closed_form(scene, specular=True), mask)
-    print(f"MeshPhongMaterial {mode} fog={fogged}: worst relative error {error:.2e} over {mask.sum()} pixels")
-    assert error < RELATIVE
+    result = check_plane(scene, mode, label=f"MeshPhongMaterial {mode} fog={fogged}")
     assert result.stats["material"] == "MeshPhongMaterial" and result.stats["flat_shading"] == (mode == "flat")
     assert result.settings["raster"]["profile"] == "threejs-phong"
     assert result.settings["raster"]["subpixel_bits"] == result.stats["subpixel_bits"] >= 1
@@ -249,37 +295,49 @@ def test_phong_material_matches_threejs_formulas(threejs_here, mode, fogged):
     assert not result.has_layers
 
 
+def test_sharp_highlight_needs_the_snapped_interpolation(threejs_here):
+    """n = 128: within 1e-4 with the context's GL_SUBPIXEL_BITS, not without (the bits are real)."""
+    scene = loads_scene(PLANE.replace("n = 20", "n = 128").replace("ks = [0.5, 0.4, 0.3]", "ks = 0.8"), source="p.toml")
+    result = check_plane(scene, "phong", label="MeshPhongMaterial n = 128")
+    expected, face = threejs_closed_form(scene, "phong", 16)  # nearly unsnapped
+    unsnapped = worst_error(result, expected, judged(result, face, np.where(face >= 0, 0, -1)))
+    print(f"  the same without snapping: {unsnapped:.2e}")
+    assert unsnapped > 10 * RELATIVE
+
+
 def test_point_light_range_is_the_distance_window(threejs_here):
-    scene = with_range(loads_scene(PLANE, source="plane.toml"), 1, 1.6)
-    result = render_with("threejs", scene, shading="phong")
-    mask = interior(result)
-    error = worst_error(result, fragment_closed_form(scene, specular=True), mask)
-    print(f"PointLight.distance = range: worst relative error {error:.2e}")
-    assert error < RELATIVE
+    check_plane(with_range(loads_scene(PLANE, source="plane.toml"), 1, 1.6), "phong", label="PointLight.distance")
 
 
 def test_gouraud_material_matches_threejs_formulas(threejs_here):
-    scene = loads_scene(PLANE + FOG, source="plane.toml")
-    result = render_with("threejs", scene, shading="gouraud")
-    mask = interior(result)
-    error = worst_error(result, gouraud_closed_form(scene), mask)
-    print(f"MeshGouraudMaterial: worst relative error {error:.2e} over {mask.sum()} pixels")
-    assert error < RELATIVE
+    result = check_plane(loads_scene(PLANE + FOG, source="plane.toml"), "gouraud", label="MeshGouraudMaterial")
     assert result.settings["raster"]["profile"] == "threejs-gouraud" and result.settings["raster"]["specular"] == "none"
 
 
 @pytest.mark.parametrize("mode", ["phong", "flat"])
 def test_lambert_material_matches_threejs_formulas(threejs_here, mode):
     scene = with_profile(loads_scene(PLANE + FOG, source="plane.toml"), "threejs-lambert")
-    result = render_with("threejs", scene, shading=mode)
-    mask = interior(result)
-    error = worst_error(result, fragment_closed_form(scene, specular=False), mask)
-    print(f"MeshLambertMaterial {mode}: worst relative error {error:.2e}")
-    assert error < RELATIVE
+    result = check_plane(scene, mode, specular=False, label=f"MeshLambertMaterial {mode}")
     assert result.stats["material"] == "MeshLambertMaterial" and result.stats["flat_shading"] == (mode == "flat")
     assert result.settings["raster"]["profile"] == "threejs-lambert"
     with pytest.raises(EngineUnavailable, match="no per-vertex Lambert"):
         render_with("threejs", scene, shading="gouraud")
+
+
+@pytest.mark.parametrize("mode", ["phong", "flat", "gouraud"])
+def test_curved_scene_matches_threejs_formulas(threejs_here, mode):
+    """The library's spheres (two point lights, decay 0; exponents 16 to 128) at the pixels whose 3×3
+    neighbourhood shows one triangle (the snapped triangles' interpolation planes differ across edges)."""
+    import shadecheck
+
+    scene = shadecheck.load_scene("spheres", width=96, height=72)
+    result = render_with("threejs", scene, shading=mode)
+    expected, face = threejs_closed_form(scene, mode, result.stats["subpixel_bits"])
+    mask = judged(result, face)
+    assert mask.sum() > 1500
+    error = worst_error(result, expected, mask)
+    print(f"spheres {mode}: worst relative error {error:.2e} over {mask.sum()} pixels")
+    assert error < RELATIVE
 
 
 def test_renders_are_deterministic(threejs_here):
