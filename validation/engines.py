@@ -44,7 +44,7 @@ CROSSCHECK_MAX_PIXELS = 64 * 48
 # (validation.performance.bench), as their options name them.
 COST_KNOBS = ("area-samples", "spp", "tessellation", "shading", "mitsuba-spp")
 BENCH_ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers",
-              "startup", "validate")
+              "startup", "validate", "threejs")
 # Which comparisons compute FLIP (validation.suite.judge.FLIP_SETTINGS says what each computes).
 FLIP_POLICIES = ("auto", "all", "none")
 # Which failing verdicts search the other model references an image matches (validation.suite.identify):
@@ -136,6 +136,10 @@ _BUILT_IN = (
            shadows=True, reference=True, conventions=(),
            optional_modules=("mitsuba", "drjit", "shadecheck.validation.groundtruth.mitsuba_engine",
                              "shadecheck.validation.groundtruth.crosscheck"), origin="built-in"),
+    # three.js's own materials in headless Chromium: it states its profile and sub-pixel bits per render.
+    Engine("threejs", "shadecheck.validation.interop.threejs.engine:threejs", conventions=(),
+           optional_modules=("playwright", "shadecheck.validation.interop.threejs.engine"), subpixel="context",
+           origin="built-in"),
 )
 
 # The engines under test when none are named (validate, the pytest plugin).
