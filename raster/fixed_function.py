@@ -266,7 +266,9 @@ def render(scene: Scene, shading: str = "gouraud", progress=None) -> RenderResul
         "opengl: only the beauty is rendered (no term layers)"]
     if any(isinstance(l, AreaLight) for l in scene.lights):
         notes.append("opengl: area lights are drawn as their fixed sample points (spot lights, exponent 1, cut-off 90°)")
-    settings = {**render_settings(scene, local_only=True), "shading": shading, "raster": conventions}
+    # The context's own grid (GL_SUBPIXEL_BITS), whatever the scene says: what it is judged by.
+    settings = {**render_settings(scene, local_only=True), "shading": shading,
+                "raster": {**conventions, "subpixel_bits": context.subpixel_bits}}
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="opengl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings, seconds=t_end - t_start, notes=notes,
                         has_layers=False)

@@ -350,7 +350,9 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     if plan.area_estimator != "sampled" and any(lp.type == "area" and lp.contributes for lp in plan.lights):
         notes.append(f"gl: area lights use the sampled estimator (area_estimator = {plan.area_estimator!r} "
                      "is the ray tracer's)")
-    settings = {**render_settings(scene, local_only=True), "shading": shading, "raster": scene.raster.to_dict()}
+    # The context's own grid (GL_SUBPIXEL_BITS), whatever the scene says: what it is judged by.
+    settings = {**render_settings(scene, local_only=True), "shading": shading,
+                "raster": {**scene.raster.to_dict(), "subpixel_bits": gl.subpixel_bits}}
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="gl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings,
                         seconds=t_end - t_start, notes=notes)

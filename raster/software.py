@@ -50,6 +50,7 @@ from shadecheck.shading.shade import Shader, SurfacePoints
 from shadecheck.raster.clipping import clip_near
 from shadecheck.raster.conventions import convention_notes
 from shadecheck.raster.coverage import fragments, setup_triangles
+from shadecheck.raster.snapping import snap_window, snapped_corners
 from shadecheck.raster.interpolation import RaySetup, dot_ray, toward_viewer
 from shadecheck.raster.zbuffer import DepthBuffer, depth_planes
 
@@ -98,8 +99,10 @@ class Frame:
         cam_vertices = np.ascontiguousarray(camera.to_camera_space(world).T)  # (3, V)
         shader = Shader(scene, geometry, plan, samplers, camera.position)
         layers = ("ambient", "diffuse", "specular") + (("depth_cue",) if plan.depth_cue else ())
-        return cls(scene, geometry, plan, camera, samplers, shader, layers, world,
-                   corners, np.take(cam_vertices, corners, axis=1))
+        cam = np.take(cam_vertices, corners, axis=1)
+        if scene.raster.subpixel_bits is not None:  # coverage, depth and weights of the snapped triangles
+            cam = snapped_corners(cam, camera, scene.raster.subpixel_bits, NEAR_FRACTION * geometry.extent)
+        return cls(scene, geometry, plan, camera, samplers, shader, layers, world, corners, cam)
 
     @property
     def samples_per_point(self) -> int:
@@ -237,8 +240,20 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     inv = np.where(usable, np.sign(denom) / np.where(usable, scaled_len, 1.0), 0.0)
     normal = np.where(usable[:, None], (scaled * inv).T, geometric)
     to_viewer = toward_viewer(d)
+    if frame.scene.raster.subpixel_bits is not None:  # the snapped triangle's weights on the original corners
+        position, to_viewer = snapped_surface(frame, vis, tri, dx, dy)
     normal = two_sided(normal, geometric, to_viewer)
     return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
+
+
+def snapped_surface(frame: Frame, vis: VisibleTriangles, tri: np.ndarray, dx: np.ndarray,
+                    dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Under ``subpixel_bits``: the original corners interpolated with the snapped triangle's weights, as a
+    vertex shader's position output is, and V toward that point: (M, 3) float64 and (M, 3) float32."""
+    w = vis.rays.weights(vis.row[tri], dx, dy)[0]
+    corners = frame.corners[:, tri]
+    position = sum(w[k][:, None] * frame.world[corners[k]] for k in range(3))
+    return position, _unit(frame.camera.position - position).astype(np.float32)
 
 
 def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, dx, dy, d, geometric) -> Terms:
@@ -376,6 +391,8 @@ def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
         clipped = clip_near(part, near)
         v = clipped.vertices
         px, py = cam.camera_to_pixels(v.reshape(3, -1).T)  # the camera's own projection, corner-major
+        if frame.scene.raster.subpixel_bits is not None:  # the GPU's fixed-point window coordinates
+            px, py = (snap_window(c, frame.scene.raster.subpixel_bits) for c in (px, py))
         n = v.shape[2]
         screen = setup_triangles(px.reshape(3, n), py.reshape(3, n), w, h)
         source = clipped.source[screen.index]  # triangle of each screen triangle, within the chunk

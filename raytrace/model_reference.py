@@ -82,29 +82,6 @@ class ModelShading:
         """The layers :meth:`shade` returns, in order: the term layers, then ``beauty`` when clamped."""
         return self.layers + (("beauty",) if self.clamped else ())
 
-    def edge_distance(self, face: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        """Pixels from each hit's pixel centre to the nearest edge of its triangle in the image: (M,) float32.
-
-        A rasterizer may legitimately show the neighbouring triangle (or the background) at a
-        centre this close to an edge — an exact tie, or within the pipeline's sub-pixel snapping —
-        so the comparison does not judge such pixels. Each edge's image is the line where the plane
-        through the eye and the edge meets the image plane, which holds for edges reaching behind
-        the camera too.
-        """
-        cam = self.camera
-        basis = np.stack([cam.right, cam.up, cam.forward])  # world → camera rows
-        d = dirs.astype(np.float64) @ basis.T
-        x, y = d[:, 0] / d[:, 2], d[:, 1] / d[:, 2]  # image-plane point at depth 1
-        p = (self.vertices[self.g.faces[face]] - cam.position) @ basis.T  # (M, 3 corners, 3)
-        best = np.full(len(face), np.inf)
-        for k in range(3):
-            n = np.cross(p[:, k], p[:, (k + 1) % 3])
-            with np.errstate(invalid="ignore", divide="ignore"):
-                dist = np.abs(n[:, 0] * x + n[:, 1] * y + n[:, 2]) / np.hypot(n[:, 0], n[:, 1])
-            best = np.fmin(best, dist)
-        pixel = 2.0 * cam.tan_half_fov / cam.height  # image-plane size of one pixel
-        return (best / pixel).astype(np.float32)
-
     def weights(self, face: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Interpolation weights (M, 3) float64 of the hits: Embree's (1 − u − v, u, v), or screen-space ones."""
         b = np.stack([1.0 - u.astype(np.float64) - v, u.astype(np.float64), v.astype(np.float64)], axis=1)

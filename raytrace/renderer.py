@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -29,6 +29,8 @@ from shadecheck.shading.shade import Shader, SurfacePoints
 from shadecheck.shading.settings import render_settings as base_settings
 
 from shadecheck.raytrace.caster import RayCaster
+from shadecheck.raytrace.edge_ties import edge_distance_image, tie_candidates
+from shadecheck.raytrace.snapping import snapped_vertices
 from shadecheck.raytrace.model_reference import ModelShading
 from shadecheck.raytrace.offset import face_offsets, offset_origins, shadow_gap, shadow_tfar
 
@@ -162,7 +164,10 @@ class _Tracer:
         self.geometry = geometry
         self.plan = plan
         self.camera = PinholeCamera.from_scene(scene.camera)
-        self.caster = RayCaster(geometry)
+        # A model reference under subpixel_bits casts against the snapped triangles (raytrace.snapping)
+        # and interpolates the original attributes (self.faces) with the hit's weights.
+        self.bits = scene.raster.subpixel_bits if mode is not None else None
+        self.caster = RayCaster(geometry if self.bits is None else snapped_geometry(geometry, self.camera, self.bits))
         # Embree builds the BVH on the first query; do it here, once, so that the chunks'
         # threads never race to build it and the "bvh" stage time is the build's.
         self.caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
@@ -185,6 +190,20 @@ class _Tracer:
         if mode is not None:
             self.model = ModelShading(geometry, self.shader, self.camera, mode, scene.raster, self.layers)
             self.layers = self.model.columns + ("edge_distance",)
+            self.edges = self._edge_distances()
+
+    def _edge_distances(self) -> np.ndarray:
+        """(H·W,) float32 :func:`raytrace.edge_ties.edge_distance_image` of the triangles that can show.
+
+        One cast through every pixel centre finds them (the chunks then read their pixels' values).
+        """
+        cam = self.camera
+        px, py = cam.sample_positions(0, cam.width * cam.height, 1, 0)
+        dirs = cam.directions(px, py)
+        hit = self.caster.intersect(np.broadcast_to(cam.position.astype(np.float32), dirs.shape), dirs).face
+        g = self.geometry
+        faces = g.faces[tie_candidates(cam, g.vertices, g.faces, hit, g.extent)]
+        return edge_distance_image(cam, g.vertices, faces, self.bits, g.extent)
 
     def chunk(self, first: int, stop: int) -> ChunkOutput:
         spp = self.plan.spp
@@ -205,13 +224,18 @@ class _Tracer:
             ids = first * spp + idx.astype(np.int64)
 
             def surface(face, u, v, d, weights):
-                return surface_points(self.geometry, self.offsets, face, u, v, d, self.faces, weights)
+                pts = surface_points(self.geometry, self.offsets, face, u, v, d, self.faces, weights)
+                if self.bits is not None:  # the interpolated point is off the snapped ray: V toward it, as a GPU's
+                    pts.to_viewer = (self.camera.position - pts.position)
+                    pts.to_viewer = (pts.to_viewer / np.linalg.norm(pts.to_viewer, axis=1, keepdims=True)
+                                     ).astype(np.float32)
+                return pts
 
             values = self.model.shade(hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx], ids, surface)
             for name, value in zip(self.model.columns, values):
                 layers[name][idx] = value
-            layers["edge_distance"][idx, 0] = self.model.edge_distance(hits.face[idx], dirs[idx])
-            layers["edge_distance"][hits.face < 0] = np.inf  # no triangle: nothing to tie with
+        if self.model is not None:  # every pixel, hit or not: a tie has two sides
+            layers["edge_distance"][:, 0] = self.edges[first:stop]
         elif idx.size:
             pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx],
                                  self.faces)
@@ -233,6 +257,12 @@ class _Tracer:
             int(idx.size), counts,
             {"intersect": t1 - t0, "shade": t2 - t1 - shadow_s, "shadow": shadow_s},
         )
+
+
+def snapped_geometry(geometry: TriangleGeometry, camera: PinholeCamera, bits: int) -> TriangleGeometry:
+    """``geometry`` with its vertices moved onto the 2^−bits px grid of ``camera`` (:mod:`raytrace.snapping`)."""
+    moved = snapped_vertices(camera, geometry.vertices, bits, geometry.extent)
+    return replace(geometry, vertices=moved.astype(np.float32))
 
 
 LAYER_CHANNELS = {"edge_distance": 1}  # every other layer is RGB
@@ -421,7 +451,7 @@ def frame_result(scene: Scene, plan: dict, triangles: int, light_samples_per_hit
 # Bump whenever a change to the ray tracer changes its pixels: stored references made by an
 # older version then read as stale ("settings changed: renderer_version 1 → 2") instead of
 # being trusted.
-RENDERER_VERSION = 1
+RENDERER_VERSION = 2  # 2: edge_distance on both sides of every edge (raytrace.edge_ties)
 
 
 def render_settings(scene: Scene, local_only: bool = False, shading: str | None = None) -> dict:
@@ -436,5 +466,6 @@ def render_settings(scene: Scene, local_only: bool = False, shading: str | None 
         local_only = True
     settings = {"renderer_version": RENDERER_VERSION, **base_settings(scene, local_only)}
     if shading is not None and not (shading == "phong" and scene.raster.is_default):
-        settings["model"] = {"shading": shading, **scene.raster.to_dict()}
+        # An unset integer convention (subpixel_bits) is left out: older stored references keep their keys.
+        settings["model"] = {"shading": shading, **{k: v for k, v in scene.raster.to_dict().items() if v is not None}}
     return settings

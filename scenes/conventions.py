@@ -23,17 +23,44 @@ class Convention:
     """One pipeline rule: the ``[raster]`` key ``name``, its allowed ``choices`` and ``default``.
 
     ``help`` is one line for ``--help`` and ``shadecheck profiles``; the command-line option is
-    :attr:`option` (``area_sampling`` → ``--area-sampling``).
+    :attr:`option` (``area_sampling`` → ``--area-sampling``). ``kind = "integer"``: the value is
+    an optional integer in [``minimum``, ``maximum``] (``choices`` empty, ``default`` None = not
+    set); :meth:`parse` is the one place such a value is checked.
     """
 
     name: str
     choices: tuple[str, ...]
-    default: str
+    default: str | None
     help: str
+    kind: str = "choice"
+    minimum: int | None = None
+    maximum: int | None = None
 
     @property
     def option(self) -> str:
         return "--" + self.name.replace("_", "-")
+
+    @property
+    def expected(self) -> str:
+        """What a valid value is, in words (for the one-line error)."""
+        if self.kind == "integer":
+            return f"an integer from {self.minimum} to {self.maximum}"
+        return "one of " + ", ".join(repr(c) for c in self.choices)
+
+    def parse(self, value):
+        """``value`` (a scene's value or command-line text) as this convention's value; ValueError if invalid."""
+        if self.kind == "integer":
+            if isinstance(value, str):
+                try:
+                    value = int(value.strip())
+                except ValueError:
+                    raise ValueError(f"expected {self.expected}, got {value!r}") from None
+            if isinstance(value, bool) or not isinstance(value, int) or not self.minimum <= value <= self.maximum:
+                raise ValueError(f"expected {self.expected}, got {value!r}")
+            return value
+        if value not in self.choices:
+            raise ValueError(f"expected {self.expected}, got {value!r}")
+        return value
 
 
 CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
@@ -70,6 +97,9 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
                "a linear depth cue as the scene's ramp, or three.js's Fog: 1 − smoothstep(near, far, d)"),
     Convention("depth_cue_distance", ("eye", "view-depth"), "eye",
                "depth cue by the distance to the eye, or by the view depth −z_view (three.js's fog depth)"),
+    Convention("subpixel_bits", (), None,
+               "projected vertices snapped to 1/2^N pixel as a GPU rasterizer does (GL_SUBPIXEL_BITS); "
+               "unset: exact arithmetic", kind="integer", minimum=0, maximum=16),
 )}
 
 

@@ -146,6 +146,17 @@ class _Reader:
             raise self.fail(field, f"expected one of {', '.join(repr(o) for o in options)}, got {_fmt(value)}")
         return value
 
+    def convention(self, value: Any, field: str, convention) -> Any:
+        """A ``[raster]`` value checked by its :class:`Convention` (an unset integer stays None)."""
+        if convention.kind == "choice":
+            return self.choice(value, field, convention.choices)
+        if value is None:
+            return None
+        try:
+            return convention.parse(value)
+        except ValueError:
+            raise self.fail(field, f"expected {convention.expected}, got {_fmt(value)}") from None
+
     def string(self, value: Any, field: str) -> str:
         if not isinstance(value, str) or not value:
             raise self.fail(field, f"expected a non-empty string, got {_fmt(value)}")
@@ -370,7 +381,7 @@ def _depth_cue(r: _Reader, doc: Any) -> DepthCue | None:
 
 def _raster(r: _Reader, doc: Any) -> RasterConventions:
     t = r.table(doc, "raster", set(CONVENTIONS))
-    return RasterConventions(**{name: r.choice(t.get(name, c.default), f"raster.{name}", c.choices)
+    return RasterConventions(**{name: r.convention(t.get(name, c.default), f"raster.{name}", c)
                                 for name, c in CONVENTIONS.items()})
 
 

@@ -163,6 +163,8 @@ class RasterConventions:
     for every shaded point: an area light as a fixed set of point lights, as a rasterizer that has
     only point lights draws it). ``highlight``: ``scene`` (each material's ``specular_model``) or one
     model the pipeline computes for every material (OpenGL's fixed function: ``blinn-phong``).
+    ``subpixel_bits``: None (exact arithmetic) or N, projected vertices snapped to 1/2^N pixel
+    (a GPU's GL_SUBPIXEL_BITS); exact ties on that grid are the only pixels not judged.
     """
 
     interpolation: str = CONVENTIONS["interpolation"].default
@@ -180,6 +182,7 @@ class RasterConventions:
     falloff: str = CONVENTIONS["falloff"].default
     depth_cue_curve: str = CONVENTIONS["depth_cue_curve"].default
     depth_cue_distance: str = CONVENTIONS["depth_cue_distance"].default
+    subpixel_bits: int | None = CONVENTIONS["subpixel_bits"].default
 
     def to_dict(self) -> dict:
         """Every convention's value, keyed by its ``[raster]`` name (the registry's order)."""

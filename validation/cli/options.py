@@ -41,7 +41,21 @@ def add_convention_options(p) -> None:
 
     g = p.add_argument_group("pipeline conventions (over the scene's [raster] table)")
     for c in CONVENTIONS.values():
-        g.add_argument(c.option, dest=c.name, choices=c.choices, help=c.help)
+        if c.kind == "integer":
+            g.add_argument(c.option, dest=c.name, type=_convention_value(c), metavar="N", help=c.help)
+        else:
+            g.add_argument(c.option, dest=c.name, choices=c.choices, help=c.help)
+
+
+def _convention_value(convention):
+    """argparse type of an integer convention: :meth:`Convention.parse`, its error as argparse's one line."""
+    def parse(text: str):
+        try:
+            return convention.parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parse.__name__ = convention.name
+    return parse
 
 
 def convention_overrides(args) -> dict:

@@ -231,8 +231,9 @@ class ComparisonResult:
                              f"{r.failing_pixels} failing, RMSE {r.rmse:.3g}")
         if self.attribution.worst.get("error"):
             lines.append(f"  worst pixel: {describe_worst(self.attribution.worst)}")
-        if self.exempt_pixels:
-            lines.append(f"  {self.exempt_pixels} pixels at exact edge ties not judged (either triangle is right)")
+        if self.exempt_pixels or self.labels.get("ties"):
+            lines.append(f"  {self.exempt_pixels} pixels at edge ties not judged (either side is right; "
+                         f"{self.labels.get('ties') or 'exact ties'})")
         if self.shadow_effect is not None:
             lines.append(f"  shadows: {self.shadow_effect.describe()}")
         if self.approximation is not None:

@@ -275,9 +275,10 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
     parts.append(_panel(images, "", c, width, "reference", f"reference: what {mode} should compute"
                         if t.shading else ("reference: raytrace, with shadow rays" if c.reference_has_shadows
                                            else "reference: raytrace, local illumination"), t))
-    if c.exempt_pixels:
-        parts.append(f"<p class='small'>{c.exempt_pixels} pixels at exact edge ties were not judged: their centre "
-                     "lies within the pipeline's precision of an edge, where either triangle is right.</p>")
+    if c.exempt_pixels or c.labels.get("ties"):
+        parts.append(f"<p class='small'>{c.exempt_pixels} pixels at edge ties were not judged: their centre "
+                     "lies on an edge within the pipeline's precision, where either side is right "
+                     f"({_esc(c.labels.get('ties') or 'exact ties')}).</p>")
     parts.append("<h4>Errors per layer</h4>" + _metrics_table(c))
     parts.append("<h4>Attribution</h4>" + _attribution_table(c))
     a = c.approximation

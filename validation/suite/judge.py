@@ -7,7 +7,8 @@ Two questions, never mixed:
    *model-matched* reference — what its mode (``flat``, ``gouraud``, ``phong``) and the scene's
    pipeline conventions should give at the pixel centres — under one tight default
    (:data:`validation.comparison.tolerances.TIGHT`). Pixel centres within the test pipeline's
-   precision of an edge (exact ties: either triangle is right) are not judged.
+   precision of an edge (ties: either side is right, on both sides of every edge) are not judged —
+   only exact ties on the grid where the sub-pixel grid is known (``subpixel_bits``).
 2. **How far is that mode from the truth?** The mode's model reference (under the test's
    conventions) against the physical reference (per-pixel Phong with shadows, the scene's spp and
    area-light sampling): the same metrics and attribution (variation inside triangles, facets,
@@ -110,11 +111,28 @@ def edge_tolerance(metadata: dict) -> float:
     return float(value) if value is not None else EDGE_TOLERANCE_PX
 
 
+def tie_rule(tested, metadata: dict, edge_tolerance_px: float | None) -> tuple[float, str]:
+    """The band (px) the verdict exempts around edges, and the rule in words.
+
+    A given ``edge_tolerance_px`` wins; else where the sub-pixel grid is known (the tested scene's
+    ``subpixel_bits``, stated by the engine or set in ``[raster]``) the band is 0: only exact ties
+    on that grid are exempt; else the test's stated precision (:func:`edge_tolerance`).
+    """
+    bits = tested.raster.subpixel_bits
+    if edge_tolerance_px is not None:
+        return edge_tolerance_px, f"centres within {edge_tolerance_px:.3g} px of an edge"
+    if bits is not None:
+        return 0.0, f"exact ties on the 1/{2 ** bits} px grid (subpixel_bits = {bits})"
+    band = edge_tolerance(metadata)
+    return band, f"centres within {band:.3g} px of an edge (no sub-pixel grid stated)"
+
+
 def tie_mask(reference: RenderImage, tolerance_px: float) -> np.ndarray | None:
-    """Pixels whose centre is within ``tolerance_px`` of an edge of the triangle the reference sees."""
+    """Pixels whose centre is an exact tie (edge distance 0) or within ``tolerance_px`` of any edge that can
+    show there, on either side (the reference's ``edge_distance``, :mod:`raytrace.edge_ties`)."""
     if reference.edge_distance is None:
         return None
-    return reference.edge_distance < tolerance_px
+    return (reference.edge_distance == 0) | (reference.edge_distance < tolerance_px)
 
 
 @dataclass
@@ -164,8 +182,10 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
             records.append(record)
     ids, depth = pixel_hits if pixel_hits is not None else (None, None)
     labels = {**(labels or {}), "shading": mode, "reference": records[0].path if records else None}
-    tolerance = edge_tolerance_px if edge_tolerance_px is not None else edge_tolerance(inputs.metadata)
+    tolerance, rule = tie_rule(tested, inputs.metadata, edge_tolerance_px)
     ties = tie_mask(images["model"], tolerance) if mode is not None else None
+    if ties is not None:
+        labels["ties"] = rule
     verdict = compare(inputs, images["model"], scene=scene, shading=mode, tolerances=tolerances,
                       object_ids=ids, depth=depth, reference_has_shadows=casts if mode is None else False,
                       exempt=ties, with_flip=settings.verdict, flip_terms=settings.verdict_terms, labels=labels,

@@ -1,0 +1,66 @@
+"""Sub-pixel vertex snapping as a GPU rasterizer does it, for the model reference.
+
+A GPU projects each vertex to window coordinates and rounds them to a fixed-point grid of
+2^−N pixel (``GL_SUBPIXEL_BITS`` = N) before it sets up edge functions: coverage and the
+perspective-correct weights come from the snapped triangle, while the vertex shader's outputs
+(the attributes) stay what they were. The ray tracer reproduces that by moving each vertex
+along the eye's rays, at its own camera depth, to the point that projects onto its snapped
+window position, and casting against that geometry: a hit's barycentrics on the moved triangle
+are then the GPU's perspective-correct weights (the depth, and so 1/w, is the original), and
+the original attributes are interpolated with them. Snapping is per vertex in screen space, so
+a vertex shared by several triangles moves to the same point in all of them (one moved vertex
+array; the mesh stays watertight).
+
+Vertices at or behind the eye plane have no window position and are not moved. A triangle
+that reaches behind the near plane is clipped by a GPU, and the vertices clipping creates are
+snapped too; the ray tracer has no near plane, so along such a triangle's cut edges the
+reference is exact rather than snapped — :mod:`raytrace.edge_ties` exempts a 2^−N px band
+there instead of only exact ties.
+
+This module is the reference's own (nothing here is shared with :mod:`shadecheck.raster`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shadecheck.shading.camera import PinholeCamera
+
+# Vertices closer than this fraction of the scene's extent to the eye plane (or behind it) have
+# no usable window position: they are left where they are.
+MIN_DEPTH_FRACTION = 1e-9
+
+
+def window_positions(camera: PinholeCamera, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous pixel coordinates (px, py) and camera depth z of world points (N, 3): three (N,) float64.
+
+    px = j + 0.5, py = i + 0.5 at pixel centres (row 0 at the top); meaningless where z ≤ 0.
+    """
+    rel = np.asarray(points, np.float64) - camera.position
+    x, y, z = rel @ camera.right, rel @ camera.up, rel @ camera.forward
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = (x / z / (camera.tan_half_fov * camera.aspect) + 1.0) * 0.5 * camera.width
+        py = (1.0 - y / z / camera.tan_half_fov) * 0.5 * camera.height
+    return px, py, z
+
+
+def snap(coordinate: np.ndarray, bits: int) -> np.ndarray:
+    """Window coordinates rounded to the nearest multiple of 2^−bits pixel (float64, exact)."""
+    scale = float(2 ** bits)
+    return np.round(np.asarray(coordinate, np.float64) * scale) / scale
+
+
+def snapped_vertices(camera: PinholeCamera, vertices: np.ndarray, bits: int, extent: float) -> np.ndarray:
+    """World vertices (V, 3) moved so that each projects onto its snapped window position: (V, 3) float64.
+
+    Each vertex keeps its camera depth (so the GPU's 1/w, and with it the perspective-correct
+    weights, are the snapped triangle's); vertices at or behind the eye plane stay put.
+    """
+    v = np.asarray(vertices, np.float64)
+    px, py, z = window_positions(camera, v)
+    front = z > MIN_DEPTH_FRACTION * extent
+    sx, sy = snap(px, bits), snap(py, bits)
+    x = (2.0 * sx / camera.width - 1.0) * camera.tan_half_fov * camera.aspect * z
+    y = (1.0 - 2.0 * sy / camera.height) * camera.tan_half_fov * z
+    moved = camera.position + x[:, None] * camera.right + y[:, None] * camera.up + z[:, None] * camera.forward
+    return np.where(front[:, None], moved, v)
