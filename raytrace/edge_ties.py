@@ -10,9 +10,10 @@ reference hit there (silhouettes and occlusion edges included, internal mesh edg
 * **Grid known** (``subpixel_bits = N``): the edges are those of the snapped triangles, whose
   corners lie on the 2^−N grid; the edge function at a pixel centre is then computed exactly in
   float64, and its distance is exactly 0 only at an exact tie (a centre on an edge in fixed
-  point, or a vertex on a centre). Edges cut by the near plane end at a vertex the GPU creates
-  and snaps where the ray tracer cannot follow it (see :mod:`raytrace.snapping`); centres within
-  2^−N px of those get 0 too.
+  point, or a vertex on a centre). An edge that leaves the viewport (an endpoint outside the
+  image or behind the near plane) may be cut by the GPU's clipper, whose new vertex on it is
+  snapped where the ray tracer cannot follow it (see :mod:`raytrace.snapping`; llvmpipe clips
+  at the viewport: hard/leak_box); centres within 2^−N px of those edges get 0 too.
 * **No grid**: the exact projected edges; the judge exempts centres closer than its band.
 
 Distances are recorded up to :data:`REACH_PX`; farther centres read as infinite. Work is
@@ -73,6 +74,9 @@ def edge_distance_image(camera: PinholeCamera, vertices: np.ndarray, faces: np.n
     keep = front[a] | front[b]
     a, b = a[keep], b[keep]
     cut = ~(front[a] & front[b])
+    # An endpoint off the image: the GPU may clip the edge there and snap the vertex it creates.
+    off = ~front | ~((px >= 0) & (px <= w) & (py >= 0) & (py <= h))
+    may_be_cut = off[a] | off[b]
     ax, ay, bx, by = px[a], py[a], px[b], py[b]
     if cut.any():  # the behind endpoint becomes where the edge crosses the near depth (unsnapped)
         inside = np.where(front[a], a, b)[cut]
@@ -84,7 +88,7 @@ def edge_distance_image(camera: PinholeCamera, vertices: np.ndarray, faces: np.n
         ay[cut] = np.where(behind_a, cy, ay[cut])
         bx[cut] = np.where(behind_a, bx[cut], cx)
         by[cut] = np.where(behind_a, by[cut], cy)
-    band = np.where(cut, 2.0 ** -bits if bits is not None else 0.0, 0.0)
+    band = np.where(may_be_cut, 2.0 ** -bits if bits is not None else 0.0, 0.0)
     seg = _clip_to_image(ax, ay, bx, by, w, h)
     if seg is None:
         return out.astype(np.float32)

@@ -6,8 +6,12 @@ It reads scene.json and meshes/*.ply only, builds each pixel centre's ray from t
 projection matrices (so it also checks that they put pixel centres where the reference's rays go),
 finds the nearest triangle by brute force, and shades as the mode says: per pixel (phong), at the
 three vertices interpolated with the hit's barycentrics (gouraud), once per triangle at its
-centroid (flat). Point and directional lights, local illumination, two-sided. Environment variables
-plant bugs for the tests: SHADECHECK_TEST_BUG = "no-specular" | "no-ambient" | "fail" | "sleep" | "nothing".
+centroid (flat). Point and directional lights, local illumination, two-sided. Like a GL pipeline it
+keeps only what lies between the exported near and far planes. SHADECHECK_TEST_SNAP_BITS = N snaps
+the projected vertices to 1/2^N pixel as a GPU does (coverage and weights from the snapped
+triangles, the original vertex attributes interpolated). Environment variables plant bugs for the
+tests: SHADECHECK_TEST_BUG = "no-specular" | "no-ambient" | "fail" | "sleep" | "nothing" |
+"shift-eighth" (every projected vertex 1/8 px off, right and down, after any snapping).
 """
 
 from __future__ import annotations
@@ -60,6 +64,21 @@ def shade(scene, material, p, n, v):
     return out
 
 
+def moved_to_window_grid(verts, view, proj, w, h, bits, shift):
+    """Vertices (N, 3) moved, each at its own clip w, so that they project onto their window position
+    rounded to 1/2^bits px (bits None: not rounded) plus ``shift`` px in x and y (rows downward)."""
+    clip = np.c_[verts, np.ones(len(verts))] @ (proj @ view).T
+    front = clip[:, 3] > 0
+    cw = np.where(front, clip[:, 3], 1.0)
+    x = (clip[:, 0] / cw + 1) * 0.5 * w
+    y = (1 - clip[:, 1] / cw) * 0.5 * h
+    if bits is not None:
+        x, y = np.round(x * 2.0 ** bits) / 2.0 ** bits, np.round(y * 2.0 ** bits) / 2.0 ** bits
+    x, y = x + shift, y + shift
+    moved = np.c_[(2 * x / w - 1) * cw, (1 - 2 * y / h) * cw, clip[:, 2], cw] @ np.linalg.inv(proj @ view).T
+    return np.where(front[:, None], moved[:, :3] / moved[:, 3:], verts)
+
+
 def main(export_dir: str, output: str, shading: str) -> None:
     bug = os.environ.get("SHADECHECK_TEST_BUG", "")
     if bug == "fail":
@@ -83,13 +102,21 @@ def main(export_dir: str, output: str, shading: str) -> None:
     eye = np.asarray(cam["position"], float)
     dirs = far - near
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    forward = -view[2, :3]
+    depth_per_t = dirs @ forward  # view depth of a hit = t · (d · forward)
+    snap_bits = os.environ.get("SHADECHECK_TEST_SNAP_BITS")
+    snap_bits = int(snap_bits) if snap_bits else None
+    shift = 0.125 if bug == "shift-eighth" else 0.0
     best = np.full(len(dirs), np.inf)
     image = np.zeros((len(dirs), 3))
     hit_any = np.zeros(len(dirs), bool)
     for obj in scene["objects"]:
         verts, faces, normals = read_ply(folder / obj["mesh"])
         material = scene["materials"][obj["material"]]
-        a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
+        cast = verts  # the geometry coverage and weights come from
+        if snap_bits is not None or shift:
+            cast = moved_to_window_grid(verts, view, proj, w, h, snap_bits, shift)
+        a, b, c = cast[faces[:, 0]], cast[faces[:, 1]], cast[faces[:, 2]]
         e1, e2 = b - a, c - a
         pvec = np.cross(dirs[:, None], e2[None])                     # Möller–Trumbore, all pairs
         det = (e1[None] * pvec).sum(-1)
@@ -101,6 +128,7 @@ def main(export_dir: str, output: str, shading: str) -> None:
             v = (dirs[:, None] * q).sum(-1) * inv
             t = (e2[None] * q).sum(-1) * inv
         ok = (np.abs(det) > 1e-12) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+        ok &= (t * depth_per_t[:, None] >= cam["near"]) & (t * depth_per_t[:, None] <= cam["far"])  # clipped
         t = np.where(ok, t, np.inf)
         k = np.argmin(t, axis=1)
         tk = t[np.arange(len(dirs)), k]
@@ -111,16 +139,18 @@ def main(export_dir: str, output: str, shading: str) -> None:
         tri, tt = k[px], tk[px]
         uu, vv = u[px, tri], v[px, tri]
         bary = np.stack([1 - uu - vv, uu, vv], 1)
-        face_n = np.cross(e1[tri], e2[tri])
+        oa = verts[faces[tri]]  # the original corners: what the attributes come from
+        face_n = np.cross(oa[:, 1] - oa[:, 0], oa[:, 2] - oa[:, 0])
         face_n /= np.linalg.norm(face_n, axis=1, keepdims=True)
         corner_n = normals[faces[tri]]                                # (P, 3, 3)
         face_n = np.where(((corner_n.sum(1) * face_n).sum(1) >= 0)[:, None], face_n, -face_n)
         side = np.where((face_n * -dirs[px]).sum(1) >= 0, 1.0, -1.0)[:, None]  # two-sided
         if shading == "phong":
-            p = eye + tt[:, None] * dirs[px]
+            p = (bary[:, :, None] * oa).sum(1)  # on the ray, unless the vertices were moved
             n = (bary[:, :, None] * corner_n).sum(1)
             n /= np.linalg.norm(n, axis=1, keepdims=True)
-            value = shade(scene, material, p, n * side, -dirs[px])
+            to_eye = eye - p
+            value = shade(scene, material, p, n * side, to_eye / np.linalg.norm(to_eye, axis=1, keepdims=True))
         elif shading == "gouraud":
             value = np.zeros((len(px), 3))
             for corner in range(3):

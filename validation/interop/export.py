@@ -26,6 +26,7 @@ from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.lights import fixed_area_samples
 from shadecheck.shading.sampling import GOLDEN, STREAM_AREA_LIGHT
+from shadecheck.validation.interop.clip_range import clip_range  # near/far from what the camera can see
 
 FORMAT_VERSION = 1
 
@@ -40,19 +41,6 @@ def projection_matrix(camera: PinholeCamera, near: float, far: float) -> np.ndar
     m[2, 3] = 2 * far * near / (near - far)
     m[3, 2] = -1.0
     return m
-
-
-def clip_range(camera: PinholeCamera, geometry: TriangleGeometry) -> tuple[float, float]:
-    """Near and far planes that keep every vertex in front of the camera and a usable depth precision:
-    half the nearest vertex depth (at least 1e-6 of the scene's extent), twice the farthest."""
-    if geometry.vertices.size == 0:
-        return 0.1, 100.0
-    depth = (geometry.vertices.astype(np.float64) - camera.position) @ camera.forward
-    ahead = depth[depth > 0]
-    floor = MIN_DISTANCE_FRACTION * geometry.extent
-    near = max(0.5 * float(ahead.min()), floor) if ahead.size else floor
-    far = max(2.0 * float(depth.max()), 10 * near)
-    return near, far
 
 
 def _rows(m: np.ndarray) -> list[list[float]]:
