@@ -47,14 +47,18 @@ class Convention:
             return f"an integer from {self.minimum} to {self.maximum}"
         return "one of " + ", ".join(repr(c) for c in self.choices)
 
-    def parse(self, value):
-        """``value`` (a scene's value or command-line text) as this convention's value; ValueError if invalid."""
+    def parse_text(self, text: str):
+        """Command-line text as this convention's value (:meth:`parse`); ValueError if invalid."""
         if self.kind == "integer":
-            if isinstance(value, str):
-                try:
-                    value = int(value.strip())
-                except ValueError:
-                    raise ValueError(f"expected {self.expected}, got {value!r}") from None
+            try:
+                return self.parse(int(text.strip()))
+            except ValueError:
+                raise ValueError(f"expected {self.expected}, got {text!r}") from None
+        return self.parse(text)
+
+    def parse(self, value):
+        """A scene's ``value`` checked as this convention's value (integers range-checked); ValueError if invalid."""
+        if self.kind == "integer":
             if isinstance(value, bool) or not isinstance(value, int) or not self.minimum <= value <= self.maximum:
                 raise ValueError(f"expected {self.expected}, got {value!r}")
             return value

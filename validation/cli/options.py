@@ -48,10 +48,10 @@ def add_convention_options(p) -> None:
 
 
 def _convention_value(convention):
-    """argparse type of an integer convention: :meth:`Convention.parse`, its error as argparse's one line."""
+    """argparse type of an integer convention: :meth:`Convention.parse_text`, its error as argparse's one line."""
     def parse(text: str):
         try:
-            return convention.parse(text)
+            return convention.parse_text(text)
         except ValueError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
     parse.__name__ = convention.name

@@ -197,6 +197,8 @@ class ComparisonResult:
         line = (f"{head}: {b.percent_over_fail:.3g} % of pixels over fail {self.tolerances.fail:g} "
                 f"(allowed {self.tolerances.failpercent:g} %), max error {b.max_error:.3g} "
                 f"(hardfail {self.tolerances.hardfail:g}), RMSE {b.rmse:.3g}, PSNR {psnr} dB{flip}")
+        if self.labels.get("ties"):  # how many pixels the tie rule left unjudged
+            line += f", {self.exempt_pixels} tie pixels not judged"
         if with_cause and self.attribution.significant:
             line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
         if self.approximation is not None:
