@@ -38,7 +38,7 @@ from shadecheck.shading.plan import make_plan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.settings import render_settings
 
-from shadecheck.raster.gl_context import ContextError, PerProcess
+from shadecheck.raster.gl_context import ContextError, PerProcess, subpixel_weights
 
 MODES = ("flat", "gouraud")
 MAX_SHININESS = 128.0  # GL_MAX_SHININESS in the fixed-function pipeline
@@ -268,7 +268,8 @@ def render(scene: Scene, shading: str = "gouraud", progress=None) -> RenderResul
         notes.append("opengl: area lights are drawn as their fixed sample points (spot lights, exponent 1, cut-off 90°)")
     # The context's own grid (GL_SUBPIXEL_BITS), whatever the scene says: what it is judged by.
     settings = {**render_settings(scene, local_only=True), "shading": shading,
-                "raster": {**conventions, "subpixel_bits": context.subpixel_bits}}
+                "raster": {**conventions, "subpixel_bits": context.subpixel_bits,
+                           "subpixel_weights": subpixel_weights(context.renderer)}}
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="opengl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings, seconds=t_end - t_start, notes=notes,
                         has_layers=False)

@@ -40,6 +40,7 @@ from shadecheck.shading.sampling import STREAM_AREA_LIGHT
 from shadecheck.shading.engine import SHADING_MODES, EngineUnavailable
 
 from shadecheck.raster.conventions import convention_notes
+from shadecheck.raster.gl_context import subpixel_weights  # the driver's interpolation rule
 from shadecheck.raster.gl_context import (GL_DEPTH_COMPONENT32F, GL_LOWER_LEFT, GL_RENDERBUFFER, GL_ZERO_TO_ONE,
                          ContextError, GLContext, get_context)
 
@@ -352,7 +353,8 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
                      "is the ray tracer's)")
     # The context's own grid (GL_SUBPIXEL_BITS), whatever the scene says: what it is judged by.
     settings = {**render_settings(scene, local_only=True), "shading": shading,
-                "raster": {**scene.raster.to_dict(), "subpixel_bits": gl.subpixel_bits}}
+                "raster": {**scene.raster.to_dict(), "subpixel_bits": gl.subpixel_bits,
+                           "subpixel_weights": subpixel_weights(gl.renderer)}}
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="gl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings,
                         seconds=t_end - t_start, notes=notes)

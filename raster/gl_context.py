@@ -165,3 +165,15 @@ def probe() -> tuple[bool, str]:
         return False, str(exc)
     except Exception as exc:  # a probe reports, it does not crash the doctor
         return False, f"{type(exc).__name__}: {exc}"
+
+
+def subpixel_weights(renderer: str) -> str:
+    """The ``subpixel_weights`` convention of a driver, from its GL_RENDERER.
+
+    llvmpipe (measured on Mesa 22.3) decides coverage on its 8-bit fixed-point vertices but sets up
+    the attribute interpolation from the float window positions: its values match a model
+    reference with exact weights to 2e-5 and differ from one with snapped weights by up to 1e-3
+    (lowpoly and spheres at 96 × 72). Other drivers are taken to interpolate from the snapped
+    vertices, as SwiftShader and hardware rasterizers do.
+    """
+    return "exact" if "llvmpipe" in renderer.lower() or "softpipe" in renderer.lower() else "snapped"

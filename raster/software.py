@@ -85,6 +85,7 @@ class Frame:
     world: np.ndarray
     corners: np.ndarray
     cam: np.ndarray
+    weight_cam: np.ndarray | None = None  # subpixel_weights = "exact": the unsnapped corners the weights use
 
     @classmethod
     def build(cls, scene: Scene) -> "Frame":
@@ -100,9 +101,12 @@ class Frame:
         shader = Shader(scene, geometry, plan, samplers, camera.position)
         layers = ("ambient", "diffuse", "specular") + (("depth_cue",) if plan.depth_cue else ())
         cam = np.take(cam_vertices, corners, axis=1)
-        if scene.raster.subpixel_bits is not None:  # coverage, depth and weights of the snapped triangles
+        weight_cam = None
+        if scene.raster.subpixel_bits is not None:  # coverage and depth of the snapped triangles
+            if scene.raster.subpixel_weights == "exact":
+                weight_cam = cam  # … and the weights of the unsnapped ones
             cam = snapped_corners(cam, camera, scene.raster.subpixel_bits, NEAR_FRACTION * geometry.extent)
-        return cls(scene, geometry, plan, camera, samplers, shader, layers, world, corners, cam)
+        return cls(scene, geometry, plan, camera, samplers, shader, layers, world, corners, cam, weight_cam)
 
     @property
     def samples_per_point(self) -> int:
@@ -203,7 +207,7 @@ class VisibleTriangles:
         tris = np.flatnonzero(seen)
         row = np.full(len(g.faces), -1, np.int64)
         row[tris] = np.arange(len(tris))
-        rays = RaySetup.from_vertices(np.take(frame.cam, tris, axis=2))
+        rays = RaySetup.from_vertices(np.take(frame.cam if frame.weight_cam is None else frame.weight_cam, tris, axis=2))
         normal_map = None
         if with_normals:
             normals = np.ascontiguousarray(g.vertex_normals.T, dtype=np.float64)  # (3, V)
@@ -240,7 +244,8 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     inv = np.where(usable, np.sign(denom) / np.where(usable, scaled_len, 1.0), 0.0)
     normal = np.where(usable[:, None], (scaled * inv).T, geometric)
     to_viewer = toward_viewer(d)
-    if frame.scene.raster.subpixel_bits is not None:  # the snapped triangle's weights on the original corners
+    if frame.scene.raster.subpixel_bits is not None and frame.scene.raster.subpixel_weights == "snapped":
+        # the snapped triangle's weights on the original corners
         position, to_viewer = snapped_surface(frame, vis, tri, dx, dy)
     normal = two_sided(normal, geometric, to_viewer)
     return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)

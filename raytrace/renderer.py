@@ -30,7 +30,7 @@ from shadecheck.shading.settings import render_settings as base_settings
 
 from shadecheck.raytrace.caster import RayCaster
 from shadecheck.raytrace.edge_ties import edge_distance_image, tie_candidates
-from shadecheck.raytrace.snapping import snapped_vertices
+from shadecheck.raytrace.snapping import exact_barycentrics, snapped_vertices
 from shadecheck.raytrace.model_reference import ModelShading
 from shadecheck.raytrace.offset import face_offsets, offset_origins, shadow_gap, shadow_tfar
 
@@ -167,6 +167,7 @@ class _Tracer:
         # A model reference under subpixel_bits casts against the snapped triangles (raytrace.snapping)
         # and interpolates the original attributes (self.faces) with the hit's weights.
         self.bits = scene.raster.subpixel_bits if mode is not None else None
+        self.exact_weights = self.bits is not None and scene.raster.subpixel_weights == "exact"
         self.caster = RayCaster(geometry if self.bits is None else snapped_geometry(geometry, self.camera, self.bits))
         # Embree builds the BVH on the first query; do it here, once, so that the chunks'
         # threads never race to build it and the "bvh" stage time is the build's.
@@ -225,13 +226,17 @@ class _Tracer:
 
             def surface(face, u, v, d, weights):
                 pts = surface_points(self.geometry, self.offsets, face, u, v, d, self.faces, weights)
-                if self.bits is not None:  # the interpolated point is off the snapped ray: V toward it, as a GPU's
+                if self.bits is not None and not self.exact_weights:  # off the snapped ray: V toward it, as a GPU's
                     pts.to_viewer = (self.camera.position - pts.position)
                     pts.to_viewer = (pts.to_viewer / np.linalg.norm(pts.to_viewer, axis=1, keepdims=True)
                                      ).astype(np.float32)
                 return pts
 
-            values = self.model.shade(hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx], ids, surface)
+            u, v = hits.u[idx], hits.v[idx]
+            if self.exact_weights:  # coverage from the snapped triangle, weights from the original one
+                u, v = exact_barycentrics(self.geometry.vertices, self.geometry.faces, hits.face[idx],
+                                          self.camera.position, dirs[idx])
+            values = self.model.shade(hits.face[idx], u, v, dirs[idx], ids, surface)
             for name, value in zip(self.model.columns, values):
                 layers[name][idx] = value
         if self.model is not None:  # every pixel, hit or not: a tie has two sides

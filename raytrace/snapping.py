@@ -64,3 +64,25 @@ def snapped_vertices(camera: PinholeCamera, vertices: np.ndarray, bits: int, ext
     y = (1.0 - 2.0 * sy / camera.height) * camera.tan_half_fov * z
     moved = camera.position + x[:, None] * camera.right + y[:, None] * camera.up + z[:, None] * camera.forward
     return np.where(front[:, None], moved, v)
+
+
+def exact_barycentrics(vertices: np.ndarray, faces: np.ndarray, face: np.ndarray, origin: np.ndarray,
+                       dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Embree-style (u, v) float32 of rays (M, 3) on the planes of the original triangles ``face`` (M,).
+
+    For ``subpixel_weights = "exact"``: coverage from the snapped triangle that was hit, the weights
+    from the unsnapped one at the same ray (they may lie a little outside [0, 1] near its edges, as
+    an interpolator set up from float window positions extrapolates).
+    """
+    tri = np.asarray(vertices, np.float64)[np.asarray(faces, np.int64)[face]]  # (M, 3, 3)
+    a, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    d = np.asarray(dirs, np.float64)
+    p = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    t = np.asarray(origin, np.float64) - a
+    q = np.cross(t, e1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(det != 0, 1.0 / det, 0.0)
+        u = np.einsum("ij,ij->i", t, p) * inv
+        v = np.einsum("ij,ij->i", d, q) * inv
+    return u.astype(np.float32), v.astype(np.float32)

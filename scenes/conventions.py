@@ -104,6 +104,9 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
     Convention("subpixel_bits", (), None,
                "projected vertices snapped to 1/2^N pixel as a GPU rasterizer does (GL_SUBPIXEL_BITS); "
                "unset: exact arithmetic", kind="integer", minimum=0, maximum=16),
+    Convention("subpixel_weights", ("snapped", "exact"), "snapped",
+               "with subpixel_bits: the perspective-correct weights from the snapped triangle (SwiftShader), or "
+               "from the unsnapped one, only coverage snapped (llvmpipe)"),
 )}
 
 

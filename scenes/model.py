@@ -165,6 +165,8 @@ class RasterConventions:
     model the pipeline computes for every material (OpenGL's fixed function: ``blinn-phong``).
     ``subpixel_bits``: None (exact arithmetic) or N, projected vertices snapped to 1/2^N pixel
     (a GPU's GL_SUBPIXEL_BITS); exact ties on that grid are the only pixels not judged.
+    ``subpixel_weights``: ``snapped`` (the weights from the snapped triangle) or ``exact`` (only
+    coverage snapped, the weights from the unsnapped triangle, as llvmpipe interpolates).
     """
 
     interpolation: str = CONVENTIONS["interpolation"].default
@@ -183,6 +185,7 @@ class RasterConventions:
     depth_cue_curve: str = CONVENTIONS["depth_cue_curve"].default
     depth_cue_distance: str = CONVENTIONS["depth_cue_distance"].default
     subpixel_bits: int | None = CONVENTIONS["subpixel_bits"].default
+    subpixel_weights: str = CONVENTIONS["subpixel_weights"].default
 
     def to_dict(self) -> dict:
         """Every convention's value, keyed by its ``[raster]`` name (the registry's order)."""

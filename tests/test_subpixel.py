@@ -103,7 +103,8 @@ def test_subpixel_bits_is_an_optional_integer_convention(scene_from_toml):
     from shadecheck.scenes.conventions import CONVENTIONS
 
     c = CONVENTIONS["subpixel_bits"]
-    assert list(CONVENTIONS)[-1] == "subpixel_bits" and c.kind == "integer" and c.default is None
+    assert list(CONVENTIONS)[-2:] == ["subpixel_bits", "subpixel_weights"]
+    assert c.kind == "integer" and c.default is None and CONVENTIONS["subpixel_weights"].default == "snapped"
     assert scene_from_toml(card_scene(False)).raster.subpixel_bits is None
     assert scene_from_toml(card_scene(False, bits=4)).raster.subpixel_bits == 4
 
@@ -233,12 +234,14 @@ def test_a_renderer_snapping_to_a_sixteenth_passes_with_four_bits_and_fails_shif
     assert code == 1
 
 
+@pytest.mark.parametrize("weights", ["snapped", "exact"])
 @pytest.mark.parametrize("shading", ["flat", "gouraud", "phong"])
-def test_the_numpy_rasterizer_snaps_as_the_reference_does(shading):
+def test_the_numpy_rasterizer_snaps_as_the_reference_does(shading, weights):
     from shadecheck.raster.software import render as rasterize
     from shadecheck.scenes.loader import load_scene
 
-    scene = load_scene("lowpoly").with_overrides(width=W, height=H, raster={"subpixel_bits": 4})
+    scene = load_scene("lowpoly").with_overrides(width=W, height=H, raster={"subpixel_bits": 4,
+                                                                            "subpixel_weights": weights})
     ref = trace(scene, shading=shading, threads=1).image
     img = rasterize(scene, shading).image
     assert np.array_equal(img.alpha, ref.alpha)
@@ -263,8 +266,10 @@ def test_gl_engines_state_their_subpixel_bits_and_pass_with_them(engine, tmp_pat
         pytest.skip(str(exc))
     bits = result.settings["raster"]["subpixel_bits"]
     assert isinstance(bits, int) and bits == result.stats["subpixel_bits"]
+    assert result.settings["raster"]["subpixel_weights"] in ("snapped", "exact")
     verdict = api.compare(result, scene, store=tmp_path / "refs")
     assert verdict.passed and verdict.labels["ties"].startswith(f"exact ties on the 1/{2 ** bits} px grid")
+    assert verdict.beauty.max_error < 1e-4  # its own grid and interpolation rule: nothing left but rounding
 
 
 # --- the exported clip range ----------------------------------------------------------------------------
