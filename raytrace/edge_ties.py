@@ -28,8 +28,10 @@ import numpy as np
 from shadecheck.raytrace.snapping import MIN_DEPTH_FRACTION, snap, window_positions
 from shadecheck.shading.camera import PinholeCamera
 
-REACH_PX = 2.0  # distances beyond this many pixels are not recorded (inf)
-ACROSS = 3  # centres either side of the edge's line per step of its major axis: covers REACH_PX·√2
+REACH_PX = 1.0  # distances beyond this many pixels are not recorded (inf)
+# Rows (along the minor axis) tried per step of the major axis, relative to floor(line − 0.5): with
+# a slope of at most 1 the band reaches REACH_PX·√2 ≤ 1.42 px across, which rows −1 … 2 cover.
+ACROSS = np.arange(-1, 3)
 CHUNK_CANDIDATES = 1 << 19  # candidate centres per vectorized chunk
 SMALL_AREA_PX2 = 2.0  # triangles this small in the image may hold no centre yet tie at one
 
@@ -140,12 +142,12 @@ def _walk(ax, ay, bx, by, cx0, cy0, cx1, cy1, nu, ns):
     """Candidate centres of edges whose major axis is u (the first coordinate), chunk by chunk.
 
     Yields (edge row, u index, s index) int64 arrays: every centre column u within REACH_PX of
-    the clipped part, and ACROSS centres either side of the edge's line there.
+    the clipped part, and the ACROSS rows around the edge's line there.
     """
     lo = np.clip(np.ceil(np.minimum(cx0, cx1) - REACH_PX - 0.5), 0, nu)
     hi = np.clip(np.floor(np.maximum(cx0, cx1) + REACH_PX - 0.5), -1, nu - 1)
     count = np.maximum(0, hi - lo + 1).astype(np.int64)
-    per = count * (2 * ACROSS + 1)
+    per = count * len(ACROSS)
     ends = np.cumsum(per)
     start = 0
     while start < len(ax):
@@ -163,10 +165,9 @@ def _walk(ax, ay, bx, by, cx0, cy0, cx1, cy1, nu, ns):
             line = np.where(du != 0, ay[edge] + (uc - ax[edge]) * (by[edge] - ay[edge]) / du, ay[edge])
         line = np.clip(line, np.minimum(cy0[edge], cy1[edge]), np.maximum(cy0[edge], cy1[edge]))
         base = np.floor(line - 0.5).astype(np.int64)
-        offsets = np.arange(-ACROSS, ACROSS + 1)
-        s = (base[:, None] + offsets).reshape(-1)
-        edge = np.repeat(edge, 2 * ACROSS + 1)
-        u = np.repeat(u, 2 * ACROSS + 1)
+        s = (base[:, None] + ACROSS).reshape(-1)
+        edge = np.repeat(edge, len(ACROSS))
+        u = np.repeat(u, len(ACROSS))
         inside = (s >= 0) & (s < ns)
         yield edge[inside], u[inside], s[inside]
         start = stop

@@ -306,3 +306,28 @@ def test_an_outside_renderer_clipping_at_the_exported_planes_passes(tmp_path, ca
     independent(out, image, shading)
     code, row = compare_row(capsys, image, name, shading, tmp_path / "refs")
     assert code == 0, (camera["near"], camera["far"], row["summary"])
+
+
+def test_the_edge_walk_finds_every_centre_near_an_edge():
+    """Against brute force over every edge: the vectorized walk misses no centre within REACH_PX."""
+    from shadecheck.raytrace.edge_ties import REACH_PX, _segment_distance
+    from shadecheck.scenes.loader import load_scene
+
+    scene = load_scene("torus").with_overrides(width=W, height=H)
+    g = build_geometry(scene)
+    cam = PinholeCamera.from_scene(scene.camera)
+    d = edge_distance_image(cam, g.vertices, g.faces, None, g.extent)
+    px, py, z = window_positions(cam, g.vertices)
+    assert (z > 0).all()
+    f = g.faces.astype(np.int64)
+    e = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    pixels = np.random.default_rng(1).choice(W * H, 400, replace=False)
+    for p in pixels:
+        i, j = divmod(int(p), W)
+        n = len(e)
+        truth = _segment_distance(px[e[:, 0]], py[e[:, 0]], px[e[:, 1]], py[e[:, 1]], np.full(n, j + 0.5),
+                                  np.full(n, i + 0.5)).min()
+        if truth <= REACH_PX:
+            assert abs(d[p] - truth) < 1e-6
+        else:
+            assert d[p] > REACH_PX
