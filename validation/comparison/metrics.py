@@ -237,7 +237,8 @@ class ImageMetrics:
     pixels : int, all pixels
     flip_mean : float or None, mean FLIP (None when not computed)
     flip_mode : str or None
-    negative_pixels : int, test pixels with a channel < :data:`NEGATIVE` (no term of the model can be negative)
+    negative_pixels : int, test pixels with a channel < :data:`NEGATIVE` where the reference's is not (no term
+        of the model can be negative)
     nonfinite_pixels : int, test pixels with a NaN or inf channel
     reference_max, test_max : float, largest finite channel value of each image
     """
@@ -315,7 +316,9 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, fail: float, *, with_flip: 
         pixels=int(err.size),
         flip_mean=flip_mean,
         flip_mode=mode,
-        negative_pixels=int(np.count_nonzero(channel_min(d.test) < NEGATIVE)),
+        # Where the reference itself is negative the model says so (subpixel_weights = "exact": weights a
+        # little outside [0, 1] at centres the snapped triangle covers and the exact one does not).
+        negative_pixels=int(np.count_nonzero(channel_min(np.where(d.reference < NEGATIVE, 0.0, d.test)) < NEGATIVE)),
         nonfinite_pixels=int(np.count_nonzero(~channel_all(d.finite_test))),
         reference_max=float(d.reference.max(initial=0.0)),
         test_max=float(d.test.max(initial=0.0)),
