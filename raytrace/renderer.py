@@ -239,9 +239,7 @@ class _Tracer:
             values = self.model.shade(hits.face[idx], u, v, dirs[idx], ids, surface)
             for name, value in zip(self.model.columns, values):
                 layers[name][idx] = value
-        if self.model is not None:  # every pixel, hit or not: a tie has two sides
-            layers["edge_distance"][:, 0] = self.edges[first:stop]
-        elif idx.size:
+        elif idx.size and self.model is None:
             pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx],
                                  self.faces)
             ids = first * spp + idx.astype(np.int64)
@@ -249,6 +247,8 @@ class _Tracer:
             for name in self.layers:
                 layers[name][idx] = getattr(shaded, name)
             counts, shadow_s = shaded.shadow_rays, shaded.shadow_seconds
+        if self.model is not None:  # every pixel, hit or not: a tie has two sides
+            layers["edge_distance"][:, 0] = self.edges[first:stop]
         t2 = time.perf_counter()
 
         def per_pixel(x):
@@ -471,6 +471,10 @@ def render_settings(scene: Scene, local_only: bool = False, shading: str | None 
         local_only = True
     settings = {"renderer_version": RENDERER_VERSION, **base_settings(scene, local_only)}
     if shading is not None and not (shading == "phong" and scene.raster.is_default):
-        # An unset integer convention (subpixel_bits) is left out: older stored references keep their keys.
-        settings["model"] = {"shading": shading, **{k: v for k, v in scene.raster.to_dict().items() if v is not None}}
+        # Without a grid (subpixel_bits unset) the sub-pixel conventions do not apply: not part of the key.
+        conv = scene.raster.to_dict()
+        if conv["subpixel_bits"] is None:
+            conv.pop("subpixel_bits")
+            conv.pop("subpixel_weights")
+        settings["model"] = {"shading": shading, **conv}
     return settings
