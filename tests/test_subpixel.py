@@ -331,3 +331,16 @@ def test_the_edge_walk_finds_every_centre_near_an_edge():
             assert abs(d[p] - truth) < 1e-6
         else:
             assert d[p] > REACH_PX
+
+
+def test_negative_values_count_only_where_the_model_is_not_negative_too():
+    """With subpixel_weights = exact the model extrapolates a little past a triangle's edge; a test that
+    matches it there is not a missing max(0, ·), one that goes negative elsewhere still is."""
+    from shadecheck.validation.comparison.metrics import image_metrics
+
+    ref = np.full((4, 4, 3), 0.2, np.float32)
+    ref[0, 0] = -1e-4
+    test = ref.copy()
+    assert image_metrics(test, ref, 0.005, with_flip=False)[0].negative_pixels == 0
+    test[3, 3] = -1e-4
+    assert image_metrics(test, ref, 0.005, with_flip=False)[0].negative_pixels == 1
