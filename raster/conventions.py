@@ -24,6 +24,10 @@ def convention_notes(scene: Scene, shading: str) -> list[str]:
     if conv.depth_cue_curve == "smoothstep" and scene.depth_cue is not None and scene.depth_cue.mode != "linear":
         notes.append(f"depth_cue_curve = smoothstep applies to a linear depth cue; the scene's "
                      f"{scene.depth_cue.mode} cue is computed as it is")
+    if conv.subpixel_bits is not None:
+        notes.append(f"subpixel_bits = {conv.subpixel_bits}: projected vertices snapped to 1/{2 ** conv.subpixel_bits} px"
+                     + (" (coverage only; the weights from the unsnapped triangles)"
+                        if conv.subpixel_weights == "exact" else ""))
     if conv.flat == "provoking" and shading == "flat":
         notes.append("flat = provoking: each triangle has the colour of its last vertex, with that vertex's normal")
     return notes

@@ -38,7 +38,7 @@ from shadecheck.shading.plan import make_plan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.settings import rasterizer_settings
 
-from shadecheck.raster.gl_context import ContextError, PerProcess
+from shadecheck.raster.gl_context import ContextError, PerProcess, subpixel_weights
 
 MODES = tuple(m for m in SHADING_MODES if m != "phong")  # it lights vertices: no per-pixel mode
 MAX_SHININESS = 128.0  # GL_MAX_SHININESS in the fixed-function pipeline
@@ -286,7 +286,9 @@ def render(scene: Scene, shading: str = "gouraud", progress=None) -> RenderResul
         "opengl: only the beauty is rendered (no term layers)"]
     if any(isinstance(l, AreaLight) for l in scene.lights):
         notes.append("opengl: area lights are drawn as their fixed sample points (spot lights, exponent 1, cut-off 90°)")
-    settings = rasterizer_settings(scene, shading, conventions)
+    # The context's own grid (GL_SUBPIXEL_BITS), whatever the scene says: what it is judged by.
+    settings = rasterizer_settings(scene, shading, {**conventions, "subpixel_bits": context.subpixel_bits,
+                                                    "subpixel_weights": subpixel_weights(context.renderer)})
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="opengl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings, seconds=t_end - t_start, notes=notes,
                         has_layers=False)

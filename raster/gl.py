@@ -42,6 +42,7 @@ from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.engine import EngineUnavailable
 
 from shadecheck.raster.conventions import convention_notes
+from shadecheck.raster.gl_context import subpixel_weights  # the driver's interpolation rule
 from shadecheck.raster.gl_context import (GL_DEPTH_COMPONENT32F, GL_LOWER_LEFT, GL_RENDERBUFFER, GL_ZERO_TO_ONE,
                          ContextError, GLContext, get_context)
 
@@ -352,7 +353,9 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     if plan.area_estimator != "sampled" and any(lp.type == "area" and lp.contributes for lp in plan.lights):
         notes.append(f"gl: area lights use the sampled estimator (area_estimator = {plan.area_estimator!r} "
                      "is the ray tracer's)")
-    settings = rasterizer_settings(scene, shading)
+    # The context's own grid (GL_SUBPIXEL_BITS), whatever the scene says: what it is judged by.
+    settings = rasterizer_settings(scene, shading, {**scene.raster.to_dict(), "subpixel_bits": gl.subpixel_bits,
+                                                    "subpixel_weights": subpixel_weights(gl.renderer)})
     return RenderResult(scene=scene.name, scene_hash=scene.source_hash, engine="gl", image=image,
                         plan=plan.to_dict(), stats=stats, settings=settings,
                         seconds=t_end - t_start, notes=notes)

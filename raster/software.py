@@ -55,6 +55,7 @@ from shadecheck.shading.shade import Shader, SurfacePoints
 from shadecheck.raster.clipping import clip_near
 from shadecheck.raster.conventions import convention_notes
 from shadecheck.raster.coverage import fragments, setup_triangles
+from shadecheck.raster.snapping import snap_window, snapped_corners
 from shadecheck.raster.interpolation import RaySetup, dot_ray, toward_viewer
 from shadecheck.raster.zbuffer import DepthBuffer, depth_planes
 
@@ -85,6 +86,7 @@ class Frame:
     world: np.ndarray
     corners: np.ndarray
     cam: np.ndarray
+    weight_cam: np.ndarray | None = None  # subpixel_weights = "exact": the unsnapped corners the weights use
 
     @classmethod
     def build(cls, scene: Scene) -> "Frame":
@@ -96,8 +98,14 @@ class Frame:
         corners = np.ascontiguousarray(geometry.faces.T, dtype=np.int64)
         cam_vertices = np.ascontiguousarray(camera.to_camera_space(world).T)  # (3, V)
         layers = ("ambient", "diffuse", "specular") + (("depth_cue",) if plan.depth_cue else ())
-        return cls(scene, geometry, plan, camera, setup.samplers, setup.shader, layers, world,
-                   corners, np.take(cam_vertices, corners, axis=1))
+        cam = np.take(cam_vertices, corners, axis=1)
+        weight_cam = None
+        if scene.raster.subpixel_bits is not None:  # coverage and depth of the snapped triangles
+            if scene.raster.subpixel_weights == "exact":
+                weight_cam = cam  # … and the weights of the unsnapped ones
+            cam = snapped_corners(cam, camera, scene.raster.subpixel_bits, NEAR_FRACTION * geometry.extent)
+        return cls(scene, geometry, plan, camera, setup.samplers, setup.shader, layers, world, corners, cam,
+                   weight_cam)
 
     @property
     def samples_per_point(self) -> int:
@@ -210,7 +218,7 @@ class VisibleTriangles:
         tris = np.flatnonzero(seen)
         row = np.full(len(g.faces), -1, np.int64)
         row[tris] = np.arange(len(tris))
-        rays = RaySetup.from_vertices(np.take(frame.cam, tris, axis=2))
+        rays = RaySetup.from_vertices(np.take(frame.cam if frame.weight_cam is None else frame.weight_cam, tris, axis=2))
         normal_map = None
         if with_normals:
             normals = np.ascontiguousarray(g.vertex_normals.T, dtype=np.float64)  # (3, V)
@@ -253,8 +261,21 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     inv = np.where(usable, np.sign(denom) / np.where(usable, scaled_len, 1.0), 0.0)
     normal = np.where(usable[:, None], (scaled * inv).T, geometric)
     to_viewer = toward_viewer(d)
+    if frame.scene.raster.subpixel_bits is not None and frame.scene.raster.subpixel_weights == "snapped":
+        # the snapped triangle's weights on the original corners
+        position, to_viewer = snapped_surface(frame, vis, tri, dx, dy)
     normal = two_sided(normal, geometric, to_viewer)
     return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
+
+
+def snapped_surface(frame: Frame, vis: VisibleTriangles, tri: np.ndarray, dx: np.ndarray,
+                    dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Under ``subpixel_bits``: the original corners interpolated with the snapped triangle's weights, as a
+    vertex shader's position output is, and V toward that point: (M, 3) float64 and (M, 3) float32."""
+    w = vis.rays.weights(vis.row[tri], dx, dy)[0]
+    corners = frame.corners[:, tri]
+    position = sum(w[k][:, None] * frame.world[corners[k]] for k in range(3))
+    return position, _unit(frame.camera.position - position).astype(np.float32)
 
 
 def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, dx, dy, d, geometric,
@@ -426,6 +447,8 @@ def rasterize(frame: Frame) -> tuple[np.ndarray, dict]:
         clipped = clip_near(part, near)
         v = clipped.vertices
         px, py = cam.camera_to_pixels(v.reshape(3, -1).T)  # the camera's own projection, corner-major
+        if frame.scene.raster.subpixel_bits is not None:  # the GPU's fixed-point window coordinates
+            px, py = (snap_window(c, frame.scene.raster.subpixel_bits) for c in (px, py))
         n = v.shape[2]
         screen = setup_triangles(px.reshape(3, n), py.reshape(3, n), w, h)
         source = clipped.source[screen.index]  # triangle of each screen triangle, within the chunk

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Protocol
 
 import numpy as np
@@ -21,6 +21,7 @@ from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.conventions import CONVENTIONS
 from shadecheck.scenes.model import RasterConventions, Scene
 from shadecheck.shading.area_estimators import estimator_notes
+from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.plan import RenderPlan
 from shadecheck.shading.result import RenderResult
@@ -29,6 +30,8 @@ from shadecheck.shading.settings import render_settings as base_settings
 from shadecheck.shading.setup import RenderSetup, render_setup
 
 from shadecheck.raytrace.caster import RayCaster
+from shadecheck.raytrace.edge_ties import edge_distance_image, tie_candidates
+from shadecheck.raytrace.snapping import exact_barycentrics, snapped_vertices
 from shadecheck.raytrace.model_reference import ModelShading
 from shadecheck.raytrace.offset import face_offsets, offset_origins, shadow_gap, shadow_tfar
 
@@ -178,7 +181,11 @@ class _Tracer:
         self.geometry = geometry
         self.plan = plan
         self.camera = setup.camera
-        caster = RayCaster(geometry)
+        # A model reference under subpixel_bits casts against the snapped triangles (raytrace.snapping)
+        # and interpolates the original attributes (self.faces) with the hit's weights.
+        self.bits = scene.raster.subpixel_bits if mode is not None else None
+        self.exact_weights = self.bits is not None and scene.raster.subpixel_weights == "exact"
+        caster = RayCaster(geometry if self.bits is None else snapped_geometry(geometry, self.camera, self.bits))
         # Embree builds the BVH on the first query; do it here, once, so that the chunks'
         # threads never race to build it and the "bvh" stage time is the build's.
         caster.intersect(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))
@@ -194,6 +201,20 @@ class _Tracer:
         if mode is not None:
             self.model = ModelShading(geometry, self.shader, self.camera, mode, scene.raster, self.layers)
             self.layers = self.model.columns + ("edge_distance",)
+            self.edges = self._edge_distances()
+
+    def _edge_distances(self) -> np.ndarray:
+        """(H·W,) float32 :func:`raytrace.edge_ties.edge_distance_image` of the triangles that can show.
+
+        One cast through every pixel centre finds them (the chunks then read their pixels' values).
+        """
+        cam = self.camera
+        px, py = cam.sample_positions(0, cam.width * cam.height, 1, 0)
+        dirs = cam.directions(px, py)
+        hit = self.caster.intersect(np.broadcast_to(cam.position.astype(np.float32), dirs.shape), dirs).face
+        g = self.geometry
+        faces = g.faces[tie_candidates(cam, g.vertices, g.faces, hit, g.extent)]
+        return edge_distance_image(cam, g.vertices, faces, self.bits, g.extent)
 
     def chunk(self, first: int, stop: int) -> ChunkOutput:
         spp = self.plan.spp
@@ -214,14 +235,21 @@ class _Tracer:
             ids = first * spp + idx.astype(np.int64)
 
             def surface(face, u, v, d, weights):
-                return surface_points(self.geometry, self.offsets, face, u, v, d, self.faces, weights)
+                pts = surface_points(self.geometry, self.offsets, face, u, v, d, self.faces, weights)
+                if self.bits is not None and not self.exact_weights:  # off the snapped ray: V toward it, as a GPU's
+                    pts.to_viewer = (self.camera.position - pts.position)
+                    pts.to_viewer = (pts.to_viewer / np.linalg.norm(pts.to_viewer, axis=1, keepdims=True)
+                                     ).astype(np.float32)
+                return pts
 
-            values = self.model.shade(hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx], ids, surface)
+            u, v = hits.u[idx], hits.v[idx]
+            if self.exact_weights:  # coverage from the snapped triangle, weights from the original one
+                u, v = exact_barycentrics(self.geometry.vertices, self.geometry.faces, hits.face[idx],
+                                          self.camera.position, dirs[idx])
+            values = self.model.shade(hits.face[idx], u, v, dirs[idx], ids, surface)
             for name, value in zip(self.model.columns, values):
                 layers[name][idx] = value
-            layers["edge_distance"][idx, 0] = self.model.edge_distance(hits.face[idx], dirs[idx])
-            layers["edge_distance"][hits.face < 0] = np.inf  # no triangle: nothing to tie with
-        elif idx.size:
+        elif idx.size and self.model is None:
             pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx],
                                  self.faces)
             ids = first * spp + idx.astype(np.int64)
@@ -229,6 +257,8 @@ class _Tracer:
             for name in self.layers:
                 layers[name][idx] = getattr(shaded, name)
             counts, shadow_s = shaded.shadow_rays, shaded.shadow_seconds
+        if self.model is not None:  # every pixel, hit or not: a tie has two sides
+            layers["edge_distance"][:, 0] = self.edges[first:stop]
         t2 = time.perf_counter()
 
         def per_pixel(x):
@@ -242,6 +272,12 @@ class _Tracer:
             int(idx.size), counts,
             {"intersect": t1 - t0, "shade": t2 - t1 - shadow_s, "shadow": shadow_s},
         )
+
+
+def snapped_geometry(geometry: TriangleGeometry, camera: PinholeCamera, bits: int) -> TriangleGeometry:
+    """``geometry`` with its vertices moved onto the 2^−bits px grid of ``camera`` (:mod:`raytrace.snapping`)."""
+    moved = snapped_vertices(camera, geometry.vertices, bits, geometry.extent)
+    return replace(geometry, vertices=moved.astype(np.float32))
 
 
 LAYER_CHANNELS = {"edge_distance": 1}  # every other layer is RGB
@@ -461,7 +497,7 @@ def frame_result(scene: Scene, summary: FrameSummary, block: PixelBlock, *, thre
 # Bump whenever a change to the ray tracer changes its pixels: stored references made by an
 # older version then read as stale ("settings changed: renderer_version 1 → 2") instead of
 # being trusted.
-RENDERER_VERSION = 1
+RENDERER_VERSION = 2  # 2: edge_distance on both sides of every edge (raytrace.edge_ties)
 
 
 def render_settings(scene: Scene, local_only: bool = False, shading: str | None = None) -> dict:
@@ -476,7 +512,12 @@ def render_settings(scene: Scene, local_only: bool = False, shading: str | None 
         local_only = True
     settings = {"renderer_version": RENDERER_VERSION, **base_settings(scene, local_only)}
     if shading is not None and not (shading == "phong" and scene.raster.values() == RasterConventions().values()):
-        settings["model"] = {"shading": shading, **scene.raster.values()}
+        # Without a grid (subpixel_bits unset) the sub-pixel conventions do not apply: not part of the key.
+        conv = scene.raster.values()
+        if conv["subpixel_bits"] is None:
+            conv.pop("subpixel_bits")
+            conv.pop("subpixel_weights")
+        settings["model"] = {"shading": shading, **conv}
     elif shading is None and not scene.raster.equation_is_textbook:
         # The truth computes the pipeline's own equation (a profile's): its conventions are in its key.
         settings["equation"] = {k: v for k, v in scene.raster.equation().items() if v != CONVENTIONS[k].default}

@@ -28,17 +28,48 @@ class Convention:
     """One pipeline rule: the ``[raster]`` key ``name``, its allowed ``choices`` and ``default``.
 
     ``help`` is one line for ``--help`` and ``shadecheck profiles``; the command-line option is
-    :attr:`option` (``area_sampling`` → ``--area-sampling``).
+    :attr:`option` (``area_sampling`` → ``--area-sampling``). ``kind = "integer"``: the value is
+    an optional integer in [``minimum``, ``maximum``] (``choices`` empty, ``default`` None = not
+    set); :meth:`parse` is the one place such a value is checked.
     """
 
     name: str
     choices: tuple[str, ...]
-    default: str
+    default: str | None
     help: str
+    kind: str = "choice"
+    minimum: int | None = None
+    maximum: int | None = None
 
     @property
     def option(self) -> str:
         return "--" + self.name.replace("_", "-")
+
+    @property
+    def expected(self) -> str:
+        """What a valid value is, in words (for the one-line error)."""
+        if self.kind == "integer":
+            return f"an integer from {self.minimum} to {self.maximum}"
+        return "one of " + ", ".join(repr(c) for c in self.choices)
+
+    def parse_text(self, text: str):
+        """Command-line text as this convention's value (:meth:`parse`); ValueError if invalid."""
+        if self.kind == "integer":
+            try:
+                return self.parse(int(text.strip()))
+            except ValueError:
+                raise ValueError(f"expected {self.expected}, got {text!r}") from None
+        return self.parse(text)
+
+    def parse(self, value):
+        """A scene's ``value`` checked as this convention's value (integers range-checked); ValueError if invalid."""
+        if self.kind == "integer":
+            if isinstance(value, bool) or not isinstance(value, int) or not self.minimum <= value <= self.maximum:
+                raise ValueError(f"expected {self.expected}, got {value!r}")
+            return value
+        if value not in self.choices:
+            raise ValueError(f"expected {self.expected}, got {value!r}")
+        return value
 
 
 CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
@@ -78,6 +109,12 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
     Convention("depth_cue_at", ("shading", "fragment"), "shading",
                "the depth cue where the mode shades (per vertex in gouraud, per triangle in flat), or per "
                "fragment on the interpolated colour (three.js's fog_fragment, even for MeshGouraudMaterial)"),
+    Convention("subpixel_bits", (), None,
+               "projected vertices snapped to 1/2^N pixel as a GPU rasterizer does (GL_SUBPIXEL_BITS); "
+               "unset: exact arithmetic", kind="integer", minimum=0, maximum=16),
+    Convention("subpixel_weights", ("snapped", "exact"), "snapped",
+               "with subpixel_bits: the perspective-correct weights from the snapped triangle (SwiftShader), or "
+               "from the unsnapped one, only coverage snapped (llvmpipe)"),
 )}
 
 

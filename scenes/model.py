@@ -171,6 +171,10 @@ class RasterConventions:
     ``profile`` names the :class:`scenes.conventions.Profile` the values started from (the
     ``[raster]`` table's ``profile`` key; ``textbook`` by default): build a set with
     :meth:`from_profile`; :attr:`overridden` holds the values that differ from that profile's.
+    ``subpixel_bits``: None (exact arithmetic) or N, projected vertices snapped to 1/2^N pixel
+    (a GPU's GL_SUBPIXEL_BITS); exact ties on that grid are the only pixels not judged.
+    ``subpixel_weights``: ``snapped`` (the weights from the snapped triangle) or ``exact`` (only
+    coverage snapped, the weights from the unsnapped triangle, as llvmpipe interpolates).
     """
 
     interpolation: str = CONVENTIONS["interpolation"].default
@@ -188,6 +192,8 @@ class RasterConventions:
     falloff: str = CONVENTIONS["falloff"].default
     depth_cue_curve: str = CONVENTIONS["depth_cue_curve"].default
     depth_cue_distance: str = CONVENTIONS["depth_cue_distance"].default
+    subpixel_bits: int | None = CONVENTIONS["subpixel_bits"].default
+    subpixel_weights: str = CONVENTIONS["subpixel_weights"].default
     depth_cue_at: str = CONVENTIONS["depth_cue_at"].default
     profile: str = DEFAULT_PROFILE
 

@@ -61,7 +61,21 @@ def add_convention_options(p) -> None:
                    help="the conventions of a real pipeline (shadecheck profiles): " + ", ".join(PROFILES)
                         + "; replaces the scene's [raster] table, the single options below override it")
     for c in CONVENTIONS.values():
-        g.add_argument(c.option, dest=c.name, choices=c.choices, help=c.help)
+        if c.kind == "integer":
+            g.add_argument(c.option, dest=c.name, type=_convention_value(c), metavar="N", help=c.help)
+        else:
+            g.add_argument(c.option, dest=c.name, choices=c.choices, help=c.help)
+
+
+def _convention_value(convention):
+    """argparse type of an integer convention: :meth:`Convention.parse_text`, its error as argparse's one line."""
+    def parse(text: str):
+        try:
+            return convention.parse_text(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parse.__name__ = convention.name
+    return parse
 
 
 def convention_overrides(args) -> dict:

@@ -216,6 +216,8 @@ class ComparisonResult:
         line = (f"{head}: {b.percent_over_fail:.3g} % of pixels over fail {self.tolerances.fail:g} "
                 f"(allowed {self.tolerances.failpercent:g} %), max error {b.max_error:.3g} "
                 f"(hardfail {self.tolerances.hardfail:g}), RMSE {b.rmse:.3g}, PSNR {psnr} dB{flip}")
+        if self.labels.get("ties"):  # how many pixels the tie rule left unjudged
+            line += f", {self.exempt_pixels} tie pixels not judged"
         if with_cause and self.attribution.significant and not self.passed:
             line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
         if self.matches is not None:
@@ -256,8 +258,9 @@ class ComparisonResult:
                              f"{r.failing_pixels} failing, RMSE {r.rmse:.3g}")
         if self.attribution.worst.get("error"):
             lines.append(f"  worst pixel: {describe_worst(self.attribution.worst)}")
-        if self.exempt_pixels:
-            lines.append(f"  {self.exempt_pixels} pixels at exact edge ties not judged (either triangle is right)")
+        if self.exempt_pixels or self.labels.get("ties"):
+            lines.append(f"  {self.exempt_pixels} pixels at edge ties not judged (either side is right; "
+                         f"{self.labels.get('ties') or 'exact ties'})")
         for m in self.matches or ():
             lines.append(f"  {'matches' if m['passed'] else 'fails  '} {m['name']} (max error {m['max_error']:.3g}, "
                          f"{m['percent_over_fail']:.3g} % over fail): {m['explanation']}")
