@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Mapping
 
+from shadecheck.scenes.conventions import CONVENTIONS
 from shadecheck.scenes.model import AreaLight, DirectionalLight, Light, PointLight
 from shadecheck.shading.area_estimators import AnalyticAreaLight, analytic_supported
 from shadecheck.shading.light_sampler import LightSampler
@@ -56,8 +57,8 @@ def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
     the render plan decided each light draws, which an analytic light follows; ``falloff`` is the
     ``[raster] falloff`` convention ("polynomial" | "inverse-power").
     """
-    if falloff not in ("polynomial", "inverse-power"):
-        raise ValueError(f"falloff: expected 'polynomial' or 'inverse-power', got {falloff!r}")
+    if falloff not in CONVENTIONS["falloff"].choices:
+        raise ValueError(f"falloff: expected one of {CONVENTIONS['falloff'].choices}, got {falloff!r}")
     inverse_power = falloff == "inverse-power"
     bright = [(i, l) for i, l in enumerate(lights)
               if (include is None or i in include)

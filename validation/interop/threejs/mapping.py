@@ -149,7 +149,7 @@ def threejs_pipeline(scene: Scene, near: float, far: float) -> dict:
     color, intensity = _color_intensity(scene.ambient)
     return {
         "three": THREE_VERSION,
-        "profiles": {name: PROFILES[name].description for name in ("threejs-phong", "threejs-gouraud", "threejs-lambert")},
+        "profiles": {name: p.description for name, p in PROFILES.items() if name.startswith("threejs-")},
         "modes": modes(scene),
         "renderer": {
             "parameters": {"toneMapping": "NoToneMapping", "outputColorSpace": "LinearSRGBColorSpace",
