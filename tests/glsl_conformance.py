@@ -18,13 +18,17 @@ terms' size (``scale``), not of the tiny result, as dEQP judges dot().
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Callable
+from unittest import mock
 
 import numpy as np
 
+from shadecheck.raster import software
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight
 from shadecheck.shading import illumination as il
 from shadecheck.shading import lights, sampling
+from shadecheck.shading.shade import Shader
 from tests.glsl_harness import ulp_distance
 
 F32 = np.float32
@@ -171,6 +175,147 @@ def area_rows():
             if k < packed[6][0] for p in points for i in (0, 1, 0xFFFFFFFF)]
 
 
+# ---- the conventions of real pipelines (HighlightForm, falloff, range, fog curve, view depth) ----
+def np_fresnel(ks, v, form):
+    return (il.fresnel_reflectance(np.asarray(ks, F32), np.array([v], F32), {1: "schlick", 2: "schlick-sg"}[form])[0],)
+
+
+def fresnel_ulp(row):
+    """schlick: the same correctly rounded products, and ks·(1 − s) + s may fuse (1 ulp); schlick-sg:
+    exp2 within 3 + 2|x| ulp, the argument's roundings (an fma) shift x by 2 ulp of x, ≈ 1.4|x| ulp of s,
+    and the result ks + s·(1 − ks) ≥ s carries s's relative error."""
+    _, v, form = row
+    x = abs((-5.55473 * v - 6.98316) * v)
+    return 1.0 if form == 1 else 4.0 + 4.0 * x
+
+
+def np_highlight_weight(lobe, n, cos_theta, cosine, normalized):
+    form = il.HighlightForm(cosine=bool(cosine), normalized=bool(normalized))
+    a = lambda x: np.array([x], F32)
+    return (il.highlight_weight(a(lobe), a(n), a(cos_theta), form)[0],)
+
+
+def np_range_window(d, r):
+    return (il.range_window(np.array([d], F32), np.array([r], F32))[0],)
+
+
+def np_light_falloff(d, c, min_d, inverse_power):
+    return (il.light_falloff(np.array([d], F32), np.asarray(c, F32)[None], min_d, bool(inverse_power))[0],)
+
+
+def np_view_depth(p, e, f):
+    as64 = lambda x: np.asarray(x, F32).astype(np.float64)
+    return (il.view_depth(as64(p)[None], as64(e), as64(f))[0],)
+
+
+def view_depth_scale(row):
+    """The sum's terms' size: float64 products that fuse (fma) round differently by 2^−53 of them."""
+    p, e, f = (np.asarray(x, np.float64) for x in row)
+    return float(F32(np.max(np.abs((p - e) * f)) * 2.0 ** -29))
+
+
+CUE_MODES = {1: "linear", 2: "exponential", 3: "exponential2"}
+
+
+def cue_shader(u):
+    """A Shader with only what Shader.depth_cue_weight reads, from the uniforms the GLSL reads."""
+    cue = SimpleNamespace(mode=CUE_MODES[u["u_depth_cue_mode"]], near=float(u["u_depth_cue_near"]),
+                          far=float(u["u_depth_cue_far"]), density=float(F32(u["u_depth_cue_density"])))
+    return SimpleNamespace(depth_cue=cue, cue_smoothstep=u["u_depth_cue_smoothstep"],
+                           cue_view_depth=u["u_depth_cue_view_depth"], eye=np.asarray(u["u_camera"], F32).astype(np.float64),
+                           forward=np.asarray(u["u_forward"], F32).astype(np.float64))
+
+
+def np_depth_cue_weight(u):
+    def twin(position, eye_distance):
+        shader = cue_shader(u)
+        p = np.asarray(position, F32).astype(np.float64)[None]
+        return (Shader.depth_cue_weight(shader, p, np.array([eye_distance], F32))[0],)
+    return twin
+
+
+def np_fragment_depth_cue(u):
+    """raster/software.py fragment_depth_cue itself, at a pixel whose point is ``position``."""
+    def twin(position, ambient, diffuse, specular, beauty):
+        frame = SimpleNamespace(shader=cue_shader(u))
+        frame.shader.depth_cue.color = np.asarray(u["u_depth_cue_color"], F32)
+        frame.shader.depth_cue_weight = lambda p: Shader.depth_cue_weight(frame.shader, p)
+        terms = tuple(np.asarray(t, F32)[None] for t in (ambient, diffuse, specular, np.zeros(3), beauty))
+        p = np.asarray(position, F32).astype(np.float64)[None]
+        with mock.patch.object(software, "pixel_positions", lambda *a: p):
+            a, d, s, cue, b = software.fragment_depth_cue(frame, None, None, None, terms)
+        return a[0], d[0], s[0], b[0], cue[0]
+    return twin
+
+
+def cue_uniforms(mode=1, smoothstep=False, view_depth=False, near=4.0, far=24.0, density=0.05,
+                 camera=(0.0, 1.5, 6.0), forward=tuple(map(float, unit(0.0, -0.25, -1.0)))):
+    return {"u_depth_cue_mode": mode, "u_depth_cue_smoothstep": smoothstep, "u_depth_cue_view_depth": view_depth,
+            "u_depth_cue_near": near, "u_depth_cue_far": far, "u_depth_cue_density": density,
+            "u_camera": camera, "u_forward": forward, "u_depth_cue_color": (0.6, 0.65, 0.7)}
+
+
+# near and far as the loader gives them (float64, far > near) but a float32 apart or closer: numpy rounds
+# far − near once, so the span stays non-zero (and 4/3 of an ulp stays 4/3, not 2 ulps); d at and next to them.
+CLOSE_EDGES = [(1.0, 1.0 + 1.5 * 2.0 ** -23), (3.0, 3.0000000001), (0.1, 0.3)]
+CLOSE_DISTANCES = [F32(x) for x in (0.0, 0.1, 0.2, 0.3, 1.0, 1.0 + 2.0 ** -23, 1.0 + 2.0 ** -22, 3.0, 3.0000002, 5.0)]
+
+
+# The cue's settings: linear (exact edges), smoothstep on linear, exponential2, each by eye distance
+# and by view depth; then the edges a float32 apart and a near far beyond the points.
+CUE_SETTINGS = [cue_uniforms(1), cue_uniforms(1, smoothstep=True), cue_uniforms(3, density=0.07),
+                cue_uniforms(1, view_depth=True), cue_uniforms(1, smoothstep=True, view_depth=True),
+                cue_uniforms(2, view_depth=True, density=0.3),
+                cue_uniforms(1, smoothstep=True, near=1.0, far=float(np.nextafter(F32(1), F32(2)))),
+                cue_uniforms(1, smoothstep=True, near=0.1, far=1e30),
+                # a plane facing the camera 3 away: view depth exactly 3 = near, far 1e-10 beyond it
+                cue_uniforms(1, view_depth=True, near=3.0, far=3.0000000001, camera=(0.0, 0.0, 3.0), forward=(0.0, 0.0, -1.0)),
+                cue_uniforms(1, smoothstep=True, view_depth=True, near=3.0, far=3.0000000001, camera=(0.0, 0.0, 3.0),
+                             forward=(0.0, 0.0, -1.0))]
+CUE_POINTS = [v3(0, 1.5, 6), v3(0, 0, 0), v3(0, 1.5, 7), v3(3, -2, -20), v3(1e-30, 1.5, 2), v3(0, 1.5, -1e30),
+              v3(0, 1.5, 2), v3(0, 1.5, 5), v3(0.5, -1, 0), v3(0, 0, 2.9999998)]
+
+
+def cue_ulp(u, extra=0.0):
+    """The weight's bound under the settings ``u``: smoothstep's (in ulps of 1, where 1 − s cancels),
+    or depth_cue_factor's at the row's distance; ``extra`` for what the caller adds (an fma)."""
+    def bound(row):
+        if u["u_depth_cue_smoothstep"]:
+            return SMOOTHSTEP_ULP + extra
+        d = np_view_depth(row[0], u["u_camera"], u["u_forward"])[0] if u["u_depth_cue_view_depth"] else row[-1]
+        if not u["u_depth_cue_view_depth"] and len(row) > 2:  # fragment_depth_cue: its own eye distance
+            d = np_viewer_distance(row[0], u["u_camera"])[0]
+        return depth_cue_ulp((float(d), u["u_depth_cue_mode"], 0, 0, u["u_depth_cue_density"])) + extra
+    return bound
+
+
+# smoothstep: t within 2.5 ulp (the division), t²(3 − 2t) at most doubles t's relative error, 3
+# more roundings; judged in ulps of 1 (1 − s cancels where s → 1, and t → 0 is an absolute error).
+SMOOTHSTEP_ULP = 8.0
+
+
+def cue_rows(u):
+    return [(p, np_viewer_distance(p, u["u_camera"])[0]) for p in CUE_POINTS]
+
+
+def fragment_rows(u):
+    terms = [(v3(0.1, 0, 3e38), v3(1, 2, 3), v3(0, 1e-40, 1), v3(1.2, 2, 3e38)),
+             (v3(0.02, 0.02, 0.02), v3(0.5, 0.25, 0.125), v3(0.9, 0.9, 0.9), v3(1, 1, 1))]
+    return [(p, *t) for p in CUE_POINTS for t in terms]
+
+
+def fragment_scale(u):
+    """The fog term (1 − f)·colour in ulps of the colour (1 − f cancels where f → 1); under smoothstep,
+    whose weight is judged in ulps of 1, each cued term in ulps of the un-cued one as well."""
+    def scale(row):
+        color = np.asarray(u["u_depth_cue_color"], F32)
+        if not u["u_depth_cue_smoothstep"]:
+            return (0.0, 0.0, 0.0, 0.0, color)
+        _, a, d, s, b = row
+        return (np.abs(a), np.abs(d), np.abs(s), np.maximum(np.abs(b), color), color)
+    return scale
+
+
 def dot_scale(row):
     return 1.0  # unit-vector dot products: judged in ulps of 1, the size of their terms
 
@@ -232,6 +377,7 @@ MIRRORS = [
            "(see pow_ulp)", scale=lambda row: (np.abs(np.float64(1) * row[3] * row[4]), np.abs(np.float64(1) * row[3] * row[5]))),
     Mirror("depth_cue_factor", np_depth_cue,
            [(d, 1, 4.0, 24.0, 1.0) for d in (0.0, 4.0, 10.0, 24.0, 1e30, INF)]
+           + [(d, 1, near, far, 1.0) for near, far in CLOSE_EDGES for d in CLOSE_DISTANCES]
            + [(d, m, 0.0, 1.0, rho) for m in (2, 3) for d in (0.0, 0.5, 10.0, 1e30, INF) for rho in (0.0, 0.05, 1.0)
               if not (rho == 0.0 and d == INF)], depth_cue_ulp,
            "linear: a 2.5-ulp division of a difference, 3 ulp; exponential: exp(x) within 3 + 2|x| ulp"),
@@ -258,6 +404,68 @@ MIRRORS = [
     Mirror("area_light_sample", np_area_light(seed=0, fixed=True), area_rows()[::4], 64,
            "as above, the fixed lattice of area_sampling = \"fixed\"",
            uniforms={"u_min_distance": MIN_D, "u_seed": 0, "u_fixed_area_samples": True}),
+    # ---- the conventions of real pipelines ----
+    Mirror("diffuse_reflectance", lambda kd, over: (il.diffuse_reflectance(np.asarray(kd, F32), bool(over)),),
+           [(kd, over) for kd in (v3(0, 0, 0), v3(0.5, 1, 3e38), v3(1e-40, 1e-38, 1)) for over in (False, True)], 0,
+           "kd, or one correctly rounded product by the same float32 1/π"),
+    Mirror("ambient_reflectance", lambda ka, kd, fk: (il.ambient_reflectance(np.asarray(ka, F32), np.asarray(kd, F32), bool(fk)),),
+           [(ka, kd, fk) for ka in (v3(0.2, 0, 1e-40),) for kd in (v3(0, 0, 0), v3(0.5, 1, 3e38), v3(1e-40, 1e-38, 1))
+            for fk in (False, True)], 0, "ka, or diffuse_reflectance's one product"),
+    Mirror("specular_normalization", lambda n: (il.specular_normalization(np.array([n], F32))[0],),
+           [(F32(n),) for n in (0.0, 1e-40, 1e-7, 0.5, 1.0, 2.0, 32.0, 1e7, 16777215.0, 1e30, 3e38, INF)], 1,
+           "0.25·(1/π·(0.5n + 1)): 0.5n and ×0.25 exact, two correctly rounded ops; 1 ulp for an fma of 0.5n + 1"),
+    Mirror("view_half_cosine",
+           lambda v, l: (il.view_half_cosine(np.asarray(v, F32), np.asarray(l, F32)),),
+           [(v, l) for _, v, l in GEOMETRY], 8,
+           "half_vector_cosine with N = V: length (2 ulp), a fused dot and a 2.5-ulp division: 8 ulp of 1",
+           scale=dot_scale),
+    Mirror("fresnel_reflectance", np_fresnel,
+           [(ks, F32(v), form) for ks in (v3(0, 0.04, 1), v3(0.5, 1e-30, 0.999))
+            for v in (0.0, 1e-40, 2.0 ** -24, 1e-7, 0.01, 0.5, 0.9, 1 - 2.0 ** -24, 1.0) for form in (1, 2)],
+           fresnel_ulp, "schlick: the same products, ks·(1 − s) + s may fuse; schlick-sg: GLSL exp2 (see fresnel_ulp)"),
+    Mirror("highlight_weight", np_highlight_weight,
+           [(F32(lobe), F32(n), F32(c), cos, norm) for lobe in (0.0, 1e-40, 0.3, 1.0) for n in (0.0, 1.0, 1e7)
+            for c in (-0.5, 0.0, 1e-30, 0.7, 1.0) for cos in (False, True) for norm in (False, True)], 1,
+           "products in numpy's order (each correctly rounded) and specular_normalization's 1 ulp"),
+    Mirror("inverse_power_factor", lambda d, c: (il.inverse_power_factor(np.array([d], F32), np.asarray(c, F32)[None])[0],),
+           [(F32(d), c) for d in DISTANCES + [0.01, 0.00999, 0.0100001, 0.1, 0.0999999, 0.1000001]
+            for c in (v3(1, 0, 0), v3(0, 1, 0), v3(0, 0, 1), v3(0, 0, 2.5), v3(0, 0.5, 0), v3(0, 0, 1e-40),
+                      v3(0, 0, 1e-30), v3(0, 3e38, 0))], 3,
+           "d·d and c_k·max(d^k, 0.01) correctly rounded (one non-zero c: the sum is exact), the 2.5-ulp division"),
+    Mirror("range_window", np_range_window,
+           [(F32(d * r if rel else d), F32(r)) for r in (0.0, -1.0, 1e-40, TINY, 1e-9, 1.0, 10.0, 1e30, 3e38)
+            for d, rel in ((0.0, False), (TINY, False), (1e-9, False), (0.5, True), (0.9, True), (0.999999, True),
+                           (1.0, True), (1.000001, True), (2.0, True), (1e30, False), (INF, False))], 6,
+           "x = d/range within 2.5 ulp, x⁴ and 1 − x⁴ (an fma) then squared: in ulps of 1, the size of what cancels",
+           scale=lambda row: 1.0),
+    Mirror("light_falloff", np_light_falloff,
+           [(F32(d), c, m, ip) for d in (0.0, 1e-9, 0.005, 0.5, 3.0, 1e20, INF)
+            for c in (v3(1, 0, 0), v3(0, 1, 0), v3(0, 0, 1), v3(0, 0, 1e-40)) for m in (0.0, MIN_D) for ip in (False, True)],
+           3, "attenuation_factor's or inverse_power_factor's 3 ulp"),
+    Mirror("smoothstep_curve", lambda e0, e1, x: (il.smoothstep_curve(e0, e1, np.array([x], F32))[0],),
+           [(F32(e0), F32(e1), F32(x)) for e0, e1 in ((0.0, 1.0), (4.0, 24.0), (0.1, 1e30), (1e-30, 2e-30),
+                                                     (1.0, float(np.nextafter(F32(1), F32(2)))))
+            for x in (0.0, -1.0, 1e-30, 0.5, 1.0, 4.0, 14.0, 24.0, 1e30, INF, -INF) if x != e0]
+           + [(e0, e1, x) for e0, e1 in CLOSE_EDGES for x in CLOSE_DISTANCES],
+           SMOOTHSTEP_ULP, "t = clamp((x − e0)/(e1 − e0)) within 2.5 ulp, t²(3 − 2t): in ulps of 1 (see SMOOTHSTEP_ULP)",
+           scale=lambda row: 1.0),
+    Mirror("smoothstep_depth_cue_factor", lambda d, n, f: (il.smoothstep_depth_cue_factor(np.array([d], F32), n, f)[0],),
+           [(F32(d), F32(n), F32(f)) for n, f in ((4.0, 24.0), (0.0, 1.0), (0.1, 1e30), (1.0, float(np.nextafter(F32(1), F32(2)))))
+            for d in (0.0, 1e-9, 0.5, 3.0, 4.0, 4.000001, 14.0, 23.99999, 24.0, 1e30, INF) if d != n]
+           + [(d, n, f) for n, f in CLOSE_EDGES for d in CLOSE_DISTANCES],
+           SMOOTHSTEP_ULP, "1 − smoothstep: smoothstep's bound, in ulps of 1", scale=lambda row: 1.0),
+    Mirror("view_depth", np_view_depth,
+           [(p, e, f) for p in (v3(0, 0, 0), v3(1, 2, 3), v3(0, 1.5, 7), v3(1e-30, 0, 0), v3(3e38, 3e38, 0),
+                                v3(-1e19, 1e19, 1e19))
+            for e in (v3(0, 0, 0), v3(0, 1.5, 6)) for f in (v3(0, 0, -1), unit(0, -0.25, -1), unit(1, 1, 1))], 1,
+           "float64 as numpy (behind the camera: negative), rounded once; a float64 fma is 2^−53 of the terms",
+           scale=view_depth_scale),
+    *[Mirror("depth_cue_weight", np_depth_cue_weight(u), cue_rows(u), cue_ulp(u),
+             "view_depth or the given eye distance, then smoothstep_depth_cue_factor or depth_cue_factor",
+             scale=(lambda row: 1.0) if u["u_depth_cue_smoothstep"] else None, uniforms=u) for u in CUE_SETTINGS],
+    *[Mirror("fragment_depth_cue", np_fragment_depth_cue(u), fragment_rows(u), cue_ulp(u, extra=1.0),
+             "depth_cue_weight's bound in each cued term; beauty·f + cue may fuse (1 ulp)",
+             scale=fragment_scale(u), uniforms=u) for u in CUE_SETTINGS],
 ]
 
 # Functions of the shader files that mirror no numpy function of shading/ (the completeness check

@@ -52,7 +52,17 @@ PLANTED = [
     ("hash_u32", "x = x * 0x7FEB352Du;", "x = x * 0x7FEB352Cu;"),
     ("lattice_2d", "(double(k) + 0.5LF)", "(double(k) + 0.5000001LF)"),
     ("reflection_cosine", "2.0 * cos_theta * normal", "2.0001 * cos_theta * normal"),
-    ("depth_cue_factor", "f = (far - distance) / (far - near);", "f = (far - distance) / (far - near + 1e-5);"),
+    ("depth_cue_factor", "f = (float(far) - distance) / float(far - near);",
+     "f = (float(far) - distance) / float(far - near + 1e-5);"),
+    # the drift the new rows found: near and far rounded to float32 before their difference
+    ("depth_cue_factor", "f = (float(far) - distance) / float(far - near);",
+     "f = (float(far) - distance) / (float(far) - float(near));"),
+    ("smoothstep_curve", "/ float(edge1 - edge0)", "/ (float(edge1) - float(edge0))"),
+    ("fresnel_reflectance", "exp2((-5.55473 * cos_vh - 6.98316) * cos_vh)", "exp((-5.55473 * cos_vh - 6.98316) * cos_vh)"),
+    ("specular_normalization", "(shininess * 0.5 + 1.0)", "(shininess * 0.5 + 2.0)"),
+    ("range_window", "float w = clamp(1.0 - x2 * x2, 0.0, 1.0);", "float w = clamp(1.0 - x2 * x, 0.0, 1.0);"),
+    ("inverse_power_factor", "max(power, 0.01)", "max(power, 0.001)"),
+    ("view_depth", "d.z * f.z", "d.z * f.y"),
     ("unit_vector", "d = length(v);", "d = length(v) * 1.000001;"),
 ]
 
@@ -103,3 +113,48 @@ def test_a_light_with_c2_1e_40_renders_finite_and_as_numpy(gl, scene_from_toml):
     assert np.isfinite(gl_image).all() and np.isfinite(numpy_image).all()
     assert gl_image.max() > 1e30  # the clamp's 8.5e37 times kd·N·L: finite, and as numpy gives it
     np.testing.assert_allclose(gl_image, numpy_image, rtol=2e-3)
+
+
+CLOSE_FOG = """
+[camera]
+position = [0.0, 1.00000011920928955078125, 0.0]
+up = [0.0, 0.0, -1.0]
+look_at = [0.0, 0.0, 0.0]
+fov = 40.0
+width = 16
+height = 12
+[raster]
+depth_cue_distance = "view-depth"
+[materials.m]
+kd = 0.5
+[[objects]]
+shape = "plane"
+size = [4.0, 4.0]
+material = "m"
+[[lights]]
+type = "point"
+position = [0.0, 2.0, 0.5]
+intensity = 1.0
+[depth_cue]
+mode = "linear"
+near = 1.0
+far = 1.000000178813934326171875
+color = [0.6, 0.65, 0.7]
+"""
+
+
+@pytest.mark.parametrize("shading", ["flat", "gouraud", "phong"])
+def test_a_fog_whose_near_and_far_are_a_float32_apart_renders_as_numpy(gl, scene_from_toml, shading):
+    """The drift the depth-cue rows found, end to end: far − near = 1.5 ulp of 1 (the loader takes it:
+    far > near) is 2 ulps once near and far are float32 uniforms; the plane's view depth 1 + 2^−23 then
+    weighs (far − d)/(far − near) = 1/2 in GL instead of numpy's 2/3 (0.07 of the beauty)."""
+    import numpy as np
+
+    from shadecheck.validation.engines import render_with
+
+    scene = scene_from_toml(CLOSE_FOG)
+    gl_image = render_with("gl", scene, shading=shading).image
+    numpy_image = render_with("raster", scene, shading=shading).image
+    np.testing.assert_allclose(gl_image.depth_cue, numpy_image.depth_cue, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(gl_image.depth_cue[6, 8], [0.2, 0.65 / 3, 0.7 / 3], rtol=1e-6)  # (1 − 2/3)·colour
+    np.testing.assert_allclose(gl_image.beauty, numpy_image.beauty, rtol=0, atol=1e-6)

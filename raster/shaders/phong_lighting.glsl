@@ -57,8 +57,10 @@ uniform bool u_screen_interpolation;  // [raster] interpolation = "screen": line
 uniform bool u_fixed_area_samples;    // [raster] area_sampling = "fixed": the unshifted lattice everywhere
 uniform int u_depth_cue_mode;    // 0 off (plan.depth_cue is None), 1 linear, 2 exponential, 3 exponential2
 uniform vec3 u_depth_cue_color;
-uniform float u_depth_cue_near;
-uniform float u_depth_cue_far;
+// float64, the scene's numbers as numpy holds them: numpy rounds far − near once, so near and far a
+// float32 apart (or closer) keep their span instead of 0 (0/0 at d = near)
+uniform double u_depth_cue_near;
+uniform double u_depth_cue_far;
 uniform float u_depth_cue_density;
 // The equation conventions of real pipelines (scenes/conventions.py; Shader's HighlightForm and flags).
 uniform bool u_specular_cosine;       // specular_cosine = "n-dot-l"
@@ -247,13 +249,14 @@ float light_falloff(float distance, vec3 coefficients, float min_distance, bool 
                          : attenuation_factor(distance, coefficients, min_distance);
 }
 
-float smoothstep_curve(float edge0, float edge1, float x)
+float smoothstep_curve(double edge0, double edge1, float x)
 {
-    float t = clamp((x - edge0) / (edge1 - edge0), 0.0, 1.0);
+    // numpy's np.float32(edge0) and np.float32(edge1 - edge0): the span rounded once, from float64
+    float t = clamp((x - float(edge0)) / float(edge1 - edge0), 0.0, 1.0);
     return t * t * (3.0 - 2.0 * t);
 }
 
-float smoothstep_depth_cue_factor(float distance, float near, float far)
+float smoothstep_depth_cue_factor(float distance, double near, double far)
 {
     return 1.0 - smoothstep_curve(near, far, distance);
 }
@@ -290,11 +293,11 @@ void direct_terms(vec3 normal, vec3 to_viewer, vec3 to_light, vec3 incident, vec
     spec = lit ? incident * reflect_ks * lobe : vec3(0.0);
 }
 
-float depth_cue_factor(float distance, int mode, float near, float far, float density)
+float depth_cue_factor(float distance, int mode, double near, double far, float density)
 {
     float f;
     if (mode == 1) {
-        f = (far - distance) / (far - near);
+        f = (float(far) - distance) / float(far - near);  // numpy's span, rounded once from float64
     } else if (mode == 2) {
         f = exp(-density * distance);
     } else {
