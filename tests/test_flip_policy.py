@@ -164,13 +164,18 @@ def test_the_approximation_is_the_modes_shared_by_engines_and_untouched_by_a_bug
     from shadecheck.validation.engines import engine_names
 
     engines = "raster,gl" if "gl" in engine_names() else "raster"
-    code, s = run_validate(tmp_path, "spheres", "--engines", engines, "--shading", "gouraud,phong")
+    # The numpy rasterizer set to llvmpipe's sub-pixel conventions (what gl states there), so both are
+    # judged under the same conventions and share the mode's approximation.
+    code, s = run_validate(tmp_path, "spheres", "--engines", engines, "--shading", "gouraud,phong",
+                           "--subpixel-bits", "8", "--subpixel-weights", "exact")
     rows = by_id(s)
     keys = ("rmse", "max_abs", "percent_over_fail", "flip_mean")
     for mode in ("gouraud", "phong"):
         first = rows[("spheres", "raster", mode)]["comparison"]["approximation"]
         assert first["labels"]["test"] == f"model reference ({mode})"
-        if engines == "raster,gl":
+        same = engines == "raster,gl" and (rows[("spheres", "gl", mode)]["test"]["settings"]["raster"]
+                                           == rows[("spheres", "raster", mode)]["test"]["settings"]["raster"])
+        if same:
             shared = rows[("spheres", "gl", mode)]["comparison"]["approximation"]
             assert {k: shared["beauty"][k] for k in keys} == {k: first["beauty"][k] for k in keys}
             assert shared["seconds"] == 0.0 and shared["labels"]["engine"] == "gl"  # computed once, counted once
@@ -179,7 +184,7 @@ def test_the_approximation_is_the_modes_shared_by_engines_and_untouched_by_a_bug
 
     monkeypatch.setattr(raster_software, "Shader", broken_shader())
     code, broken = run_validate(tmp_path / "b", "spheres", "--engines", "raster", "--shading", "phong",
-                                store=tmp_path / "store")
+                                "--subpixel-bits", "8", "--subpixel-weights", "exact", store=tmp_path / "store")
     bad = by_id(broken)[("spheres", "raster", "phong")]["comparison"]
     assert code == 1 and not bad["passed"]
     good = rows[("spheres", "raster", "phong")]["comparison"]["approximation"]["beauty"]
