@@ -40,6 +40,12 @@ class Convention:
     kind: str = "choice"
     minimum: int | None = None
     maximum: int | None = None
+    typical: tuple[int, ...] = ()  # an integer's values that real pipelines use (identification tries them)
+
+    @property
+    def values(self) -> tuple:
+        """The values worth trying: every choice, or for an integer unset (None) and its typical ones."""
+        return self.choices if self.kind == "choice" else (None,) + self.typical
 
     @property
     def option(self) -> str:
@@ -111,7 +117,7 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
                "fragment on the interpolated colour (three.js's fog_fragment, even for MeshGouraudMaterial)"),
     Convention("subpixel_bits", (), None,
                "projected vertices snapped to 1/2^N pixel as a GPU rasterizer does (GL_SUBPIXEL_BITS); "
-               "unset: exact arithmetic", kind="integer", minimum=0, maximum=16),
+               "unset: exact arithmetic", kind="integer", minimum=0, maximum=16, typical=(4, 8)),
     Convention("subpixel_weights", ("snapped", "exact"), "snapped",
                "with subpixel_bits: the perspective-correct weights from the snapped triangle (SwiftShader), or "
                "from the unsnapped one, only coverage snapped (llvmpipe)"),

@@ -75,9 +75,10 @@ def _light_fields() -> dict[str, set[str]]:
 
 
 def _pick(table, keys: set[str]):
-    """The entries of ``table`` that the model knows (the export's extra, informational ones left out);
-    a value of the wrong type is passed on unchanged, for the loader to name."""
-    return {k: v for k, v in table.items() if k in keys} if isinstance(table, dict) else table
+    """The entries of ``table`` that the model knows (the export's extra, informational ones left out; a
+    JSON null is a value not set, as TOML spells it by leaving the key out); a value of the wrong type is
+    passed on unchanged, for the loader to name."""
+    return {k: v for k, v in table.items() if k in keys and v is not None} if isinstance(table, dict) else table
 
 
 def to_document(data, depth_cue_fields: dict[str, set[str]]) -> dict:

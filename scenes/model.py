@@ -311,10 +311,10 @@ class Scene:
 
         ``raster`` overrides fields of the pipeline conventions (``{"interpolation": "screen"}``);
         a ``"profile"`` among them replaces the scene's whole set (:meth:`RasterConventions.with_overrides`).
-        Every value obeys the scene file's own limits (:func:`scenes.loader.check_overrides`): a
+        Every value obeys the scene file's own limits (:func:`scenes.checks.check_overrides`): a
         :class:`SceneError` names the option otherwise.
         """
-        from shadecheck.scenes.loader import check_overrides  # the loader imports this module
+        from shadecheck.scenes.checks import check_overrides
 
         check_overrides(width=width, height=height, spp=spp, seed=seed, area_samples=area_samples,
                         area_estimator=area_estimator,

@@ -2,7 +2,7 @@
 
 As in pbrt-v4's ``Light`` (``SampleLi`` and ``Type()``, asked through ``IsDeltaLight``), one
 interface covers every light: :meth:`LightSampler.sample` turns a batch of shading points into
-:class:`shading.lights.LightSamples` (directions, distances, intensities). The only question
+:class:`LightSamples` (directions, distances, intensities). The only question
 the shader asks is the sampler's :class:`SamplerKind` — never its class, never ``getattr``:
 
 * ``DELTA``: point and directional lights, one sample per light and point (pdf = ∞);
@@ -14,13 +14,31 @@ the shader asks is the sampler's :class:`SamplerKind` — never its class, never
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from enum import Enum
-from typing import TYPE_CHECKING, Callable, Protocol, runtime_checkable
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from shadecheck.shading.lights import LightSamples
+
+@dataclass
+class LightSamples:
+    """K light samples for each of M shading points.
+
+    Attributes
+    ----------
+    to_light : (M, K, 3) float32, unit direction from the point toward the sample
+    distance : (M, K) float32, distance to the sample (``inf`` for directional lights)
+    intensity : (M, K, 3) float32, f_att(d)·I of the sample, before visibility
+    light_index : (K,) int, the scene light each column belongs to
+    shadows : (K,) bool, whether that light casts shadows
+    """
+
+    to_light: np.ndarray
+    distance: np.ndarray
+    intensity: np.ndarray
+    light_index: np.ndarray
+    shadows: np.ndarray
 
 
 class SamplerKind(Enum):
@@ -50,7 +68,7 @@ class LightSampler(Protocol):
     viewer_attenuated: bool
 
     def sample(self, points: np.ndarray, ids: np.ndarray, eye_distance: np.ndarray | None = None) -> LightSamples:
-        """The :class:`shading.lights.LightSamples` of points (M, 3) float64, K per point.
+        """The :class:`LightSamples` of points (M, 3) float64, K per point.
 
         ``ids`` (M,) int64 are the random streams; ``eye_distance`` (M,) float32 is needed
         when ``viewer_attenuated``.

@@ -17,35 +17,14 @@ light distance (:func:`shading.illumination.range_window`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight
 
 from shadecheck.shading.illumination import light_falloff, range_window
-from shadecheck.shading.light_sampler import SamplerKind
+from shadecheck.shading.light_sampler import LightSamples, SamplerKind  # noqa: F401 - LightSamples re-exported
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, stratified_2d
-
-
-@dataclass
-class LightSamples:
-    """K light samples for each of M shading points.
-
-    Attributes
-    ----------
-    to_light : (M, K, 3) float32, unit direction from the point toward the sample
-    distance : (M, K) float32, distance to the sample (``inf`` for directional lights)
-    intensity : (M, K, 3) float32, f_att(d)·I of the sample, before visibility
-    light_index : (K,) int, the scene light each column belongs to
-    shadows : (K,) bool, whether that light casts shadows
-    """
-
-    to_light: np.ndarray
-    distance: np.ndarray
-    intensity: np.ndarray
-    light_index: np.ndarray
-    shadows: np.ndarray
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -130,13 +130,13 @@ def test_the_search_is_bounded_and_built_from_the_registry():
     kinds = [c.kind for c in found]
     # The cheapest first: the encoding (no render), then the modes, conventions, profiles.
     assert kinds == sorted(kinds, key=["encoding", "mode", "convention", "profile"].index)
-    singles = sum(len(c.choices) - 1 for c in CONVENTIONS.values())
+    singles = sum(len(c.values) - 1 for c in CONVENTIONS.values())
     assert kinds.count("convention") == singles and kinds.count("mode") == len(SHADING_MODES) - 1
     assert kinds.count("profile") <= len(PROFILES) * len(SHADING_MODES)
     assert len(found) == search_bound("gouraud", stated, ("linear",)) <= 1 + 2 + singles + len(PROFILES) * 3
     # Every convention value is tried, one at a time, from the stated ones.
     for name, c in CONVENTIONS.items():
-        for value in c.choices:
+        for value in c.values:
             if value != c.default:
                 assert any(x.conventions == ((name, value),) and x.kind == "convention" for x in found)
     # No candidate is the stated model itself, and none is listed twice.

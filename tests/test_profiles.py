@@ -252,7 +252,11 @@ def test_the_judge_applies_a_profile_the_test_states(tmp_path):
     assert c.labels["conventions"] == "threejs-phong"
     by_variant = {r.variant: r for r in judgement.records}
     model = by_variant["flat"].metadata["settings"]["model"]
-    assert {k: model[k] for k in CONVENTIONS} == PROFILES["threejs-phong"].values()
+    # Every convention is in the model's key, except the sub-pixel ones while no grid is set.
+    expected = PROFILES["threejs-phong"].values()
+    assert {k: model[k] for k in CONVENTIONS if k in model} == {k: v for k, v in expected.items() if k in model}
+    assert {k for k in CONVENTIONS if k not in model} == {"subpixel_bits", "subpixel_weights"}
+    assert expected["subpixel_bits"] is None
     truths = [r for r in judgement.records if r.variant == "shadows"]
     assert len(truths) == 2  # the profile's truth and the textbook's
     profile_truth, textbook_truth = truths
@@ -322,18 +326,22 @@ def test_the_fixture_takes_a_profile_keyword_and_marker(pytester, tmp_path):
 
         SCENE = {str(path)!r}
 
-        def render():
-            return shadecheck.render(SCENE, engine="raster", shading="gouraud").image.beauty
+        def render(profile=None, **raster):
+            # An array: no stated conventions, so the fixture's profile is what it is judged by.
+            scene = shadecheck.load_scene(SCENE, profile=profile, **({{"raster": raster}} if raster else {{}}))
+            return shadecheck.render(scene, engine="raster", shading="gouraud").image.beauty
 
         def test_keyword(shadecheck_compare):
-            r = shadecheck_compare(render(), reference=SCENE, shading="gouraud", profile="threejs-lambert",
+            lambert = render("threejs-lambert", specular="computed")
+            r = shadecheck_compare(lambert, reference=SCENE, shading="gouraud", profile="threejs-lambert",
                                    raster={{"specular": "computed"}})
             assert r.labels["conventions"] == "threejs-lambert with specular = computed"
             assert r.approximation.truth_distance.label == "threejs-lambert with specular = computed"
 
         @pytest.mark.shadecheck(profile="threejs-lambert")
         def test_marker(shadecheck_compare):
-            r = shadecheck_compare(render(), reference=SCENE, shading="gouraud", raster={{"specular": "computed"}})
+            lambert = render("threejs-lambert", specular="computed")
+            r = shadecheck_compare(lambert, reference=SCENE, shading="gouraud", raster={{"specular": "computed"}})
             assert r.labels["conventions"] == "threejs-lambert with specular = computed"
             # the keyword wins over the marker
             r = shadecheck_compare(render(), reference=SCENE, shading="gouraud", profile="textbook")

@@ -423,7 +423,10 @@ def test_no_chromium_outlives_its_process(threejs_here):
 
 
 def test_doctor_row(monkeypatch):
-    from shadecheck.validation.cli.doctor import run_checks
+    import shadecheck
+
+    def run_checks():
+        return shadecheck.doctor().checks
 
     monkeypatch.setenv("SHADECHECK_CHROMIUM", "/nonexistent/chromium")
     row = run_checks()["threejs"]

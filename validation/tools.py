@@ -75,12 +75,14 @@ def compare_image(image: str | Path, scene: str | Path | Scene, *, shading: str 
                                   f"at: --width/--height)") from None
         c = judgement.comparison
         mode = c.labels.get("shading")
-        result = TaskResult(Task(str(scene), "image", mode), "pass" if c.verdict_passed else "fail", c.summary(),
+        # The scene as the user named it: its path or name, never a Scene's repr.
+        named = str(scene) if isinstance(scene, (str, Path)) else str(loaded.path or loaded.name)
+        result = TaskResult(Task(named, "image", mode), "pass" if c.verdict_passed else "fail", c.summary(),
                             scene_name=loaded.name, description=f"{image} judged as {mode}", comparison=c,
                             references=judgement.records, test={"image": str(Path(image)), "encoding": encoding},
                             timings={"compare": c.seconds}, test_image=test.image,
                             reference_image=judgement.reference, truth_image=judgement.truth)
-        data = summary([result], options={"image": str(image), "scene": str(scene)})
+        data = summary([result], options={"image": str(image), "scene": named})
         data["tool"] = "shadecheck compare"
         run = ValidationRun([result], summary=data)
         if staged is not None:

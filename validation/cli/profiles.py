@@ -40,7 +40,7 @@ def format_profiles(table: dict[str, dict]) -> str:
         lines = [f"{p['name']}: {p['description']}"]
         if not p["conventions"]:
             lines.append("  every convention at its textbook value")
-        rows = [(key, c["value"], f"(textbook {c['textbook']})" if c["differs"] else "(as the textbook)",
+        rows = [(key, _shown(c["value"]), f"(textbook {_shown(c['textbook'])})" if c["differs"] else "(as the textbook)",
                  (c["source"] or "no source given") if c["differs"] else "")
                 for key, c in p["conventions"].items()]
         widths = [max((len(r[i]) for r in rows), default=0) for i in range(3)]
@@ -48,3 +48,7 @@ def format_profiles(table: dict[str, dict]) -> str:
         blocks.append("\n".join(lines))
     return "\n\n".join(blocks)
 
+
+def _shown(value) -> str:
+    """A convention's value as a scene file would spell it (an unset integer: ``unset``)."""
+    return "unset" if value is None else str(value)

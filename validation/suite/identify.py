@@ -129,7 +129,7 @@ def candidates(mode: str, stated: dict, encodings: tuple[str, ...] = ()) -> list
     out = [Candidate(mode, "encoding", encoding=e) for e in encodings]
     out += [Candidate(m, "mode") for m in SHADING_MODES if m != mode]
     for name, convention in CONVENTIONS.items():
-        out += [Candidate(mode, "convention", ((name, v),)) for v in convention.choices if v != stated.get(name)]
+        out += [Candidate(mode, "convention", ((name, v),)) for v in convention.values if v != stated.get(name)]
     seen = {(c.shading, c.conventions) for c in out if c.kind != "encoding"}
     for profile in PROFILES.values():
         diff = tuple((k, v) for k, v in profile.values().items() if k in stated and stated[k] != v)
@@ -207,7 +207,7 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, toleranc
     quantized = inputs.quantization is not None
     stated_encoding = inputs.quantization[2] if quantized else None
     if quantized:
-        from shadecheck.shading.image_files import ENCODINGS
+        from shadecheck.validation.comparison.image_files import ENCODINGS
 
         encodings = tuple(e for e in ENCODINGS if e != stated_encoding)
     else:
