@@ -52,6 +52,10 @@ def stated_conventions(profile: str, subpixel_bits: int | None) -> dict:
     out = {**PROFILES[profile].values(), "profile": profile}
     if subpixel_bits is not None:
         out["subpixel_bits"] = int(subpixel_bits)
+        # SwiftShader interpolates with the snapped triangle's weights (measured at 320 × 240 on spheres,
+        # torus and lowpoly: the interior error against the snapped-weights reference is 40–2,000× smaller
+        # than against the exact-weights one, e.g. lowpoly gouraud 2.6e-7 against 5.8e-4), as GPUs do.
+        out["subpixel_weights"] = "snapped"
     return out
 
 
