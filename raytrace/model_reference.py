@@ -53,14 +53,17 @@ class ModelShading:
     mode : {"flat", "gouraud", "phong"}
     conventions : RasterConventions
     layers : tuple of str, the term layers the render has (``depth_cue`` with fog)
+    sides : (T,) bool, optional, whether each triangle is front-facing (``facing = "winding"``: its snapped
+        window winding, :func:`raytrace.snapping.window_front`); None: the face normal against the view ray
     """
 
     def __init__(self, geometry: TriangleGeometry, shader: Shader, camera: PinholeCamera, mode: str,
-                 conventions: RasterConventions, layers: tuple[str, ...]):
+                 conventions: RasterConventions, layers: tuple[str, ...], sides: np.ndarray | None = None):
         if mode not in MODES:
             raise ValueError(f"shading: expected one of {', '.join(MODES)}, got {mode!r}")
         self.g, self.shader, self.camera, self.mode, self.conv, self.layers = (
             geometry, shader, camera, mode, conventions, layers)
+        self.sides = sides
         self.vertices = geometry.vertices.astype(np.float64)
         # Camera depth of every vertex: the screen-space weights need it.
         self.depth = (self.vertices - camera.position) @ camera.forward
@@ -114,10 +117,16 @@ class ModelShading:
         geometric = np.take(g.face_normals, face, axis=0)
         # The two-sided rule of every hit, per triangle: the face normal against the view ray.
         front = np.einsum("ij,ij->i", geometric, -dirs) >= 0
-        sign = np.where(front, 1.0, -1.0)
+        turned = None
+        if self.sides is not None:  # facing = "winding": the side of the (snapped) window winding
+            side = self.sides[face]
+            turned, front = side != front, side
         if self.per_pixel:
             pts = surface(face, u, v, dirs, None if self.conv.interpolation == "perspective"
                           else self.weights(face, u, v).T)
+            if turned is not None and turned.any():  # the hit reconstruction took the face normal's side
+                flip = np.where(turned, -1.0, 1.0).astype(np.float32)[:, None]
+                pts.normal, pts.geometric = pts.normal * flip, pts.geometric * flip
             pts.to_viewer = self._to_viewer(pts.position) if (self.conv.viewer == "infinite"
                                                                or self.conv.interpolation == "screen") else pts.to_viewer
             if self.mode == "flat":  # flat = "fragment": the face normal, facing the viewer, at every pixel

@@ -31,7 +31,7 @@ from shadecheck.shading.setup import RenderSetup, render_setup
 
 from shadecheck.raytrace.caster import RayCaster
 from shadecheck.raytrace.edge_ties import edge_distance_image, tie_candidates
-from shadecheck.raytrace.snapping import exact_barycentrics, snapped_vertices
+from shadecheck.raytrace.snapping import exact_barycentrics, snapped_vertices, window_front
 from shadecheck.raytrace.model_reference import ModelShading
 from shadecheck.raytrace.offset import face_offsets, offset_origins, shadow_gap, shadow_tfar
 
@@ -199,7 +199,13 @@ class _Tracer:
         self.layers = layer_names(plan)
         self.model = None
         if mode is not None:
-            self.model = ModelShading(geometry, self.shader, self.camera, mode, scene.raster, self.layers)
+            # facing = "winding" under a grid: each triangle's side is its snapped window winding's (a GPU's
+            # gl_FrontFacing), which snapping can turn against its face normal on slivers.
+            sides = (window_front(self.camera, geometry.vertices, geometry.faces, geometry.face_normals, self.bits,
+                                  geometry.extent)
+                     if self.bits is not None and scene.raster.facing == "winding" else None)
+            self.model = ModelShading(geometry, self.shader, self.camera, mode, scene.raster, self.layers,
+                                      sides=sides)
             self.layers = self.model.columns + ("edge_distance",)
             self.edges = self._edge_distances()
 
@@ -517,6 +523,7 @@ def render_settings(scene: Scene, local_only: bool = False, shading: str | None 
         if conv["subpixel_bits"] is None:
             conv.pop("subpixel_bits")
             conv.pop("subpixel_weights")
+            conv.pop("facing")  # the window winding is the face normal's side where nothing is snapped
         settings["model"] = {"shading": shading, **conv}
     elif shading is None and not scene.raster.equation_is_textbook:
         # The truth computes the pipeline's own equation (a profile's): its conventions are in its key.

@@ -66,6 +66,32 @@ def snapped_vertices(camera: PinholeCamera, vertices: np.ndarray, bits: int, ext
     return np.where(front[:, None], moved, v)
 
 
+def window_front(camera: PinholeCamera, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray,
+                 bits: int, extent: float) -> np.ndarray:
+    """Whether each triangle is front-facing by its winding on the snapped window grid: (T,) bool.
+
+    A GPU takes a triangle's side (gl_FrontFacing) from the sign of its area in window coordinates
+    (OpenGL 4.6 §14.6.1), i.e. of the snapped vertices; the ray tracer's rule, the face normal against
+    the view ray, is the unsnapped triangle's. The two differ where snapping turns a sliver's winding
+    over (silhouettes of curved meshes). The area is exact: the corners lie on the 2^−bits grid.
+    Triangles with a corner at or behind the eye plane (clipped by a GPU), or whose snapped area is 0
+    (they cover nothing), keep the face normal's side toward the eye.
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    px, py, z = window_positions(camera, v)
+    sx, sy = snap(px, bits)[f], snap(py, bits)[f]
+    area = (sx[:, 1] - sx[:, 0]) * (sy[:, 2] - sy[:, 0]) - (sy[:, 1] - sy[:, 0]) * (sx[:, 2] - sx[:, 0])
+    # Window y runs down; with right × up = −forward a triangle wound counter-clockwise about a normal
+    # toward the eye has a negative area here. The camera's handedness decides the sign, not a constant.
+    handed = float(np.dot(np.cross(camera.right, camera.up), camera.forward))
+    winding = np.where(handed < 0, area < 0, area > 0)
+    # the face normal's side toward the eye (from the first corner: the plane's side is the same anywhere)
+    normal_side = np.einsum("ij,ij->i", np.asarray(face_normals, np.float64), camera.position - v[f[:, 0]]) >= 0
+    usable = (z[f] > MIN_DEPTH_FRACTION * extent).all(axis=1) & (area != 0)
+    return np.where(usable, winding, normal_side)
+
+
 def exact_barycentrics(vertices: np.ndarray, faces: np.ndarray, face: np.ndarray, origin: np.ndarray,
                        dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Embree-style (u, v) float32 of rays (M, 3) on the planes of the original triangles ``face`` (M,).

@@ -109,6 +109,10 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
     Convention("depth_cue_at", ("shading", "fragment"), "shading",
                "the depth cue where the mode shades (per vertex in gouraud, per triangle in flat), or per "
                "fragment on the interpolated colour (three.js's fog_fragment, even for MeshGouraudMaterial)"),
+    Convention("facing", ("normal", "winding"), "normal",
+               "the side a triangle is lit from: its face normal against the view ray (normal), or its winding in "
+               "window coordinates, on the snapped grid where subpixel_bits is set (gl_FrontFacing); they differ "
+               "only where snapping flips a sliver's winding"),
     Convention("subpixel_bits", (), None,
                "projected vertices snapped to 1/2^N pixel as a GPU rasterizer does (GL_SUBPIXEL_BITS); "
                "unset: exact arithmetic", kind="integer", minimum=0, maximum=16),
@@ -152,7 +156,7 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
         {"flat": "fragment", "highlight": "blinn-phong", "specular_cosine": "n-dot-l",
          "specular_normalization": "normalized", "fresnel": "schlick-sg", "diffuse": "kd-over-pi",
          "ambient": "kd-over-pi", "falloff": "inverse-power", "depth_cue_curve": "smoothstep",
-         "depth_cue_distance": "view-depth"},
+         "depth_cue_distance": "view-depth", "facing": "winding"},
         {"flat": "ShaderChunk/normal_fragment_begin: flatShading takes the face normal from dFdx/dFdy of the view "
                  "position; L, V and the falloff stay per fragment",
          "highlight": "ShaderChunk/bsdfs BRDF_BlinnPhong: D = (N·H)^shininess",
@@ -166,26 +170,30 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
          "falloff": "ShaderChunk/lights_pars_begin getDistanceAttenuation: 1/max(d^decay, 0.01), times "
                     "saturate(1 − (d/distance)^4)^2 when distance > 0",
          "depth_cue_curve": "ShaderChunk/fog_fragment: fogFactor = smoothstep(fogNear, fogFar, vFogDepth)",
-         "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z"},
+         "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z",
+         "facing": "ShaderChunk/normal_fragment_begin: faceDirection = gl_FrontFacing ? 1 : −1 turns vNormal; flatShading's cross(dFdx, dFdy) of the interpolated position turns with the window winding too"},
     ),
     Profile(
         "threejs-lambert",
         "three.js r171 MeshLambertMaterial (per-fragment Lambert, flatShading = true for flat mode), WebGL2",
         {"flat": "fragment", "specular": "none", "diffuse": "kd-over-pi", "ambient": "kd-over-pi",
-         "falloff": "inverse-power", "depth_cue_curve": "smoothstep", "depth_cue_distance": "view-depth"},
+         "falloff": "inverse-power", "depth_cue_curve": "smoothstep", "depth_cue_distance": "view-depth",
+         "facing": "winding"},
         {"flat": "ShaderChunk/normal_fragment_begin: the face normal from screen derivatives",
          "specular": "ShaderChunk/lights_lambert_pars_fragment: RE_Direct_Lambert has no specular term",
          "diffuse": "ShaderChunk/bsdfs BRDF_Lambert: diffuseColor/π",
          "ambient": "ShaderChunk/lights_fragment_begin getAmbientLightIrradiance × BRDF_Lambert",
          "falloff": "ShaderChunk/lights_pars_begin getDistanceAttenuation",
          "depth_cue_curve": "ShaderChunk/fog_fragment: smoothstep(fogNear, fogFar, vFogDepth)",
-         "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z"},
+         "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z",
+         "facing": "ShaderChunk/normal_fragment_begin: faceDirection = gl_FrontFacing ? 1 : −1 turns vNormal; flatShading's cross(dFdx, dFdy) of the interpolated position turns with the window winding too"},
     ),
     Profile(
         "threejs-gouraud",
         "three.js r171 examples/jsm/materials/MeshGouraudMaterial (Lambert per vertex), WebGL2",
         {"specular": "none", "diffuse": "kd-over-pi", "ambient": "kd-over-pi", "falloff": "inverse-power",
-         "depth_cue_curve": "smoothstep", "depth_cue_distance": "view-depth", "depth_cue_at": "fragment"},
+         "depth_cue_curve": "smoothstep", "depth_cue_distance": "view-depth", "depth_cue_at": "fragment",
+         "facing": "winding"},
         {"specular": "MeshGouraudMaterial.js: the vertex shader sums only Lambert irradiance (vLightFront)",
          "diffuse": "MeshGouraudMaterial.js: vLightFront × BRDF_Lambert(diffuseColor) in the fragment shader",
          "ambient": "MeshGouraudMaterial.js: vIndirectFront = ambientLightColor, × BRDF_Lambert",
@@ -193,7 +201,8 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
          "depth_cue_curve": "ShaderChunk/fog_fragment: smoothstep(fogNear, fogFar, vFogDepth), per fragment",
          "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z",
          "depth_cue_at": "MeshGouraudMaterial.js: #include <fog_fragment> after the interpolated colour; "
-                         "vFogDepth (linear in the position) is interpolated, smoothstep is per fragment"},
+                         "vFogDepth (linear in the position) is interpolated, smoothstep is per fragment",
+         "facing": "MeshGouraudMaterial.js: gl_FrontFacing ? vLightFront : vLightBack (and vIndirectFront/Back)"},
     ),
 )}
 

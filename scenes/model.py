@@ -175,6 +175,9 @@ class RasterConventions:
     (a GPU's GL_SUBPIXEL_BITS); exact ties on that grid are the only pixels not judged.
     ``subpixel_weights``: ``snapped`` (the weights from the snapped triangle) or ``exact`` (only
     coverage snapped, the weights from the unsnapped triangle, as llvmpipe interpolates).
+    ``facing``: ``normal`` (a hit is lit on the side its face normal shows the viewer) or ``winding``
+    (the side of its triangle's winding in window coordinates, snapped under ``subpixel_bits``: a GPU's
+    gl_FrontFacing); without a grid the two are the same.
     """
 
     interpolation: str = CONVENTIONS["interpolation"].default
@@ -195,6 +198,7 @@ class RasterConventions:
     subpixel_bits: int | None = CONVENTIONS["subpixel_bits"].default
     subpixel_weights: str = CONVENTIONS["subpixel_weights"].default
     depth_cue_at: str = CONVENTIONS["depth_cue_at"].default
+    facing: str = CONVENTIONS["facing"].default
     profile: str = DEFAULT_PROFILE
 
     def __post_init__(self):
