@@ -216,6 +216,10 @@ DEFAULT_PROFILE = "textbook"
 EQUATION_CONVENTIONS = ("highlight", "specular", "specular_cosine", "specular_normalization", "fresnel",
                         "diffuse", "ambient", "falloff", "depth_cue_curve", "depth_cue_distance")
 
+# The conventions of a rasterizer's sub-pixel grid: properties of the GPU that runs a pipeline, not of
+# the pipeline (no profile sets them), so a profile tried in their place keeps the values stated.
+GRID_CONVENTIONS = ("subpixel_bits", "subpixel_weights")
+
 
 def unknown_profile(name: object) -> str:
     """The one-line message for a profile name that is not in :data:`PROFILES`."""

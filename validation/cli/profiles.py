@@ -40,7 +40,8 @@ def format_profiles(table: dict[str, dict]) -> str:
         lines = [f"{p['name']}: {p['description']}"]
         if not p["conventions"]:
             lines.append("  every convention at its textbook value")
-        rows = [(key, c["value"], f"(textbook {c['textbook']})" if c["differs"] else "(as the textbook)",
+        # str(): an integer convention (subpixel_bits) is None where it is not set
+        rows = [(key, str(c["value"]), f"(textbook {c['textbook']})" if c["differs"] else "(as the textbook)",
                  (c["source"] or "no source given") if c["differs"] else "")
                 for key, c in p["conventions"].items()]
         widths = [max((len(r[i]) for r in rows), default=0) for i in range(3)]

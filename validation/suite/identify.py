@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shadecheck.validation.engines import IDENTIFY_POLICIES
-from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
+from shadecheck.scenes.conventions import CONVENTIONS, GRID_CONVENTIONS, PROFILES
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.image_io import srgb_decode
 
@@ -132,7 +132,9 @@ def candidates(mode: str, stated: dict, encodings: tuple[str, ...] = ()) -> list
         out += [Candidate(mode, "convention", ((name, v),)) for v in convention.choices if v != stated.get(name)]
     seen = {(c.shading, c.conventions) for c in out if c.kind != "encoding"}
     for profile in PROFILES.values():
-        diff = tuple((k, v) for k, v in profile.values().items() if k in stated and stated[k] != v)
+        # The GPU's grid stays the stated one: a profile says what a pipeline computes, not its precision.
+        diff = tuple((k, v) for k, v in profile.values().items()
+                     if k in stated and stated[k] != v and k not in GRID_CONVENTIONS)
         # The stated mode first: a pipeline's profile is likelier than a profile in another mode.
         for m in sorted(SHADING_MODES, key=lambda x: x != mode):
             if (m, diff) in seen or (not diff and m == mode):
@@ -207,7 +209,7 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, toleranc
     quantized = inputs.quantization is not None
     stated_encoding = inputs.quantization[2] if quantized else None
     if quantized:
-        from shadecheck.shading.image_files import ENCODINGS
+        from shadecheck.validation.comparison.image_files import ENCODINGS
 
         encodings = tuple(e for e in ENCODINGS if e != stated_encoding)
     else:
