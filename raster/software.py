@@ -87,6 +87,7 @@ class Frame:
     corners: np.ndarray
     cam: np.ndarray
     weight_cam: np.ndarray | None = None  # subpixel_weights = "exact": the unsnapped corners the weights use
+    side_normals: np.ndarray | None = None  # (F, 3): the normals whose side toward the eye is each triangle's
 
     @classmethod
     def build(cls, scene: Scene) -> "Frame":
@@ -103,9 +104,13 @@ class Frame:
         if scene.raster.subpixel_bits is not None:  # coverage and depth of the snapped triangles
             if scene.raster.subpixel_weights == "exact":
                 weight_cam = cam  # … and the weights of the unsnapped ones
+            unsnapped = cam
             cam = snapped_corners(cam, camera, scene.raster.subpixel_bits, NEAR_FRACTION * geometry.extent)
+        sides = geometry.face_normals
+        if scene.raster.subpixel_bits is not None and scene.raster.facing == "winding":
+            sides = sides * winding_turned(unsnapped, cam)[:, None]  # gl_FrontFacing of the snapped triangle
         return cls(scene, geometry, plan, camera, setup.samplers, setup.shader, layers, world, corners, cam,
-                   weight_cam)
+                   weight_cam, sides.astype(np.float32))
 
     @property
     def samples_per_point(self) -> int:
@@ -185,6 +190,22 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def winding_turned(unsnapped: np.ndarray, snapped: np.ndarray) -> np.ndarray:
+    """``facing = "winding"``: −1 for the triangles whose snapped window winding is the other than their
+    unsnapped one (snapping turned a sliver over), else +1: (F,) float64.
+
+    Both from camera-space corners (3 components, 3 corners, F), the eye at the origin: a triangle's
+    winding seen from the eye is the side of its plane the eye is on. Corners behind the near plane
+    are not moved, so a clipped triangle keeps its side.
+    """
+    def eye_side(c):
+        e1, e2 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]
+        n = np.cross(e1.T, e2.T)  # (F, 3)
+        return np.einsum("fc,fc->f", n, -c[:, 0].T)
+
+    return np.where((eye_side(unsnapped) > 0) == (eye_side(snapped) > 0), 1.0, -1.0)
+
+
 def two_sided(normal: np.ndarray, geometric: np.ndarray, to_viewer: np.ndarray) -> np.ndarray:
     """Flip shading normals (M, 3) whose geometric normal faces away from the viewer, as the ray tracer does."""
     facing = np.einsum("ij,ij->i", geometric, to_viewer) >= 0  # the ray tracer's own expression
@@ -246,14 +267,15 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     dx, dy = cam.image_plane(*pixel_centres(pixel, cam.width))
     d = cam.ray_components(dx, dy)
     geometric = np.take(g.face_normals, tri, axis=0)
+    side = np.take(frame.side_normals, tri, axis=0)  # whose side toward the eye is lit (facing)
     if frame.scene.raster.interpolation == "screen":
-        return _shade_phong_screen(frame, vis, pixel, tri, dx, dy, d, geometric, face_normal)
+        return _shade_phong_screen(frame, vis, pixel, tri, dx, dy, d, geometric, face_normal, side)
     denom = dot_ray(vis.rays.total, rows, dx, dy)
     z = vis.rays.depth(rows, denom)  # forward depth of the ray–plane hit
     position = np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
     if face_normal:
         to_viewer = toward_viewer(d)
-        normal = two_sided(geometric, geometric, to_viewer)
+        normal = two_sided(geometric, side, to_viewer)
         return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
     scaled = dot_ray(vis.normal_map, rows, dx, dy)  # (3, M): interpolated normal × denom
     scaled_len = np.sqrt(scaled[0] * scaled[0] + scaled[1] * scaled[1] + scaled[2] * scaled[2])
@@ -264,7 +286,7 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     if frame.scene.raster.subpixel_bits is not None and frame.scene.raster.subpixel_weights == "snapped":
         # the snapped triangle's weights on the original corners
         position, to_viewer = snapped_surface(frame, vis, tri, dx, dy)
-    normal = two_sided(normal, geometric, to_viewer)
+    normal = two_sided(normal, side, to_viewer)
     return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
 
 
@@ -279,7 +301,7 @@ def snapped_surface(frame: Frame, vis: VisibleTriangles, tri: np.ndarray, dx: np
 
 
 def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, dx, dy, d, geometric,
-                        face_normal: bool = False) -> Terms:
+                        face_normal: bool = False, side: np.ndarray | None = None) -> Terms:
     """Phong with position and normal interpolated linearly in the image plane (the lecture's scanline)."""
     g = frame.geometry
     a = screen_weights(frame, tri, vis.rays.weights(vis.row[tri], dx, dy)[0])  # (3, M)
@@ -292,7 +314,7 @@ def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, dx, dy,
         length = np.sqrt((interp * interp).sum(axis=1))
         usable = g.face_smooth[tri] & (length > NORMAL_EPSILON)
         normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
-    normal = two_sided(normal, geometric, toward_viewer(d))  # the side: the pixel's own view ray
+    normal = two_sided(normal, geometric if side is None else side, toward_viewer(d))  # the side: the pixel's ray
     to_viewer = frame.lobe_viewer(_unit(frame.camera.position - position).astype(np.float32))
     return illuminate(frame, position, normal, to_viewer, g.face_material[tri], pixel)
 
@@ -323,7 +345,7 @@ def vertex_terms(frame: Frame, vis: VisibleTriangles) -> VertexTerms:
     tris = vis.tris
     corners = frame.corners[:, tris].T  # (Tv, 3)
     to_cam = frame.camera.position - frame.world[corners]  # (Tv, 3, 3)
-    facing = np.einsum("tc,tkc->tk", g.face_normals[tris].astype(np.float64), to_cam) >= 0
+    facing = np.einsum("tc,tkc->tk", frame.side_normals[tris].astype(np.float64), to_cam) >= 0
     n_vert = len(g.vertices)
     used = np.zeros((2, n_vert), bool)  # [front-facing use, back-facing use]
     used[0, corners[facing]] = True
@@ -389,7 +411,7 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
         point, normal, ids = frame.world[frame.corners[:, tris].T].mean(axis=1), geometric, tris.astype(np.int64)
     toward_eye = _unit(frame.camera.position - point).astype(np.float32)
     # The side is the triangle's (its face normal against the eye); the highlight's V is the convention's.
-    facing = np.einsum("ij,ij->i", geometric, toward_eye) >= 0
+    facing = np.einsum("ij,ij->i", frame.side_normals[tris], toward_eye) >= 0
     normal = np.where(facing[:, None], normal, -normal).astype(np.float32)
     terms = illuminate_chunked(frame, point, normal, frame.lobe_viewer(toward_eye), g.face_material[tris], ids,
                                depth_cue=not frame.fragment_cue("flat"))

@@ -108,3 +108,18 @@ def test_the_threejs_profiles_light_the_winding_side():
     assert CONVENTIONS["facing"].default == "normal"
     for name in ("threejs-phong", "threejs-lambert", "threejs-gouraud"):
         assert PROFILES[name].values()["facing"] == "winding" and "gl_FrontFacing" in PROFILES[name].sources["facing"]
+
+
+@pytest.mark.parametrize("mode,flat", [("phong", "centroid"), ("gouraud", "centroid"), ("flat", "centroid"),
+                                       ("flat", "fragment")])
+@pytest.mark.parametrize("facing", ["normal", "winding"])
+def test_the_numpy_rasterizer_lights_the_same_side(tmp_path, scene_from_toml, mode, flat, facing):
+    import shadecheck
+
+    sliver_obj(tmp_path)
+    raster = f'flat = "{flat}"\nfacing = "{facing}"\nsubpixel_bits = {BITS}'
+    scene = scene_from_toml(SCENE.format(W=W, H=H, IA=IA, KA=KA, KD=KD, I=I, raster=raster))
+    image = shadecheck.render(scene, engine="raster", shading=mode).image
+    assert image.alpha[PIXEL[1], PIXEL[0]] == 1.0
+    expected = KA * IA + KD * I if facing == "normal" else KA * IA
+    np.testing.assert_allclose(image.beauty[PIXEL[1], PIXEL[0]], expected, rtol=1e-5)
