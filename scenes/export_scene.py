@@ -116,6 +116,9 @@ def to_document(data, depth_cue_fields: dict[str, set[str]]) -> dict:
         known = _light_fields()
         lights = [_pick(l, known[l.get("type")]) if isinstance(l, dict) and l.get("type") in known else l
                   for l in lights]
+        # The export writes "range": null for a light without one (a scene file leaves the key out).
+        lights = [{k: v for k, v in l.items() if not (k == "range" and v is None)} if isinstance(l, dict) else l
+                  for l in lights]
     doc["lights"] = lights
     cue = data.get("depth_cue")
     if isinstance(cue, dict):
