@@ -423,7 +423,11 @@ def test_no_chromium_outlives_its_process(threejs_here):
 
 
 def test_doctor_row(monkeypatch):
-    from shadecheck.validation.cli.doctor import run_checks
+    from shadecheck.validation.tools import CHECKS
+
+    def run_checks():  # only the threejs probe: the others start contexts this test does not need
+        ok, detail = CHECKS["threejs"]()
+        return {"threejs": {"ok": ok, "detail": detail}}
 
     monkeypatch.setenv("SHADECHECK_CHROMIUM", "/nonexistent/chromium")
     row = run_checks()["threejs"]
