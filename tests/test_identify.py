@@ -130,7 +130,7 @@ def test_the_search_is_bounded_and_built_from_the_registry():
     kinds = [c.kind for c in found]
     # The cheapest first: the encoding (no render), then the modes, conventions, profiles.
     assert kinds == sorted(kinds, key=["encoding", "mode", "convention", "profile"].index)
-    singles = sum(len(c.choices) - 1 for c in CONVENTIONS.values())
+    singles = sum(len(c.choices) - 1 for c in CONVENTIONS.values() if c.choices)  # not the integer ones
     assert kinds.count("convention") == singles and kinds.count("mode") == len(SHADING_MODES) - 1
     assert kinds.count("profile") <= len(PROFILES) * len(SHADING_MODES)
     assert len(found) == search_bound("gouraud", stated, ("linear",)) <= 1 + 2 + singles + len(PROFILES) * 3

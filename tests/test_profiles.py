@@ -252,7 +252,10 @@ def test_the_judge_applies_a_profile_the_test_states(tmp_path):
     assert c.labels["conventions"] == "threejs-phong"
     by_variant = {r.variant: r for r in judgement.records}
     model = by_variant["flat"].metadata["settings"]["model"]
-    assert {k: model[k] for k in CONVENTIONS} == PROFILES["threejs-phong"].values()
+    # Every convention in the key but those of a sub-pixel grid, which apply only where one is set.
+    assert set(CONVENTIONS) - set(model) == {"subpixel_bits", "subpixel_weights", "facing"}
+    assert {k: model[k] for k in CONVENTIONS if k in model} == {
+        k: v for k, v in PROFILES["threejs-phong"].values().items() if k in model}
     truths = [r for r in judgement.records if r.variant == "shadows"]
     assert len(truths) == 2  # the profile's truth and the textbook's
     profile_truth, textbook_truth = truths
