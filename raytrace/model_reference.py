@@ -13,6 +13,9 @@ illumination, with the rasterizers' light-sample streams), combined as the conve
   vertex index), as OpenGL's provoking vertex; or (``flat = "fragment"``, three.js's
   flatShading) per pixel at the hit with the hit triangle's face normal facing the viewer.
 
+``facing = "winding"`` (with ``subpixel_bits``): each hit is lit on the side of its triangle's snapped
+window winding (``sides``, a GPU's gl_FrontFacing) rather than the side its face normal shows the ray.
+
 ``depth_cue_at = "fragment"`` (gouraud and per-triangle flat): the terms are interpolated
 un-cued and the depth cue is applied at each pixel's hit (three.js's fog_fragment).
 
