@@ -14,24 +14,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from shadecheck.scenes.conventions import AREA_ESTIMATORS, CONVENTIONS, DEFAULT_PROFILE, PROFILES, unknown_profile
-from shadecheck.scenes.checks import (  # noqa: F401 - check_overrides and the limits are the loader's API too
-    BYTES_PER_PIXEL,
-    FLOAT32_MAX,
-    MAX_SAMPLES,
-    MAX_SUBDIVISIONS,
-    OVERRIDE_LIMITS,
-    _fmt,
-    _Reader,
-    check_overrides,
-    check_resolution,
-    memory_bytes,
-)
+from shadecheck.scenes.conventions import (AREA_ESTIMATORS, CONVENTIONS, DEFAULT_PROFILE, PROFILES, SPECULAR_MODELS,
+                                           unknown_profile)
+from shadecheck.scenes.checks import MAX_SAMPLES, MAX_SUBDIVISIONS, _fmt, _Reader, check_resolution
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.model import (
     ATTENUATION_DISTANCES,
     DEPTH_CUE_MODES,
-    SPECULAR_MODELS,
     AreaLight,
     Camera,
     DepthCue,

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Mapping
 
 from shadecheck.scenes.conventions import (CONVENTIONS, DEFAULT_PROFILE, EQUATION_CONVENTIONS, PROFILES,
-                                           SPECULAR_MODELS, unknown_profile)
+                                           unknown_profile)
 
 Vec3 = tuple[float, float, float]
 

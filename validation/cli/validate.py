@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 
 from shadecheck.scenes.conventions import SHADING_MODES as DEFAULT_SHADINGS
 from shadecheck.validation.cli.commands import COMMANDS

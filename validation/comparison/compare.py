@@ -24,7 +24,6 @@ from shadecheck.shading.image_io import RenderImage
 from shadecheck.validation.engines import ComparisonError  # noqa: F401 - raised here, caught by front ends
 from shadecheck.validation.comparison.attribution import (
     REGIONS,
-    TERMS,
     Attribution,
     attribute,
     edge_mask,
@@ -231,7 +230,7 @@ class ComparisonResult:
         b = self.beauty
         budget = ""
         if self.gated:
-            budget = (f" — within the approximation budget" if self.passed else
+            budget = (" — within the approximation budget" if self.passed else
                       f" — OVER the approximation budget (fail {self.tolerances.fail:g}, "
                       f"{self.tolerances.failpercent:g} %)")
         truth = self.labels.get("truth") or "textbook"

@@ -38,7 +38,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from shadecheck.scenes.conventions import DEFAULT_SHADING, EQUATION_CONVENTIONS, PROFILES, SHADING_MODES as MODES
+from shadecheck.scenes.conventions import DEFAULT_SHADING, EQUATION_CONVENTIONS, PROFILES
 from shadecheck.scenes.model import RasterConventions
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.validation.comparison.compare import ComparisonResult, as_inputs, compare
