@@ -135,3 +135,22 @@ def test_a_per_fragment_gouraud_image_from_threejs_is_identified_as_phong(threej
     assert (best["shading"], best["profile"], best["conventions"]) == ("phong", None, {})
     assert best["max_error"] < c.tolerances.fail / 10  # silhouette pixels only (64 × 48: 1.6e-4)
     assert "lights per fragment" in c.summary() and "gouraud mode" in c.summary()
+
+
+def test_validate_passes_every_built_in_scene_three_js_can_express(threejs_here, store):
+    """The issue's bar: ``validate --engines threejs`` over the built-in library, flat, gouraud and phong
+    under the engine's profiles: every row passes, or is unavailable with the reason three.js cannot
+    express the scene (an area light, attenuation by the viewer distance) — never a failure."""
+    from shadecheck.scenes.loader import builtin_names
+
+    run = shadecheck.validate(None, engines=["threejs"], overrides=SIZE, store=store, report=None, workers=1)
+    rows = {(r.scene_name, r.task.shading): r for r in run.results}
+    assert len(rows) == 3 * len(builtin_names())
+    bad = {k: r.message for k, r in rows.items() if r.status not in ("pass", "unavailable")}
+    assert bad == {}
+    unavailable = {name for (name, _), r in rows.items() if r.status == "unavailable"}
+    assert unavailable == {"cornell", "fog"}  # the area light; attenuation by the viewer distance
+    assert all("emitter" in rows[("cornell", m)].message and "distance to the viewer" in rows[("fog", m)].message
+               for m in ("flat", "gouraud", "phong"))
+    passed = {name for (name, _), r in rows.items() if r.status == "pass"}
+    assert passed == set(builtin_names()) - unavailable and run.passed
