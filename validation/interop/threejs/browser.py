@@ -34,6 +34,7 @@ from pathlib import Path
 from shadecheck.validation.interop.threejs.mapping import THREE_VERSION
 
 PAGE_DIR = Path(__file__).resolve().parent
+PAGE = PAGE_DIR / "page.html"  # the engine's page (render.js)
 # The checkout's root (package.json, node_modules/): validation/interop/threejs → three levels up.
 REPOSITORY = PAGE_DIR.parents[2]
 ORIGIN = "http://127.0.0.1"
@@ -189,19 +190,19 @@ def _launch(playwright):
 
 
 class _Session:
-    """The browser and its one page, loaded once (three.js's modules stay compiled between renders);
-    each render gets its own WebGL renderer and its export its own URL prefix, so no cache or GL state
-    carries over."""
+    """The browser and its pages (the engine's, and any other a caller names), each loaded once (three.js's
+    modules stay compiled between renders); each render gets its own WebGL renderer and its export its own
+    URL prefix, so no cache or GL state carries over."""
 
     def __init__(self, browser):
         self.browser = browser
-        self.page = None
+        self.pages: dict[Path, object] = {}
         self.count = 0
         self.export_dir: Path | None = None
         self.console: list[str] = []
 
     def alive(self) -> bool:
-        return self.browser.is_connected() and (self.page is None or not self.page.is_closed())
+        return self.browser.is_connected() and not any(page.is_closed() for page in self.pages.values())
 
     def close(self) -> None:
         try:
@@ -209,24 +210,26 @@ class _Session:
         except Exception:
             pass
 
-    def _open(self, timeout: float) -> None:
+    def _open(self, html: Path, timeout: float):
         page = self.browser.new_page()
         page.on("console", lambda m: self.console.append(m.text) if m.type in ("error", "warning") else None)
         page.on("pageerror", lambda e: self.console.append(str(e)))
-        page.route("**/*", self._serve)
+        page.route("**/*", lambda route: self._serve(route, html))
         page.set_default_timeout(timeout * 1000)
         page.goto(ORIGIN + "/", wait_until="load")
         page.wait_for_function("window.shadecheckReady === true", timeout=timeout * 1000)
-        self.page = page
+        self.pages[html] = page
+        return page
 
-    def _serve(self, route) -> None:
-        """``/page/``, ``/three/``, ``/export/N/`` from their folders; everything else is a 404."""
+    def _serve(self, route, html: Path) -> None:
+        """``/`` (the page ``html``), ``/page/`` (its folder), ``/three/``, ``/export/N/`` from their folders;
+        everything else is a 404."""
         url = route.request.url
         path = url[len(ORIGIN):].split("?", 1)[0].split("#", 1)[0] if url.startswith(ORIGIN + "/") else ""
         if path == "/":
-            path = "/page/page.html"
+            path = "/page/" + html.name
         parts = [p for p in path.split("/") if p]
-        roots = {"page": PAGE_DIR, "three": three_dir()}
+        roots = {"page": html.parent, "three": three_dir()}
         if len(parts) > 1 and parts[0] == "export" and parts[1] == str(self.count) and self.export_dir is not None:
             root, rest = self.export_dir, parts[2:]
         else:
@@ -245,17 +248,17 @@ class _Session:
         self.count += 1
         self.export_dir = export_dir
         self.console = []
+        html = Path(request.pop("page", None) or PAGE)
         request = {**request, "export": f"/export/{self.count}/"}
         try:
-            if self.page is None:
-                self._open(timeout)
+            page = self.pages.get(html) or self._open(html, timeout)
             t1 = time.perf_counter()
-            self.page.evaluate("(r) => { window.shadecheckResult = null; "
+            page.evaluate("(r) => { window.shadecheckResult = null; "
                                "window.shadecheckRender(r).then((x) => { window.shadecheckResult = x; }); }", request)
             # Waiting in the driver, so the timeout holds even when the page's own thread is stuck.
             remaining = max(1.0, timeout - (time.perf_counter() - t0))
-            self.page.wait_for_function("window.shadecheckResult !== null", timeout=remaining * 1000, polling=20)
-            result = self.page.evaluate("window.shadecheckResult")
+            page.wait_for_function("window.shadecheckResult !== null", timeout=remaining * 1000, polling=20)
+            result = page.evaluate("window.shadecheckResult")
             t2 = time.perf_counter()
         except PlaywrightTimeout:
             raise RenderFailed(f"the three.js page did not finish within {timeout:g} s"
@@ -274,9 +277,17 @@ class _Session:
 _host = _Host()
 
 
-def render(export_dir: Path, mode: str, *, mistake: str | None = None, timeout: float = DEFAULT_TIMEOUT) -> dict:
+def render(export_dir: Path, mode: str, *, mistake: str | None = None, timeout: float = DEFAULT_TIMEOUT,
+           page: Path | None = None, inspect: bool = False) -> dict:
     """Render the export in ``export_dir`` in ``mode``; the page's answer with ``pixels`` as bytes
     (float32 RGBA, rows top first).
+
+    ``page`` names another HTML page to render with (default: the engine's, :data:`PAGE`): its folder is
+    served as ``/page/``, three.js as ``/three/``; it defines ``window.shadecheckRender(request)`` (request
+    ``{mode, mistake, inspect, export}``, ``export`` the URL of the export's folder) answering ``{ok,
+    pixels}`` (base64 float32 RGBA, rows top first) or ``{ok: false, error}``, and sets
+    ``window.shadecheckReady``. ``inspect`` asks the engine's page for the properties it set
+    (``differences``: see inspect.js).
 
     Raises
     ------
@@ -288,7 +299,8 @@ def render(export_dir: Path, mode: str, *, mistake: str | None = None, timeout: 
     reason = missing()
     if reason is not None:
         raise BrowserUnavailable(reason)
-    return _host.submit({"mode": mode, "mistake": mistake}, Path(export_dir), timeout)
+    request = {"mode": mode, "mistake": mistake, "inspect": inspect, "page": str(Path(page or PAGE).resolve())}
+    return _host.submit(request, Path(export_dir), timeout)
 
 
 def close() -> None:

@@ -8,6 +8,7 @@
 import * as THREE from 'three';
 import { PLYLoader } from 'three/addons/loaders/PLYLoader.js';
 import { MeshGouraudMaterial } from 'three/addons/materials/MeshGouraudMaterial.js';
+import { differences } from './inspect.js';
 
 const MATERIALS = { MeshPhongMaterial: THREE.MeshPhongMaterial, MeshLambertMaterial: THREE.MeshLambertMaterial,
                     MeshGouraudMaterial };
@@ -57,47 +58,40 @@ function toBase64(bytes) {
   return btoa(out);
 }
 
-async function render(request) {
-  const t0 = performance.now();
-  const base = request.export;
-  const description = await (await fetch(base + 'scene.json')).json();
-  const mapping = description.pipelines.threejs;
-  plant(request.mistake, mapping);
-  const mode = mapping.modes[request.mode];
-  if (!mode || mode.unsupported) throw new Error(`no ${request.mode} mode: ${mode ? mode.unsupported : 'unknown mode'}`);
-  const { width, height } = description.camera;
+// Sets `parameters[key]` on `object` where the object has that property: a Color from its linear sRGB
+// components, a Vector3 from its array, a constant by its name (THREE.DoubleSide …), anything else as it is.
+function set(object, parameters, key) {
+  const value = parameters[key], current = object[key];
+  if (current && current.isColor) current.setRGB(value[0], value[1], value[2], THREE.LinearSRGBColorSpace);
+  else if (current && current.isVector3) current.fromArray(value);
+  else if (typeof value === 'string' && value in THREE) object[key] = THREE[value];
+  else object[key] = value;
+}
 
-  const shaderErrors = [];
+function setAll(object, parameters, skip = []) {
+  for (const key of Object.keys(parameters)) if (key in object && !skip.includes(key)) set(object, parameters, key);
+}
+
+// The scene, camera, renderer and render target exactly as the section states them.
+async function build(request, description, mapping, mode) {
+  const base = request.export;
+  const r = mapping.renderer.parameters;
   const canvas = document.createElement('canvas');  // a fresh WebGL context per render
-  const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, alpha: true, ...mapping.renderer.parameters.constructor });
-  renderer.debug.onShaderError = (gl, program, vs, fs) => {
-    shaderErrors.push((gl.getProgramInfoLog(program) || '') + ' ' + (gl.getShaderInfoLog(fs) || '') + ' ' +
-                      (gl.getShaderInfoLog(vs) || ''));
-  };
-  renderer.setPixelRatio(1);
-  renderer.setSize(width, height, false);
-  renderer.toneMapping = THREE[mapping.renderer.parameters.toneMapping];
-  renderer.outputColorSpace = THREE[mapping.renderer.parameters.outputColorSpace];
-  renderer.shadowMap.enabled = false;
-  renderer.setClearColor(0x000000, 0);
-  const gl = renderer.getContext();
+  const renderer = new THREE.WebGLRenderer({ canvas, ...r.constructor });
+  renderer.toneMapping = THREE[r.toneMapping];
+  renderer.outputColorSpace = THREE[r.outputColorSpace];
+  renderer.setPixelRatio(r.pixelRatio);
+  renderer.setSize(r.size[0], r.size[1], false);
+  renderer.setClearColor(linear(r.clearColor), r.clearAlpha);
+  renderer.shadowMap.enabled = r.shadowMap.enabled;
 
   const scene = new THREE.Scene();
   const loader = new PLYLoader();
   const materials = {};
   for (const [name, m] of Object.entries(mapping.materials)) {
-    const Material = MATERIALS[mode.material];
-    const material = new Material();
-    const p = m.parameters;
-    material.color = linear(p.color);
-    material.emissive = linear(p.emissive);
-    if (mode.material === 'MeshPhongMaterial') {
-      material.specular = linear(p.specular);
-      material.shininess = p.shininess;
-    }
-    if (mode.flatShading) material.flatShading = true;
-    material.side = THREE[p.side];
-    material.fog = mapping.fog !== null;
+    const material = new MATERIALS[mode.material]();
+    setAll(material, m.parameters);  // specular and shininess exist on MeshPhongMaterial only
+    material.flatShading = mode.flatShading;
     materials[name] = material;
   }
   for (const object of description.objects) {
@@ -105,28 +99,25 @@ async function render(request) {
     windWithNormals(geometry);
     scene.add(new THREE.Mesh(geometry, materials[object.material]));
   }
-  const a = mapping.ambient.parameters;
-  scene.add(new THREE.AmbientLight(linear(a.color), a.intensity));
+  const ambient = new THREE.AmbientLight();
+  setAll(ambient, mapping.ambient.parameters);
+  scene.add(ambient);
+  const lights = [];
   for (const light of mapping.lights) {
-    const p = light.parameters;
-    if (light.class === 'PointLight') {
-      const l = new THREE.PointLight(linear(p.color), p.intensity, p.distance, p.decay);
-      l.position.fromArray(p.position);
-      scene.add(l);
-    } else if (light.class === 'DirectionalLight') {
-      const l = new THREE.DirectionalLight(linear(p.color), p.intensity);
-      l.position.fromArray(p.position);
-      l.target.position.fromArray(p.target);
-      scene.add(l);
+    if (!light.class) throw new Error(`light ${light.index}: three.js cannot draw it (${light.unsupported})`);
+    const l = new THREE[light.class]();
+    setAll(l, light.parameters, ['target']);
+    if (light.parameters.target) {
+      l.target.position.fromArray(light.parameters.target);
       scene.add(l.target);
-    } else {
-      throw new Error(`light ${light.index}: three.js cannot draw it (${light.unsupported})`);
     }
+    scene.add(l);
+    lights.push(l);
   }
   if (mapping.fog !== null) {
     const p = mapping.fog.parameters;
-    scene.fog = mapping.fog.class === 'Fog' ? new THREE.Fog(linear(p.color), p.near, p.far)
-                                            : new THREE.FogExp2(linear(p.color), p.density);
+    scene.fog = new THREE[mapping.fog.class]();
+    setAll(scene.fog, p);
   }
   const c = mapping.camera.parameters;
   const camera = new THREE.PerspectiveCamera(c.fov, c.aspect, c.near, c.far);
@@ -135,12 +126,34 @@ async function render(request) {
   camera.lookAt(new THREE.Vector3().fromArray(c.lookAt));
   camera.updateMatrixWorld();
 
-  const target = new THREE.WebGLRenderTarget(width, height, {
-    type: THREE[mapping.renderer.parameters.renderTarget.type], format: THREE.RGBAFormat,
-    colorSpace: THREE[mapping.renderer.parameters.renderTarget.colorSpace],
-    minFilter: THREE.NearestFilter, magFilter: THREE.NearestFilter, depthBuffer: true, samples: 0,
+  const t = r.renderTarget;
+  const target = new THREE.WebGLRenderTarget(t.width, t.height, {
+    type: THREE[t.type], format: THREE[t.format], colorSpace: THREE[t.colorSpace], minFilter: THREE[t.minFilter],
+    magFilter: THREE[t.magFilter], depthBuffer: t.depthBuffer, samples: t.samples,
   });
-  target.depthTexture = new THREE.DepthTexture(width, height, THREE.FloatType);  // 32-bit float depth
+  target.depthTexture = new THREE.DepthTexture(t.width, t.height, THREE[t.depthTexture.type]);
+  return { renderer, scene, camera, target, materials, ambient, lights };
+}
+
+async function render(request) {
+  const t0 = performance.now();
+  const description = await (await fetch(request.export + 'scene.json')).json();
+  const mapping = description.pipelines.threejs;
+  plant(request.mistake, mapping);
+  const mode = mapping.modes[request.mode];
+  if (!mode || mode.unsupported) throw new Error(`no ${request.mode} mode: ${mode ? mode.unsupported : 'unknown mode'}`);
+  const { width, height } = description.camera;
+  const built = await build(request, description, mapping, mode);
+  const { renderer, scene, camera, target } = built;
+  // Tests only: every property of what was built that differs from a freshly constructed default object,
+  // taken before rendering (three.js then writes its own uniforms and caches into the objects).
+  const inspected = request.inspect ? differences(built, mode, MATERIALS) : null;
+  const shaderErrors = [];
+  renderer.debug.onShaderError = (gl, program, vs, fs) => {
+    shaderErrors.push((gl.getProgramInfoLog(program) || '') + ' ' + (gl.getShaderInfoLog(fs) || '') + ' ' +
+                      (gl.getShaderInfoLog(vs) || ''));
+  };
+  const gl = renderer.getContext();
   const t1 = performance.now();
   renderer.setRenderTarget(target);
   renderer.render(scene, camera);
@@ -163,6 +176,7 @@ async function render(request) {
     programs: renderer.info.programs.length, triangles: renderer.info.render.triangles,
     seconds: { setup: (t1 - t0) / 1000, draw_and_read: (t2 - t1) / 1000 },
   };
+  if (inspected) info.differences = inspected;
   target.dispose();
   renderer.dispose();
   renderer.forceContextLoss();
