@@ -114,6 +114,32 @@ def test_export_to_an_unwritable_place_is_one_line(tmp_path, capsys):
     assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
 
 
+def test_export_says_what_a_pipeline_cannot_render(tmp_path, capsys):
+    # fog: a lamp attenuated by the viewer distance with a two-term attenuation; cornell: an area light.
+    code, out, _ = cli(capsys, "export", "fog", "-o", tmp_path / "fog")
+    lines = [line for line in out.splitlines() if "cannot render" in line]
+    assert code == 0 and len(lines) == 1  # one line per pipeline that cannot render the scene
+    assert lines[0].startswith("export: threejs cannot render fog as exported: lights[0]: ")
+    assert "distance to the viewer" in lines[0] and "[1, 0.08, 0]" in lines[0] and "one term" in lines[0]
+    code, out, _ = cli(capsys, "export", "cornell", "-o", tmp_path / "cornell", "--json")
+    assert code == 0 and "Lambertian emitter" in json.loads(out)["cannot_render"]["threejs"]
+    code, out, _ = cli(capsys, "export", "spheres", "-o", tmp_path / "spheres", "--json")
+    assert code == 0 and json.loads(out)["cannot_render"] == {}  # three.js renders it in every mode
+    code, out, _ = cli(capsys, "export", "spheres", "-o", tmp_path / "spheres")
+    assert code == 0 and "cannot render" not in out
+
+
+def test_the_export_summary_carries_what_a_pipeline_cannot_render(tmp_path):
+    import shadecheck
+
+    summary = shadecheck.export("fog", tmp_path / "fog")
+    assert set(summary.cannot_render) == {"threejs"} and summary.to_dict()["cannot_render"] == summary.cannot_render
+    assert "lights[0]" in summary.cannot_render["threejs"]
+    lambert = shadecheck.export("spheres", tmp_path / "lambert", profile="threejs-lambert")
+    assert lambert.cannot_render["threejs"].startswith("no gouraud mode: MeshLambertMaterial")
+    assert shadecheck.export("lowpoly", tmp_path / "lowpoly").cannot_render == {}
+
+
 # --- an independent renderer, through compare and --external ------------------------------------------
 
 @pytest.mark.parametrize("shading", ["phong", "gouraud", "flat"])

@@ -123,16 +123,19 @@ def list_scenes(*, hard: bool = False) -> list[dict]:
 
 @dataclass
 class ExportSummary:
-    """What :func:`export` wrote: ``scene.json``'s path and how many meshes and lights it has."""
+    """What :func:`export` wrote: ``scene.json``'s path, how many meshes and lights it has, and
+    ``cannot_render``: pipeline (a ``pipelines.*`` section, e.g. ``threejs``) → the one line saying which
+    lights, settings or modes of the scene it cannot render as exported, and why (absent: it can)."""
 
     scene: str
     scene_json: Path
     objects: int
     lights: int
+    cannot_render: dict[str, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"scene": self.scene, "scene_json": str(self.scene_json), "objects": self.objects,
-                "lights": self.lights}
+                "lights": self.lights, "cannot_render": dict(self.cannot_render)}
 
 
 def export(scene: str | Path | Scene, output: str | Path, *, profile: str | None = None,
@@ -150,7 +153,7 @@ def export(scene: str | Path | Scene, output: str | Path, *, profile: str | None
     """
     import json
 
-    from shadecheck.validation.interop.export import ExportFolderError, check_output_folder
+    from shadecheck.validation.interop.export import ExportFolderError, check_output_folder, pipeline_refusals
     from shadecheck.validation.interop.export import export as write_export
 
     try:
@@ -160,7 +163,8 @@ def export(scene: str | Path | Scene, output: str | Path, *, profile: str | None
     except ExportFolderError as exc:
         raise InvalidArgument("output", str(exc)) from None
     data = json.loads(path.read_text(encoding="utf-8"))
-    return ExportSummary(loaded.name, path, len(data["objects"]), len(data["lights"]))
+    return ExportSummary(loaded.name, path, len(data["objects"]), len(data["lights"]),
+                         pipeline_refusals(data.get("pipelines", {})))
 
 
 def crosscheck(scene: str | Path | Scene, *, spp: int | None = None, seeds: int | None = None,

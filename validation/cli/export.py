@@ -20,7 +20,9 @@ def register(sub) -> None:
                    help="the folder to write: new, empty, or a previous export (replaced); a folder holding "
                         "other files is refused, never emptied")
     add_scene_overrides(p)
-    p.add_argument("--json", action="store_true", help="print scene.json's path and summary as JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print scene.json's path and summary as JSON (cannot_render: pipeline → what it cannot "
+                        "render and why)")
     p.set_defaults(func=run)
 
 
@@ -34,4 +36,6 @@ def run(args) -> int:
     else:
         print(f"export: {summary.scene} → {summary.scene_json} ({summary.objects} meshes, {summary.lights} lights, "
               f"scene.glb beside it)")
+        for pipeline, reason in summary.cannot_render.items():
+            print(f"export: {pipeline} cannot render {summary.scene} as exported: {reason}")
     return 0

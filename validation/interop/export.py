@@ -325,6 +325,19 @@ def _rotation_from_minus_z(direction: np.ndarray) -> list[float]:
     return _vec(q / np.linalg.norm(q))
 
 
+def pipeline_refusals(pipelines: dict) -> dict[str, str]:
+    """Pipeline → why it cannot render the scene as exported (one line: every light, setting or mode it
+    cannot express, with the reason), for each ``pipelines.*`` section that lists any; ``{}``: all can."""
+    out = {}
+    for name, section in sorted(pipelines.items()):
+        reasons = list(section.get("unsupported", []))
+        reasons += [f"no {mode} mode: {entry['unsupported']}" for mode, entry in section.get("modes", {}).items()
+                    if "unsupported" in entry]
+        if reasons:
+            out[name] = "; ".join(reasons)
+    return out
+
+
 EXPORT_FILES = frozenset({"scene.json", "scene.glb", "meshes"})
 
 

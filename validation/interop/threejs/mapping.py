@@ -79,6 +79,12 @@ def _one_term(attenuation) -> tuple[int, float] | None:
     return nonzero[0] if len(nonzero) == 1 and nonzero[0][1] > 0 else None
 
 
+def _sum_reason(attenuation) -> str:
+    c = ", ".join(f"{float(x):g}" for x in attenuation)
+    return (f"attenuation [{c}]: three.js's falloff 1/max(d^decay, 0.01) has one term (decay 0, 1 or 2), "
+            "not a sum of them")
+
+
 def light_entry(index: int, light) -> dict:
     """One scene light as a three.js light: its class, parameters and why each has its value."""
     if isinstance(light, AreaLight):
@@ -86,8 +92,10 @@ def light_entry(index: int, light) -> dict:
                 "three.js has no one-sided Lambertian emitter for the standard materials (PointLight and SpotLight "
                 "emit isotropically; RectAreaLight lights only MeshStandardMaterial/MeshPhysicalMaterial)"}
     if light.attenuation_distance != "light":
-        return {"index": index, "class": None, "unsupported":
-                "attenuation by the distance to the viewer: three.js attenuates by the distance to the light only"}
+        reasons = ["attenuation by the distance to the viewer: three.js attenuates by the distance to the light only"]
+        if not isinstance(light, DirectionalLight) and _one_term(light.attenuation) is None:
+            reasons.append(_sum_reason(light.attenuation))
+        return {"index": index, "class": None, "unsupported": "; ".join(reasons)}
     if isinstance(light, DirectionalLight):
         if tuple(float(c) for c in light.attenuation) != (1.0, 0.0, 0.0):
             return {"index": index, "class": None, "unsupported": "a directional light with attenuation"}
@@ -104,10 +112,7 @@ def light_entry(index: int, light) -> dict:
                     "target": "light.target.position = the origin (add light.target to the scene)"}}
     term = _one_term(light.attenuation)
     if term is None:
-        c = ", ".join(f"{float(x):g}" for x in light.attenuation)
-        return {"index": index, "class": None, "unsupported":
-                f"attenuation [{c}]: three.js's falloff 1/max(d^decay, 0.01) has one term (decay 0, 1 or 2), "
-                "not a sum of them"}
+        return {"index": index, "class": None, "unsupported": _sum_reason(light.attenuation)}
     k, ck = term
     color, intensity = _color_intensity([float(x) / ck for x in light.intensity])
     distance = float(getattr(light, "range", None) or 0.0)
