@@ -10,9 +10,9 @@ through a queue from any thread. Each render has a hard timeout: past it the bro
 (the next render starts a new one) and the render fails with the reason.
 
 Pages are served to the browser by Playwright's request interception (``page.route``) from
-three folders under one 127.0.0.1 origin: ``/page/`` (this package's page), ``/three/`` (the
-pinned ``node_modules/three``) and ``/export/`` (the render's export); nothing listens on a port
-and the page can reach nothing else.
+three folders under one 127.0.0.1 origin: ``/page/`` (the page's folder: this package's page, or
+another a caller names, e.g. the tests' literal page), ``/three/`` (the pinned ``node_modules/three``)
+and ``/export/`` (the render's export); nothing listens on a port and the page can reach nothing else.
 """
 
 from __future__ import annotations

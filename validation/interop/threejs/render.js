@@ -2,7 +2,8 @@
 //
 // Everything comes from the export (scene.json, meshes/*.ply) and its `pipelines.threejs` section:
 // the page sets the parameters written there and nothing else, so it does exactly what a user
-// following that section does. It draws into a FloatType render target (linear, HDR, no tone
+// following that section does (tests/test_threejs_literal.py lists, through inspect.js, every property
+// it set that differs from three.js's defaults and fails on one the section does not name). It draws into a FloatType render target (linear, HDR, no tone
 // mapping: those apply only to the canvas) and hands back the RGBA floats, rows top first.
 
 import * as THREE from 'three';
