@@ -96,23 +96,24 @@ EXP2 = '\n[depth_cue]\nmode = "exponential2"\ndensity = 0.12\ncolor = [0.5, 0.55
 
 
 def inspected_scenes():
-    plane = loads_scene(PLANE + FOG, source="plane-fog.toml")
-    yield "plane+Fog", plane, ("flat", "gouraud", "phong")
-    yield "plane+FogExp2", loads_scene(PLANE + EXP2, source="plane-exp2.toml"), ("gouraud", "phong")
-    yield "plane lambert", with_profile(loads_scene(PLANE, source="plane.toml"), "threejs-lambert"), ("flat", "phong")
+    """(label, scene): both light types, both fogs, and every material class (MeshLambertMaterial too)."""
+    yield "plane+Fog", loads_scene(PLANE + FOG, source="plane-fog.toml")
+    yield "plane+FogExp2", loads_scene(PLANE + EXP2, source="plane-exp2.toml")
+    yield "plane lambert", with_profile(loads_scene(PLANE, source="plane.toml"), "threejs-lambert")
 
 
 def test_the_engine_page_sets_only_what_the_section_names(threejs_here, tmp_path):
     found = {}
-    for label, scene, shadings in inspected_scenes():
+    for label, scene in inspected_scenes():
         path = export(scene, tmp_path / label.replace(" ", "_").replace("+", "_"))
         section = json.loads(path.read_text())["pipelines"]["threejs"]
-        for mode in shadings:
+        for mode in [m for m, entry in section["modes"].items() if "unsupported" not in entry]:
             answer = browser.render(path.parent, mode, inspect=True)
             assert answer["differences"], "the page reported nothing: the inspection is broken"
             found[(label, mode)] = unnamed(section, mode, answer["differences"])
             if mode == "gouraud" and section["fog"]:  # the rule that was hidden: MeshGouraudMaterial's fog = false
                 assert {"object": "materials.m", "property": "fog"} in answer["differences"]
+    assert len(found) == 3 + 3 + 2  # every mode of each scene (threejs-lambert has no Gouraud mode)
     assert {k: v for k, v in found.items() if v} == {}
 
 

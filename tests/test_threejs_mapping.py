@@ -65,3 +65,25 @@ def test_export_writes_the_threejs_section(tmp_path):
     path = export(loads_scene(PLANE, source="plane.toml"), tmp_path / "out")
     section = json.loads(path.read_text())["pipelines"]["threejs"]
     assert section["three"] == "0.171.0" and section["lights"][1]["class"] == "PointLight"
+
+
+def test_every_parameter_is_explained_and_every_colour_says_how_to_set_it():
+    # The recipe a user follows literally (issue 29): no parameter without its line, every colour linear
+    # sRGB set with setRGB(…, LinearSRGBColorSpace) (three's Color.set ignores a plain array), and the
+    # materials' fog flag stated (MeshGouraudMaterial is constructed with fog = false).
+    fogged = threejs_pipeline(loads_scene(PLANE + FOG, source="plane.toml"), 0.5, 20.0)
+    clear = threejs_pipeline(loads_scene(PLANE, source="plane.toml"), 0.5, 20.0)
+    entries = [*fogged["lights"], *fogged["materials"].values(), fogged["ambient"], fogged["fog"], fogged["camera"],
+               fogged["renderer"], fogged["meshes"]]
+    for entry in entries:
+        assert set(entry["parameters"]) <= set(entry["explain"])
+        for key, value in entry["parameters"].items():
+            if key in ("color", "specular", "emissive", "clearColor"):
+                assert "setRGB(r, g, b, THREE.LinearSRGBColorSpace)" in entry["explain"][key], key
+    for mode in fogged["modes"].values():
+        assert set(mode) - {"explain"} <= set(mode["explain"])
+    assert fogged["materials"]["m"]["parameters"]["fog"] is True
+    assert clear["materials"]["m"]["parameters"]["fog"] is False
+    assert "MeshGouraudMaterial is constructed with fog = false" in clear["materials"]["m"]["explain"]["fog"]
+    target = fogged["renderer"]["parameters"]["renderTarget"]
+    assert (target["width"], target["height"], target["type"]) == (96, 72, "FloatType")
