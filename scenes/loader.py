@@ -91,7 +91,38 @@ _SHAPE_FIELDS = {
 _COMMON_OBJECT_FIELDS = {"shape", "material", "normals", "scale", "rotate", "translate"}
 
 
-def _object(r: _Reader, doc: Any, f: str, materials: dict, base: Path | None) -> SceneObject:
+def _mesh_path(r: _Reader, rel: str, f: str, base: Path | None, confine: Path | None) -> Path:
+    """The resolved mesh file ``rel`` names (relative to ``base``); with ``confine`` (an export folder) it
+    must stay inside that folder: no absolute path, no ``..``, no symbolic link leading out of it. Nothing
+    outside is read or even looked at (its existence is not revealed)."""
+    if "\0" in rel:
+        raise r.fail(f"{f}.path", f"expected a file path, got {rel!r} (it holds a NUL character)")
+    path = (base / rel) if base is not None else Path(rel)
+    try:
+        return _checked_mesh_path(r, rel, f, path, confine)
+    except OSError as exc:  # a name too long, a loop of links: the user's path, not a crash
+        raise r.fail(f"{f}.path", f"cannot use mesh path {rel!r}: {exc.strerror or exc}") from None
+
+
+def _checked_mesh_path(r: _Reader, rel: str, f: str, path: Path, confine: Path | None) -> Path:
+    if confine is not None:
+        inside = f"expected a path inside the export folder {confine} (scene.json and its meshes alone)"
+        if Path(rel).is_absolute():
+            raise r.fail(f"{f}.path", f"{inside}, got the absolute path {rel!r}")
+        if ".." in Path(rel).parts:
+            raise r.fail(f"{f}.path", f"{inside}, got {rel!r}, which leads out of it with '..'")
+        real, root = Path(os.path.realpath(path)), Path(os.path.realpath(confine))
+        if not real.is_relative_to(root):  # realpath follows every link, ``meshes/`` itself included
+            raise r.fail(f"{f}.path", f"{inside}, got {rel!r}, a symbolic link (or under one) to {real}")
+    if not path.is_file():
+        raise r.fail(f"{f}.path", f"mesh file not found: {path}")
+    if not os.access(path, os.R_OK):
+        raise r.fail(f"{f}.path", f"mesh file not readable: {path}")
+    return path.resolve()
+
+
+def _object(r: _Reader, doc: Any, f: str, materials: dict, base: Path | None,
+            confine: Path | None = None) -> SceneObject:
     if not isinstance(doc, dict):
         raise r.fail(f, f"expected a table, got {_fmt(doc)}")
     if "shape" not in doc:
@@ -125,13 +156,7 @@ def _object(r: _Reader, doc: Any, f: str, materials: dict, base: Path | None) ->
     else:
         if "path" not in t:
             raise r.fail(f"{f}.path", "missing (expected a mesh file path relative to the scene file)")
-        rel = r.string(t["path"], f"{f}.path")
-        path = (base / rel) if base is not None else Path(rel)
-        if not path.is_file():
-            raise r.fail(f"{f}.path", f"mesh file not found: {path}")
-        if not os.access(path, os.R_OK):
-            raise r.fail(f"{f}.path", f"mesh file not readable: {path}")
-        kwargs["path"] = path.resolve()
+        kwargs["path"] = _mesh_path(r, r.string(t["path"], f"{f}.path"), f, base, confine)
     return SceneObject(**kwargs)
 
 
@@ -251,7 +276,7 @@ def _list(r: _Reader, doc: Any, field: str) -> list:
 
 
 def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | None = None,
-                source_hash: str = "") -> Scene:
+                source_hash: str = "", *, confine: Path | None = None) -> Scene:
     """Build a :class:`Scene` from an already parsed TOML document.
 
     Parameters
@@ -264,6 +289,8 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
         Directory that relative mesh paths are resolved against.
     name : str, optional
         Scene name used when the document has none (the file stem).
+    confine : Path, optional
+        A folder every mesh path must stay inside (an export folder: :func:`load_export`).
     """
     r = _Reader(source)
     top = r.table(doc, "", {"name", "description", "camera", "ambient", "materials", "objects",
@@ -274,7 +301,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     ambient_table = r.table(top.get("ambient", {}), "ambient", {"intensity"})
     ambient = r.vector(ambient_table.get("intensity", 0.0), "ambient.intensity", 3, minimum=0.0, scalar_ok=True)
     materials = _materials(r, top.get("materials", {}))
-    objects = tuple(_object(r, o, f"objects[{i}]", materials, base)
+    objects = tuple(_object(r, o, f"objects[{i}]", materials, base, confine)
                     for i, o in enumerate(_list(r, top.get("objects", []), "objects")))
     lights = tuple(_light(r, l, f"lights[{i}]") for i, l in enumerate(_list(r, top.get("lights", []), "lights")))
     validation = top.get("validation", {})
@@ -372,7 +399,8 @@ def load_export(arg: str | Path) -> Scene:
     export = read_export(arg, _DEPTH_CUE_FIELDS)
     source = str(export.path)
     try:
-        scene = parse_scene(export.doc, source, base=export.base, name=export.path.parent.name)
+        scene = parse_scene(export.doc, source, base=export.base, name=export.path.parent.name,
+                            confine=export.base)
     except SceneError as exc:
         raise SceneError(source, json_field(exc.field), exc.message) from None
     return replace(scene, name=scene.name + NAME_SUFFIX, path=export.path.resolve(),

@@ -130,6 +130,24 @@ def as_if_created(path: str | Path, directory: bool = False) -> None:
     os.chmod(path, (0o777 if directory else 0o666) & ~current_umask())
 
 
+def real_output_folder(folder: str | Path) -> Path:
+    """The absolute, link-free folder an output path (``--report``, ``export -o``) names.
+
+    A symbolic link to a folder is written *through*: the real folder is staged beside and renamed
+    into place, and the link is left as it was (renaming the link's path would replace the link by a
+    folder, and leave its target stale). ``.`` and ``sub/..`` resolve as the system resolves them.
+
+    Raises
+    ------
+    ValueError
+        A link that cannot be followed to an end (a loop): one line naming ``folder``.
+    """
+    real = Path(os.path.realpath(os.path.abspath(folder)))
+    if os.path.islink(real):  # realpath stops where a loop of links starts
+        raise ValueError(f"{folder}: is a symbolic link that cannot be followed (a loop of links)")
+    return real
+
+
 def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
     """Call ``write(tmp_path)`` and rename the result onto ``path``; on failure leave ``path`` alone.
 

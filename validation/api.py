@@ -483,12 +483,13 @@ def _cost_sweeps(scene_args, report, quick, threads, say, on_cost, raster=None) 
     import tempfile
 
     from shadecheck.validation.performance.cost import run_cost
+    from shadecheck.validation.suite.store import safe_name
 
     base = Path(report) if report is not None else Path(tempfile.mkdtemp(prefix="shadecheck-cost-"))
     out = []
     for arg in scene_args:
         scene = load_scene(arg, raster=raster) if raster else load_scene(arg)
-        folder = base / "cost" / scene.name.replace("/", "_")
+        folder = base / "cost" / safe_name(scene.name)  # "..": never outside the report
         try:
             result = run_cost(scene, quick=quick, out_dir=folder, threads=threads)
         except Exception as exc:  # a missing optional engine or a crash in one knob must not hide the rest

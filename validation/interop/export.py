@@ -343,7 +343,12 @@ def check_output_folder(out_dir: str | Path) -> Path:
     ExportFolderError
         A file in the way, or a non-empty folder that is not a previous export.
     """
-    out = Path(os.path.abspath(out_dir))  # "." and "sub/.." have no name of their own to rename
+    from shadecheck.shading.image_io import real_output_folder
+
+    try:  # "." and "sub/.." have no name of their own to rename; a link is written through, never replaced
+        out = real_output_folder(out_dir)
+    except ValueError as exc:
+        raise ExportFolderError(str(exc)) from None
     if out.parent == out:
         raise ExportFolderError(f"{out_dir}: cannot export into the root folder")
     if out.exists() and not out.is_dir():

@@ -23,14 +23,20 @@ class ReportFolderError(ValueError):
 
 
 def check_report_folder(folder: str | Path) -> Path:
-    """The absolute folder, after checking it may be (re)placed: absent, empty, or a previous report.
+    """The absolute folder, after checking it may be (re)placed: absent, empty, or a previous report; a
+    symbolic link is followed to the folder it names (:func:`shading.image_io.real_output_folder`).
 
     Raises
     ------
     ReportFolderError
         A file in the way, a folder holding other files, a parent that is a file.
     """
-    out = Path(os.path.abspath(folder))
+    from shadecheck.shading.image_io import real_output_folder
+
+    try:
+        out = real_output_folder(folder)  # a link to a folder: written through, never replaced
+    except ValueError as exc:
+        raise ReportFolderError(str(exc)) from None
     if out.parent == out:
         raise ReportFolderError(f"{folder}: cannot write a report as the root folder")
     if out.exists() and not out.is_dir():

@@ -139,8 +139,22 @@ def _short(exc: BaseException, path) -> str:
     return text[len(prefix):] if text.startswith(prefix) else text
 
 
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]", "_", name) or "_"
+MAX_FOLDER_NAME = 100  # characters of a scene's folder name; longer names keep a digest of the rest
+
+
+def safe_name(name: str) -> str:
+    """A scene's name as one folder name that stays inside the folder it is made in.
+
+    Characters other than letters, digits, ``.``, ``_`` and ``-`` become ``_``; leading dots become
+    ``_`` too, so that ``..`` and ``.`` never leave or alias the store and ``.flip`` (the FLIP cache)
+    or any hidden entry is never a scene's folder; a long name is cut, with a digest of the whole.
+    """
+    safe = re.sub(r"[^A-Za-z0-9._-]", "_", name)
+    stripped = safe.lstrip(".")
+    safe = "_" * (len(safe) - len(stripped)) + stripped
+    if len(safe) > MAX_FOLDER_NAME:
+        safe = safe[:MAX_FOLDER_NAME - 13] + "-" + hashlib.sha256(name.encode("utf-8", "surrogatepass")).hexdigest()[:12]
+    return safe or "_"
 
 
 class ReferenceStore:
@@ -154,7 +168,7 @@ class ReferenceStore:
         where = None if path is None else scene.source_hash if Path(path).suffix == ".json" else str(path)
         key = {"settings": reference_settings(scene, variant), "scene_file": where}
         digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
-        return self.root / _safe(scene.name) / f"{variant}-{digest[:12]}.exr"
+        return self.root / safe_name(scene.name) / f"{variant}-{digest[:12]}.exr"
 
     def status(self, scene, variant: str) -> StoreStatus:
         """Whether the stored reference can be reused, without reading its pixels."""
