@@ -18,6 +18,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from shadecheck.scenes.geometry import TriangleGeometry
+from shadecheck.scenes.limits import MAX_PIXEL_SAMPLE_ELEMENTS
 from shadecheck.scenes.conventions import CONVENTIONS
 from shadecheck.scenes.model import RasterConventions, Scene
 from shadecheck.shading.area_estimators import estimator_notes
@@ -38,7 +39,9 @@ from shadecheck.raytrace.offset import face_offsets, offset_origins, shadow_gap,
 # Light-sample elements (rays × samples per ray) per chunk: bounds the (M, K, 3) arrays.
 CHUNK_SAMPLE_ELEMENTS = 1 << 19
 MIN_CHUNK_RAYS = 4096
-MAX_CHUNK_SAMPLE_ELEMENTS = 1 << 23  # hard cap on rays × samples per chunk, whatever MIN_CHUNK_RAYS says
+# Hard cap on rays × samples per chunk, whatever MIN_CHUNK_RAYS says; a scene whose one pixel exceeds it
+# (spp × light samples) is refused when loaded (scenes.limits), so every chunk keeps within it.
+MAX_CHUNK_SAMPLE_ELEMENTS = MAX_PIXEL_SAMPLE_ELEMENTS
 MAX_CHUNK_RAYS = 1 << 15  # small enough that even a 320×240 image spreads over the threads
 
 

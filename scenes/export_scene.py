@@ -22,6 +22,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.limits import read_capped
 from shadecheck.scenes.model import Camera, DepthCue, Light, Material, RenderSettings
 
 SCENE_FILE = "scene.json"
@@ -140,10 +141,7 @@ def read_export(arg: str | Path, depth_cue_fields: dict[str, set[str]]) -> Expor
     if not path.is_file():
         raise SceneError(source, "", "no such file (an export folder written by shadecheck export holds "
                                      "scene.json, meshes/ and scene.glb)")
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise SceneError(source, "", f"cannot read file: {exc.strerror}") from None
+    raw = read_capped(path, source)  # a 1 GB file is refused by its size, not read into memory
     try:
         data = json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.limits import ply_header
 from shadecheck.scenes.model import Scene, SceneObject
 
 if TYPE_CHECKING:  # trimesh takes 0.4 s to import: only scenes with meshes, spheres or boxes pay it
@@ -165,6 +166,7 @@ def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, 
                                                   f"truncated or malformed ({detail})") from None
     if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
         raise SceneError(source, f"{field}.path", f"expected a triangle mesh in {obj.path}, found no triangles")
+    _check_ply_counts(obj.path, len(m.vertices), len(m.faces), f"{field}.path", source)
     v = np.asarray(m.vertices, dtype=np.float64)
     f = np.asarray(m.faces, dtype=np.int64)
     if not np.isfinite(v).all():
@@ -176,6 +178,19 @@ def _local_mesh(obj: SceneObject, field: str, source: str) -> tuple[np.ndarray, 
     if normals is not None and normals.shape != v.shape:
         normals = None
     return v, f, normals
+
+
+def _check_ply_counts(path, vertices: int, triangles: int, field: str, source: str) -> None:
+    """A PLY must hold what its header declares: trimesh reads a truncated ASCII file (cut inside the face
+    list, or a header declaring more faces than present) as the triangles it found, silently."""
+    header = ply_header(path) if path.suffix.lower() == ".ply" else None
+    if header is None:
+        return
+    want_v, want_f = header.get("vertex", 0), header.get("face", 0)
+    if vertices != want_v or triangles < want_f:  # a polygon gives one triangle or more, never none
+        raise SceneError(source, field, f"cannot load mesh {path}: truncated or malformed PLY (its header declares "
+                                        f"{want_v} vertices and {want_f} faces, the file holds {vertices} vertices "
+                                        f"and {triangles} triangles)")
 
 
 def _file_vertex_normals(m: trimesh.Trimesh) -> np.ndarray | None:

@@ -18,6 +18,7 @@ from shadecheck.scenes.conventions import (AREA_ESTIMATORS, CONVENTIONS, DEFAULT
                                            unknown_profile)
 from shadecheck.scenes.checks import MAX_SAMPLES, MAX_SUBDIVISIONS, _fmt, _Reader, check_resolution
 from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.limits import check_samples_per_pixel, check_triangles, read_capped
 from shadecheck.scenes.model import (
     ATTENUATION_DISTANCES,
     DEPTH_CUE_MODES,
@@ -303,6 +304,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     materials = _materials(r, top.get("materials", {}))
     objects = tuple(_object(r, o, f"objects[{i}]", materials, base, confine)
                     for i, o in enumerate(_list(r, top.get("objects", []), "objects")))
+    check_triangles(source, objects)  # before any mesh is loaded: the memory they need, refused up front
     lights = tuple(_light(r, l, f"lights[{i}]") for i, l in enumerate(_list(r, top.get("lights", []), "lights")))
     validation = top.get("validation", {})
     if not isinstance(validation, dict):
@@ -316,6 +318,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     if not isinstance(description, str):
         raise r.fail("description", f"expected a string, got {_fmt(description)}")
     render, depth_cue = _render(r, top.get("render", {})), _depth_cue(r, top.get("depth_cue"))
+    check_samples_per_pixel(source, "render.spp", render.spp, lights)
     raster = _raster(r, top.get("raster", {}))
     problem = falloff_problem(lights, raster.falloff)
     if problem is not None:
@@ -358,10 +361,7 @@ def load_scene(arg: str | Path) -> Scene:
         return load_export(arg)
     path = resolve_scene_path(arg)
     source = str(arg) if not Path(arg).is_file() else str(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise SceneError(source, "", f"cannot read file: {exc.strerror}") from None
+    raw = read_capped(path, source)
     try:
         doc = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:

@@ -342,6 +342,11 @@ class Scene:
             if area_samples is not None and isinstance(light, AreaLight):
                 light = replace(light, samples=area_samples)
             lights.append(light)
+        if spp is not None or area_samples is not None:  # each within its cap, their product too
+            from shadecheck.scenes.limits import check_samples_per_pixel
+
+            named = [o for o, v in (("--spp", spp), ("--area-samples", area_samples)) if v is not None]
+            check_samples_per_pixel("command line", " × ".join(named), render.spp, lights)
         conventions = self.raster.with_overrides(raster)
         problem = falloff_problem(tuple(lights), conventions.falloff)
         if problem is not None:  # e.g. --falloff inverse-power on a scene with 1/(1 + d²)

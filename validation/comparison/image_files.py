@@ -145,6 +145,13 @@ def _read_exr(path: Path) -> ImageFile:
         text = " ".join(str(exc).split())
         text = text[len(f"{path}: "):] if text.startswith(f"{path}: ") else text
         raise ImageFileError(f"{path}: cannot read it as OpenEXR: {text}") from None
+    from shadecheck.scenes.errors import SceneError
+    from shadecheck.validation.comparison.image_header import check_header
+
+    try:
+        metadata = check_header(path, metadata)  # what the image says of itself, checked before it is trusted
+    except SceneError as exc:
+        raise ImageFileError(str(exc)) from None
     if all(k in ch for k in "RGB"):
         beauty = np.stack([ch[c] for c in "RGB"], axis=-1)
     elif "Y" in ch:
