@@ -56,15 +56,16 @@ class _Reader:
     @staticmethod
     def _is_number(value: Any) -> bool:
         # Finite in float32 too: every renderer computes in float32, where 1e39 is already inf.
-        return (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-                and abs(value) <= FLOAT32_MAX)
+        # An integer beyond float64 (JSON's 1e400 written out) is compared, never converted: no OverflowError.
+        return (isinstance(value, (int, float)) and not isinstance(value, bool)
+                and (isinstance(value, int) or math.isfinite(value)) and abs(value) <= FLOAT32_MAX)
 
     @staticmethod
     def _out_of_range(value: Any) -> str:
         """A note for values that are finite numbers but too large for float32 ('' otherwise)."""
         values = value if isinstance(value, list) else [value]
-        if any(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) > FLOAT32_MAX
-               for v in values):
+        if any(isinstance(v, (int, float)) and not isinstance(v, bool) and (isinstance(v, int) or math.isfinite(v))
+               and abs(v) > FLOAT32_MAX for v in values):
             return f" (within ±{FLOAT32_MAX:.3g}, the float32 range)"
         return ""
 
@@ -168,6 +169,14 @@ def memory_bytes() -> int:
         return 16 << 30
 
 
+def gib(n: int) -> str:
+    """Bytes in GiB for a message; an integer beyond float range (a width of 10^400) is shown by its magnitude."""
+    try:
+        return f"{n / 2**30:.1f} GiB"
+    except OverflowError:
+        return f"~10^{len(str(n // 2**30)) - 1} GiB"
+
+
 def check_resolution(source: str, field: str, width: int, height: int, *, exact_field: bool = False) -> None:
     """Reject a resolution whose image buffers alone would not fit in this machine's memory (the error
     names ``FIELD.width``, or ``field`` itself with ``exact_field``)."""
@@ -177,7 +186,7 @@ def check_resolution(source: str, field: str, width: int, height: int, *, exact_
         raise SceneError(
             source, field if exact_field else f"{field}.width",
             f"expected a resolution whose buffers fit in memory: {width}×{height} needs about "
-            f"{need / 2**30:.1f} GiB, this machine has {have / 2**30:.1f} GiB",
+            f"{gib(need)}, this machine has {gib(have)}",
         )
 
 

@@ -39,10 +39,6 @@ BINARY_PLY_FACE_BYTES = 13  # a uchar count and three int32 indices
 OTHER_MESH_BYTES_PER_TRIANGLE = 32  # OBJ, STL, glTF …: a generous estimate from the file's size
 
 
-def _gib(n: float) -> str:
-    return f"{n / 2**30:.1f} GiB"
-
-
 def read_capped(path: Path, source: str, cap: int = MAX_SCENE_FILE_BYTES) -> bytes:
     """The bytes of a scene file, refused before reading when larger than ``cap`` (and never more than
     ``cap`` + 1 bytes read, should the file grow meanwhile).
@@ -124,8 +120,8 @@ def check_triangles(source: str, objects) -> int:
     if triangles > cap:
         raise SceneError(source, "objects",
                          f"expected a scene whose geometry fits in memory: it needs ~{triangles:,} triangles "
-                         f"(~{_gib(triangles * BYTES_PER_TRIANGLE)}); the cap is {cap:,} triangles (half of this "
-                         f"machine's {_gib(have)}) — fewer objects, lower sphere subdivisions or a smaller mesh")
+                         f"(~{checks.gib(triangles * BYTES_PER_TRIANGLE)}); the cap is {cap:,} triangles (half of this "
+                         f"machine's {checks.gib(have)}) — fewer objects, lower sphere subdivisions or a smaller mesh")
     return triangles
 
 
@@ -144,5 +140,5 @@ def check_samples_per_pixel(source: str, field: str, spp: int, lights) -> None:
         raise SceneError(source, field,
                          f"expected spp × light samples per point ≤ {MAX_PIXEL_SAMPLE_ELEMENTS:,} (one pixel's rays "
                          f"and light samples are traced together), got {spp} × {samples} = {product:,}, "
-                         f"which needs ~{_gib(product * BYTES_PER_SAMPLE_ELEMENT)} per pixel — "
+                         f"which needs ~{checks.gib(product * BYTES_PER_SAMPLE_ELEMENT)} per pixel — "
                          "lower the spp or the area lights' samples")
