@@ -6,6 +6,7 @@ Every problem becomes a :class:`scenes.errors.SceneError` naming the file and th
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -18,6 +19,7 @@ from shadecheck.scenes.conventions import (AREA_ESTIMATORS, CONVENTIONS, DEFAULT
                                            unknown_profile)
 from shadecheck.scenes.checks import MAX_SAMPLES, MAX_SUBDIVISIONS, _fmt, _Reader, check_resolution
 from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.limits import check_samples_per_pixel, check_triangles, read_capped
 from shadecheck.scenes.model import (
     ATTENUATION_DISTANCES,
     DEPTH_CUE_MODES,
@@ -91,7 +93,38 @@ _SHAPE_FIELDS = {
 _COMMON_OBJECT_FIELDS = {"shape", "material", "normals", "scale", "rotate", "translate"}
 
 
-def _object(r: _Reader, doc: Any, f: str, materials: dict, base: Path | None) -> SceneObject:
+def _mesh_path(r: _Reader, rel: str, f: str, base: Path | None, confine: Path | None) -> Path:
+    """The resolved mesh file ``rel`` names (relative to ``base``); with ``confine`` (an export folder) it
+    must stay inside that folder: no absolute path, no ``..``, no symbolic link leading out of it. Nothing
+    outside is read or even looked at (its existence is not revealed)."""
+    if "\0" in rel:
+        raise r.fail(f"{f}.path", f"expected a file path, got {rel!r} (it holds a NUL character)")
+    path = (base / rel) if base is not None else Path(rel)
+    try:
+        return _checked_mesh_path(r, rel, f, path, confine)
+    except OSError as exc:  # a name too long, a loop of links: the user's path, not a crash
+        raise r.fail(f"{f}.path", f"cannot use mesh path {rel!r}: {exc.strerror or exc}") from None
+
+
+def _checked_mesh_path(r: _Reader, rel: str, f: str, path: Path, confine: Path | None) -> Path:
+    if confine is not None:
+        inside = f"expected a path inside the export folder {confine} (scene.json and its meshes alone)"
+        if Path(rel).is_absolute():
+            raise r.fail(f"{f}.path", f"{inside}, got the absolute path {rel!r}")
+        if ".." in Path(rel).parts:
+            raise r.fail(f"{f}.path", f"{inside}, got {rel!r}, which leads out of it with '..'")
+        real, root = Path(os.path.realpath(path)), Path(os.path.realpath(confine))
+        if not real.is_relative_to(root):  # realpath follows every link, ``meshes/`` itself included
+            raise r.fail(f"{f}.path", f"{inside}, got {rel!r}, a symbolic link (or under one) to {real}")
+    if not path.is_file():
+        raise r.fail(f"{f}.path", f"mesh file not found: {path}")
+    if not os.access(path, os.R_OK):
+        raise r.fail(f"{f}.path", f"mesh file not readable: {path}")
+    return path.resolve()
+
+
+def _object(r: _Reader, doc: Any, f: str, materials: dict, base: Path | None,
+            confine: Path | None = None) -> SceneObject:
     if not isinstance(doc, dict):
         raise r.fail(f, f"expected a table, got {_fmt(doc)}")
     if "shape" not in doc:
@@ -125,13 +158,7 @@ def _object(r: _Reader, doc: Any, f: str, materials: dict, base: Path | None) ->
     else:
         if "path" not in t:
             raise r.fail(f"{f}.path", "missing (expected a mesh file path relative to the scene file)")
-        rel = r.string(t["path"], f"{f}.path")
-        path = (base / rel) if base is not None else Path(rel)
-        if not path.is_file():
-            raise r.fail(f"{f}.path", f"mesh file not found: {path}")
-        if not os.access(path, os.R_OK):
-            raise r.fail(f"{f}.path", f"mesh file not readable: {path}")
-        kwargs["path"] = path.resolve()
+        kwargs["path"] = _mesh_path(r, r.string(t["path"], f"{f}.path"), f, base, confine)
     return SceneObject(**kwargs)
 
 
@@ -251,7 +278,7 @@ def _list(r: _Reader, doc: Any, field: str) -> list:
 
 
 def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | None = None,
-                source_hash: str = "") -> Scene:
+                source_hash: str = "", *, confine: Path | None = None) -> Scene:
     """Build a :class:`Scene` from an already parsed TOML document.
 
     Parameters
@@ -264,6 +291,8 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
         Directory that relative mesh paths are resolved against.
     name : str, optional
         Scene name used when the document has none (the file stem).
+    confine : Path, optional
+        A folder every mesh path must stay inside (an export folder: :func:`load_export`).
     """
     r = _Reader(source)
     top = r.table(doc, "", {"name", "description", "camera", "ambient", "materials", "objects",
@@ -274,8 +303,9 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     ambient_table = r.table(top.get("ambient", {}), "ambient", {"intensity"})
     ambient = r.vector(ambient_table.get("intensity", 0.0), "ambient.intensity", 3, minimum=0.0, scalar_ok=True)
     materials = _materials(r, top.get("materials", {}))
-    objects = tuple(_object(r, o, f"objects[{i}]", materials, base)
+    objects = tuple(_object(r, o, f"objects[{i}]", materials, base, confine)
                     for i, o in enumerate(_list(r, top.get("objects", []), "objects")))
+    check_triangles(source, objects)  # before any mesh is loaded: the memory they need, refused up front
     lights = tuple(_light(r, l, f"lights[{i}]") for i, l in enumerate(_list(r, top.get("lights", []), "lights")))
     validation = top.get("validation", {})
     if not isinstance(validation, dict):
@@ -289,6 +319,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     if not isinstance(description, str):
         raise r.fail("description", f"expected a string, got {_fmt(description)}")
     render, depth_cue = _render(r, top.get("render", {})), _depth_cue(r, top.get("depth_cue"))
+    check_samples_per_pixel(source, "render.spp", render.spp, lights)
     raster = _raster(r, top.get("raster", {}))
     problem = falloff_problem(lights, raster.falloff)
     if problem is not None:
@@ -308,6 +339,17 @@ def scene_hash(scene_bytes: bytes, objects: tuple[SceneObject, ...]) -> str:
         if obj.path is not None:
             h.update(obj.path.read_bytes())
     return h.hexdigest()
+
+
+@contextlib.contextmanager
+def nesting_bounded(source: str):
+    """Turn a ``RecursionError`` while reading ``source`` into its one line: arrays or tables nested thousands
+    deep exhaust the parsers' (and the checks') recursion, which is Python's stack, not this file's fault."""
+    try:
+        yield
+    except RecursionError:
+        raise SceneError(source, "", "nested too deeply (arrays or tables thousands of levels deep; a scene "
+                                     "needs a few)") from None
 
 
 def resolve_scene_path(arg: str | Path) -> Path:
@@ -331,27 +373,26 @@ def load_scene(arg: str | Path) -> Scene:
         return load_export(arg)
     path = resolve_scene_path(arg)
     source = str(arg) if not Path(arg).is_file() else str(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise SceneError(source, "", f"cannot read file: {exc.strerror}") from None
-    try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise SceneError(source, "", "expected a UTF-8 TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(source, "", f"invalid TOML: {exc}") from None
-    scene = parse_scene(doc, source, base=path.parent, name=path.stem)
+    raw = read_capped(path, source)
+    with nesting_bounded(source):
+        try:
+            doc = tomllib.loads(raw.decode("utf-8"))
+        except UnicodeDecodeError:
+            raise SceneError(source, "", "expected a UTF-8 TOML file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(source, "", f"invalid TOML: {exc}") from None
+        scene = parse_scene(doc, source, base=path.parent, name=path.stem)
     return replace(scene, path=path.resolve(), source_hash=scene_hash(raw, scene.objects))
 
 
 def loads_scene(text: str, source: str = "<string>", base: Path | None = None) -> Scene:
     """Load a scene from TOML text (tests and generated scenes); mesh paths resolve against ``base``."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(source, "", f"invalid TOML: {exc}") from None
-    scene = parse_scene(doc, source, base=base, name=Path(source).stem)
+    with nesting_bounded(source):
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(source, "", f"invalid TOML: {exc}") from None
+        scene = parse_scene(doc, source, base=base, name=Path(source).stem)
     return replace(scene, source_hash=scene_hash(text.encode(), scene.objects))
 
 
@@ -372,7 +413,9 @@ def load_export(arg: str | Path) -> Scene:
     export = read_export(arg, _DEPTH_CUE_FIELDS)
     source = str(export.path)
     try:
-        scene = parse_scene(export.doc, source, base=export.base, name=export.path.parent.name)
+        with nesting_bounded(source):
+            scene = parse_scene(export.doc, source, base=export.base, name=export.path.parent.name,
+                                confine=export.base)
     except SceneError as exc:
         raise SceneError(source, json_field(exc.field), exc.message) from None
     return replace(scene, name=scene.name + NAME_SUFFIX, path=export.path.resolve(),
