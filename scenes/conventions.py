@@ -210,6 +210,21 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
                          "vFogDepth (linear in the position) is interpolated, smoothstep is per fragment",
          "facing": "MeshGouraudMaterial.js: gl_FrontFacing ? vLightFront : vLightBack (and vIndirectFront/Back)"},
     ),
+    Profile(
+        "vtk-opengl2",
+        "VTK 9.7 vtkProperty Phong on the OpenGL2 backend (vtkOpenGLPolyDataMapper; SetInterpolationToPhong, "
+        "SetInterpolationToFlat for flat mode; Gouraud is lit per fragment too, so it has no Gouraud mode)",
+        {"flat": "fragment", "highlight": "phong", "facing": "winding"},
+        {"flat": "Rendering/OpenGL2/vtkOpenGLPolyDataMapper.cxx ReplaceShaderNormal: under SetInterpolationToFlat the "
+                 "point normals are not sent (BuildBufferObjects: n = nullptr for VTK_FLAT), so the fragment shader "
+                 "takes normalize(cross(dFdx(vertexVC), dFdy(vertexVC))), turned toward the eye, and lights it per "
+                 "fragment with L and V per fragment",
+         "highlight": "vtkOpenGLPolyDataMapper.cxx ReplaceShaderLight (Directional, Positional): "
+                      "sf = sign(df)·pow(max(1e-5, dot(reflect(−L, N), normalize(−vertexVC))), specularPower) for "
+                      "every material: the reflected ray R·V, gated by N·L > 0 (the floor 1e-5 adds ≤ 1e-5^n)",
+         "facing": "vtkOpenGLPolyDataMapper.cxx ReplaceShaderNormal: if (gl_FrontFacing == false) "
+                   "normalVCVSOutput = −normalVCVSOutput: the side from the window winding"},
+    ),
 )}
 
 # The profile a scene follows when it names none.

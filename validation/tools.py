@@ -373,6 +373,7 @@ CHECKS: dict[str, Callable[[], tuple[bool, str]]] = {
     "opengl-ff": _optional("shadecheck.raster.fixed_function", "probe"),
     "mitsuba": _optional("shadecheck.validation.groundtruth.mitsuba_variant", "probe"),
     "threejs": _optional("shadecheck.validation.interop.threejs.engine", "probe"),
+    "vtk": _optional("shadecheck.validation.interop.vtk.engine", "probe"),
 }
 
 

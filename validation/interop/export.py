@@ -30,6 +30,7 @@ from shadecheck.shading.lights import fixed_area_samples
 from shadecheck.shading.sampling import GOLDEN, STREAM_AREA_LIGHT
 from shadecheck.validation.interop.clip_range import clip_range  # near/far from what the camera can see
 from shadecheck.validation.interop.threejs.mapping import threejs_pipeline
+from shadecheck.validation.interop.vtk.mapping import vtk_pipeline
 
 FORMAT_VERSION = 1
 
@@ -377,7 +378,8 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
     geometry = build_geometry(scene)
     description = scene_description(scene, geometry)
     description["notes"] = list(geometry.notes)
-    description["pipelines"] = {"threejs": threejs_pipeline(scene, description["camera"]["near"], description["camera"]["far"])}
+    near, far = description["camera"]["near"], description["camera"]["far"]
+    description["pipelines"] = {"threejs": threejs_pipeline(scene, near, far), "vtk": vtk_pipeline(scene, near, far)}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
