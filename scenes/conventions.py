@@ -225,6 +225,22 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
          "facing": "vtkOpenGLPolyDataMapper.cxx ReplaceShaderNormal: if (gl_FrontFacing == false) "
                    "normalVCVSOutput = −normalVCVSOutput: the side from the window winding"},
     ),
+    # Provisional: only the conventions that exist today. What StandardMaterial also computes — diffuse +
+    # ambient clamped to [0, 1] per fragment before the highlight, the highlight not gated by N·L, the
+    # exponent floored at 1, the range falloff max(0, 1 − d/range) — needs conventions of their own (issue
+    # 24); scenes that reach them fail under this row until then.
+    Profile(
+        "babylon-standard",
+        "Babylon.js 9.35.0 StandardMaterial (convertToFlatShadedMesh for flat mode), WebGL2; provisional: "
+        "without its clamp of diffuse + ambient, ungated highlight, exponent floor and linear range",
+        {"flat": "fragment", "highlight": "blinn-phong", "facing": "winding"},
+        {"flat": "Mesh.convertToFlatShadedMesh: one face normal per unshared vertex; default.fragment.fx lights "
+                 "per fragment (L, V and the falloff per fragment)",
+         "highlight": "ShadersInclude/lightsFragmentFunctions computeLighting: angleW = normalize(viewDirectionW + "
+                      "lightVectorW); pow(max(0, dot(vNormal, angleW)), max(1, glossiness))",
+         "facing": "Shaders/default.fragment.fx: #ifdef TWOSIDEDLIGHTING normalW = gl_FrontFacing ? normalW : −normalW "
+                   "(backFaceCulling off, twoSidedLighting on)"},
+    ),
 )}
 
 # The profile a scene follows when it names none.

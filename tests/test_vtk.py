@@ -226,7 +226,7 @@ def test_a_render_past_its_timeout_fails_and_the_next_one_works(vtk_here):
 
 
 def test_bench_row(vtk_here):
-    from shadecheck.validation.performance.bench_vtk import row_vtk
+    from shadecheck.validation.performance.bench_engines import row_vtk
 
     row = row_vtk(quick=True)
     assert row.value is not None and row.value > 0 and "llvmpipe" in row.detail, row.detail

@@ -44,7 +44,7 @@ CROSSCHECK_MAX_PIXELS = 64 * 48
 # (validation.performance.bench), as their options name them.
 COST_KNOBS = ("area-samples", "spp", "tessellation", "shading", "mitsuba-spp")
 BENCH_ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers",
-              "startup", "validate", "threejs", "vtk")
+              "startup", "validate", "threejs", "vtk", "babylon")
 # Which comparisons compute FLIP (validation.suite.judge.FLIP_SETTINGS says what each computes).
 FLIP_POLICIES = ("auto", "all", "none")
 # Which failing verdicts search the other model references an image matches (validation.suite.identify):
@@ -139,6 +139,10 @@ _BUILT_IN = (
     # three.js's own materials in headless Chromium: it states its profile and sub-pixel bits per render.
     Engine("threejs", "shadecheck.validation.interop.threejs.engine:threejs", conventions=(),
            optional_modules=("playwright", "shadecheck.validation.interop.threejs.engine"), subpixel="context",
+           origin="built-in"),
+    # Babylon.js's StandardMaterial in the same headless Chromium: it states its profile and sub-pixel bits.
+    Engine("babylon", "shadecheck.validation.interop.babylon.engine:babylon", conventions=(),
+           optional_modules=("playwright", "shadecheck.validation.interop.babylon.engine"), subpixel="context",
            origin="built-in"),
     # VTK's own vtkProperty Phong in a worker process on Mesa EGL; optional like Mitsuba (pip install vtk).
     Engine("vtk", "shadecheck.validation.interop.vtk.engine:vtk", conventions=(),

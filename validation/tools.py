@@ -374,6 +374,7 @@ CHECKS: dict[str, Callable[[], tuple[bool, str]]] = {
     "mitsuba": _optional("shadecheck.validation.groundtruth.mitsuba_variant", "probe"),
     "threejs": _optional("shadecheck.validation.interop.threejs.engine", "probe"),
     "vtk": _optional("shadecheck.validation.interop.vtk.engine", "probe"),
+    "babylon": _optional("shadecheck.validation.interop.babylon.engine", "probe"),
 }
 
 

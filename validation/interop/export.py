@@ -29,6 +29,7 @@ from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.lights import fixed_area_samples
 from shadecheck.shading.sampling import GOLDEN, STREAM_AREA_LIGHT
 from shadecheck.validation.interop.clip_range import clip_range  # near/far from what the camera can see
+from shadecheck.validation.interop.babylon.mapping import babylon_pipeline
 from shadecheck.validation.interop.threejs.mapping import threejs_pipeline
 from shadecheck.validation.interop.vtk.mapping import vtk_pipeline
 
@@ -379,7 +380,8 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
     description = scene_description(scene, geometry)
     description["notes"] = list(geometry.notes)
     near, far = description["camera"]["near"], description["camera"]["far"]
-    description["pipelines"] = {"threejs": threejs_pipeline(scene, near, far), "vtk": vtk_pipeline(scene, near, far)}
+    description["pipelines"] = {"threejs": threejs_pipeline(scene, near, far), "vtk": vtk_pipeline(scene, near, far),
+                                "babylon": babylon_pipeline(scene, near, far)}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:

@@ -29,7 +29,7 @@ from shadecheck.scenes.model import Scene
 
 from shadecheck.validation.performance.bench_row import REPEATS, Row, bench_scene, median_time
 from shadecheck.validation.performance.bench_threejs import row_threejs
-from shadecheck.validation.performance.bench_vtk import row_vtk
+from shadecheck.validation.performance.bench_engines import row_babylon, row_vtk
 from shadecheck.validation.performance.bench_usage import row_startup, row_validate_compare
 
 GIB = 1 << 30
@@ -509,6 +509,7 @@ def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progre
         "validate": lambda: row_validate_compare(quick),
         "threejs": lambda: row_threejs(quick),
         "vtk": lambda: row_vtk(quick),
+        "babylon": lambda: row_babylon(quick),
     }
     out = []
     for key in tqdm(rows, desc="bench", unit="row", leave=False, file=sys.stderr,
