@@ -11,7 +11,6 @@ set-up mistake fails where the mode shows it; nothing outlives the process; the 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import time
