@@ -210,6 +210,37 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
                          "vFogDepth (linear in the position) is interpolated, smoothstep is per fragment",
          "facing": "MeshGouraudMaterial.js: gl_FrontFacing ? vLightFront : vLightBack (and vIndirectFront/Back)"},
     ),
+    Profile(
+        "vtk-opengl2",
+        "VTK 9.7 vtkProperty Phong on the OpenGL2 backend (vtkOpenGLPolyDataMapper; SetInterpolationToPhong, "
+        "SetInterpolationToFlat for flat mode; Gouraud is lit per fragment too, so it has no Gouraud mode)",
+        {"flat": "fragment", "highlight": "phong", "facing": "winding"},
+        {"flat": "Rendering/OpenGL2/vtkOpenGLPolyDataMapper.cxx ReplaceShaderNormal: under SetInterpolationToFlat the "
+                 "point normals are not sent (BuildBufferObjects: n = nullptr for VTK_FLAT), so the fragment shader "
+                 "takes normalize(cross(dFdx(vertexVC), dFdy(vertexVC))), turned toward the eye, and lights it per "
+                 "fragment with L and V per fragment",
+         "highlight": "vtkOpenGLPolyDataMapper.cxx ReplaceShaderLight (Directional, Positional): "
+                      "sf = sign(df)·pow(max(1e-5, dot(reflect(−L, N), normalize(−vertexVC))), specularPower) for "
+                      "every material: the reflected ray R·V, gated by N·L > 0 (the floor 1e-5 adds ≤ 1e-5^n)",
+         "facing": "vtkOpenGLPolyDataMapper.cxx ReplaceShaderNormal: if (gl_FrontFacing == false) "
+                   "normalVCVSOutput = −normalVCVSOutput: the side from the window winding"},
+    ),
+    # Provisional: only the conventions that exist today. What StandardMaterial also computes — diffuse +
+    # ambient clamped to [0, 1] per fragment before the highlight, the highlight not gated by N·L, the
+    # exponent floored at 1, the range falloff max(0, 1 − d/range) — needs conventions of their own (issue
+    # 24); scenes that reach them fail under this row until then.
+    Profile(
+        "babylon-standard",
+        "Babylon.js 9.35.0 StandardMaterial (convertToFlatShadedMesh for flat mode), WebGL2; provisional: "
+        "without its clamp of diffuse + ambient, ungated highlight, exponent floor and linear range",
+        {"flat": "fragment", "highlight": "blinn-phong", "facing": "winding"},
+        {"flat": "Mesh.convertToFlatShadedMesh: one face normal per unshared vertex; default.fragment.fx lights "
+                 "per fragment (L, V and the falloff per fragment)",
+         "highlight": "ShadersInclude/lightsFragmentFunctions computeLighting: angleW = normalize(viewDirectionW + "
+                      "lightVectorW); pow(max(0, dot(vNormal, angleW)), max(1, glossiness))",
+         "facing": "Shaders/default.fragment.fx: #ifdef TWOSIDEDLIGHTING normalW = gl_FrontFacing ? normalW : −normalW "
+                   "(backFaceCulling off, twoSidedLighting on)"},
+    ),
 )}
 
 # The profile a scene follows when it names none.
