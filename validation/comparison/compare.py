@@ -150,6 +150,8 @@ class ComparisonResult:
         first (``shading``, ``profile``, ``conventions``, ``encoding``, ``max_error``, ``passed``, ``explanation``;
         :mod:`validation.suite.identify`); None when no search ran (a passing verdict never has one)
     identification : dict or None, what that search tried and cost
+    interior_over_fail : dict or None, the pixels over ``fail`` at no edge, silhouette or tie (they fail the
+        verdict whatever ``failpercent`` allows: :func:`interior_failures`): count, first pixels, bounding box
     error_map : (H, W) float32, beauty threshold error (not in ``to_dict``)
     flip_map : (H, W) float32 or None, FLIP error (not in ``to_dict``)
     region_map : (H, W) uint8, :data:`REGION_CODES` (not in ``to_dict``)
@@ -173,6 +175,7 @@ class ComparisonResult:
     truth_distance: "TruthDistance | None" = None
     matches: list | None = None
     identification: dict | None = None
+    interior_over_fail: dict | None = None
     error_map: np.ndarray | None = field(default=None, repr=False)
     flip_map: np.ndarray | None = field(default=None, repr=False)
     region_map: np.ndarray | None = field(default=None, repr=False)
@@ -193,6 +196,8 @@ class ComparisonResult:
             "truth_vs_textbook": self.truth_distance.to_dict() if self.truth_distance is not None else None,
             **({"matches": [dict(m) for m in self.matches]} if self.matches is not None else {}),
             **({"identify": dict(self.identification)} if self.identification is not None else {}),
+            **({"interior_over_fail": {k: v for k, v in self.interior_over_fail.items() if k != "reason"}}
+               if self.interior_over_fail is not None else {}),
         }
 
     def matches_line(self) -> str | None:
@@ -217,6 +222,11 @@ class ComparisonResult:
                 f"(hardfail {self.tolerances.hardfail:g}), RMSE {b.rmse:.3g}, PSNR {psnr} dB{flip}")
         if self.labels.get("ties"):  # how many pixels the tie rule left unjudged
             line += f", {self.exempt_pixels} tie pixels not judged"
+        if self.interior_over_fail is not None:  # how many and where, whatever the share says
+            i = self.interior_over_fail
+            line += (f", {i['pixels']} interior pixel{'' if i['pixels'] == 1 else 's'} over fail (none allowed) "
+                     f"at x {i['box'][0]}–{i['box'][2]}, y {i['box'][1]}–{i['box'][3]}, first x {i['first'][0][0]}, "
+                     f"y {i['first'][0][1]}")
         if with_cause and self.attribution.significant and not self.passed:
             line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
         if self.matches is not None:
@@ -326,19 +336,12 @@ def _settings_have_shadows(meta: dict) -> bool:
     return bool(shadows) and any(shadows)
 
 
-def compare(test, reference, *, tolerances: Tolerances | dict | None = None, scene=None,
-            shading: str | None = None, shadow_reference=None, local_reference=None,
-            object_ids: np.ndarray | None = None,
-            depth: np.ndarray | None = None, reference_has_shadows: bool | None = None,
-            exempt: np.ndarray | None = None, gated: bool = True, role: str = "implementation",
-            with_flip: bool | str = True, flip_terms: bool = True, labels: dict | None = None,
-            flip_cache=None, flip_hdr: bool = True) -> ComparisonResult:
-    """Judge ``test`` against ``reference``.
+@dataclass(frozen=True)
+class CompareRequest:
+    """How one test image is judged against its reference: everything but the two images, checked once.
 
-    Parameters
+    Attributes
     ----------
-    test, reference : RenderResult, RenderImage, image path (EXR, PNG, JPEG, TIFF: :func:`as_inputs`), or
-        (H, W, 3) float array; an 8- or 16-bit test file is judged with its quantization allowed
     tolerances : Tolerances or dict, optional
         Default: :func:`validation.comparison.tolerances.tolerances_for` of ``scene`` and
         ``shading`` (a dict overrides individual fields of that).
@@ -347,11 +350,11 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         the image size, the objects at the pixel centres for the edge attribution.
     shading : str, optional
         The test's shading mode (tolerances, and the name of the interior cause).
-    shadow_reference : optional, same kinds as ``reference``
-        The reference *with* shadow rays, when ``reference`` is the local one: gives the
+    shadow_reference : optional, same kinds as the reference
+        The reference *with* shadow rays, when the reference is the local one: gives the
         shadowed region and the separate :class:`ShadowEffect` line.
-    local_reference : optional, same kinds as ``reference``
-        The reference *without* shadow rays, when ``reference`` is the full one (the truth an
+    local_reference : optional, same kinds as the reference
+        The reference *without* shadow rays, when the reference is the full one (the truth an
         approximation is measured against): names the shadowed region for the attribution and
         gives the :class:`ShadowEffect` of the shadows the test leaves out.
     object_ids, depth : (H, W), optional
@@ -364,30 +367,117 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     gated : bool
         False: the result is information (an approximation without a budget), ``passed`` no verdict.
     role : {"implementation", "approximation"}
-        Whether ``reference`` is what the test's mode should compute or the physical truth
-        (words the attributed cause, see :func:`attribute`).
+        Whether the reference is what the test's mode should compute or the physical truth
+        (words the attributed cause, see :func:`attribute`). Only an implementation verdict holds
+        interior pixels to the fail threshold (:func:`interior_failures`).
     with_flip : bool or "failing"
         Compute FLIP for the beauty: always, never, or (``"failing"``) only when the comparison fails
         or its tolerances gate on FLIP — a passing comparison's FLIP is at rounding level (at most
         9e-5 on the library) and costs more than every other metric together.
     flip_terms : bool
         Also compute FLIP for each term (when the beauty's is computed).
+    labels : dict, optional
+        Context copied into the result (scene, engine, shading, …).
     flip_cache : FlipCache, optional
         Where FLIP results are looked up by content and kept (:mod:`.flip_cache`).
     flip_hdr : bool
         HDR-FLIP (an exposure sweep) where the reference exceeds 1; False: LDR-FLIP of both images as
         an 8-bit preview shows them (clamped to [0, 1], sRGB), several times cheaper.
-    labels : dict, optional
-        Context copied into the result (scene, engine, shading, …).
+    """
+
+    tolerances: Tolerances | dict | None = None
+    scene: object = None
+    shading: str | None = None
+    shadow_reference: object = None
+    local_reference: object = None
+    object_ids: np.ndarray | None = field(default=None, repr=False)
+    depth: np.ndarray | None = field(default=None, repr=False)
+    reference_has_shadows: bool | None = None
+    exempt: np.ndarray | None = field(default=None, repr=False)
+    gated: bool = True
+    role: str = "implementation"
+    with_flip: bool | str = True
+    flip_terms: bool = True
+    labels: dict | None = None
+    flip_cache: object = None
+    flip_hdr: bool = True
+
+    def __post_init__(self):
+        if isinstance(self.with_flip, str) and self.with_flip != "failing":
+            raise ValueError(f"with_flip must be True, False or 'failing', got {self.with_flip!r}")
+        if self.shadow_reference is not None and self.local_reference is not None:
+            raise ComparisonError("give shadow_reference (reference is the local one) or local_reference "
+                                  "(reference has shadows), not both")
+
+
+@dataclass
+class Prepared:
+    """A comparison's inputs read, checked and aligned (:func:`prepare`): what the gate and the explanation use.
+
+    ``test_image`` holds the reference's values at exempt pixels and, for an 8- or 16-bit file, the
+    quantization allowance; ``masks`` are the :data:`REGIONS`; ``excused`` the pixels the allowance may cover
+    (:func:`excusable`).
+    """
+
+    request: CompareRequest
+    test: Inputs
+    reference: Inputs
+    tolerances: Tolerances
+    test_image: RenderImage
+    ref_image: RenderImage
+    test_alpha: np.ndarray | None
+    masks: dict
+    excused: np.ndarray | None
+    effect: ShadowEffect | None
+    reference_has_shadows: bool
+    n_exempt: int
+    n_quantized: int | None
+    t0: float
+
+    def flip_fn(self, test_rgb, ref_rgb):
+        evaluate = self.request.flip_cache.flip if self.request.flip_cache is not None else flip
+        return evaluate(test_rgb, ref_rgb, None if self.request.flip_hdr else "LDR")
+
+
+@dataclass
+class Gated:
+    """The gate's outcome (:func:`gate_prepared`): the verdict's reasons and the metrics they were read from."""
+
+    failures: list[str]
+    beauty: ImageMetrics
+    error: np.ndarray
+    flip_map: np.ndarray | None
+    terms: dict[str, ImageMetrics]
+    term_maps: dict[str, np.ndarray]
+    names: tuple
+    interior: dict | None
+
+
+def compare(test, reference, request: CompareRequest | None = None, /, **options) -> ComparisonResult:
+    """Judge ``test`` against ``reference``: :func:`prepare`, :func:`gate_prepared`, :func:`explain`.
+
+    Parameters
+    ----------
+    test, reference : RenderResult, RenderImage, image path (EXR, PNG, JPEG, TIFF: :func:`as_inputs`), or
+        (H, W, 3) float array; an 8- or 16-bit test file is judged with its quantization allowed
+    request : CompareRequest, optional
+        How to judge; else built from ``options`` (its fields by name: ``tolerances``, ``scene``, ``shading``,
+        ``exempt``, ``with_flip``, …).
 
     Raises
     ------
     ComparisonError
         Different image sizes, an unreadable file, an array of the wrong shape.
     """
-    t0 = time.perf_counter()
-    t = as_inputs(test, "test")
-    r = as_inputs(reference, "reference")
+    if request is None:
+        request = CompareRequest(**options)
+    elif options:
+        raise TypeError(f"compare: give a request or its fields, not both ({', '.join(options)})")
+    prepared = prepare(test, reference, request)
+    return explain(prepared, gate_prepared(prepared))
+
+
+def _check_sizes(t: Inputs, r: Inputs, extras) -> None:
     if t.image.beauty.shape != r.image.beauty.shape:
         th, tw = t.image.shape
         rh, rw = r.image.shape
@@ -395,22 +485,27 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     if t.grey and not r.grey and not _is_grey(r.image.beauty):
         raise ComparisonError(f"{t.label}: a greyscale image, but the reference is in colour (save the render "
                               "as RGB; a grey file cannot show the colours it is judged on)")
-    if shadow_reference is not None and local_reference is not None:
-        raise ComparisonError("give shadow_reference (reference is the local one) or local_reference "
-                              "(reference has shadows), not both")
-    s = as_inputs(shadow_reference, "shadow reference") if shadow_reference is not None else None
-    lo = as_inputs(local_reference, "local reference") if local_reference is not None else None
-    for extra in (s, lo):
+    for extra in extras:
         if extra is not None and extra.image.beauty.shape != r.image.beauty.shape:
             raise ComparisonError(f"the {extra.label} and the reference differ in size")
-    if isinstance(tolerances, Tolerances):
-        tol = tolerances
-    else:
-        tol = tolerances_for(scene, shading, overrides=tolerances)
-    if reference_has_shadows is None:
-        reference_has_shadows = _settings_have_shadows(r.metadata)
-    test_image, test_alpha_in = t.image, t.alpha
-    ref_image = r.image
+
+
+def prepare(test, reference, request: CompareRequest) -> Prepared:
+    """Read and check both images (and the shadow or local reference), choose the tolerances, apply the
+    quantization allowance and the exempt pixels, and find the regions and the pixels at edges."""
+    t0 = time.perf_counter()
+    q = request
+    t = as_inputs(test, "test")
+    r = as_inputs(reference, "reference")
+    s = as_inputs(q.shadow_reference, "shadow reference") if q.shadow_reference is not None else None
+    lo = as_inputs(q.local_reference, "local reference") if q.local_reference is not None else None
+    _check_sizes(t, r, (s, lo))
+    tol = q.tolerances if isinstance(q.tolerances, Tolerances) else tolerances_for(q.scene, q.shading,
+                                                                                     overrides=q.tolerances)
+    has_shadows = q.reference_has_shadows
+    if has_shadows is None:
+        has_shadows = _settings_have_shadows(r.metadata)
+    test_image, test_alpha_in, ref_image = t.image, t.alpha, r.image
     n_quantized = None
     if t.quantization is not None:  # an 8- or 16-bit file: its quantization is no error
         codes, bits, encoding = t.quantization
@@ -418,77 +513,144 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         test_image = RenderImage(beauty_t, t.image.ambient, t.image.diffuse, t.image.specular, t.image.alpha)
         ref_image = RenderImage(beauty_r, r.image.ambient, r.image.diffuse, r.image.specular, r.image.alpha,
                                 r.image.depth_cue, r.image.edge_distance)
+    exempt = q.exempt
     n_exempt = 0
     if exempt is not None and exempt.any():
-        test_image, test_alpha_in = _with_reference_at(test_image, ref_image, exempt, t.has_layers), (
-            None if t.alpha is None else np.where(exempt, r.image.alpha, t.alpha))
+        test_image = _with_reference_at(test_image, ref_image, exempt, t.has_layers)
+        test_alpha_in = None if t.alpha is None else np.where(exempt, r.image.alpha, t.alpha)
         n_exempt = int(exempt.sum())
-
-    if isinstance(with_flip, str) and with_flip != "failing":
-        raise ValueError(f"with_flip must be True, False or 'failing', got {with_flip!r}")
-    only_failing = with_flip == "failing"
-    evaluate = flip_cache.flip if flip_cache is not None else flip
-
-    def flip_fn(test_rgb, ref_rgb):
-        return evaluate(test_rgb, ref_rgb, None if flip_hdr else "LDR")
-    flip_now = (tol.flip is not None) if only_failing else bool(with_flip)
-    beauty, error, flip_map = image_metrics(test_image.beauty, ref_image.beauty, tol.fail, with_flip=flip_now,
-                                            flip_fn=flip_fn)
-    terms: dict[str, ImageMetrics] = {}
-    term_maps: dict[str, np.ndarray] = {}
-    negative = {}
-    layers = t.has_layers and r.has_layers
-    names = tuple(dict.fromkeys(test_image.term_names + r.image.term_names)) if layers else ()
-    if layers:
-        term_maps = term_error_maps(test_image, r.image, names)
-        for name in names:
-            terms[name], _, _ = image_metrics(test_image.layer(name), r.image.layer(name), tol.fail,
-                                              with_flip=flip_now and flip_terms, error=term_maps[name],
-                                              flip_fn=flip_fn)
-            negative[name] = terms[name].negative_pixels
-
     h, w = r.image.shape
-    if object_ids is None and scene is not None and (scene.camera.height, scene.camera.width) == (h, w):
+    object_ids, depth = q.object_ids, q.depth
+    if object_ids is None and q.scene is not None and (q.scene.camera.height, q.scene.camera.width) == (h, w):
         from shadecheck.raytrace.pixel_hits import pixel_center_hits  # Embree only when no hits were given
 
-        object_ids, depth = pixel_center_hits(scene)
+        object_ids, depth = pixel_center_hits(q.scene)
     ref_alpha = r.alpha if r.alpha is not None else (test_alpha_in if test_alpha_in is not None
                                                      else np.ones((h, w), np.float32))
     test_alpha = test_alpha_in if r.alpha is not None else None
     edges = edge_mask(ref_alpha, test_alpha, object_ids, depth)
-    shadowed = None
-    effect = None
+    shadowed = effect = None
     if lo is not None:
         shadowed = shadow_mask(lo.image, r.image)
-        reference_has_shadows = True
+        has_shadows = True
         effect = _shadow_effect(r.image, lo.image, shadowed, tol.fail)
     if s is not None:
         shadowed = shadow_mask(r.image, s.image)
         effect = _shadow_effect(s.image, r.image, shadowed, tol.fail)
     masks = region_masks(ref_alpha, test_alpha, edges, shadowed)
+    excused = excusable(ref_image, edges, exempt) if q.role == "implementation" and q.gated else None
+    return Prepared(q, t, r, tol, test_image, ref_image, test_alpha, masks, excused, effect, bool(has_shadows),
+                    n_exempt, n_quantized, t0)
+
+
+def gate_prepared(p: Prepared) -> Gated:
+    """The verdict: the beauty's and each term's metrics under the tolerances (:func:`verdict`), and no interior
+    pixel over the fail threshold (:func:`interior_failures`). FLIP only where the request asks for it now."""
+    q, tol = p.request, p.tolerances
+    flip_now = (tol.flip is not None) if q.with_flip == "failing" else bool(q.with_flip)
+    beauty, error, flip_map = image_metrics(p.test_image.beauty, p.ref_image.beauty, tol.fail, with_flip=flip_now,
+                                            flip_fn=p.flip_fn)
+    terms: dict[str, ImageMetrics] = {}
+    term_maps: dict[str, np.ndarray] = {}
+    layers = p.test.has_layers and p.reference.has_layers
+    names = tuple(dict.fromkeys(p.test_image.term_names + p.reference.image.term_names)) if layers else ()
+    if layers:
+        term_maps = term_error_maps(p.test_image, p.reference.image, names)
+        for name in names:
+            terms[name], _, _ = image_metrics(p.test_image.layer(name), p.reference.image.layer(name), tol.fail,
+                                              with_flip=flip_now and q.flip_terms, error=term_maps[name],
+                                              flip_fn=p.flip_fn)
     failures = verdict(beauty, tol, terms)
-    attribution: Attribution = attribute(error, test_image.beauty, ref_image.beauty, masks, tol.fail,
-                                         term_errors=term_maps, negative_pixels=negative, shading=shading,
-                                         reference_has_shadows=reference_has_shadows, role=role,
-                                         passed=gated and not failures)
+    interior = interior_failures(error, p.excused, tol.fail) if p.excused is not None else None
+    if interior is not None:
+        failures.append(interior["reason"])
+    return Gated(failures, beauty, error, flip_map, terms, term_maps, names, interior)
+
+
+def explain(p: Prepared, g: Gated) -> ComparisonResult:
+    """The result: the attribution of the error to the regions, the region map, and for a failing verdict
+    (``with_flip = "failing"``) how visible the failure is (FLIP)."""
+    q = p.request
+    failures, beauty, terms, flip_map = g.failures, g.beauty, g.terms, g.flip_map
+    negative = {name: m.negative_pixels for name, m in terms.items()}
+    attribution: Attribution = attribute(g.error, p.test_image.beauty, p.ref_image.beauty, p.masks, p.tolerances.fail,
+                                         term_errors=g.term_maps, negative_pixels=negative, shading=q.shading,
+                                         reference_has_shadows=p.reference_has_shadows, role=q.role,
+                                         passed=q.gated and not failures)
+    h, w = p.reference.image.shape
     region_map = np.zeros((h, w), np.uint8)
     for name in REGIONS:
-        region_map[masks[name]] = REGION_CODES[name]
-    if only_failing and failures and beauty.flip_mean is None:
+        region_map[p.masks[name]] = REGION_CODES[name]
+    if q.with_flip == "failing" and failures and beauty.flip_mean is None:
         # A failing comparison's FLIP says how visible the failure is: worth its cost here.
-        flip_map, beauty.flip_mean, beauty.flip_mode = flip_fn(test_image.beauty, ref_image.beauty)
-        for name in names if flip_terms else ():
-            _, terms[name].flip_mean, terms[name].flip_mode = flip_fn(test_image.layer(name), r.image.layer(name))
+        flip_map, beauty.flip_mean, beauty.flip_mode = p.flip_fn(p.test_image.beauty, p.ref_image.beauty)
+        for name in g.names if q.flip_terms else ():
+            _, terms[name].flip_mean, terms[name].flip_mode = p.flip_fn(p.test_image.layer(name),
+                                                                        p.reference.image.layer(name))
+    t = p.test
     return ComparisonResult(
-        passed=not failures, failures=failures, beauty=beauty, terms=terms, tolerances=tol,
-        attribution=attribution, shadow_effect=effect, reference_has_shadows=bool(reference_has_shadows),
-        width=w, height=h, seconds=time.perf_counter() - t0,
-        labels={"test": t.label, "reference": r.label, **(labels or {}),
+        passed=not failures, failures=failures, beauty=beauty, terms=terms, tolerances=p.tolerances,
+        attribution=attribution, shadow_effect=p.effect, reference_has_shadows=p.reference_has_shadows,
+        width=w, height=h, seconds=time.perf_counter() - p.t0,
+        labels={"test": t.label, "reference": p.reference.label, **(q.labels or {}),
                 **({"quantized": {"bits": t.quantization[1], "encoding": t.quantization[2],
-                                  "pixels_within_half_a_code": n_quantized}} if t.quantization else {})},
-        exempt_pixels=n_exempt, gated=gated,
-        error_map=error, flip_map=flip_map, region_map=region_map,
+                                  "pixels_within_half_a_code": p.n_quantized}} if t.quantization else {})},
+        exempt_pixels=p.n_exempt, gated=q.gated, interior_over_fail=g.interior,
+        error_map=g.error, flip_map=flip_map, region_map=region_map,
     )
+
+
+def excusable(reference: RenderImage, edges: np.ndarray, exempt: np.ndarray | None) -> np.ndarray | None:
+    """The pixels the ``failpercent`` allowance may cover: those at an edge, a silhouette or a tie; (H, W) bool.
+
+    * **edge**: the centre lies within :data:`raytrace.edge_ties.REACH_PX` (1 px) of a projected edge of a
+      triangle that can show there — the model reference's finite ``edge_distance``, on both sides of every
+      triangle edge (mesh-internal edges, silhouettes and occlusion edges alike);
+    * **silhouette**: :func:`.attribution.edge_mask` — the object seen at the centre differs from a neighbour's,
+      the depth jumps, or the coverage (alpha) differs between neighbours or between test and reference;
+    * **tie**: the pixels ``exempt`` (the judge's tie mask).
+
+    None when the reference knows no geometry (no ``edge_distance``: an image of unknown origin): the
+    allowance then covers any pixel, as before.
+    """
+    if reference.edge_distance is None:
+        return None
+    near = np.isfinite(reference.edge_distance) | edges
+    return near if exempt is None else near | exempt
+
+
+# How many of an interior failure's pixels the verdict line names.
+FIRST_PIXELS = 3
+
+
+def interior_failures(error: np.ndarray, excused: np.ndarray, fail: float) -> dict | None:
+    """The pixels over ``fail`` that no edge, silhouette or tie excuses (:func:`excusable`), or None when none is.
+
+    Parameters
+    ----------
+    error : (H, W) float32, the threshold error (exempt pixels already 0)
+    excused : (H, W) bool
+    fail : float
+
+    Returns
+    -------
+    dict or None
+        ``pixels`` (count), ``first`` (the first :data:`FIRST_PIXELS` as ``[x, y]`` in row-major order),
+        ``box`` (``[x0, y0, x1, y1]``, inclusive), ``max_error`` and ``reason`` (the verdict's line).
+    """
+    over = (error > fail) & ~excused
+    n = int(over.sum())
+    if not n:
+        return None
+    ys, xs = np.nonzero(over)
+    first = [[int(x), int(y)] for y, x in zip(ys[:FIRST_PIXELS], xs[:FIRST_PIXELS])]
+    box = [int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())]
+    worst = float(error[over].max())
+    where = "; ".join(f"x {x}, y {y}" for x, y in first) + ("; …" if n > FIRST_PIXELS else "")
+    reason = (f"{n} interior pixel{'' if n == 1 else 's'} (at no edge, silhouette or tie) {'has' if n == 1 else 'have'} "
+              f"error > fail {fail:g} (max {worst:.3g}): at {where}, within x {box[0]}–{box[2]}, y {box[1]}–{box[3]}; "
+              "the allowance covers only edges and ties")
+    return {"pixels": n, "first": first, "box": box, "max_error": worst, "reason": reason}
 
 
 def gate(test: Inputs, reference: RenderImage, tolerances: Tolerances, *, exempt: np.ndarray | None = None,
@@ -519,8 +681,15 @@ def gate(test: Inputs, reference: RenderImage, tolerances: Tolerances, *, exempt
         test_beauty, ref_beauty, _ = quantized_pair(codes, bits, encoding, test_beauty, ref_beauty)
     if exempt is not None and exempt.any():
         test_beauty = np.where(exempt[..., None], ref_beauty, test_beauty)
-    beauty, _, _ = image_metrics(test_beauty, ref_beauty, tolerances.fail, with_flip=False)
-    return verdict(beauty, tolerances, terms), beauty
+    beauty, error, _ = image_metrics(test_beauty, ref_beauty, tolerances.fail, with_flip=False)
+    failures = verdict(beauty, tolerances, terms)
+    # The same rule as compare's gate: an interior pixel over fail is never excused (silhouettes from the
+    # coverage alone here; the reference's edge distances hold every triangle edge, silhouettes included).
+    excused = excusable(reference, edge_mask(reference.alpha, test.alpha), exempt)
+    interior = interior_failures(error, excused, tolerances.fail) if excused is not None else None
+    if interior is not None:
+        failures.append(interior["reason"])
+    return failures, beauty
 
 
 def _shadow_effect(with_shadows, without, shadowed: np.ndarray, fail: float) -> ShadowEffect:
