@@ -13,7 +13,13 @@ from typing import TYPE_CHECKING, Callable, Iterable
 
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.scenes.model import Scene
-from shadecheck.validation.engines import DEFAULT_ENGINES, DEFAULT_STORE, check_flip, check_identify
+from shadecheck.validation.engines import DEFAULT_ENGINES, DEFAULT_STORE
+from shadecheck.validation.request import (  # noqa: F401 - the front ends build these through this module
+    Execution,
+    Extras,
+    JudgeRequest,
+    ValidateRequest,
+)
 
 if TYPE_CHECKING:
     from shadecheck.shading.result import RenderResult
@@ -178,16 +184,19 @@ def compare(test, reference, *, shading: str | None = None, scene: Scene | None 
         lists those it matches in ``result.matches`` (best first): ``auto`` stops at an exact match, ``all``
         judges every candidate, ``none`` never searches. A passing verdict has no ``matches``.
     """
-    return compare_detailed(test, reference, shading=shading, scene=scene, tolerances=tolerances, store=store,
-                            update=update, labels=labels, flip=flip, encoding=encoding,
-                            edge_tolerance_px=edge_tolerance_px, profile=profile, identify=identify).comparison
+    return compare_detailed(test, reference, JudgeRequest(
+        shading=shading, scene=scene, tolerances=tolerances, store=store, update=update, labels=labels, flip=flip,
+        encoding=encoding, edge_tolerance_px=edge_tolerance_px, profile=profile, identify=identify)).comparison
 
 
-def compare_detailed(test, reference, *, shading: str | None = None, scene: Scene | None = None, tolerances=None,
-                     store: str | Path = DEFAULT_STORE, update: bool = False, labels: dict | None = None,
-                     flip: str = "auto", encoding: str = "srgb", edge_tolerance_px: float | None = None,
-                     profile: str | None = None, identify: str = "auto"):
+def compare_detailed(test, reference, request: JudgeRequest | None = None, /, **fields):
     """:func:`compare`, also returning the reference image and how each reference was obtained.
+
+    Parameters
+    ----------
+    test, reference : as for :func:`compare`
+    request : JudgeRequest, optional
+        How to judge; else built from ``fields`` (the keywords of :func:`compare`).
 
     Returns
     -------
@@ -195,38 +204,33 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
         ``comparison`` (ComparisonResult), ``reference`` and ``truth`` (RenderImage, the latter
         None when ``reference`` was an image) and ``records`` (how each reference was obtained).
     """
+    from dataclasses import replace
+
+    from shadecheck.shading.result import RenderResult
     from shadecheck.validation.comparison.compare import as_inputs
     from shadecheck.validation.comparison.compare import compare as compare_images
     from shadecheck.validation.suite.judge import FLIP_SETTINGS, Judgement
     from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
 
-    check_flip(flip)
-    check_identify(identify)
-
-    from shadecheck.shading.result import RenderResult
-
-    if isinstance(test, RenderResult):
-        shading = shading or (test.settings or {}).get("shading")
-    if shading is not None and shading not in SHADING_MODES:  # a misspelt mode, in the user's words
-        from shadecheck.validation.comparison.compare import ComparisonError
-
-        raise ComparisonError(f"shading: unknown shading mode {shading!r} (expected one of: "
-                              f"{', '.join(SHADING_MODES)})")
+    if request is not None and fields:
+        raise TypeError(f"compare_detailed: give a request or its fields, not both ({', '.join(fields)})")
+    q = request if request is not None else JudgeRequest(**fields)
+    if isinstance(test, RenderResult) and q.shading is None and (test.settings or {}).get("shading"):
+        q = replace(q, shading=test.settings["shading"])
     target = as_scene(reference)
-    if profile is not None:
+    if q.profile is not None:
         if target is None:
-            raise ValueError(f"profile {profile!r}: a profile applies when the reference is a scene, "
+            raise ValueError(f"profile {q.profile!r}: a profile applies when the reference is a scene, "
                              "not an image")
-        target = load_scene(target, profile=profile)
+        target = load_scene(target, profile=q.profile)
     if target is not None:
-        options = SuiteOptions(store=str(store), update=update, flip=flip, identify=identify)
-        return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
-                                  labels=labels, edge_tolerance_px=edge_tolerance_px, encoding=encoding)
+        options = SuiteOptions(store=q.store, update=q.update, flip=q.flip, identify=q.identify)
+        return compare_with_scene(test, target, q, options)
     ref = as_inputs(reference, "reference")
-    result = compare_images(as_inputs(test, "test", encoding), ref, scene=scene, shading=shading,
-                            tolerances=tolerances, labels={"shading": shading, **(labels or {})},
-                            with_flip=FLIP_SETTINGS[flip].verdict, flip_terms=FLIP_SETTINGS[flip].verdict_terms,
-                            flip_hdr=FLIP_SETTINGS[flip].hdr)
+    flip = FLIP_SETTINGS[q.flip]
+    result = compare_images(as_inputs(test, "test", q.encoding), ref, scene=q.scene, shading=q.shading,
+                            tolerances=q.tolerances, labels={"shading": q.shading, **(q.labels or {})},
+                            with_flip=flip.verdict, flip_terms=flip.verdict_terms, flip_hdr=flip.hdr)
     return Judgement(result, ref.image, None, [])
 
 
@@ -312,41 +316,60 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         An unknown engine or shading mode, a bad external program, report folder or scheduler (before
         anything renders).
     """
-    from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.engines import Engine, InvalidArgument, engine_names, register
+    request = ValidateRequest(
+        scenes=tuple(scenes or ()), hard=hard, engines=None if engines is None else tuple(engines),
+        shadings=tuple(shadings), overrides=overrides or {}, profile=profile, store=store, update=update,
+        report=report, flip=flip, identify=identify, externals=externals or {}, external_timeout=external_timeout,
+        execution=Execution(workers=workers, scheduler=scheduler, threads=threads, show_progress=show_progress),
+        extras=Extras(crosscheck=crosscheck, crosscheck_spp=crosscheck_spp, cost=cost, cost_quick=cost_quick,
+                      turntable=turntable),
+        options=options)
+    return run_validation(request, log=log, on_result=on_result, on_crosscheck=on_crosscheck, on_cost=on_cost)
 
-    from shadecheck.validation.interop.external import DEFAULT_TIMEOUT, ExternalEngine, parse_external
+
+@dataclass(frozen=True)
+class _Callbacks:
+    """What a run says as it goes: lines (``log``, the notes), results, cross-checks and sweeps."""
+
+    log: Callable[[str], None]
+    on_result: Callable | None = None
+    on_crosscheck: Callable | None = None
+    on_cost: Callable | None = None
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """A request resolved against this machine: the scenes to load, every engine (the external programs
+    registered), the overrides with the profile, and the suite options every task shares."""
+
+    scene_args: list
+    engines: list
+    overrides: dict
+    suite_options: object
+
+
+def run_validation(request: ValidateRequest, *, log: Callable[[str], None] | None = None,
+                   on_result: Callable | None = None, on_crosscheck=None, on_cost=None) -> ValidationRun:
+    """Run ``request`` (:func:`validate` builds it from its keywords; the CLI builds it itself).
+
+    ``log``, ``on_result``, ``on_crosscheck`` and ``on_cost`` are called as lines, results, cross-checks and
+    sweeps arrive. Raises as :func:`validate` (bad scenes and report folders before anything renders).
+    """
+    from shadecheck.scenes.loader import builtin_names
+    from shadecheck.validation.engines import Engine, InvalidArgument, register
+    from shadecheck.validation.interop.external import DEFAULT_TIMEOUT, ExternalEngine
+    from shadecheck.validation.suite.runner import SuiteOptions
 
     start = time.perf_counter()
-    if external_timeout is not None and not external_timeout > 0:
-        raise InvalidArgument("external_timeout", f"expected seconds > 0, got {external_timeout:g}")
-    parsed = []
-    for n, c in (externals or {}).items():
-        try:
-            parsed.append(parse_external(f"{n}={c}"))
-        except ValueError as exc:
-            raise InvalidArgument("external", str(exc)) from None
     # External programs are engines like any other: one record each, registered here and, through
     # the suite options, in every worker. A user who brings programs validates those by default.
-    external = tuple(register(Engine(name, ExternalEngine(name, command, external_timeout or DEFAULT_TIMEOUT),
-                                     origin="external program")) for name, command in parsed)
-    engines = list(dict.fromkeys(engines if engines is not None else () if external else DEFAULT_ENGINES))
-    known = engine_names()
-    for e in engines:
-        if e not in known:
-            raise InvalidArgument("engines", f"unknown engine {e!r} (expected one of: {', '.join(known)})")
+    timeout = request.external_timeout or DEFAULT_TIMEOUT
+    external = tuple(register(Engine(name, ExternalEngine(name, command, timeout), origin="external program"))
+                     for name, command in request.externals)
+    engines = list(request.engines if request.engines is not None else () if external else DEFAULT_ENGINES)
     engines += [e.name for e in external if e.name not in engines]
-    check_flip(flip)
-    check_identify(identify)
-    shadings = list(dict.fromkeys(shadings))
-    for s in shadings:
-        if s not in SHADING_MODES:
-            raise InvalidArgument("shadings", f"unknown shading mode {s!r} "
-                                              f"(expected one of: {', '.join(SHADING_MODES)})")
-    if turntable is not None and turntable < 2:
-        raise InvalidArgument("turntable", f"expected at least 2 frames, got {turntable}")
-    scene_args = [str(s) for s in scenes] if scenes else builtin_names(include_hard=hard)
-    overrides = with_profile({k: v for k, v in (overrides or {}).items() if v is not None}, profile)
+    scene_args = list(request.scenes) or builtin_names(include_hard=request.hard)
+    overrides = with_profile(dict(request.overrides), request.profile)
     for arg in scene_args:  # bad input fails here, before anything is rendered
         check_scene(load_scene(arg, **overrides))
     notes: list[str] = []
@@ -357,36 +380,33 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
             log(line)
 
     staged = None
-    if report is not None:  # its folder is checked, and its temporary sibling made, before any work
+    if request.report is not None:  # its folder is checked, and its temporary sibling made, before any work
         from shadecheck.validation.report.staging import ReportFolderError, StagedReport
 
         try:
-            staged = StagedReport(report)
+            staged = StagedReport(request.report)
         except ReportFolderError as exc:
             raise InvalidArgument("report", str(exc)) from None
-    from shadecheck.validation.suite.runner import SuiteOptions
-
-    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip,
-                                 identify=identify)
+    suite_options = SuiteOptions(store=request.store, update=request.update, threads=request.execution.threads,
+                                 engines=external, flip=request.flip, identify=request.identify)
+    plan = _Plan(scene_args, engines, overrides, suite_options)
     try:
-        return _validate(scene_args, engines, shadings, overrides, suite_options, staged, workers, scheduler,
-                         crosscheck, crosscheck_spp, cost, cost_quick, turntable, show_progress, say, notes,
-                         on_result, on_crosscheck, on_cost, options, start)
+        return _validate(request, plan, staged, _Callbacks(say, on_result, on_crosscheck, on_cost), notes, start)
     except BaseException:
         if staged is not None:
             staged.discard()
         raise
 
 
-def _validate(scene_args, engines, shadings, overrides, suite_options, staged, workers, scheduler, crosscheck,
-              crosscheck_spp, cost, cost_quick, turntable, show_progress, say, notes, on_result, on_crosscheck,
-              on_cost, options, start) -> ValidationRun:
+def _validate(request: ValidateRequest, plan: _Plan, staged, calls: _Callbacks, notes: list[str],
+              start: float) -> ValidationRun:
     """The run itself (see :func:`validate`), the report written into ``staged`` and then published."""
     from shadecheck.validation.parallel.distributed import run_tasks
     from shadecheck.validation.suite.runner import make_tasks, run_crosscheck, summary
 
-    tasks = make_tasks(scene_args, engines, shadings, overrides)
-    threads = suite_options.threads
+    extras, execution, suite_options = request.extras, request.execution, plan.suite_options
+    turntable = extras.turntable
+    tasks = make_tasks(plan.scene_args, plan.engines, request.shadings, plan.overrides)
     frame_tasks = []
     if turntable:
         from shadecheck.validation.suite.turntable import turntable_tasks
@@ -401,8 +421,8 @@ def _validate(scene_args, engines, shadings, overrides, suite_options, staged, w
 
             frames.append(frame_errors(result))
         if result.task.id in main_ids or not turntable:
-            if on_result is not None:
-                on_result(result)
+            if calls.on_result is not None:
+                calls.on_result(result)
         else:  # a later frame: only its errors are kept, not its images
             result.test_image = result.reference_image = result.truth_image = None
 
@@ -410,21 +430,22 @@ def _validate(scene_args, engines, shadings, overrides, suite_options, staged, w
     from shadecheck.validation.parallel.executors import ExecutorError
 
     try:
-        everything = run_tasks(tasks + frame_tasks, suite_options, workers=workers, scheduler=scheduler, log=say,
-                               show_progress=show_progress, on_result=arrived)
+        everything = run_tasks(tasks + frame_tasks, suite_options, workers=execution.workers,
+                               scheduler=execution.scheduler, log=calls.log, show_progress=execution.show_progress,
+                               on_result=arrived)
     except ExecutorError as exc:  # found by the handshake, before any job started
         raise InvalidArgument("scheduler", str(exc)) from None
     results, frame_results = everything[:len(tasks)], everything[len(tasks):]
     crosschecks = []
-    for arg in scene_args if crosscheck else ():
-        outcome = run_crosscheck(arg, spp=crosscheck_spp, overrides=overrides)
+    for arg in plan.scene_args if extras.crosscheck else ():
+        outcome = run_crosscheck(arg, spp=extras.crosscheck_spp, overrides=plan.overrides)
         crosschecks.append(outcome)
-        if on_crosscheck is not None:
-            on_crosscheck(outcome)
-    costs = _cost_sweeps(scene_args, staged and staged.folder, cost_quick, threads, say, on_cost,
-                         raster=overrides.get("raster")) if cost else []
+        if calls.on_crosscheck is not None:
+            calls.on_crosscheck(outcome)
+    costs = _cost_sweeps(plan.scene_args, staged and staged.folder, request, calls,
+                         raster=plan.overrides.get("raster")) if extras.cost else []
     seconds = time.perf_counter() - start
-    data = summary(results, crosschecks, seconds=seconds, store=suite_options.store, options=options)
+    data = summary(results, crosschecks, seconds=seconds, store=suite_options.store, options=request.options)
     data["costs"] = [c.to_dict() for c in costs]
     for c in data["costs"]:  # the plots are in the staged report: name them where they will be
         if staged is not None and c.get("plot") and Path(c["plot"]).is_relative_to(staged.folder):
@@ -442,21 +463,27 @@ def _validate(scene_args, engines, shadings, overrides, suite_options, staged, w
             data["passed"], data["exit_code"] = False, 1
     run = ValidationRun(results, crosschecks, costs, data, None, notes, series, failures)
     if staged is not None:
-        from shadecheck.validation.report.html import write_report
-
-        try:
-            write_report(staged.folder, results, crosschecks, data=data, notes=notes, costs=costs,
-                         turntable=series)
-            run.report = staged.publish() / "index.html"
-        except OSError as exc:  # a full disk, a folder that changed: the results are still returned
-            staged.discard()
-            where = Path(str(exc.filename)) if exc.filename else None
-            if where is not None and staged.folder in where.parents:  # the file as it would have been named
-                where = Path(staged.given) / where.relative_to(staged.folder)
-            run.report_error = data["report_error"] = (
-                f"could not write the report: {where or staged.given}: {exc.strerror or exc} (the results are in "
-                "the summary; any previous report is unchanged)")
+        _publish(run, staged, results, crosschecks)
     return run
+
+
+def _publish(run: ValidationRun, staged, results, crosschecks) -> None:
+    """Write the report into ``staged`` and publish it (``run.report``); a failure is ``run.report_error``."""
+    from shadecheck.validation.report.html import write_report
+
+    data = run.summary
+    try:
+        write_report(staged.folder, results, crosschecks, data=data, notes=run.notes, costs=run.costs,
+                     turntable=run.turntable)
+        run.report = staged.publish() / "index.html"
+    except OSError as exc:  # a full disk, a folder that changed: the results are still returned
+        staged.discard()
+        where = Path(str(exc.filename)) if exc.filename else None
+        if where is not None and staged.folder in where.parents:  # the file as it would have been named
+            where = Path(staged.given) / where.relative_to(staged.folder)
+        run.report_error = data["report_error"] = (
+            f"could not write the report: {where or staged.given}: {exc.strerror or exc} (the results are in "
+            "the summary; any previous report is unchanged)")
 
 
 def check_scene(scene: Scene) -> Scene:
@@ -477,7 +504,7 @@ def check_scene(scene: Scene) -> Scene:
     return scene
 
 
-def _cost_sweeps(scene_args, report, quick, threads, say, on_cost, raster=None) -> list:
+def _cost_sweeps(scene_args, report, request: ValidateRequest, calls: _Callbacks, raster=None) -> list:
     """One accuracy-versus-time sweep per scene (under the run's pipeline conventions ``raster``), plots beside
     the report; one that cannot run is a note."""
     import tempfile
@@ -490,11 +517,12 @@ def _cost_sweeps(scene_args, report, quick, threads, say, on_cost, raster=None) 
         scene = load_scene(arg, raster=raster) if raster else load_scene(arg)
         folder = base / "cost" / scene.name.replace("/", "_")
         try:
-            result = run_cost(scene, quick=quick, out_dir=folder, threads=threads)
+            result = run_cost(scene, quick=request.extras.cost_quick, out_dir=folder,
+                              threads=request.execution.threads)
         except Exception as exc:  # a missing optional engine or a crash in one knob must not hide the rest
-            say(f"cost {scene.name}: not measured ({type(exc).__name__}: {exc})")
+            calls.log(f"cost {scene.name}: not measured ({type(exc).__name__}: {exc})")
             continue
-        if on_cost is not None:
-            on_cost(result)
+        if calls.on_cost is not None:
+            calls.on_cost(result)
         out.append(result)
     return out

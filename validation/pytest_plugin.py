@@ -178,6 +178,7 @@ class ShadecheckCompare:
             ``fail``, ``failpercent``, ``hardfail``, ``flip``, ``nonnegative`` (over the marker's).
         """
         from shadecheck import RenderResult
+        from shadecheck.validation.api import JudgeRequest
         from shadecheck.validation.tools import image_inputs
 
         unknown = set(tolerances) - set(TOLERANCE_KEYS)
@@ -205,7 +206,9 @@ class ShadecheckCompare:
             raster = {**({"profile": profile} if profile else {}), **(raster or {})}
             if raster:
                 scene_ref = scene_ref.with_overrides(raster=raster)
-            judgement = self._against_scene(image_or_exr, test, scene_ref, shading, overrides, engine, label)
+            judgement = self._against_scene(test, scene_ref, JudgeRequest(
+                shading=shading, tolerances=overrides or None, store=self.state.store_root(),
+                update=bool(self.state.option("shadecheck_update")), labels={"test_name": label, "engine": engine}))
             result, ref_image, records = judgement.comparison, judgement.reference, judgement.records
             scene = scene_ref
         elif reference is None:
@@ -220,17 +223,15 @@ class ShadecheckCompare:
             result = compare_images(test, ref, scene=scene, shading=shading, tolerances=overrides or None,
                              labels={"test_name": label, "engine": engine, "shading": shading})
             ref_image, records = ref.image, []
-        self._record(label, engine, shading, result, test.image, ref_image, records)
+        self._record(label, result, (test.image, ref_image), records, engine=engine, shading=shading)
         if not result.verdict_passed:
             self._fail(label, result, test.image, ref_image)
         return result
 
-    def _against_scene(self, raw, test, scene, shading, overrides, engine, label):
+    def _against_scene(self, test, scene, request):
         from shadecheck.validation.api import compare_detailed
 
-        return compare_detailed(test, scene, shading=shading, tolerances=overrides or None,
-                                store=self.state.store_root(), update=bool(self.state.option("shadecheck_update")),
-                                labels={"test_name": label, "engine": engine})
+        return compare_detailed(test, scene, request)
 
     def _against_baseline(self, test, scene, shading, overrides, engine, label):
         from shadecheck.validation.tools import compare_images, image_inputs, write_exr
@@ -264,9 +265,10 @@ class ShadecheckCompare:
 
         warnings.warn(line, UserWarning, stacklevel=3)
 
-    def _record(self, label, engine, shading, result, test_image, ref_image, records):
+    def _record(self, label, result, images, records, *, engine, shading):
         from shadecheck.validation.tools import comparison_record
 
+        test_image, ref_image = images
         self.state.records.append(comparison_record(
             label, result, engine=engine, shading=shading, test_image=test_image, reference_image=ref_image,
             references=records, description=self.request.node.nodeid))

@@ -10,14 +10,14 @@ message names the argument, never a traceback further down.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable
 
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.scenes.model import Scene
-from shadecheck.validation.api import ValidationRun, check_scene, compare_detailed, load_scene
-from shadecheck.validation.engines import DEFAULT_STORE, InvalidArgument, check_flip, check_identify
+from shadecheck.validation.api import JudgeRequest, ValidationRun, check_scene, compare_detailed, load_scene
+from shadecheck.validation.engines import DEFAULT_STORE, InvalidArgument
 
 ENCODINGS = ("srgb", "linear")  # how an integer image's codes map to values
 
@@ -50,10 +50,8 @@ def compare_image(image: str | Path, scene: str | Path | Scene, *, shading: str 
 
     if encoding not in ENCODINGS:
         raise InvalidArgument("encoding", f"expected one of {', '.join(ENCODINGS)}, got {encoding!r}")
-    if edge_tolerance_px is not None and not edge_tolerance_px >= 0:
-        raise InvalidArgument("edge_tolerance_px", f"expected a number of pixels ≥ 0, got {edge_tolerance_px}")
-    check_flip(flip)
-    check_identify(identify)
+    request = JudgeRequest(store=store, update=update, encoding=encoding,
+                           edge_tolerance_px=edge_tolerance_px, flip=flip, identify=identify)
     staged = None
     if report is not None:  # checked, and its temporary sibling made, before the comparison
         try:
@@ -64,10 +62,8 @@ def compare_image(image: str | Path, scene: str | Path | Scene, *, shading: str 
         loaded = load_scene(scene, profile=profile, **overrides)
         try:
             test = as_inputs(image, "test", encoding)
-            judgement = compare_detailed(test, loaded, shading=shading, store=store, update=update,
-                                         encoding=encoding, edge_tolerance_px=edge_tolerance_px, flip=flip,
-                                         identify=identify,
-                                         labels={"scene": loaded.name, "engine": "image", "image": str(image)})
+            labels = {"scene": loaded.name, "engine": "image", "image": str(image)}
+            judgement = compare_detailed(test, loaded, replace(request, shading=shading, labels=labels))
         except ComparisonError as exc:
             text = str(exc).removeprefix("test: ")
             raise InvalidArgument(str(image), text.removeprefix(f"{image}: ") if str(image) in text else

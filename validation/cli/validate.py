@@ -79,7 +79,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from tqdm import tqdm
 
-    import shadecheck
+    from shadecheck.validation.api import Execution, Extras, ValidateRequest, run_validation
     from shadecheck.validation.cli.cost import format_table
     from shadecheck.validation.cli.lines import result_line
     from shadecheck.validation.cli.options import scene_overrides
@@ -102,15 +102,18 @@ def run(args) -> int:
             print(f"cost {result.scene}:\n{format_table(result)}")
 
     given = {k: v for k, v in vars(args).items() if k not in ("func", "command") and v not in (None, False, [])}
-    run = shadecheck.validate(
-        args.scenes or None, engines=_names(args.engines, "--engines") if args.engines is not None else None,
-        shadings=_names(args.shading, "--shading"), overrides=scene_overrides(args), hard=args.hard,
-        store=args.store, externals=externals, external_timeout=args.external_timeout, flip=args.flip,
-        update=args.update, report=None if args.no_report else args.report, workers=args.workers,
-        scheduler=args.scheduler, threads=args.threads, crosscheck=args.crosscheck,
-        crosscheck_spp=args.crosscheck_spp, cost=args.cost, cost_quick=args.cost_quick, turntable=args.turntable,
-        identify=args.identify, show_progress=True, log=log, on_result=show, on_crosscheck=show_crosscheck,
-        on_cost=show_cost, options=given)
+    request = ValidateRequest(
+        scenes=tuple(args.scenes), hard=args.hard,
+        engines=tuple(_names(args.engines, "--engines")) if args.engines is not None else None,
+        shadings=tuple(_names(args.shading, "--shading")), overrides=scene_overrides(args), store=args.store,
+        update=args.update, report=None if args.no_report else args.report, flip=args.flip,
+        identify=args.identify, externals=externals, external_timeout=args.external_timeout,
+        execution=Execution(workers=args.workers, scheduler=args.scheduler, threads=args.threads,
+                            show_progress=True),
+        extras=Extras(crosscheck=args.crosscheck, crosscheck_spp=args.crosscheck_spp, cost=args.cost,
+                      cost_quick=args.cost_quick, turntable=args.turntable),
+        options=given)
+    run = run_validation(request, log=log, on_result=show, on_crosscheck=show_crosscheck, on_cost=show_cost)
     data = run.summary
     if args.json:  # whatever happened to the report: the results are never lost
         print(json.dumps(data, sort_keys=True, allow_nan=False), flush=True)

@@ -30,36 +30,14 @@ from pathlib import Path
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.settings import rasterizer_settings
+from shadecheck.validation.request import PLACEHOLDERS, parse_external  # noqa: F401 - checked with the request
 
 DEFAULT_TIMEOUT = 300.0
-PLACEHOLDERS = ("export", "output", "output_png", "shading", "width", "height", "scene")
 STDERR_TAIL = 800  # characters of the program's stderr kept in an error
 
 
 class ExternalEngineError(RuntimeError):
     """An external program that failed (exit status, timeout, no output): one line with its stderr's tail."""
-
-
-def parse_external(text: str) -> tuple[str, str]:
-    """``NAME=COMMAND`` → (name, command); ValueError with the reason for anything else."""
-    name, sep, command = text.partition("=")
-    name = name.strip()
-    if not sep or not name or not command.strip():
-        raise ValueError(f"expected NAME=COMMAND, got {text!r}")
-    if not name.replace("-", "").replace("_", "").isalnum():
-        raise ValueError(f"the engine name {name!r} must be letters, digits, '-' or '_'")
-    try:
-        command.format(**{k: "" for k in PLACEHOLDERS})
-    except (KeyError, IndexError, ValueError) as exc:
-        raise ValueError(f"{name}: unknown placeholder in the command ({exc}); the placeholders are "
-                         + ", ".join("{" + k + "}" for k in PLACEHOLDERS)) from None
-    try:
-        words = shlex.split(command)
-    except ValueError as exc:  # an unclosed quote
-        raise ValueError(f"{name}: cannot split the command into words ({exc})") from None
-    if not words:
-        raise ValueError(f"{name}: the command is empty")
-    return name, command.strip()
 
 
 def command_argv(command: str, values: dict) -> list[str]:

@@ -45,6 +45,7 @@ from shadecheck.validation.comparison.compare import ComparisonResult, as_inputs
 from shadecheck.validation.comparison.tolerances import INFORMATION, budget_for
 from shadecheck.validation.comparison.truth_distance import truth_distance
 from shadecheck.validation.engines import check_flip, engine_modes, engine_names
+from shadecheck.validation.request import JudgeRequest
 
 # A pipeline that states no precision is assumed to snap vertices to 1/256 pixel (8 sub-pixel
 # bits, what GPUs commonly have): centres closer than that to an edge may show either triangle.
@@ -182,35 +183,32 @@ class Judgement:
     records: list = field(default_factory=list)
 
 
-def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tolerances=None,
-          flip: str = "auto", labels: dict | None = None, edge_tolerance_px: float | None = None,
-          encoding: str = "srgb", flip_cache=None, approximations: dict | None = None,
-          identify: str = "auto", candidate_references=None) -> Judgement:
+def judge(test, scene, request: JudgeRequest, *, references, pixel_hits=None, flip_cache=None,
+          approximations: dict | None = None, candidate_references=None) -> Judgement:
     """Judge ``test`` against the references of ``scene``.
 
     Parameters
     ----------
     test : RenderResult, RenderImage, EXR path or (H, W, 3) array
     scene : Scene, with its overrides (and pipeline conventions) applied
-    shading : str, optional, the test's mode (default: read from the test, see :func:`test_mode`)
+    request : JudgeRequest, how: the test's mode (default: read from the test, see :func:`test_mode`), the
+        verdict's tolerances (over the scene's and the default), the labels, the test pipeline's sub-pixel
+        precision ``edge_tolerance_px`` (default: its stats', else :data:`EDGE_TOLERANCE_PX`), the ``encoding``
+        of an 8- or 16-bit test file, which comparisons compute FLIP (``flip``, see the module docstring) and
+        whether a failing verdict searches the other model references the image matches (``identify``,
+        :mod:`.identify`: ``auto`` stops at an exact match, ``all`` judges every candidate)
     references : callable ``(variant, scene) → (RenderImage, ReferenceRecord)``, e.g. from the store
     pixel_hits : (object_ids, depth), optional, for the edge attribution
-    tolerances : Tolerances or dict, optional, the verdict's (over the scene's and the default)
-    flip : {"auto", "all", "none"}, which comparisons compute FLIP (see the module docstring)
-    edge_tolerance_px : float, optional, the test pipeline's sub-pixel precision (default: its stats', else
-        :data:`EDGE_TOLERANCE_PX`)
-    encoding : {"srgb", "linear"}, how an 8- or 16-bit test file's codes map to values
     flip_cache : FlipCache, optional, FLIP results kept by content
     approximations : dict, optional, approximation lines already computed (shared between calls)
-    identify : {"auto", "all", "none"}, whether a failing verdict searches the other model references the
-        image matches (:mod:`.identify`): ``auto`` stops at an exact match, ``all`` judges every candidate
     candidate_references : callable like ``references``, optional, where those candidates come from
         (default ``references``)
     """
+    flip, identify, tolerances = request.flip, request.identify, request.tolerances
     check_flip(flip)
     settings = FLIP_SETTINGS[flip]
-    inputs = as_inputs(test, "test", encoding)
-    mode = test_mode(inputs.metadata, shading)
+    inputs = as_inputs(test, "test", request.encoding)
+    mode = test_mode(inputs.metadata, request.shading)
     casts = plan_casts_shadows(inputs.metadata.get("plan"))
     tested = scene_as_tested(scene, inputs.metadata)
     truth_of = truth_scene(tested)
@@ -229,9 +227,9 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
         if record not in records:
             records.append(record)
     ids, depth = pixel_hits if pixel_hits is not None else (None, None)
-    labels = {**(labels or {}), "shading": mode, "reference": records[0].path if records else None,
+    labels = {**(request.labels or {}), "shading": mode, "reference": records[0].path if records else None,
               "conventions": tested.raster.describe()}
-    tolerance, rule = tie_rule(tested, inputs.metadata, edge_tolerance_px)
+    tolerance, rule = tie_rule(tested, inputs.metadata, request.edge_tolerance_px)
     ties = tie_mask(images["model"], tolerance) if mode is not None else None
     if ties is not None:
         labels["ties"] = rule
@@ -240,8 +238,8 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
                       exempt=ties, with_flip=settings.verdict, flip_terms=settings.verdict_terms, labels=labels,
                       flip_cache=flip_cache, flip_hdr=settings.hdr)
     if identify != "none" and mode is not None and not verdict.passed:
-        _explain(verdict, inputs, tested, mode, images["model"], candidate_references or references, tolerance,
-                 exhaustive=identify == "all")
+        _explain(verdict, inputs, tested, images["model"], candidate_references or references,
+                 tie_rule=(mode, tolerance, identify == "all"))
     truth = images.get("truth")
     if truth is not None:
         verdict.approximation = approximation(
@@ -251,11 +249,13 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
     return Judgement(verdict, images["model"], truth, records)
 
 
-def _explain(verdict: ComparisonResult, inputs, tested, mode: str, reference: RenderImage, references,
-             tolerance_px: float, exhaustive: bool) -> None:
-    """Attach to a failing ``verdict`` the other model references the test matches (:mod:`.identify`)."""
+def _explain(verdict: ComparisonResult, inputs, tested, reference: RenderImage, references, *,
+             tie_rule: tuple[str, float, bool]) -> None:
+    """Attach to a failing ``verdict`` the other model references the test matches (:mod:`.identify`);
+    ``tie_rule`` is (the test's mode, the tie band in pixels, whether to judge every candidate)."""
     from shadecheck.validation.suite.identify import identify as search
 
+    mode, tolerance_px, exhaustive = tie_rule
     found = search(inputs, tested, mode, reference, references=references, tolerances=verdict.tolerances,
                    ties=lambda image: tie_mask(image, tolerance_px), terms=verdict.terms, exhaustive=exhaustive)
     verdict.matches = [m.to_dict() for m in found.matches]

@@ -22,6 +22,7 @@ from shadecheck.shading.image_io import RenderImage
 
 from shadecheck.validation.comparison.compare import ComparisonResult
 from shadecheck.validation.engines import DEFAULT_ENGINES, engine_modes
+from shadecheck.validation.request import JudgeRequest
 from shadecheck.validation.suite.judge import judge
 from shadecheck.validation.suite.store import ReferenceRecord, ReferenceStore
 
@@ -189,23 +190,19 @@ def _unavailable_reason(exc: BaseException, engine: str) -> str | None:
     return None
 
 
-def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOptions,
-                       cache: "SuiteCache | None" = None, task: "Task | None" = None,
-                       tolerances=None, labels: dict | None = None, log=None, edge_tolerance_px: float | None = None,
-                       encoding: str = "srgb"):
+def compare_with_scene(test, scene, request: JudgeRequest, options: SuiteOptions, *,
+                       cache: "SuiteCache | None" = None, task: "Task | None" = None, log=None):
     """Judge ``test`` against ``scene``'s references from the store (:func:`judge.judge`).
 
     Parameters
     ----------
     test : RenderResult, RenderImage, EXR path or (H, W, 3) array (see :func:`compare`)
     scene : Scene, with its overrides applied
-    shading : str, optional, the test's mode (default: read from the test)
+    request : JudgeRequest, how the test is judged (its mode, tolerances, labels, policies)
     options : SuiteOptions, the store and its policy
     cache : SuiteCache, optional, shares references and pixel-centre hits between calls
     task : Task, optional, the cache key (default: one made from the scene)
-    tolerances : Tolerances or dict, optional, over the scene's and the defaults
     log : callable, optional, ``log(line)`` for references that were not simply reused
-    edge_tolerance_px, encoding : see :func:`judge.judge`
 
     Returns
     -------
@@ -213,7 +210,7 @@ def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOption
     """
     cache = cache or SuiteCache()
     if task is None:
-        task = Task(str(scene.path or scene.name), "image", shading)
+        task = Task(str(scene.path or scene.name), "image", request.shading)
         cache.scenes.setdefault((task.scene, task.overrides), scene)
     store = ReferenceStore(options.store)
 
@@ -222,12 +219,9 @@ def compare_with_scene(test, scene, *, shading: str | None, options: SuiteOption
         # memory — a failing task may try thirty of them.
         return store.get(s, variant, update=options.update, write=options.write, threads=options.threads)
 
-    judgement = judge(test, scene, shading=shading, references=lambda v, s: cache.reference(task, s, v, options),
-                      pixel_hits=cache.pixel_hits(task, scene), tolerances=tolerances,
-                      flip=options.flip, flip_cache=cache.flip_cache(options),
-                      approximations=cache.approximations, labels=labels,
-                      edge_tolerance_px=edge_tolerance_px, encoding=encoding,
-                      identify=options.identify, candidate_references=candidate)
+    judgement = judge(test, scene, request, references=lambda v, s: cache.reference(task, s, v, options),
+                      pixel_hits=cache.pixel_hits(task, scene), flip_cache=cache.flip_cache(options),
+                      approximations=cache.approximations, candidate_references=candidate)
     if log is not None:
         for r in judgement.records:
             if r.state != "current" and r.path not in cache.logged:
@@ -273,9 +267,10 @@ def run_task(task: Task, options: SuiteOptions, cache: SuiteCache | None = None,
             "seconds": result.seconds, "notes": list(result.notes)}
     try:
         t0 = time.perf_counter()
-        judgement = compare_with_scene(
-            result, scene, shading=task.shading, options=options, cache=cache, task=task,
-            labels={"scene": scene.name, "engine": task.engine}, log=log)
+        request = JudgeRequest(shading=task.shading, labels={"scene": scene.name, "engine": task.engine},
+                               store=options.store, update=options.update, flip=options.flip,
+                               identify=options.identify)
+        judgement = compare_with_scene(result, scene, request, options, cache=cache, task=task, log=log)
         comparison = judgement.comparison
         compare_seconds = comparison.seconds + (comparison.approximation.seconds if comparison.approximation else 0)
         timings["compare"] = compare_seconds
