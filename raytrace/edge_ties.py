@@ -105,7 +105,8 @@ def edge_distance_image(camera: PinholeCamera, vertices: np.ndarray, faces: np.n
             args = (ax, ay, bx, by, cx0, cy0, cx1, cy1, w, h)
         else:  # the same walk with the axes swapped
             args = (ay, ax, by, bx, cy0, cx0, cy1, cx1, h, w)
-        for edge, u, s in _walk(*(arr[sel] if isinstance(arr, np.ndarray) else arr for arr in args)):
+        a = [arr[sel] if isinstance(arr, np.ndarray) else arr for arr in args]
+        for edge, u, s in _walk(a[0:4], a[4:8], (a[8], a[9])):
             e = sel[edge]
             pxc, pyc = (u, s) if major else (s, u)
             dist = _segment_distance(ax[e], ay[e], bx[e], by[e], pxc + 0.5, pyc + 0.5)
@@ -138,12 +139,18 @@ def _clip_to_image(ax, ay, bx, by, w, h):
     return k, ax[k] + t0 * dx[k], ay[k] + t0 * dy[k], ax[k] + t1 * dx[k], ay[k] + t1 * dy[k]
 
 
-def _walk(ax, ay, bx, by, cx0, cy0, cx1, cy1, nu, ns):
+def _walk(segments, clipped, size):
     """Candidate centres of edges whose major axis is u (the first coordinate), chunk by chunk.
+
+    ``segments`` are the edges' ends ``(au, as, bu, bs)``, ``clipped`` the ends of their part within reach of the
+    image ``(cu0, cs0, cu1, cs1)`` (each an (E,) array) and ``size`` the image's ``(nu, ns)`` in pixels.
 
     Yields (edge row, u index, s index) int64 arrays: every centre column u within REACH_PX of
     the clipped part, and the ACROSS rows around the edge's line there.
     """
+    ax, ay, bx, by = segments
+    cx0, cy0, cx1, cy1 = clipped
+    nu, ns = size
     lo = np.clip(np.ceil(np.minimum(cx0, cx1) - REACH_PX - 0.5), 0, nu)
     hi = np.clip(np.floor(np.maximum(cx0, cx1) + REACH_PX - 0.5), -1, nu - 1)
     count = np.maximum(0, hi - lo + 1).astype(np.int64)

@@ -31,12 +31,23 @@ PUBLIC_API = {
     "validation/engines.py": {"engine"},
 }
 
-# Temporary: the shading chains another helper ("decode", issue 27.1) turns into typed forms. The integrator
-# removes these rows after merging that work; a row that no longer applies fails the test below.
+# Temporary: the renderer-side parameter chains (raster/, raytrace/, shading/) that another helper ("decode",
+# issue 27.1) rewrites to take typed convention forms — left alone here so that the two branches do not edit the
+# same signatures. The integrator removes these rows after merging that work; a row that no longer applies fails
+# test_the_allow_list_names_only_functions_still_over_a_limit.
 ALLOWED = {
-    ("shading/shade.py", "_light"),
-    ("shading/illumination.py", "direct_terms"),
-    ("shading/samplers.py", "light_samplers"),
+    ("shading/shade.py", "Shader._light"),  # 13 positional
+    ("shading/illumination.py", "direct_terms"),  # 10 positional
+    ("shading/samplers.py", "light_samplers"),  # 8 positional
+    ("shading/samplers.py", "area_sampler"),  # 8 positional
+    ("shading/area_estimators.py", "AnalyticAreaLight.visible_fraction"),  # 7 positional
+    ("shading/light_sampler.py", "AnalyticLightSampler.visible_fraction"),  # 7 positional
+    ("raster/gl.py", "_draw"),  # 9 positional
+    ("raster/software.py", "illuminate"),  # 7 positional
+    ("raster/software.py", "illuminate_chunked"),  # 7 positional
+    ("raster/software.py", "_shade_phong_screen"),  # 10 positional
+    ("raytrace/model_reference.py", "ModelShading.__init__"),  # 7 positional
+    ("raytrace/renderer.py", "surface_points"),  # 8 positional
 }
 
 

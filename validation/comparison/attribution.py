@@ -215,8 +215,8 @@ def _nothing_wrong(shading: str | None, failing: int, dominant: str) -> str:
     return text
 
 
-def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray,
-              masks: dict[str, np.ndarray], fail: float,
+def attribute(error: np.ndarray, beauties: tuple[np.ndarray, np.ndarray],
+              masks: dict[str, np.ndarray], fail: float, *,
               term_errors: dict[str, np.ndarray] | None = None,
               negative_pixels: dict[str, int] | None = None,
               shading: str | None = None, reference_has_shadows: bool = False,
@@ -226,7 +226,7 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
     Parameters
     ----------
     error : (H, W) float32, the beauty threshold-error map
-    test_beauty, ref_beauty : (H, W, 3) float32
+    beauties : (test, reference) beauty, each (H, W, 3) float32
     masks : dict of (H, W) bool, from :func:`region_masks`
     fail : float, the per-pixel threshold
     term_errors : dict of (H, W) float32, optional, per-term threshold-error maps
@@ -247,6 +247,7 @@ def attribute(error: np.ndarray, test_beauty: np.ndarray, ref_beauty: np.ndarray
     failing = error > fail
     n_failing = int(failing.sum())
     n = error.size
+    test_beauty, ref_beauty = beauties
     diff2 = ((np.nan_to_num(test_beauty.astype(np.float64), posinf=1e6, neginf=-1e6) - ref_beauty) ** 2).sum(axis=-1)
     term_errors = term_errors or {}
     regions = {}

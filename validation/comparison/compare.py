@@ -573,7 +573,7 @@ def explain(p: Prepared, g: Gated) -> ComparisonResult:
     q = p.request
     failures, beauty, terms, flip_map = g.failures, g.beauty, g.terms, g.flip_map
     negative = {name: m.negative_pixels for name, m in terms.items()}
-    attribution: Attribution = attribute(g.error, p.test_image.beauty, p.ref_image.beauty, p.masks, p.tolerances.fail,
+    attribution: Attribution = attribute(g.error, (p.test_image.beauty, p.ref_image.beauty), p.masks, p.tolerances.fail,
                                          term_errors=g.term_maps, negative_pixels=negative, shading=q.shading,
                                          reference_has_shadows=p.reference_has_shadows, role=q.role,
                                          passed=q.gated and not failures)

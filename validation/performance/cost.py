@@ -125,9 +125,8 @@ class _Sweep:
         self.advance(1)
         return image
 
-    def add(self, knob, method, setting, samples, seconds, runs, error, reference, layer):
-        self.result.measurements.append(Measurement(knob, method, setting, samples, seconds, runs, error,
-                                                    reference, layer))
+    def add(self, measurement: Measurement) -> None:
+        self.result.measurements.append(measurement)
 
 
 def _raytrace(scene: Scene, threads, local_only=False):
@@ -156,7 +155,8 @@ def _area_samples(sw: _Sweep, scene: Scene, quick: bool) -> None:
         for n in settings:
             s = base.with_overrides(area_estimator=estimator, area_samples=n)
             sec, runs, res = sw.timed(method, lambda: _raytrace(s, sw.threads))
-            sw.add("area-samples", method, n, n, sec, runs, relative_rmse(res.image.diffuse, ref), name, "diffuse")
+            sw.add(Measurement("area-samples", method, n, n, sec, runs, relative_rmse(res.image.diffuse, ref), name,
+                               "diffuse"))
 
 
 def _spp(sw: _Sweep, scene: Scene, quick: bool) -> None:
@@ -171,7 +171,7 @@ def _spp(sw: _Sweep, scene: Scene, quick: bool) -> None:
     for n in settings:
         s = base.with_overrides(spp=n)
         sec, runs, res = sw.timed(method, lambda: _raytrace(s, sw.threads))
-        sw.add("spp", method, n, n, sec, runs, relative_rmse(res.image.beauty, ref), name, "beauty")
+        sw.add(Measurement("spp", method, n, n, sec, runs, relative_rmse(res.image.beauty, ref), name, "beauty"))
 
 
 def _available_rasterizers(sw: _Sweep, scene: Scene) -> list[str]:
@@ -216,13 +216,13 @@ def _tessellation(sw: _Sweep, scene: Scene, quick: bool, rasterizers: list[str])
     for n in settings:
         s = with_subdivisions(scene, n)
         sec, runs, res = sw.timed("raytrace tessellation", lambda: _raytrace(s, sw.threads))
-        sw.add("tessellation", "raytrace tessellation", n, None, sec, runs,
-               relative_rmse(res.image.beauty, ref), full_name, "beauty")
+        sw.add(Measurement("tessellation", "raytrace tessellation", n, None, sec, runs,
+                           relative_rmse(res.image.beauty, ref), full_name, "beauty"))
         for engine in rasterizers:
             method = f"{engine} phong tessellation"
             sec, runs, res = sw.timed(method, lambda: render_with(engine, s, shading="phong"))
-            sw.add("tessellation", method, n, None, sec, runs, relative_rmse(res.image.beauty, local),
-                   local_name, "beauty")
+            sw.add(Measurement("tessellation", method, n, None, sec, runs, relative_rmse(res.image.beauty, local),
+                               local_name, "beauty"))
 
 
 def _shading(sw: _Sweep, scene: Scene, rasterizers: list[str]) -> None:
@@ -240,8 +240,8 @@ def _shading(sw: _Sweep, scene: Scene, rasterizers: list[str]) -> None:
     for engine in rasterizers:
         for mode in SHADING_MODES:
             sec, runs, res = sw.timed(f"{engine} shading", lambda: render_with(engine, scene, shading=mode))
-            sw.add("shading", f"{engine} shading", mode, None, sec, runs,
-                   relative_rmse(res.image.beauty, ref), name, "beauty")
+            sw.add(Measurement("shading", f"{engine} shading", mode, None, sec, runs,
+                               relative_rmse(res.image.beauty, ref), name, "beauty"))
 
 
 def _mitsuba_spp(sw: _Sweep, scene: Scene, quick: bool) -> None:
@@ -270,7 +270,8 @@ def _mitsuba_spp(sw: _Sweep, scene: Scene, quick: bool) -> None:
             return me.render_diffuse(me.load(scene, n), scene.render.seed)[0]
 
         sec, runs, image = sw.timed(method, run)
-        sw.add("mitsuba-spp", method, n, n, sec, runs, relative_rmse(image, ref, mask), name, "diffuse")
+        sw.add(Measurement("mitsuba-spp", method, n, n, sec, runs, relative_rmse(image, ref, mask), name,
+                           "diffuse"))
     sw.result.notes += [f"mitsuba: {n}" for n in loaded.notes]
 
 

@@ -225,7 +225,7 @@ def _display_width(c) -> int:
     return int(max(160, min(320, c.width * max(1, 256 // max(1, c.width)))))
 
 
-def _panel(images: dict, prefix: str, c, width: int, against: str, caption: str, task,
+def _panel(images: dict, prefix: str, c, width: int, against: str, *, caption: str, task,
            shown: str = "test", shown_caption: str | None = None) -> str:
     """One comparison's figures: the ``shown`` image (hover: ``against`` in its place), ``against``, the
     heat map with its colour scale, the FLIP map (or why there is none) and the attribution regions."""
@@ -298,15 +298,25 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
     if c.labels.get("conventions"):
         parts.append(f"<p class='small'>Pipeline conventions: profile <b>{_esc(c.labels['conventions'])}</b> "
                      "(<code>shadecheck profiles</code> lists what each profile computes).</p>")
-    parts.append(_panel(images, "", c, width, "reference", f"reference: what {mode} should compute"
+    parts.append(_panel(images, "", c, width, "reference", caption=f"reference: what {mode} should compute"
                         if t.shading else ("reference: raytrace, with shadow rays" if c.reference_has_shadows
-                                           else "reference: raytrace, local illumination"), t))
+                                           else "reference: raytrace, local illumination"), task=t))
     if c.exempt_pixels or c.labels.get("ties"):
         parts.append(f"<p class='small'>{c.exempt_pixels} pixels at edge ties were not judged: their centre "
                      "lies on an edge within the pipeline's precision, where either side is right "
                      f"({_esc(c.labels.get('ties') or 'exact ties')}).</p>")
     parts.append("<h4>Errors per layer</h4>" + _metrics_table(c))
     parts.append("<h4>Attribution</h4>" + _attribution_table(c))
+    parts += _approximation_part(c, images, width, t)
+    parts += _run_part(r, c)
+    parts.append("</section>")
+    return "\n".join(parts)
+
+
+def _approximation_part(c, images: dict, width: int, t) -> list[str]:
+    """The second question's section (how far the mode is from the truth), or the shadows' separate line."""
+    parts: list[str] = []
+    mode = t.shading or "–"
     a = c.approximation
     if a is not None:
         gate = ("a gate: the scene's [approximation_budget]" if a.gated
@@ -328,8 +338,9 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
                          f'{_esc(a.attribution.cause)}</p>')
         if a.gated and a.failures:
             parts.append('<ul class="failures">' + "".join(f"<li>{_esc(f)}</li>" for f in a.failures) + "</ul>")
-        parts.append(_panel(images, "approximation-", a, width, "truth", "truth: raytrace, with shadow rays", t,
-                            shown="reference", shown_caption=f"what {_esc(mode)} computes (the model reference)"))
+        parts.append(_panel(images, "approximation-", a, width, "truth", caption="truth: raytrace, with shadow rays",
+                            task=t, shown="reference",
+                            shown_caption=f"what {_esc(mode)} computes (the model reference)"))
         parts.append("<h4>Errors per layer</h4>" + _metrics_table(a))
         parts.append("<h4>Attribution</h4>" + _attribution_table(a))
         if a.shadow_effect is not None:
@@ -338,6 +349,12 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
     elif c.shadow_effect is not None:
         parts.append(f'<p class="shadow"><b>Shadows (separate line, not in the verdict):</b> '
                      f'{_esc(c.shadow_effect.describe())}</p>')
+    return parts
+
+
+def _run_part(r, c) -> list[str]:
+    """Tolerances and where they came from, the references, the timings and the render plans."""
+    parts: list[str] = []
     origin = ", ".join(f"{k}: {v}" for k, v in c.tolerances.origin.items())
     parts.append(f"<p><b>Tolerances:</b> {_esc(c.tolerances.describe())} <span class='small'>({_esc(origin)})</span></p>")
     if r.references:
@@ -351,8 +368,17 @@ def _detail(index: int, slug: str, r, images: dict) -> str:
                           for ref in r.references]}
     parts.append("<details><summary>render plan and stats (test and reference)</summary>"
                  f"<pre>{_esc(json.dumps(plan, indent=1, sort_keys=True, default=str))}</pre></details>")
-    parts.append("</section>")
-    return "\n".join(parts)
+    return parts
+
+
+def _notes_section(notes: list[str]) -> str:
+    """What the run said about its references and sweeps, folded under the summary table: one line per reference
+    rendered (60 and more on the built-in library) must not push the verdict and the table off the first screen."""
+    if not notes:
+        return ""
+    items = "".join(f"<li>{_esc(n)}</li>" for n in notes)
+    return (f"<details id='notes'><summary>Notes on the references and the run ({len(notes)})</summary>"
+            f"<ul class='small'>{items}</ul></details>")
 
 
 def _defaults_table() -> str:
@@ -476,7 +502,7 @@ def write_report(directory: str | Path, results: list, crosschecks: list = (), *
             + (f" · store {_esc(data['store'])}" if data.get("store") else "")
             + (" · options " + ", ".join(f"<code>{_esc(k)}={_esc(v)}</code>" for k, v in data["options"].items())
                if data.get("options") else ""))
-    notes_html = ("<ul class='small'>" + "".join(f"<li>{_esc(n)}</li>" for n in notes) + "</ul>") if notes else ""
+    notes_html = _notes_section(list(notes))
     page = Template(TEMPLATE.read_text(encoding="utf-8")).substitute(
         title=_esc(title), verdict_class="pass" if code == 0 else "fail", verdict_text=_esc(verdict),
         meta=meta, notes=notes_html, summary_rows="\n".join(rows), crosscheck=_crosscheck_table(crosschecks),
