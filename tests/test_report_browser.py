@@ -57,6 +57,10 @@ def test_report_files_are_local_and_complete(report):
     assert page.count("<tr class=") == len(data["results"]) + len(data["crosschecks"])
     statuses = {r["status"] for r in data["results"]}
     assert "unavailable" in statuses and "pass" in statuses
+    # one note per reference rendered, folded under the summary table with their count in its header
+    folded = re.search(r"<details id='notes'><summary>[^<]*\((\d+)\)</summary><ul[^>]*>(.*?)</ul></details>", page, re.S)
+    assert folded and int(folded.group(1)) == folded.group(2).count("<li>") >= 4
+    assert page.index('id="summary"') < folded.start()
 
 
 def launch(playwright):
@@ -110,6 +114,16 @@ def test_report_in_headless_chromium(report, tmp_path):
             visible = [rows.nth(i).is_visible() for i in range(rows.count())]
             assert visible == [r["status"] != "pass" for r in data["results"]]
             page.uncheck("#only-problems")
+
+            # the first screen is the verdict and the summary table; the notes stay folded below the table
+            notes = page.locator("#notes")
+            assert notes.get_attribute("open") is None and not notes.locator("li").first.is_visible()
+            verdict, table = page.locator(".verdict").bounding_box(), page.locator("#summary").bounding_box()
+            assert verdict["y"] < table["y"] < 1000 - 200  # the table's head and first rows on the first screen
+            assert notes.bounding_box()["y"] >= table["y"] + table["height"]
+            notes.locator("summary").click()
+            assert notes.locator("li").first.is_visible()
+            notes.locator("summary").click()
 
             shot = tmp_path / "report.png"
             page.screenshot(path=str(shot), full_page=False)
