@@ -12,7 +12,7 @@ from shadecheck.validation.comparison.compare import as_inputs, compare, gate
 from shadecheck.validation.comparison.tolerances import Tolerances
 
 W, H = 32, 24
-EDGE_X = 10  # the column whose centres lie within a pixel of a triangle edge
+EDGE_X = 10  # the column whose centres lie within a pixel of a (mesh-internal) triangle edge
 TOL = Tolerances(fail=0.005, failpercent=0.2, hardfail=1.0)
 
 
@@ -43,9 +43,18 @@ def test_an_interior_pixel_over_fail_fails_and_the_line_says_where():
     assert result.to_dict()["interior_over_fail"]["pixels"] == 1
 
 
-def test_the_same_error_at_an_edge_is_within_the_allowance():
+def test_near_a_mesh_internal_edge_is_still_interior():
+    # a centre within a pixel of a triangle edge shows a decided triangle: no tie, no silhouette, no excuse
     test, reference = pair(EDGE_X, 5)
     result = compare(test, reference, tolerances=TOL)
+    assert not result.passed and result.interior_over_fail["first"] == [[EDGE_X, 5]]
+
+
+def test_an_object_silhouette_is_within_the_allowance():
+    test, reference = pair(20, 5)
+    ids = np.zeros((H, W), np.int32)
+    ids[:, 21:] = 1  # another object seen from the next column on
+    result = compare(test, reference, tolerances=TOL, object_ids=ids)
     assert result.passed and result.interior_over_fail is None
     assert result.beauty.pixels_over_fail == 1
 
@@ -77,8 +86,9 @@ def test_the_cheap_gate_of_identification_holds_the_same_rule():
     test, reference = pair(20, 5)
     failures, _ = gate(as_inputs(test, "test"), reference, TOL)
     assert any("interior pixel" in f for f in failures)
-    test, reference = pair(EDGE_X, 5)
-    assert gate(as_inputs(test, "test"), reference, TOL)[0] == []
+    silhouettes = np.zeros((H, W), bool)
+    silhouettes[5, 20] = True  # what the verdict's edge region says
+    assert gate(as_inputs(test, "test"), reference, TOL, silhouettes=silhouettes)[0] == []
 
 
 @pytest.fixture(scope="module")

@@ -150,7 +150,7 @@ class ComparisonResult:
         first (``shading``, ``profile``, ``conventions``, ``encoding``, ``max_error``, ``passed``, ``explanation``;
         :mod:`validation.suite.identify`); None when no search ran (a passing verdict never has one)
     identification : dict or None, what that search tried and cost
-    interior_over_fail : dict or None, the pixels over ``fail`` at no edge, silhouette or tie (they fail the
+    interior_over_fail : dict or None, the pixels over ``fail`` at no silhouette or tie (they fail the
         verdict whatever ``failpercent`` allows: :func:`interior_failures`): count, first pixels, bounding box
     error_map : (H, W) float32, beauty threshold error (not in ``to_dict``)
     flip_map : (H, W) float32 or None, FLIP error (not in ``to_dict``)
@@ -601,22 +601,26 @@ def explain(p: Prepared, g: Gated) -> ComparisonResult:
 
 
 def excusable(reference: RenderImage, edges: np.ndarray, exempt: np.ndarray | None) -> np.ndarray | None:
-    """The pixels the ``failpercent`` allowance may cover: those at an edge, a silhouette or a tie; (H, W) bool.
+    """The pixels the ``failpercent`` allowance may cover: those at a silhouette or a tie; (H, W) bool.
 
-    * **edge**: the centre lies within :data:`raytrace.edge_ties.REACH_PX` (1 px) of a projected edge of a
-      triangle that can show there — the model reference's finite ``edge_distance``, on both sides of every
-      triangle edge (mesh-internal edges, silhouettes and occlusion edges alike);
-    * **silhouette**: :func:`.attribution.edge_mask` — the object seen at the centre differs from a neighbour's,
-      the depth jumps, or the coverage (alpha) differs between neighbours or between test and reference;
-    * **tie**: the pixels ``exempt`` (the judge's tie mask).
+    * **silhouette** (``edges``, :func:`.attribution.edge_mask`): within a pixel of a discontinuity of what the
+      pixel centres see — a neighbour sees another object, the depth jumps (a self-occluding rim), or the
+      coverage (alpha) differs between neighbours or between test and reference. Visibility decides these
+      pixels, and a pipeline's coverage rule may rightly differ there by a sub-pixel amount.
+    * **tie** (``exempt``): centres on a projected triangle edge within the test pipeline's precision
+      (:mod:`raytrace.edge_ties`, the judge's tie mask) — on every triangle edge, mesh-internal ones too.
 
-    None when the reference knows no geometry (no ``edge_distance``: an image of unknown origin): the
-    allowance then covers any pixel, as before.
+    A centre merely near a mesh-internal edge is interior: the triangle it shows is decided (it is no tie), and a
+    model-matched reference computes its value as the pipeline should to ~1e-5. Counting every centre within a
+    pixel of any triangle edge would excuse most of a finely tessellated sphere at small sizes (a missing
+    highlight on ``spheres`` at 64×48: 44 of 44 failing pixels).
+
+    None when the reference knows no geometry (no ``edge_distance``: an image of unknown origin, a baseline):
+    the allowance then covers any pixel, as before.
     """
     if reference.edge_distance is None:
         return None
-    near = np.isfinite(reference.edge_distance) | edges
-    return near if exempt is None else near | exempt
+    return edges if exempt is None else edges | exempt
 
 
 # How many of an interior failure's pixels the verdict line names.
@@ -624,7 +628,7 @@ FIRST_PIXELS = 3
 
 
 def interior_failures(error: np.ndarray, excused: np.ndarray, fail: float) -> dict | None:
-    """The pixels over ``fail`` that no edge, silhouette or tie excuses (:func:`excusable`), or None when none is.
+    """The pixels over ``fail`` that no silhouette or tie excuses (:func:`excusable`), or None when none is.
 
     Parameters
     ----------
@@ -647,14 +651,15 @@ def interior_failures(error: np.ndarray, excused: np.ndarray, fail: float) -> di
     box = [int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())]
     worst = float(error[over].max())
     where = "; ".join(f"x {x}, y {y}" for x, y in first) + ("; …" if n > FIRST_PIXELS else "")
-    reason = (f"{n} interior pixel{'' if n == 1 else 's'} (at no edge, silhouette or tie) {'has' if n == 1 else 'have'} "
+    reason = (f"{n} interior pixel{'' if n == 1 else 's'} (at no silhouette or tie) {'has' if n == 1 else 'have'} "
               f"error > fail {fail:g} (max {worst:.3g}): at {where}, within x {box[0]}–{box[2]}, y {box[1]}–{box[3]}; "
-              "the allowance covers only edges and ties")
+              "the allowance covers only silhouettes and ties")
     return {"pixels": n, "first": first, "box": box, "max_error": worst, "reason": reason}
 
 
 def gate(test: Inputs, reference: RenderImage, tolerances: Tolerances, *, exempt: np.ndarray | None = None,
-         terms: dict[str, ImageMetrics] | None = None) -> tuple[list[str], ImageMetrics]:
+         terms: dict[str, ImageMetrics] | None = None,
+         silhouettes: np.ndarray | None = None) -> tuple[list[str], ImageMetrics]:
     """:func:`compare`'s verdict alone — the same quantization allowance, exempt pixels and :func:`verdict` on the
     beauty's metrics, without the attribution, per-term metrics or FLIP — for judging many references cheaply
     (an identification's candidates). FLIP is not evaluated, so a ``flip`` tolerance does not gate here.
@@ -667,6 +672,8 @@ def gate(test: Inputs, reference: RenderImage, tolerances: Tolerances, *, exempt
     exempt : (H, W) bool, optional, pixels not judged (they take the reference's value)
     terms : dict, optional, the test's per-term metrics from a full comparison: their negative values (a
         property of the test alone) fail the gate as in :func:`compare`
+    silhouettes : (H, W) bool, optional, the full comparison's silhouette pixels (its ``region_map`` edge
+        region), which the allowance covers (:func:`excusable`); default: the coverage edges alone
 
     Returns
     -------
@@ -683,9 +690,9 @@ def gate(test: Inputs, reference: RenderImage, tolerances: Tolerances, *, exempt
         test_beauty = np.where(exempt[..., None], ref_beauty, test_beauty)
     beauty, error, _ = image_metrics(test_beauty, ref_beauty, tolerances.fail, with_flip=False)
     failures = verdict(beauty, tolerances, terms)
-    # The same rule as compare's gate: an interior pixel over fail is never excused (silhouettes from the
-    # coverage alone here; the reference's edge distances hold every triangle edge, silhouettes included).
-    excused = excusable(reference, edge_mask(reference.alpha, test.alpha), exempt)
+    # The same rule as compare's gate: an interior pixel over fail is never excused.
+    edges = silhouettes if silhouettes is not None else edge_mask(reference.alpha, test.alpha)
+    excused = excusable(reference, edges, exempt)
     interior = interior_failures(error, excused, tolerances.fail) if excused is not None else None
     if interior is not None:
         failures.append(interior["reason"])

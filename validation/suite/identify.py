@@ -186,7 +186,7 @@ def _redecoded(inputs, encoding: str):
 
 
 def identify(inputs, scene, mode: str, stated_reference, *, references, tolerances, ties,
-             terms: dict | None = None, exhaustive: bool = False) -> Identification:
+             terms: dict | None = None, exhaustive: bool = False, silhouettes=None) -> Identification:
     """The other model references ``inputs`` matches, best first (at most :data:`BEST`).
 
     Parameters
@@ -201,6 +201,8 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, toleranc
         (exact edge ties within the test pipeline's precision, as the verdict's)
     terms : dict, optional, the verdict's per-term metrics: negative test values fail every candidate alike
     exhaustive : bool, judge every candidate (no stop at the first exact match)
+    silhouettes : (H, W) bool, optional, the verdict's silhouette pixels, where the allowance applies
+        (:func:`comparison.compare.excusable`): a candidate passes only as the verdict would
     """
     from shadecheck.validation.comparison.compare import gate
 
@@ -241,7 +243,7 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, toleranc
                 identical += 1
                 continue
             seen.add(digest)
-        failures, beauty = gate(test, image, tolerances, exempt=ties(image), terms=terms)
+        failures, beauty = gate(test, image, tolerances, exempt=ties(image), terms=terms, silhouettes=silhouettes)
         m = Match(c, float(beauty.max_error), not failures, float(beauty.percent_over_fail),
                   explain(c, mode, stated, stated_encoding))
         judged.append(m)

@@ -41,7 +41,7 @@ import numpy as np
 from shadecheck.scenes.conventions import DEFAULT_SHADING, EQUATION_CONVENTIONS, PROFILES
 from shadecheck.scenes.model import RasterConventions
 from shadecheck.shading.image_io import RenderImage
-from shadecheck.validation.comparison.compare import ComparisonResult, as_inputs, compare
+from shadecheck.validation.comparison.compare import REGION_CODES, ComparisonResult, as_inputs, compare
 from shadecheck.validation.comparison.tolerances import INFORMATION, budget_for
 from shadecheck.validation.comparison.truth_distance import truth_distance
 from shadecheck.validation.engines import check_flip, engine_modes, engine_names
@@ -256,8 +256,10 @@ def _explain(verdict: ComparisonResult, inputs, tested, reference: RenderImage, 
     from shadecheck.validation.suite.identify import identify as search
 
     mode, tolerance_px, exhaustive = tie_rule
+    silhouettes = verdict.region_map == REGION_CODES["edge"] if verdict.region_map is not None else None
     found = search(inputs, tested, mode, reference, references=references, tolerances=verdict.tolerances,
-                   ties=lambda image: tie_mask(image, tolerance_px), terms=verdict.terms, exhaustive=exhaustive)
+                   ties=lambda image: tie_mask(image, tolerance_px), terms=verdict.terms, exhaustive=exhaustive,
+                   silhouettes=silhouettes)
     verdict.matches = [m.to_dict() for m in found.matches]
     verdict.identification = found.stats()
 
