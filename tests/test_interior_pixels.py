@@ -24,6 +24,9 @@ def image(beauty: np.ndarray, edges: bool = True) -> RenderImage:
                        edge_distance=distance if edges else None)
 
 
+IDS = np.zeros((H, W), np.int32)  # one object everywhere: what the pixel centres see
+
+
 def pair(x: int, y: int, edges: bool = True) -> tuple[RenderImage, RenderImage]:
     reference = np.full((H, W, 3), 0.5, np.float32)
     test = reference.copy()
@@ -33,7 +36,7 @@ def pair(x: int, y: int, edges: bool = True) -> tuple[RenderImage, RenderImage]:
 
 def test_an_interior_pixel_over_fail_fails_and_the_line_says_where():
     test, reference = pair(20, 5)
-    result = compare(test, reference, tolerances=TOL)
+    result = compare(test, reference, tolerances=TOL, object_ids=IDS)
     assert not result.passed
     assert result.beauty.percent_over_fail < TOL.failpercent  # the share alone would have passed
     assert result.interior_over_fail["pixels"] == 1
@@ -46,7 +49,7 @@ def test_an_interior_pixel_over_fail_fails_and_the_line_says_where():
 def test_near_a_mesh_internal_edge_is_still_interior():
     # a centre within a pixel of a triangle edge shows a decided triangle: no tie, no silhouette, no excuse
     test, reference = pair(EDGE_X, 5)
-    result = compare(test, reference, tolerances=TOL)
+    result = compare(test, reference, tolerances=TOL, object_ids=IDS)
     assert not result.passed and result.interior_over_fail["first"] == [[EDGE_X, 5]]
 
 
@@ -63,29 +66,35 @@ def test_a_tie_pixel_is_excused():
     test, reference = pair(20, 5)
     ties = np.zeros((H, W), bool)
     ties[5, 20] = True
-    assert compare(test, reference, tolerances=TOL, exempt=ties).passed
+    assert compare(test, reference, tolerances=TOL, exempt=ties, object_ids=IDS).passed
 
 
 def test_a_coverage_silhouette_is_excused():
     test, reference = pair(20, 5)
     reference.alpha[5:, 21:] = 0.0  # the reference's coverage ends next to the pixel: a silhouette
-    assert compare(test, reference, tolerances=TOL).interior_over_fail is None
+    assert compare(test, reference, tolerances=TOL, object_ids=IDS).interior_over_fail is None
 
 
 def test_without_the_references_geometry_the_allowance_is_as_before():
     test, reference = pair(20, 5, edges=False)
-    assert compare(test, reference, tolerances=TOL).passed
+    assert compare(test, reference, tolerances=TOL, object_ids=IDS).passed
 
 
 def test_an_approximation_is_not_held_to_the_rule():
     test, reference = pair(20, 5)
-    assert compare(test, reference, tolerances=TOL, role="approximation").interior_over_fail is None
+    assert compare(test, reference, tolerances=TOL, role="approximation", object_ids=IDS).interior_over_fail is None
+
+
+def test_without_the_objects_at_the_centres_the_allowance_is_as_before():
+    test, reference = pair(20, 5)
+    assert compare(test, reference, tolerances=TOL).passed  # no object ids, no scene: silhouettes unknown
 
 
 def test_the_cheap_gate_of_identification_holds_the_same_rule():
     test, reference = pair(20, 5)
-    failures, _ = gate(as_inputs(test, "test"), reference, TOL)
+    failures, _ = gate(as_inputs(test, "test"), reference, TOL, silhouettes=np.zeros((H, W), bool))
     assert any("interior pixel" in f for f in failures)
+    assert gate(as_inputs(test, "test"), reference, TOL)[0] == []  # silhouettes unknown
     silhouettes = np.zeros((H, W), bool)
     silhouettes[5, 20] = True  # what the verdict's edge region says
     assert gate(as_inputs(test, "test"), reference, TOL, silhouettes=silhouettes)[0] == []

@@ -538,7 +538,9 @@ def prepare(test, reference, request: CompareRequest) -> Prepared:
         shadowed = shadow_mask(r.image, s.image)
         effect = _shadow_effect(s.image, r.image, shadowed, tol.fail)
     masks = region_masks(ref_alpha, test_alpha, edges, shadowed)
-    excused = excusable(ref_image, edges, exempt) if q.role == "implementation" and q.gated else None
+    # The rule needs the geometry: the reference's edge distances (a model reference) and what each centre sees.
+    judged = q.role == "implementation" and q.gated and object_ids is not None
+    excused = excusable(ref_image, edges, exempt) if judged else None
     return Prepared(q, t, r, tol, test_image, ref_image, test_alpha, masks, excused, effect, bool(has_shadows),
                     n_exempt, n_quantized, t0)
 
@@ -615,8 +617,9 @@ def excusable(reference: RenderImage, edges: np.ndarray, exempt: np.ndarray | No
     pixel of any triangle edge would excuse most of a finely tessellated sphere at small sizes (a missing
     highlight on ``spheres`` at 64×48: 44 of 44 failing pixels).
 
-    None when the reference knows no geometry (no ``edge_distance``: an image of unknown origin, a baseline):
-    the allowance then covers any pixel, as before.
+    None when the reference knows no geometry (no ``edge_distance``: an image of unknown origin, a baseline);
+    :func:`prepare` asks only when it also knows the objects at the pixel centres (``object_ids``: given, or
+    from the scene). Without both the allowance covers any pixel, as before.
     """
     if reference.edge_distance is None:
         return None
@@ -673,7 +676,7 @@ def gate(test: Inputs, reference: RenderImage, tolerances: Tolerances, *, exempt
     terms : dict, optional, the test's per-term metrics from a full comparison: their negative values (a
         property of the test alone) fail the gate as in :func:`compare`
     silhouettes : (H, W) bool, optional, the full comparison's silhouette pixels (its ``region_map`` edge
-        region), which the allowance covers (:func:`excusable`); default: the coverage edges alone
+        region), which the allowance covers (:func:`excusable`); without them the allowance covers any pixel
 
     Returns
     -------
@@ -691,8 +694,7 @@ def gate(test: Inputs, reference: RenderImage, tolerances: Tolerances, *, exempt
     beauty, error, _ = image_metrics(test_beauty, ref_beauty, tolerances.fail, with_flip=False)
     failures = verdict(beauty, tolerances, terms)
     # The same rule as compare's gate: an interior pixel over fail is never excused.
-    edges = silhouettes if silhouettes is not None else edge_mask(reference.alpha, test.alpha)
-    excused = excusable(reference, edges, exempt)
+    excused = excusable(reference, silhouettes, exempt) if silhouettes is not None else None
     interior = interior_failures(error, excused, tolerances.fail) if excused is not None else None
     if interior is not None:
         failures.append(interior["reason"])
