@@ -8,6 +8,8 @@ The public API (everything else is internal)::
     result = shadecheck.render(scene, engine="raster", shading="gouraud")
     verdict = shadecheck.compare(result, scene)                    # against the model-matched reference
     run = shadecheck.validate(["spheres", "cornell"], engines=["raster"], report="report")
+    # the same run as one frozen request, checked once (what the CLI builds):
+    run = shadecheck.run_validation(shadecheck.ValidateRequest(scenes=("spheres",), engines=("raster",)))
 
 Names are imported on first use, so ``import shadecheck`` (and the CLI's start-up) costs
 nothing until something is asked for.
@@ -26,6 +28,9 @@ _API = {
     "compare": "shadecheck.validation.api",
     "validate": "shadecheck.validation.api",
     "ValidationRun": "shadecheck.validation.api",
+    "ValidateRequest": "shadecheck.validation.api",
+    "JudgeRequest": "shadecheck.validation.api",
+    "run_validation": "shadecheck.validation.api",
     "engine_names": "shadecheck.validation.engines",
     "Scene": "shadecheck.scenes.model",
     "SceneError": "shadecheck.scenes.errors",

@@ -25,7 +25,8 @@ MAX_COMPLEXITY = 30
 # The public API (``shadecheck.*`` of shadecheck/__init__.py): keyword-only convenience wrappers a user calls
 # by name, exempt from the 10-parameter limit (never from the positional one). Each builds a request.
 PUBLIC_API = {
-    "validation/api.py": {"load_scene", "render", "compare", "compare_detailed", "validate", "profiles"},
+    "validation/api.py": {"load_scene", "render", "compare", "compare_detailed", "validate", "run_validation",
+                          "profiles"},
     "validation/tools.py": {"compare_image", "identify", "export", "crosscheck", "cost", "bench", "references",
                             "doctor", "list_scenes"},
     "validation/engines.py": {"engine"},
