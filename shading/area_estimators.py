@@ -70,7 +70,7 @@ class AnalyticAreaLight(AreaLightSampler):
         return polygon_irradiance(points, normals, self.polygon, self.scaled_radiance).astype(np.float32)
 
     def visible_fraction(self, points: np.ndarray, normals: np.ndarray, geometric: np.ndarray,
-                         origins: np.ndarray, ids: np.ndarray,
+                         origins: np.ndarray, ids: np.ndarray, *,
                          occluded: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
                          gap: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, int]:
         """The ratio Σ w·V / Σ w of every point, from its own shadow rays: no intensities, no colours.

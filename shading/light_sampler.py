@@ -90,7 +90,7 @@ class AnalyticLightSampler(LightSampler, Protocol):
         """Unshadowed irradiance E at points (M, 3) with unit normals (M, 3): (M, 3) float32."""
 
     def visible_fraction(self, points: np.ndarray, normals: np.ndarray, geometric: np.ndarray,
-                         origins: np.ndarray, ids: np.ndarray,
+                         origins: np.ndarray, ids: np.ndarray, *,
                          occluded: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
                          gap: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, int]:
         """The ratio Σ w·V / Σ w (M,) float32 of every point from its own shadow rays, and the rays cast."""

@@ -41,14 +41,11 @@ ALLOWED = {
     ("shading/illumination.py", "direct_terms"),  # 10 positional
     ("shading/samplers.py", "light_samplers"),  # 8 positional
     ("shading/samplers.py", "area_sampler"),  # 8 positional
-    ("shading/area_estimators.py", "AnalyticAreaLight.visible_fraction"),  # 7 positional
-    ("shading/light_sampler.py", "AnalyticLightSampler.visible_fraction"),  # 7 positional
     ("raster/gl.py", "_draw"),  # 9 positional
     ("raster/software.py", "illuminate"),  # 7 positional
     ("raster/software.py", "illuminate_chunked"),  # 7 positional
     ("raster/software.py", "_shade_phong_screen"),  # 10 positional
     ("raytrace/model_reference.py", "ModelShading.__init__"),  # 7 positional
-    ("raytrace/renderer.py", "surface_points"),  # 8 positional
 }
 
 
