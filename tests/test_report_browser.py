@@ -58,7 +58,8 @@ def test_report_files_are_local_and_complete(report):
     statuses = {r["status"] for r in data["results"]}
     assert "unavailable" in statuses and "pass" in statuses
     # one note per reference rendered, folded under the summary table with their count in its header
-    folded = re.search(r"<details id='notes'><summary>[^<]*\((\d+)\)</summary><ul[^>]*>(.*?)</ul></details>", page, re.S)
+    folded = re.search(r"<details id='notes'><summary>[^<]*\((\d+)\)</summary><ul[^>]*>(.*?)</ul></details>",
+                       page, re.S)
     assert folded and int(folded.group(1)) == folded.group(2).count("<li>") >= 4
     assert page.index('id="summary"') < folded.start()
 

@@ -65,5 +65,6 @@ def test_the_cli_and_the_api_build_the_same_request(monkeypatch, tmp_path):
                         store=store, flip="none", turntable=3, threads=2, workers=None, show_progress=True)
     cli, called = seen
     assert cli.engines == ("raster",) and cli.extras == Extras(turntable=3)
-    assert cli.execution == Execution(workers=None, threads=2, show_progress=True)  # the CLI leaves workers to run_tasks
+    # the CLI leaves the number of workers to run_tasks
+    assert cli.execution == Execution(workers=None, threads=2, show_progress=True)
     assert dataclasses.replace(cli, options=None) == called

@@ -97,7 +97,8 @@ class JudgeRequest:
         check_identify(self.identify)
         _check_shading(self.shading)
         if self.edge_tolerance_px is not None and not self.edge_tolerance_px >= 0:
-            raise InvalidArgument("edge_tolerance_px", f"expected a number of pixels ≥ 0, got {self.edge_tolerance_px}")
+            raise InvalidArgument("edge_tolerance_px",
+                                  f"expected a number of pixels ≥ 0, got {self.edge_tolerance_px}")
         object.__setattr__(self, "store", str(self.store))
 
 

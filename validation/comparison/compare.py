@@ -224,9 +224,9 @@ class ComparisonResult:
             line += f", {self.exempt_pixels} tie pixels not judged"
         if self.interior_over_fail is not None:  # how many and where, whatever the share says
             i = self.interior_over_fail
+            (x0, y0, x1, y1), (x, y) = i["box"], i["first"][0]
             line += (f", {i['pixels']} interior pixel{'' if i['pixels'] == 1 else 's'} over fail (none allowed) "
-                     f"at x {i['box'][0]}–{i['box'][2]}, y {i['box'][1]}–{i['box'][3]}, first x {i['first'][0][0]}, "
-                     f"y {i['first'][0][1]}")
+                     f"at x {x0}–{x1}, y {y0}–{y1}, first x {x}, y {y}")
         if with_cause and self.attribution.significant and not self.passed:
             line += f"; mostly {self.attribution.dominant}: {self.attribution.cause}"
         if self.matches is not None:
@@ -655,8 +655,8 @@ def interior_failures(error: np.ndarray, excused: np.ndarray, fail: float) -> di
     worst = float(error[over].max())
     where = "; ".join(f"x {x}, y {y}" for x, y in first) + ("; …" if n > FIRST_PIXELS else "")
     reason = (f"{n} interior pixel{'' if n == 1 else 's'} (at no silhouette or tie) {'has' if n == 1 else 'have'} "
-              f"error > fail {fail:g} (max {worst:.3g}): at {where}, within x {box[0]}–{box[2]}, y {box[1]}–{box[3]}; "
-              "the allowance covers only silhouettes and ties")
+              f"error > fail {fail:g} (max {worst:.3g}): at {where}, within x {box[0]}–{box[2]}, "
+              f"y {box[1]}–{box[3]}; the allowance covers only silhouettes and ties")
     return {"pixels": n, "first": first, "box": box, "max_error": worst, "reason": reason}
 
 
