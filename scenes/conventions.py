@@ -133,13 +133,16 @@ class Profile:
     """A named bundle of conventions: what one real pipeline computes.
 
     ``conventions`` holds only the values that differ from each convention's default;
-    ``sources`` says, per convention, where the pipeline's rule is written down.
+    ``sources`` says, per convention, where the pipeline's rule is written down; ``modes`` are the
+    shading modes the pipeline has (three.js's MeshLambertMaterial has no Gouraud mode: that is
+    MeshGouraudMaterial, another profile), the only ones identification tries it in.
     """
 
     name: str
     description: str
     conventions: Mapping[str, str] = field(default_factory=dict)
     sources: Mapping[str, str] = field(default_factory=dict)
+    modes: tuple[str, ...] = SHADING_MODES
 
     def values(self) -> dict[str, str]:
         """Every convention's value under this profile (the defaults where it says nothing)."""
@@ -155,6 +158,7 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
         {"clamp": "OpenGL 4.6 compatibility profile §12.2.1: the lit colour is clamped to [0, 1] per vertex",
          "flat": "OpenGL 4.6 §13.6: flat shading takes the provoking (last) vertex's colour",
          "highlight": "OpenGL 4.6 compatibility profile §12.2.1.1: (N·H)^s with H = normalize(L + V)"},
+        modes=("flat", "gouraud"),  # GL_FLAT, GL_SMOOTH: no per-fragment lighting
     ),
     Profile(
         "threejs-phong",
@@ -178,6 +182,7 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
          "depth_cue_curve": "ShaderChunk/fog_fragment: fogFactor = smoothstep(fogNear, fogFar, vFogDepth)",
          "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z",
          "facing": "ShaderChunk/normal_fragment_begin: faceDirection = gl_FrontFacing ? 1 : −1 turns vNormal; flatShading's cross(dFdx, dFdy) of the interpolated position turns with the window winding too"},
+        modes=("flat", "phong"),  # flatShading or not; its Gouraud is MeshGouraudMaterial (threejs-gouraud)
     ),
     Profile(
         "threejs-lambert",
@@ -193,6 +198,7 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
          "depth_cue_curve": "ShaderChunk/fog_fragment: smoothstep(fogNear, fogFar, vFogDepth)",
          "depth_cue_distance": "ShaderChunk/fog_vertex: vFogDepth = −mvPosition.z",
          "facing": "ShaderChunk/normal_fragment_begin: faceDirection = gl_FrontFacing ? 1 : −1 turns vNormal; flatShading's cross(dFdx, dFdy) of the interpolated position turns with the window winding too"},
+        modes=("flat", "phong"),  # flatShading or not; its Gouraud is MeshGouraudMaterial (threejs-gouraud)
     ),
     Profile(
         "threejs-gouraud",
@@ -209,8 +215,17 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
          "depth_cue_at": "MeshGouraudMaterial.js: #include <fog_fragment> after the interpolated colour; "
                          "vFogDepth (linear in the position) is interpolated, smoothstep is per fragment",
          "facing": "MeshGouraudMaterial.js: gl_FrontFacing ? vLightFront : vLightBack (and vIndirectFront/Back)"},
+        modes=("gouraud",),
     ),
 )}
+
+# The terms or effects an image can lack entirely where the scene has them — a set-up mistake (three.js's
+# MeshGouraudMaterial starts with fog = false; an AmbientLight never added), not a convention: identification
+# tries each as a candidate whose reference is the scene without it (:func:`scenes.effects.without`).
+MISSING_EFFECTS: dict[str, str] = {
+    "depth-cue": "the depth cue (fog) is not applied",
+    "ambient": "no ambient light is applied",
+}
 
 # The profile a scene follows when it names none.
 DEFAULT_PROFILE = "textbook"

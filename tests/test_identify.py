@@ -13,7 +13,7 @@ import shadecheck
 from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.validation.cli.main import main
-from shadecheck.validation.suite.identify import EXACT, candidates, search_bound
+from shadecheck.validation.suite.identify import EXACT, MAX_CANDIDATES, candidates, search_bound
 
 pytest_plugins = ["pytester"]
 
@@ -133,7 +133,9 @@ def test_the_search_is_bounded_and_built_from_the_registry():
     singles = sum(len(c.values) - 1 for c in CONVENTIONS.values())
     assert kinds.count("convention") == singles and kinds.count("mode") == len(SHADING_MODES) - 1
     assert kinds.count("profile") <= len(PROFILES) * len(SHADING_MODES)
-    assert len(found) == search_bound("gouraud", stated, ("linear",)) <= 1 + 2 + singles + len(PROFILES) * 3
+    assert len(found) <= 1 + 2 + singles + len(PROFILES) * 3
+    # The bound adds the greedy stage's steps of single changes, and is capped.
+    assert len(found) < search_bound("gouraud", stated, ("linear",)) <= MAX_CANDIDATES
     # Every convention value is tried, one at a time, from the stated ones.
     for name, c in CONVENTIONS.items():
         for value in c.values:

@@ -2,36 +2,48 @@
 
 A failing verdict says that the image is not what its mode and conventions should compute; often it is
 exactly what *another* pipeline rule computes — a Gouraud mode that lights per fragment, flat shading by
-the provoking vertex, three.js's profile, a PNG holding linear values. :func:`identify` tries the other
-model references that could have produced the image, each judged by the same gate (the verdict's
-tolerances and quantization allowance, exact ties exempt: :func:`comparison.compare.gate`) and says which match, with one line per kind of match.
+the provoking vertex, three.js's profile, a PNG holding linear values — or several at once (Babylon.js's
+flat mode is Blinn-Phong *and* lit per fragment). :func:`identify` searches the model references that
+could have produced the image, each judged by the same gate (the verdict's tolerances and quantization
+allowance, exact ties exempt: :func:`comparison.compare.gate`), and says which match: the *fingerprint*,
+every convention that differs from the stated ones, with the options that judge the image as it is.
 
-The search is bounded and data-driven (nothing here spells a convention's values; new conventions and
-profiles in :mod:`scenes.conventions` are searched automatically). The candidates, in the order tried:
+The search is bounded and data-driven (nothing here spells a convention's values: every convention of
+:data:`scenes.conventions.CONVENTIONS` and every profile joins automatically). It runs in two stages:
 
-1. for an 8- or 16-bit image, the other encodings (sRGB ↔ linear) under the stated model — no render;
-2. the other shading modes under the stated conventions;
-3. each value of each convention, one at a time from the stated ones, in the stated mode;
-4. each profile (all its conventions at once) in every mode.
+1. **One change from the stated model**, cheapest first: for an 8- or 16-bit image the other encodings
+   (no render); the other shading modes; each value of each convention, one at a time; each effect the
+   scene has that the image may lack entirely (:data:`~scenes.conventions.MISSING_EFFECTS`: the depth cue,
+   the ambient light — a scene changed for the reference, :func:`scenes.effects.without`); each profile
+   (all its conventions at once) in each mode *that pipeline has* (:attr:`Profile.modes`).
+2. **Best-first combinations** (greedy): from the candidate with the lowest error (the RMSE of the
+   beauty, over every image given), every single change again — each convention value (or back to the
+   stated one), each missing effect, each mode — and on to the best of those while the error falls, at
+   most :data:`MAX_STEPS` steps (so up to 1 + :data:`MAX_STEPS` − 1 changes beyond a profile's jump).
 
-That is at most ``(E − 1) + (M − 1) + Σ_c (|choices_c| − 1) + P·M`` candidates (E encodings, M modes, P
-profiles; 33 with today's registry): :func:`search_bound`. A candidate whose reference is bit-identical to
-the stated one (a convention that changes nothing in this scene) or to an earlier candidate's is not
-judged again, and the search stops at the first exact match (it passes and its max error is at most
-:data:`EXACT`) unless ``exhaustive``. Candidate references come through the same ``references`` callable
-as the verdict's — the reference store, under their own keys — so a second identification renders nothing.
+Bounds: at most :data:`MAX_CANDIDATES` candidates and :data:`MAX_SECONDS` seconds (the search says when it
+stopped at one). A candidate whose references are bit-identical to the stated ones (a convention that changes
+nothing in this scene) or to an earlier candidate's is not judged again, and the search stops at the first
+exact match (it passes and its max error is at most :data:`EXACT`) — in ``exhaustive`` mode only once the
+first stage is complete. Candidate references come through the same ``references`` callable as the
+verdict's — the reference store, under their own keys — so a second identification renders nothing.
+
+Several images of one pipeline (:func:`identify_all`, ``compare IMG1 IMG2 … SCENE``) are judged together:
+a candidate passes only where it passes *every* image, so a convention that fits some of them is never
+advised when another row explains all. Advice ("judge it with …") is given for passing candidates only.
 """
 
 from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import numpy as np
 
 from shadecheck.validation.engines import IDENTIFY_POLICIES
-from shadecheck.scenes.conventions import CONVENTIONS, GRID_CONVENTIONS, PROFILES
+from shadecheck.scenes.conventions import CONVENTIONS, GRID_CONVENTIONS, MISSING_EFFECTS, PROFILES
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.shading.image_io import srgb_decode
 
@@ -40,6 +52,10 @@ from shadecheck.shading.image_io import srgb_decode
 EXACT = 1e-4
 BEST = 3  # matches reported, best first
 POLICIES = IDENTIFY_POLICIES
+# The search's bounds: greedy steps of the second stage, candidates judged in all, seconds in all.
+MAX_STEPS = 4
+MAX_CANDIDATES = 160
+MAX_SECONDS = 300.0
 
 # What each mode computes, for the one-line explanation of a mode match.
 MODE_WORDS = {"phong": "lights per fragment (interpolated normals)",
@@ -51,45 +67,82 @@ MODE_WORDS = {"phong": "lights per fragment (interpolated normals)",
 class Candidate:
     """One model reference that could have produced the image.
 
-    ``conventions`` holds only the values that differ from the stated ones; ``encoding`` is None when the
-    image is decoded as stated; ``kind`` is ``encoding``, ``mode``, ``convention`` or ``profile``.
+    ``conventions`` holds only the values that differ from the stated ones (registry order); ``encoding`` is
+    None when the image is decoded as stated; ``effects`` the scene's effects the reference leaves out;
+    ``shading`` None: each image in its own mode; ``kind`` is ``encoding``, ``mode``, ``convention``,
+    ``effect``, ``profile`` or ``combination`` (a state of the greedy stage, ``steps`` from the stated one).
     """
 
-    shading: str
+    shading: str | None
     kind: str
-    conventions: tuple[tuple[str, str], ...] = ()
+    conventions: tuple[tuple[str, object], ...] = ()
     profile: str | None = None
     encoding: str | None = None
+    effects: tuple[str, ...] = ()
+    steps: int = 1
+
+    @property
+    def key(self) -> tuple:
+        """What determines the references and the decoding (two candidates with one key are one model)."""
+        return (self.shading, self.conventions, self.encoding, self.effects)
+
+
+@dataclass(frozen=True)
+class Subject:
+    """One image to explain, as its verdict judged it.
+
+    ``inputs`` (comparison.compare.Inputs), the ``scene`` under the stated conventions, its ``mode``, the
+    stated model ``reference`` (RenderImage), ``tolerances`` (the verdict's gate), ``ties`` (callable
+    ``RenderImage → (H, W) bool or None``: the pixels not judged against a reference) and the verdict's
+    per-term ``terms`` (negative test values fail every candidate alike).
+    """
+
+    inputs: object
+    scene: object
+    mode: str
+    reference: object
+    tolerances: object
+    ties: Callable
+    terms: dict | None = None
 
 
 @dataclass
 class Match:
-    """A candidate judged: its ``max_error`` (threshold error, beauty) and whether it ``passed`` the gate."""
+    """A candidate judged: its ``max_error`` (threshold error, beauty; the largest over the images), whether it
+    ``passed`` the gate on every image, and ``score`` (the beauty's RMSE over them: what the search minimizes)."""
 
     candidate: Candidate
     max_error: float
     passed: bool
     percent_over_fail: float
     explanation: str
+    score: float = 0.0
+    fingerprint: dict = field(default_factory=dict)
 
     @property
     def name(self) -> str:
-        """``phong``, ``flat = provoking``, ``profile threejs-phong (flat)``, ``encoding linear`` …"""
+        """``phong``, ``flat = provoking``, ``profile threejs-phong (flat)``, ``encoding linear``,
+        ``without depth-cue``, ``phong: highlight = blinn-phong, flat = fragment`` …"""
         c = self.candidate
         if c.kind == "encoding":
             return f"encoding {c.encoding}"
         if c.kind == "profile":
             return f"profile {c.profile} ({c.shading})"
-        if c.kind == "convention":
-            return ", ".join(f"{k} = {v}" for k, v in c.conventions)
-        return c.shading
+        parts = [f"{k} = {_shown(v)}" for k, v in c.conventions] + [f"without {e}" for e in c.effects]
+        if c.encoding is not None:
+            parts.append(f"encoding {c.encoding}")
+        if c.kind == "mode" or not parts:
+            return str(c.shading)
+        head = f"{c.shading}: " if c.kind == "combination" and c.shading else ""
+        return head + ", ".join(parts)
 
     def to_dict(self) -> dict:
         c = self.candidate
         return {"shading": c.shading, "profile": c.profile, "conventions": dict(c.conventions),
-                "encoding": c.encoding, "max_error": float(self.max_error), "passed": bool(self.passed),
-                "percent_over_fail": float(self.percent_over_fail), "kind": c.kind, "name": self.name,
-                "explanation": self.explanation}
+                "encoding": c.encoding, "effects": list(c.effects), "max_error": float(self.max_error),
+                "passed": bool(self.passed), "percent_over_fail": float(self.percent_over_fail), "kind": c.kind,
+                "name": self.name, "explanation": self.explanation, "rmse": float(self.score),
+                "steps": c.steps, **({"fingerprint": self.fingerprint} if self.fingerprint else {})}
 
 
 @dataclass
@@ -105,38 +158,66 @@ class Identification:
     exact: bool
     seconds: float
     notes: list[str] = field(default_factory=list)
+    steps: int = 0
+    images: int = 1
+    stopped: str = ""
 
     def stats(self) -> dict:
         return {"bound": self.bound, "judged": self.judged, "identical_references": self.identical,
                 "references_rendered": self.rendered, "references_reused": self.reused,
-                "stopped_at_exact_match": self.exact, "seconds": self.seconds, "notes": list(self.notes)}
+                "stopped_at_exact_match": self.exact, "seconds": self.seconds, "notes": list(self.notes),
+                "greedy_steps": self.steps, "images": self.images, "stopped": self.stopped}
 
 
-def search_bound(mode: str, stated: dict, encodings: tuple[str, ...] = ()) -> int:
-    """How many candidates :func:`candidates` can give at most (see the module docstring)."""
-    return len(candidates(mode, stated, encodings))
+def _shown(value) -> str:
+    return "unset" if value is None else str(value)
 
 
-def candidates(mode: str, stated: dict, encodings: tuple[str, ...] = ()) -> list[Candidate]:
-    """Every candidate for an image judged in ``mode`` under the ``stated`` conventions, in the order tried.
+def _ordered(conventions: dict) -> tuple:
+    """A conventions dict as a candidate holds it: registry order, hashable."""
+    return tuple((k, conventions[k]) for k in CONVENTIONS if k in conventions)
+
+
+def profile_diff(profile, stated: dict) -> tuple:
+    """A profile's conventions where they differ from ``stated`` (the GPU's grid stays the stated one: a
+    profile says what a pipeline computes, not its precision)."""
+    return tuple((k, v) for k, v in profile.values().items()
+                 if k in stated and stated[k] != v and k not in GRID_CONVENTIONS)
+
+
+def search_bound(mode: str, stated: dict, encodings: tuple[str, ...] = (), effects: tuple[str, ...] = ()) -> int:
+    """How many candidates the search can judge at most: the first stage, then :data:`MAX_STEPS` − 1 greedy
+    steps of single changes, capped at :data:`MAX_CANDIDATES` (see the module docstring)."""
+    singles = sum(len(c.values) for c in CONVENTIONS.values()) + len(effects) + len(SHADING_MODES)
+    first = len(candidates(mode, stated, encodings, effects))
+    return min(MAX_CANDIDATES, first + (MAX_STEPS - 1) * singles)
+
+
+def candidates(mode: str | None, stated: dict, encodings: tuple[str, ...] = (),
+               effects: tuple[str, ...] = ()) -> list[Candidate]:
+    """The first stage's candidates for images judged in ``mode`` under the ``stated`` conventions, in order.
 
     Parameters
     ----------
-    mode : str, the mode the image was judged in
-    stated : dict, convention name → value, the conventions it was judged under
-    encodings : tuple of str, the other encodings its integer codes may have (empty for a float image)
+    mode : str, the mode the images were judged in (None: several modes, no mode candidates)
+    stated : dict, convention name → value, the conventions they were judged under
+    encodings : tuple of str, the other encodings their integer codes may have (empty for float images)
+    effects : tuple of str, the effects of :data:`MISSING_EFFECTS` the scene has (each may be missing)
     """
     out = [Candidate(mode, "encoding", encoding=e) for e in encodings]
-    out += [Candidate(m, "mode") for m in SHADING_MODES if m != mode]
+    out += [Candidate(m, "mode") for m in SHADING_MODES if mode is not None and m != mode]
     for name, convention in CONVENTIONS.items():
         out += [Candidate(mode, "convention", ((name, v),)) for v in convention.values if v != stated.get(name)]
-    seen = {(c.shading, c.conventions) for c in out if c.kind != "encoding"}
+    out += [Candidate(mode, "effect", effects=(e,)) for e in effects]
+    seen = {(c.shading, c.conventions) for c in out if c.kind in ("mode", "convention")}
     for profile in PROFILES.values():
-        # The GPU's grid stays the stated one: a profile says what a pipeline computes, not its precision.
-        diff = tuple((k, v) for k, v in profile.values().items()
-                     if k in stated and stated[k] != v and k not in GRID_CONVENTIONS)
-        # The stated mode first: a pipeline's profile is likelier than a profile in another mode.
-        for m in sorted(SHADING_MODES, key=lambda x: x != mode):
+        diff = profile_diff(profile, stated)
+        # The stated mode first: a pipeline's profile is likelier than a profile in another mode; only the
+        # modes the pipeline has (MeshLambertMaterial has no Gouraud mode: that is threejs-gouraud).
+        modes = [mode] if mode is None else sorted(SHADING_MODES, key=lambda x: x != mode)
+        for m in modes:
+            if m is not None and m not in profile.modes:
+                continue
             if (m, diff) in seen or (not diff and m == mode):
                 continue  # the same model as a candidate above (or as the stated one)
             seen.add((m, diff))
@@ -144,8 +225,64 @@ def candidates(mode: str, stated: dict, encodings: tuple[str, ...] = ()) -> list
     return out
 
 
-def explain(c: Candidate, mode: str, stated: dict, stated_encoding: str | None) -> str:
-    """One line per kind of match: what the pipeline evidently computes."""
+def neighbours(c: Candidate, stated: dict, effects: tuple[str, ...], several_modes: bool) -> list[Candidate]:
+    """Every candidate one change away from ``c`` (the greedy stage): each other value of each convention
+    (its stated value removes the change), each effect not yet left out, each other mode."""
+    current = dict(c.conventions)
+    out = []
+    for name, convention in CONVENTIONS.items():
+        value_now = current.get(name, stated.get(name))
+        for v in convention.values:
+            if v == value_now:
+                continue
+            changed = {**current, name: v}
+            if v == stated.get(name):
+                del changed[name]
+            out.append(replace(c, kind="combination", conventions=_ordered(changed), profile=None,
+                               steps=c.steps + 1))
+    for e in effects:
+        if e not in c.effects:
+            out.append(replace(c, kind="combination", effects=tuple(sorted(c.effects + (e,))), profile=None,
+                               steps=c.steps + 1))
+    if not several_modes:
+        out += [replace(c, kind="combination", shading=m, profile=None, steps=c.steps + 1)
+                for m in SHADING_MODES if m != c.shading]
+    return out
+
+
+def closest_profile(values: dict, mode: str | None) -> tuple[str, dict]:
+    """The profile (having ``mode``) that ``values`` (every convention) differ least from, and those
+    differences: ``(name, {convention: value})`` — what a saved profile builds on."""
+    best = None
+    for profile in PROFILES.values():
+        if mode is not None and mode not in profile.modes:
+            continue
+        base = profile.values()
+        diff = {k: v for k, v in values.items() if v != base[k]}
+        if best is None or len(diff) < len(best[1]):
+            best = (profile.name, diff)
+    return best
+
+
+def fingerprint(c: Candidate, stated_values: dict, stated_mode: str | None, stated_encoding: str | None) -> dict:
+    """Every convention a passing candidate changes, the profile it is closest to and the options that judge
+    the image as it is: ``{"differs", "profile", "overrides", "options", "effects", "shading"}``."""
+    values = {**stated_values, **dict(c.conventions)}
+    mode = c.shading if c.shading is not None else stated_mode
+    base, overrides = closest_profile(values, mode)
+    options = [f"--profile {base}"] + [f"{CONVENTIONS[k].option} {v}" for k, v in overrides.items() if v is not None]
+    if c.shading is not None and c.shading != stated_mode:
+        options.insert(0, f"--shading {c.shading}")
+    if c.encoding is not None:
+        options.append(f"--encoding {c.encoding}")
+    differs = {k: {"value": v, "stated": stated_values.get(k)} for k, v in c.conventions}
+    return {"differs": differs, "profile": base, "overrides": overrides, "options": " ".join(options),
+            "effects": list(c.effects), "shading": mode, "stated_encoding": stated_encoding}
+
+
+def explain(c: Candidate, mode: str | None, stated: dict, stated_encoding: str | None,
+            options: str | None = None) -> str:
+    """One line per kind of (passing) match: what the pipeline evidently computes, and how to judge it."""
     if c.kind == "encoding":
         if c.encoding == "linear":
             return (f"the file holds linear values, not {stated_encoding} codes: judge it with --encoding linear "
@@ -156,11 +293,31 @@ def explain(c: Candidate, mode: str, stated: dict, stated_encoding: str | None) 
     if c.kind == "convention":
         (name, value), = c.conventions
         conv = CONVENTIONS[name]
-        return (f"this pipeline computes {name} = {value}, not {stated.get(name)} ({conv.help}): judge it with "
-                f"{conv.option} {value}")
-    profile = PROFILES[c.profile]
-    where = f" in its {mode} mode" if c.shading == mode else f", and {MODE_WORDS.get(c.shading, c.shading)} in its {mode} mode"
-    return f"this pipeline follows the {profile.name} profile ({profile.description}){where}: judge it with --profile {profile.name}"
+        return (f"this pipeline computes {name} = {_shown(value)}, not {_shown(stated.get(name))} ({conv.help}): "
+                f"judge it with {conv.option} {value}")
+    if c.kind == "effect":
+        (effect,) = c.effects
+        return (f"{MISSING_EFFECTS[effect]}: the image lacks the scene's {effect} entirely — a set-up mistake, not a "
+                "convention (the pipeline must apply it, e.g. three.js's MeshGouraudMaterial needs "
+                "material.fog = true)" if effect == "depth-cue" else
+                f"{MISSING_EFFECTS[effect]}: the image lacks the scene's {effect} entirely — a set-up mistake, "
+                "not a convention (the pipeline must apply it)")
+    if c.kind == "profile":
+        profile = PROFILES[c.profile]
+        where = (f" in its {mode} mode" if c.shading == mode or mode is None
+                 else f", and {MODE_WORDS.get(c.shading, c.shading)} in its {mode} mode")
+        return (f"this pipeline follows the {profile.name} profile ({profile.description}){where}: judge it with "
+                f"--profile {profile.name}")
+    parts = [f"{k} = {_shown(v)} (not {_shown(stated.get(k))})" for k, v in c.conventions]
+    if c.shading != mode and c.shading is not None:
+        parts.insert(0, f"it {MODE_WORDS.get(c.shading, 'computes ' + c.shading)} in its {mode} mode")
+    if c.encoding is not None:
+        parts.append(f"the file holds {c.encoding} values")
+    text = f"this pipeline differs from the stated model in {len(parts)}: " + ", ".join(parts) if parts else ""
+    if c.effects:
+        missing = "; ".join(MISSING_EFFECTS[e] for e in c.effects) + " (a set-up mistake, not a convention)"
+        text = f"{text}; and {missing}" if text else missing
+    return f"{text}: judge it with {options}" if options and c.conventions else text
 
 
 def _digest(image, with_layers: bool) -> str:
@@ -173,8 +330,6 @@ def _digest(image, with_layers: bool) -> str:
 
 def _redecoded(inputs, encoding: str):
     """``inputs`` (an 8- or 16-bit file) with its codes decoded as ``encoding``."""
-    from dataclasses import replace
-
     from shadecheck.shading.image_io import RenderImage
 
     codes, bits, _ = inputs.quantization
@@ -187,7 +342,8 @@ def _redecoded(inputs, encoding: str):
 
 def identify(inputs, scene, mode: str, stated_reference, *, references, tolerances, ties,
              terms: dict | None = None, exhaustive: bool = False) -> Identification:
-    """The other model references ``inputs`` matches, best first (at most :data:`BEST`).
+    """The other model references ``inputs`` matches, best first (at most :data:`BEST`): :func:`identify_all`
+    of one image.
 
     Parameters
     ----------
@@ -200,54 +356,156 @@ def identify(inputs, scene, mode: str, stated_reference, *, references, toleranc
     ties : callable ``(RenderImage) → (H, W) bool or None``, the pixels not judged against that reference
         (exact edge ties within the test pipeline's precision, as the verdict's)
     terms : dict, optional, the verdict's per-term metrics: negative test values fail every candidate alike
-    exhaustive : bool, judge every candidate (no stop at the first exact match)
+    exhaustive : bool, judge every first-stage candidate (no stop at the first exact match before)
     """
-    from shadecheck.validation.comparison.compare import gate
+    subject = Subject(inputs, scene, mode, stated_reference, tolerances, ties, terms)
+    return identify_all([subject], references=references, exhaustive=exhaustive)
 
-    t0 = time.perf_counter()
-    stated = scene.raster.to_dict()
-    quantized = inputs.quantization is not None
-    stated_encoding = inputs.quantization[2] if quantized else None
-    if quantized:
+
+class _Search:
+    """The state of one search: what was judged, what it cost, and the bounds (see :func:`identify_all`)."""
+
+    def __init__(self, subjects: list[Subject], references, max_candidates: int, max_seconds: float):
+        self.subjects, self.references = subjects, references
+        self.max_candidates, self.max_seconds = max_candidates, max_seconds
+        self.t0 = time.perf_counter()
+        self.layers = all(s.inputs.has_layers for s in subjects)
+        self.seen = {(None, tuple(_digest(s.reference, self.layers) for s in subjects))}
+        self.keys: set = set()
+        self.judged: list[Match] = []
+        self.notes: list[str] = []
+        self.identical = self.rendered = self.reused = self.tried = 0
+        self.stopped = ""
+
+    def out_of_bounds(self) -> bool:
+        if self.tried >= self.max_candidates:
+            self.stopped = f"stopped at the bound of {self.max_candidates} candidates"
+        elif time.perf_counter() - self.t0 > self.max_seconds:
+            self.stopped = f"stopped at the bound of {self.max_seconds:g} s"
+        return bool(self.stopped)
+
+    def images_for(self, c: Candidate):
+        """Each subject's reference under ``c`` (None and a note when the scene cannot follow it)."""
+        from shadecheck.scenes.effects import without
+
+        images = []
+        for s in self.subjects:
+            if c.conventions == () and c.effects == () and c.shading in (None, s.mode):
+                images.append(s.reference)  # an encoding candidate: the stated model
+                continue
+            try:
+                variant_scene = s.scene.with_overrides(raster=dict(c.conventions)) if c.conventions else s.scene
+                variant_scene = without(variant_scene, c.effects)
+                image, record = self.references(c.shading or s.mode, variant_scene)
+            except Exception as exc:  # a rule this scene cannot follow: that candidate is out, not the verdict
+                self.notes.append(f"{Match(c, 0.0, False, 0.0, '').name}: no reference ({type(exc).__name__}: {exc})")
+                return None
+            if record is not None and getattr(record, "state", "current") == "current":
+                self.reused += 1
+            else:
+                self.rendered += 1
+            images.append(image)
+        return images
+
+    def judge(self, c: Candidate) -> Match | None:
+        """``c`` judged on every image (None: already judged, bit-identical to an earlier one, or no reference)."""
+        from shadecheck.validation.comparison.compare import gate
+
+        if c.key in self.keys:
+            return None
+        self.keys.add(c.key)
+        self.tried += 1
+        images = self.images_for(c)
+        if images is None:
+            return None
+        # Bit-identical references are one model only under one decoding of the test.
+        digest = (c.encoding, tuple(_digest(im, self.layers) for im in images))
+        if digest in self.seen:
+            self.identical += 1
+            return None
+        self.seen.add(digest)
+        passed, worst, over, squares = True, 0.0, 0.0, []
+        for s, image in zip(self.subjects, images):
+            test = _redecoded(s.inputs, c.encoding) if c.encoding is not None else s.inputs
+            failures, beauty = gate(test, image, s.tolerances, exempt=s.ties(image), terms=s.terms)
+            passed = passed and not failures
+            worst, over = max(worst, float(beauty.max_error)), max(over, float(beauty.percent_over_fail))
+            squares.append(float(beauty.rmse) ** 2)
+        m = Match(c, worst, passed, over, "", float(np.sqrt(np.mean(squares))))
+        self.judged.append(m)
+        return m
+
+
+def _exact(m: Match | None) -> bool:
+    return m is not None and m.passed and m.max_error <= EXACT
+
+
+def identify_all(subjects: list[Subject], *, references, exhaustive: bool = False,
+                 max_candidates: int = MAX_CANDIDATES, max_seconds: float = MAX_SECONDS,
+                 max_steps: int = MAX_STEPS) -> Identification:
+    """The model references every image of ``subjects`` matches at once, best first (at most :data:`BEST`).
+
+    Parameters
+    ----------
+    subjects : list of Subject, the images of one pipeline (one scene), each as its verdict judged it
+    references : callable ``(variant, scene) → (RenderImage, ReferenceRecord)``, e.g. the store
+    exhaustive : bool, judge every first-stage candidate before the greedy stage
+    max_candidates, max_seconds, max_steps : the search's bounds (module docstring)
+
+    Returns
+    -------
+    Identification, its matches' explanations and fingerprints only for those that pass
+    """
+    from shadecheck.scenes.effects import has_effect
+
+    first = subjects[0]
+    stated = first.scene.raster.values()
+    modes = {s.mode for s in subjects}
+    mode = first.mode if len(modes) == 1 else None
+    quantized = {s.inputs.quantization[2] if s.inputs.quantization is not None else None for s in subjects}
+    stated_encoding = next(iter(quantized)) if len(quantized) == 1 else None
+    if stated_encoding is not None:
         from shadecheck.validation.comparison.image_files import ENCODINGS
 
         encodings = tuple(e for e in ENCODINGS if e != stated_encoding)
     else:
         encodings = ()
-    todo = candidates(mode, stated, encodings)
-    layers = inputs.has_layers
-    seen = {_digest(stated_reference, layers)}
-    judged: list[Match] = []
-    notes: list[str] = []
-    identical = rendered = reused = 0
+    effects = tuple(e for e in MISSING_EFFECTS if has_effect(first.scene, e))
+    search = _Search(subjects, references, max_candidates, max_seconds)
     exact = False
-    for c in todo:
-        test = _redecoded(inputs, c.encoding) if c.kind == "encoding" else inputs
-        if c.kind == "encoding":
-            image = stated_reference
-        else:
-            try:
-                variant_scene = scene.with_overrides(raster=dict(c.conventions)) if c.conventions else scene
-                image, record = references(c.shading, variant_scene)
-            except Exception as exc:  # a rule this scene cannot follow: that candidate is out, not the verdict
-                notes.append(f"{Match(c, 0.0, False, 0.0, '').name}: no reference ({type(exc).__name__}: {exc})")
-                continue
-            if record is not None and getattr(record, "state", "current") == "current":
-                reused += 1
-            else:
-                rendered += 1
-            digest = _digest(image, layers)
-            if digest in seen:
-                identical += 1
-                continue
-            seen.add(digest)
-        failures, beauty = gate(test, image, tolerances, exempt=ties(image), terms=terms)
-        m = Match(c, float(beauty.max_error), not failures, float(beauty.percent_over_fail),
-                  explain(c, mode, stated, stated_encoding))
-        judged.append(m)
-        if m.passed and m.max_error <= EXACT and not exhaustive:
+    for c in candidates(mode, stated, encodings, effects):
+        if search.out_of_bounds():
+            break
+        if _exact(search.judge(c)) and not exhaustive:
             exact = True
             break
-    ranked = sorted(judged, key=lambda m: (not m.passed, m.max_error))
-    return Identification(ranked[:BEST], len(todo), len(judged), identical, rendered, reused, exact,
-                          time.perf_counter() - t0, notes)
+    steps = 0
+    exact = exact or any(_exact(m) for m in search.judged)
+    current = min(search.judged, key=lambda m: m.score, default=None)
+    while current is not None and not exact and steps < max_steps - 1 and not search.out_of_bounds():
+        step: list[Match] = []
+        for c in neighbours(current.candidate, stated, effects, mode is None):
+            if search.out_of_bounds():
+                break
+            m = search.judge(c)
+            if m is not None:
+                step.append(m)
+                if _exact(m):
+                    exact = True
+                    break
+        best = min(step, key=lambda m: m.score, default=None)
+        if best is None or best.score >= current.score:
+            break  # no single change lowers the error: the search has converged
+        current, steps = best, steps + 1
+    ranked = sorted(search.judged, key=lambda m: (not m.passed, m.max_error, m.candidate.steps))
+    top = ranked[:BEST]
+    for m in top:  # advice only where the candidate passes (a failing one says nothing about the pipeline)
+        if m.passed:
+            m.fingerprint = fingerprint(m.candidate, stated, mode, stated_encoding) if m.candidate.conventions else {}
+            m.explanation = explain(m.candidate, mode, stated, stated_encoding, m.fingerprint.get("options"))
+        else:
+            m.explanation = "does not pass the gate: this is not what the pipeline computes"
+    bound = search_bound(mode, stated, encodings, effects)
+    return Identification(top, bound, len(search.judged), search.identical, search.rendered, search.reused,
+                          exact, time.perf_counter() - search.t0, search.notes, steps, len(subjects),
+                          search.stopped)

@@ -180,6 +180,7 @@ class Judgement:
     reference: RenderImage
     truth: RenderImage | None
     records: list = field(default_factory=list)
+    subject: object = None  # identify.Subject: the test as identification judges it (None without a mode)
 
 
 def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tolerances=None,
@@ -239,27 +240,33 @@ def judge(test, scene, *, shading: str | None, references, pixel_hits=None, tole
                       object_ids=ids, depth=depth, reference_has_shadows=casts if mode is None else False,
                       exempt=ties, with_flip=settings.verdict, flip_terms=settings.verdict_terms, labels=labels,
                       flip_cache=flip_cache, flip_hdr=settings.hdr)
-    if identify != "none" and mode is not None and not verdict.passed:
-        _explain(verdict, inputs, tested, mode, images["model"], candidate_references or references, tolerance,
-                 exhaustive=identify == "all")
+    subject = None
+    if mode is not None:
+        from shadecheck.validation.suite.identify import Subject
+
+        subject = Subject(inputs, tested, mode, images["model"], verdict.tolerances,
+                          lambda image: tie_mask(image, tolerance), verdict.terms)
+    if identify != "none" and subject is not None and not verdict.passed:
+        explain_verdicts([verdict], [subject], candidate_references or references, exhaustive=identify == "all")
     truth = images.get("truth")
     if truth is not None:
         verdict.approximation = approximation(
             images, scene, mode, pixel_hits=(ids, depth), flip=flip, flip_cache=flip_cache, memo=approximations,
             labels={**labels, "role": "approximation", "truth": equation_label(truth_of.raster),
                     "reference": record_of["truth"].path})
-    return Judgement(verdict, images["model"], truth, records)
+    return Judgement(verdict, images["model"], truth, records, subject)
 
 
-def _explain(verdict: ComparisonResult, inputs, tested, mode: str, reference: RenderImage, references,
-             tolerance_px: float, exhaustive: bool) -> None:
-    """Attach to a failing ``verdict`` the other model references the test matches (:mod:`.identify`)."""
-    from shadecheck.validation.suite.identify import identify as search
+def explain_verdicts(verdicts: list, subjects: list, references, exhaustive: bool) -> None:
+    """Attach to each failing verdict of ``verdicts`` the model references *all* ``subjects`` (the images of one
+    pipeline, passing ones included) match at once (:func:`.identify.identify_all`)."""
+    from shadecheck.validation.suite.identify import identify_all
 
-    found = search(inputs, tested, mode, reference, references=references, tolerances=verdict.tolerances,
-                   ties=lambda image: tie_mask(image, tolerance_px), terms=verdict.terms, exhaustive=exhaustive)
-    verdict.matches = [m.to_dict() for m in found.matches]
-    verdict.identification = found.stats()
+    found = identify_all(list(subjects), references=references, exhaustive=exhaustive)
+    for verdict in verdicts:
+        if not verdict.passed:
+            verdict.matches = [m.to_dict() for m in found.matches]
+            verdict.identification = found.stats()
 
 
 def approximation(images: dict, scene, mode: str, *, pixel_hits, flip: str = "auto", flip_cache=None,
