@@ -1,0 +1,107 @@
+"""Fingerprinting a pipeline: identification finds combinations of conventions, missing effects, the profile
+that has the mode, gives advice only for passing candidates, and judges several images of one pipeline at once."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import shadecheck
+from shadecheck.validation.cli.main import main
+from shadecheck.validation.suite.identify import EXACT
+
+
+def small(name, width=64, height=48, **raster):
+    scene = shadecheck.load_scene(name, width=width, height=height)
+    return scene.with_overrides(raster=raster) if raster else scene
+
+
+def cli(capsys, *args):
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def passing(matches):
+    return [m for m in matches if m["passed"]]
+
+
+@pytest.mark.parametrize("conventions", [
+    {"highlight": "blinn-phong", "flat": "fragment"},
+    {"highlight": "blinn-phong", "flat": "fragment", "diffuse": "kd-over-pi"},
+], ids=["two", "three"])
+def test_an_image_that_differs_in_several_conventions_is_explained_by_a_passing_combination(tmp_path, conventions):
+    scene = small("spheres")
+    image = shadecheck.render(scene.with_overrides(raster=conventions), engine="raster", shading="flat").image
+    c = shadecheck.compare(image, scene, shading="flat", store=tmp_path)
+    assert not c.passed
+    best = passing(c.matches)[0]
+    assert best["conventions"] == conventions and best["max_error"] <= EXACT and best["kind"] == "combination"
+    # No single convention explains it (what the search found before it took combinations).
+    assert not any(m["passed"] for m in c.matches if m["kind"] == "convention")
+    # The fingerprint: every convention that differs, and the options that judge the image as it is.
+    fp = best["fingerprint"]
+    assert fp["differs"] == {k: {"value": v, "stated": scene.raster.values()[k]} for k, v in conventions.items()}
+    for k, v in conventions.items():
+        assert f"--{k} {v}" in fp["options"] and f"--{k} {v}" in best["explanation"]
+    assert f"in {len(conventions)}:" in best["explanation"]
+    # The options it gives pass the image.
+    judged = shadecheck.compare(image, scene.with_overrides(raster={"profile": fp["profile"], **fp["overrides"]}),
+                                shading="flat", store=tmp_path)
+    assert judged.passed
+
+
+def test_a_failing_candidate_gets_no_advice_even_on_an_all_black_image(tmp_path, capsys):
+    from PIL import Image
+
+    png = tmp_path / "black.png"
+    Image.fromarray(np.zeros((48, 64, 3), np.uint8)).save(png)
+    code, out, err = cli(capsys, "compare", png, "lowpoly", "--width", 64, "--height", 48, "--store", tmp_path / "s",
+                         "--identify", "--json")
+    comparison = json.loads(out)["results"][0]["comparison"]
+    assert code == 1 and comparison["matches"] and not passing(comparison["matches"])
+    for m in comparison["matches"]:
+        assert "judge it with" not in m["explanation"] and "follows" not in m["explanation"]
+        assert "fingerprint" not in m
+    code, out, err = cli(capsys, "compare", png, "lowpoly", "--width", 64, "--height", 48, "--store", tmp_path / "s",
+                         "--identify")
+    assert code == 1 and "no other model reference passes" in out
+    assert "judge it with" not in out + err and "--profile" not in out + err and "follows" not in out + err
+
+
+def test_a_gouraud_image_without_its_fog_is_identified_as_the_depth_cue_not_applied(tmp_path):
+    scene = small("fog")
+    assert scene.depth_cue is not None
+    image = shadecheck.render(replace(scene, depth_cue=None), engine="raster", shading="gouraud").image
+    c = shadecheck.compare(image, scene, shading="gouraud", store=tmp_path)
+    assert not c.passed
+    best = passing(c.matches)[0]
+    assert best["effects"] == ["depth-cue"] and best["conventions"] == {} and best["max_error"] <= EXACT
+    assert "depth cue (fog) is not applied" in best["explanation"] and "judge it with" not in best["explanation"]
+    # Its reference was stored apart from the scene's own: the scene's gouraud reference is unchanged.
+    again = shadecheck.compare(shadecheck.render(scene, engine="raster", shading="gouraud"), scene, store=tmp_path)
+    assert again.passed
+
+
+def test_a_missing_ambient_light_is_a_candidate_too(tmp_path):
+    scene = small("lowpoly")
+    image = shadecheck.render(replace(scene, ambient=(0.0, 0.0, 0.0)), engine="raster", shading="phong").image
+    c = shadecheck.compare(image, scene, shading="phong", store=tmp_path)
+    best = passing(c.matches)[0]
+    assert best["effects"] == ["ambient"] and "no ambient light" in best["explanation"]
+
+
+def test_a_profiles_candidate_is_tried_only_in_the_modes_that_pipeline_has(tmp_path):
+    # A correct MeshGouraudMaterial image (threejs-gouraud) of a scene without fog, judged as the textbook:
+    # threejs-lambert gives a bit-identical reference in gouraud mode, but MeshLambertMaterial has none.
+    scene = small("lowpoly")
+    image = shadecheck.render(scene.with_overrides(raster={"profile": "threejs-gouraud"}), engine="raster",
+                              shading="gouraud").image
+    c = shadecheck.compare(image, scene, shading="gouraud", store=tmp_path, identify="all")
+    best = passing(c.matches)[0]
+    assert best["profile"] == "threejs-gouraud" and "--profile threejs-gouraud" in best["explanation"]
+    assert not any(m["profile"] == "threejs-lambert" and m["shading"] == "gouraud" for m in c.matches)
+    assert "threejs-lambert" not in c.matches_line()
