@@ -18,6 +18,7 @@ from shadecheck.scenes.conventions import (AREA_ESTIMATORS, CONVENTIONS, DEFAULT
                                            unknown_profile)
 from shadecheck.scenes.checks import MAX_SAMPLES, MAX_SUBDIVISIONS, _fmt, _Reader, check_resolution
 from shadecheck.scenes.errors import SceneError
+from shadecheck.scenes.profile_files import is_profile_file, read_profile_file
 from shadecheck.scenes.model import (
     ATTENUATION_DISTANCES,
     DEPTH_CUE_MODES,
@@ -224,14 +225,18 @@ def _depth_cue(r: _Reader, doc: Any) -> DepthCue | None:
     return DepthCue(mode, color, density=r.number(t["density"], "depth_cue.density", minimum=0.0))
 
 
-def _raster(r: _Reader, doc: Any) -> RasterConventions:
+def _raster(r: _Reader, doc: Any, base: Path | None = None) -> RasterConventions:
     # ``profile`` first gives every value; each convention the table names overrides its profile's.
     t = r.table(doc, "raster", set(CONVENTIONS) | {"profile"})
     profile = t.get("profile", DEFAULT_PROFILE)
+    saved: dict = {}
+    if is_profile_file(profile):  # a saved profile, relative to the scene file (its errors name that file)
+        saved = read_profile_file(profile, base).raster()
+        profile = saved.pop("profile")
     if not isinstance(profile, str) or profile not in PROFILES:
-        raise r.fail("raster.profile", unknown_profile(profile))
-    return RasterConventions.from_profile(profile, {name: r.convention(t[name], f"raster.{name}", c)
-                                                    for name, c in CONVENTIONS.items() if name in t})
+        raise r.fail("raster.profile", unknown_profile(profile) + " or a saved profile file (FILE.toml)")
+    return RasterConventions.from_profile(profile, {**saved, **{name: r.convention(t[name], f"raster.{name}", c)
+                                                                for name, c in CONVENTIONS.items() if name in t}})
 
 
 def _render(r: _Reader, doc: Any) -> RenderSettings:
@@ -289,7 +294,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     if not isinstance(description, str):
         raise r.fail("description", f"expected a string, got {_fmt(description)}")
     render, depth_cue = _render(r, top.get("render", {})), _depth_cue(r, top.get("depth_cue"))
-    raster = _raster(r, top.get("raster", {}))
+    raster = _raster(r, top.get("raster", {}), base)
     problem = falloff_problem(lights, raster.falloff)
     if problem is not None:
         raise r.fail(*problem)

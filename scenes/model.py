@@ -222,12 +222,18 @@ class RasterConventions:
         """These conventions with ``overrides`` applied (``None`` values are ignored).
 
         A ``profile`` among them replaces the whole set: its values, then the other overrides over
-        them (what this set said before no longer applies). Without one, the overrides replace
+        them (what this set said before no longer applies); a profile that names a saved profile file
+        (``FILE.toml``, :mod:`scenes.profile_files`, relative to the working folder) gives its base
+        profile's values and its conventions. Without one, the overrides replace
         single values and the profile's name stays.
         """
         given = {k: v for k, v in dict(overrides or {}).items() if v is not None}
         if "profile" in given:
-            return RasterConventions.from_profile(given.pop("profile"), given)
+            from shadecheck.scenes.profile_files import profile_raster
+
+            # A saved profile file (``FILE.toml``) stands for its base profile and its conventions.
+            saved = profile_raster(given.pop("profile"))
+            return RasterConventions.from_profile(saved.pop("profile"), {**saved, **given})
         return replace(self, **given) if given else self
 
     def to_dict(self) -> dict:

@@ -51,3 +51,22 @@ def profile_table(name: str | None = None, *, all_conventions: bool = False) -> 
         out[profile.name] = {"name": profile.name, "description": profile.description,
                              "default": profile.name == DEFAULT_PROFILE, "conventions": conventions}
     return out
+
+
+def saved_profile_table(saved, *, all_conventions: bool = False) -> dict[str, dict]:
+    """A saved profile file (:class:`scenes.profile_files.SavedProfile`) as :func:`profile_table` shows a
+    profile, with its ``base``, ``file`` and ``evidence``: each convention the file sets has the source
+    ``saved profile (fingerprint)``, the others the base profile's."""
+    base = PROFILES[saved.base]
+    values = saved.values()
+    conventions = {}
+    for key, c in CONVENTIONS.items():
+        differs = values[key] != c.default
+        if differs or all_conventions or key in saved.conventions:
+            source = (f"{saved.path or 'this file'}: set by the fingerprint" if key in saved.conventions
+                      else base.sources.get(key) if differs else None)
+            conventions[key] = {"value": values[key], "textbook": c.default, "differs": differs, "source": source,
+                                "help": c.help, "equation": key in EQUATION_CONVENTIONS}
+    return {saved.name: {"name": saved.name, "description": saved.description, "default": False,
+                         "conventions": conventions, "base": saved.base, "file": str(saved.path),
+                         "evidence": list(saved.evidence)}}

@@ -27,7 +27,8 @@ def profiles(name: str | None = None, *, all_conventions: bool = False) -> dict[
     Parameters
     ----------
     name : str, optional
-        One profile (default: every one).
+        One profile (default: every one), or a saved profile file (``FILE.toml``: its row, with its
+        ``base``, ``file`` and ``evidence``).
     all_conventions : bool
         Every convention, not only those that differ from the textbook's value.
 
@@ -42,11 +43,16 @@ def profiles(name: str | None = None, *, all_conventions: bool = False) -> dict[
     ------
     InvalidArgument
         Unknown profile (the message lists the names).
+    SceneError
+        A damaged profile file (one line naming the file and the field).
     """
     from shadecheck.scenes.conventions import PROFILES, unknown_profile
-    from shadecheck.scenes.profiles import profile_table
+    from shadecheck.scenes.profile_files import is_profile_file, read_profile_file
+    from shadecheck.scenes.profiles import profile_table, saved_profile_table
     from shadecheck.validation.engines import InvalidArgument
 
+    if is_profile_file(name):  # a saved profile (compare --save-profile); a damaged one is a SceneError
+        return saved_profile_table(read_profile_file(name), all_conventions=all_conventions)
     if name is not None and name not in PROFILES:
         raise InvalidArgument("name", unknown_profile(name))
     return profile_table(name, all_conventions=all_conventions)

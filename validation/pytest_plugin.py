@@ -282,11 +282,20 @@ class ShadecheckCompare:
 
 
 def _check_profile(profile, where: str) -> None:
-    """A profile name that is not one: one clear line listing the names."""
+    """A profile name that is not one: one clear line listing the names; a saved profile file (``FILE.toml``,
+    relative to the working folder) is read once here, a damaged one is one line naming it and the field."""
     from shadecheck.scenes.conventions import PROFILES, unknown_profile
 
+    if isinstance(profile, (str, Path)) and str(profile).lower().endswith(".toml"):
+        from shadecheck.validation.api import profiles
+
+        try:
+            profiles(str(profile))
+        except ValueError as exc:  # SceneError: the file and the field
+            raise ValueError(f"{where}: {exc}") from None
+        return
     if profile is not None and profile not in PROFILES:
-        raise ValueError(f"{where}: {unknown_profile(profile)}")
+        raise ValueError(f"{where}: {unknown_profile(profile)} or a saved profile file (FILE.toml)")
 
 
 @pytest.fixture

@@ -22,38 +22,55 @@ from shadecheck.validation.engines import DEFAULT_STORE, InvalidArgument, check_
 ENCODINGS = ("srgb", "linear")  # how an integer image's codes map to values
 
 
-def compare_image(image: str | Path, scene: str | Path | Scene, *, shading: str | None = None,
+def compare_image(image: str | Path | list, scene: str | Path | Scene, *, shading: str | None = None,
                   encoding: str = "srgb", edge_tolerance_px: float | None = None, store: str | Path = DEFAULT_STORE,
                   update: bool = False, flip: str = "auto", identify: str = "auto",
-                  report: str | Path | None = None, profile: str | None = None, **overrides) -> ValidationRun:
-    """Judge an image file rendered elsewhere against ``scene``, as ``validate`` judges an engine's render.
+                  report: str | Path | None = None, profile: str | None = None,
+                  save_profile: str | Path | None = None, **overrides) -> ValidationRun:
+    """Judge an image file rendered elsewhere (or several, of one pipeline) against ``scene``, as ``validate``
+    judges an engine's render.
 
     The verdict against the model-matched reference of ``shading`` (default: the image's own header,
     else phong), the approximation's cost beside it, the summary and, with ``report``, an HTML report
     (its folder checked before anything is compared; written into a temporary sibling and renamed
-    into place). ``overrides`` as for :func:`load_scene`.
+    into place). ``overrides`` as for :func:`load_scene`; ``profile`` a profile's name or a saved profile
+    file. With several images, a failing one is identified against *all* of them at once
+    (:func:`validation.suite.identify.identify_all`): a candidate passes only where it passes every image.
+    ``save_profile`` (``FILE.toml``): write the pipeline's fingerprint — the best candidate that passes every
+    image, or the stated conventions when they pass — as a saved profile (:mod:`scenes.profile_files`),
+    atomically; ``run.summary["saved_profile"]`` is its path, else ``["save_profile_error"]`` says why not.
 
     Returns
     -------
-    ValidationRun, with one result (engine ``"image"``); ``report_error`` says why a report could
+    ValidationRun, with one result per image (engine ``"image"``); ``report_error`` says why a report could
     not be written (the summary is complete all the same).
 
     Raises
     ------
     InvalidArgument
-        An unreadable image, the wrong size, NaN, a bad option or report folder (one line each).
+        An unreadable image, the wrong size, NaN, a bad option, report folder or profile destination (one line
+        each).
     SceneError
     """
-    from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
     from shadecheck.validation.report.staging import ReportFolderError, StagedReport
-    from shadecheck.validation.suite.runner import Task, TaskResult, summary
+    from shadecheck.validation.suite.runner import summary
 
+    images = [image] if isinstance(image, (str, Path)) else list(image)
+    if not images:
+        raise InvalidArgument("image", "expected at least one image")
     if encoding not in ENCODINGS:
         raise InvalidArgument("encoding", f"expected one of {', '.join(ENCODINGS)}, got {encoding!r}")
     if edge_tolerance_px is not None and not edge_tolerance_px >= 0:
         raise InvalidArgument("edge_tolerance_px", f"expected a number of pixels ≥ 0, got {edge_tolerance_px}")
     check_flip(flip)
     check_identify(identify)
+    if save_profile is not None:
+        from shadecheck.scenes.profile_files import check_destination
+
+        try:
+            check_destination(save_profile)
+        except ValueError as exc:
+            raise InvalidArgument("save_profile", str(exc)) from None
     staged = None
     if report is not None:  # checked, and its temporary sibling made, before the comparison
         try:
@@ -62,34 +79,27 @@ def compare_image(image: str | Path, scene: str | Path | Scene, *, shading: str 
             raise InvalidArgument("report", str(exc)) from None
     try:
         loaded = load_scene(scene, profile=profile, **overrides)
-        try:
-            test = as_inputs(image, "test", encoding)
-            judgement = compare_detailed(test, loaded, shading=shading, store=store, update=update,
-                                         encoding=encoding, edge_tolerance_px=edge_tolerance_px, flip=flip,
-                                         identify=identify,
-                                         labels={"scene": loaded.name, "engine": "image", "image": str(image)})
-        except ComparisonError as exc:
-            text = str(exc).removeprefix("test: ")
-            raise InvalidArgument(str(image), text.removeprefix(f"{image}: ") if str(image) in text else
-                                  f"{text} (render it at the scene's size or give the size it was rendered "
-                                  f"at: --width/--height)") from None
-        c = judgement.comparison
-        mode = c.labels.get("shading")
         # The scene as the user named it: its path or name, never a Scene's repr.
         named = str(scene) if isinstance(scene, (str, Path)) else str(loaded.path or loaded.name)
-        result = TaskResult(Task(named, "image", mode), "pass" if c.verdict_passed else "fail", c.summary(),
-                            scene_name=loaded.name, description=f"{image} judged as {mode}", comparison=c,
-                            references=judgement.records, test={"image": str(Path(image)), "encoding": encoding},
-                            timings={"compare": c.seconds}, test_image=test.image,
-                            reference_image=judgement.reference, truth_image=judgement.truth)
-        data = summary([result], options={"image": str(image), "scene": named})
+        options = dict(shading=shading, store=store, update=update, encoding=encoding,
+                       edge_tolerance_px=edge_tolerance_px, flip=flip)
+        judged = [_judge_image(one, loaded, options) for one in images]  # (test inputs, judgement)
+        judgements = [j for _, j in judged]
+        if identify != "none":
+            _identify_together(judgements, store, update, exhaustive=identify == "all")
+        results = [_image_result(one, named, loaded, j, encoding, test.image)
+                   for one, (test, j) in zip(images, judged)]
+        data = summary(results, options={"image": ", ".join(map(str, images)), "scene": named})
         data["tool"] = "shadecheck compare"
-        run = ValidationRun([result], summary=data)
+        run = ValidationRun(results, summary=data)
+        if save_profile is not None:
+            _save_fingerprint(run, save_profile, images, named, loaded, judgements)
         if staged is not None:
             from shadecheck.validation.report.html import write_report
 
             try:
-                write_report(staged.folder, [result], data=data, title=f"shadecheck compare: {image}")
+                write_report(staged.folder, results, data=data,
+                             title=f"shadecheck compare: {', '.join(map(str, images))}")
                 run.report = staged.publish() / "index.html"
                 data["report"] = str(run.report)
             except OSError as exc:
@@ -99,6 +109,90 @@ def compare_image(image: str | Path, scene: str | Path | Scene, *, shading: str 
     finally:
         if staged is not None:
             staged.discard()  # nothing, once published
+
+
+def _judge_image(image, loaded: Scene, options: dict):
+    """One image's judgement (no identification yet: :func:`_identify_together` does that for all)."""
+    from shadecheck.validation.comparison.compare import ComparisonError, as_inputs
+
+    try:
+        test = as_inputs(image, "test", options["encoding"])
+        return test, compare_detailed(test, loaded, identify="none",
+                                      labels={"scene": loaded.name, "engine": "image", "image": str(image)}, **options)
+    except ComparisonError as exc:
+        text = str(exc).removeprefix("test: ")
+        raise InvalidArgument(str(image), text.removeprefix(f"{image}: ") if str(image) in text else
+                              f"{text} (render it at the scene's size or give the size it was rendered "
+                              f"at: --width/--height)") from None
+
+
+def _identify_together(judgements: list, store, update: bool, exhaustive: bool) -> None:
+    """Attach to each failing verdict what every image (passing ones too) matches at once."""
+    from shadecheck.validation.suite.judge import explain_verdicts
+    from shadecheck.validation.suite.store import ReferenceStore
+
+    verdicts = [j.comparison for j in judgements]
+    subjects = [j.subject for j in judgements if j.subject is not None]
+    if not subjects or all(v.passed for v in verdicts):
+        return
+    reference_store = ReferenceStore(store)
+
+    def references(variant, s):  # from the store, under their own keys: a second search renders nothing
+        return reference_store.get(s, variant, update=update)
+
+    explain_verdicts(verdicts, subjects, references, exhaustive=exhaustive)
+
+
+def _image_result(image, named: str, loaded: Scene, judgement, encoding: str, test_image):
+    from shadecheck.validation.suite.runner import Task, TaskResult
+
+    c = judgement.comparison
+    mode = c.labels.get("shading")
+    return TaskResult(Task(named, "image", mode), "pass" if c.verdict_passed else "fail", c.summary(),
+                      scene_name=loaded.name, description=f"{image} judged as {mode}", comparison=c,
+                      references=judgement.records, test={"image": str(Path(image)), "encoding": encoding},
+                      timings={"compare": c.seconds}, test_image=test_image, reference_image=judgement.reference, truth_image=judgement.truth)
+
+
+def _save_fingerprint(run: ValidationRun, path, images: list, named: str, loaded: Scene, judgements: list) -> None:
+    """Write the fingerprint of ``judgements`` as a saved profile at ``path`` (or say why not in the summary)."""
+    from shadecheck.scenes.profile_files import SavedProfile, write_profile_file
+    from shadecheck.validation.suite.identify import closest_profile
+
+    verdicts = [j.comparison for j in judgements]
+    stated = loaded.raster.values()
+    notes = []
+    if all(v.passed for v in verdicts):
+        conventions, best = stated, None
+        errors = [float(v.beauty.max_error) for v in verdicts]
+        modes = [v.labels.get("shading") for v in verdicts]
+    else:
+        best = next((m for m in verdicts[[v.passed for v in verdicts].index(False)].matches or () if m["passed"]),
+                    None)
+        if best is None:
+            run.summary["save_profile_error"] = (f"{path}: not saved: no candidate passes every image "
+                                                 "(the fingerprint is unknown)")
+            return
+        conventions = {**stated, **best["conventions"]}
+        errors = [float(best["max_error"])] * len(images)
+        modes = [best["shading"] or v.labels.get("shading") for v in verdicts]
+        if best["effects"]:
+            notes.append(f"not saved: {', '.join(best['effects'])} missing (a set-up mistake, not a convention)")
+        if best["encoding"]:
+            notes.append(f"not saved: the encoding {best['encoding']} (judge the images with --encoding "
+                         f"{best['encoding']})")
+    base, overrides = closest_profile(conventions, modes[0] if len(set(modes)) == 1 else None)
+    evidence = [{"image": str(i), "scene": named, "shading": str(m), "max_error": e}
+                for i, m, e in zip(images, modes, errors)]
+    description = (f"fingerprinted by shadecheck compare from {', '.join(map(str, images))} on {named}"
+                   + (f" ({best['name']})" if best else " (the stated conventions pass)"))
+    saved = SavedProfile(Path(path).stem, description, base, overrides, evidence)
+    try:
+        run.summary["saved_profile"] = str(write_profile_file(path, saved))
+    except (OSError, ValueError) as exc:
+        run.summary["save_profile_error"] = f"{path}: not saved: {getattr(exc, 'strerror', None) or exc}"
+    if notes:
+        run.summary["save_profile_notes"] = notes
 
 
 def identify(image: str | Path, scene: str | Path | Scene, **options) -> list[dict]:

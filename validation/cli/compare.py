@@ -23,7 +23,9 @@ def register(sub) -> None:
                     "SCENE (the model-matched reference), and say how far it is from the truth. EXR is linear "
                     "(an A channel is coverage, this project's layers are judged per term); 8- and 16-bit PNG, "
                     "JPEG and TIFF are sRGB unless --encoding linear, and their quantization is allowed.")
-    p.add_argument("image", help="the image to judge")
+    p.add_argument("image", nargs="+", metavar="IMAGE",
+                   help="the image to judge; several images of one pipeline are identified together (a candidate "
+                        "must explain every one of them)")
     p.add_argument("scene", help="scene file, built-in scene name, or a folder written by shadecheck export "
                                  "(or its scene.json)")
     p.add_argument("--shading", choices=SHADING_MODES,
@@ -36,6 +38,9 @@ def register(sub) -> None:
     p.add_argument("--store", default=DEFAULT_STORE, metavar="DIR", help=f"reference store (default ./{DEFAULT_STORE})")
     p.add_argument("--update", action="store_true", help="rewrite stale references in the store")
     p.add_argument("--report", metavar="DIR", help="also write an HTML report (index.html, summary.json)")
+    p.add_argument("--save-profile", metavar="FILE.toml",
+                   help="write the pipeline's fingerprint (what --identify finds to pass every image, or the stated "
+                        "conventions when they pass) as a profile file, to judge with --profile FILE.toml")
     add_flip_option(p)
     add_identify_option(p)
     add_scene_overrides(p)
@@ -45,20 +50,33 @@ def register(sub) -> None:
 
 def run(args) -> int:
     import shadecheck
-    from shadecheck.validation.cli.lines import print_matches, result_line
+    from shadecheck.validation.cli.lines import print_fingerprint, print_matches, result_line
     from shadecheck.validation.cli.options import scene_from_args
 
     scene = scene_from_args(args)
-    run = shadecheck.compare_image(args.image, scene, shading=args.shading, encoding=args.encoding,
+    images = args.image if len(args.image) > 1 else args.image[0]
+    run = shadecheck.compare_image(images, scene, shading=args.shading, encoding=args.encoding,
                                    edge_tolerance_px=args.edge_tolerance, store=args.store, update=args.update,
-                                   flip=args.flip, identify=args.identify, report=args.report)
+                                   flip=args.flip, identify=args.identify, report=args.report,
+                                   save_profile=args.save_profile)
     if args.json:  # whatever happened to the report
         print(json.dumps(run.summary, sort_keys=True, allow_nan=False), flush=True)
     else:
-        print(result_line(run.results[0]), flush=True)
-        print_matches(run.results[0].comparison)
+        for result in run.results:
+            print(result_line(result), flush=True)
+        shown = next((r for r in run.results if r.comparison.matches is not None), None)
+        if shown is not None:  # one identification for all the images
+            print_matches(shown.comparison)
+            print_fingerprint(shown.comparison, args.image, args.scene)
         if run.report:
             print(f"report: {run.report}", file=sys.stderr)
+    saved = run.summary.get("saved_profile")
+    if saved:
+        print(f"shadecheck: saved the profile {saved} (judge with --profile {saved})", file=sys.stderr)
+    for line in run.summary.get("save_profile_notes", ()):
+        print(f"shadecheck: --save-profile: {line}", file=sys.stderr)
+    if run.summary.get("save_profile_error"):
+        print(f"shadecheck: --save-profile: {run.summary['save_profile_error']}", file=sys.stderr)
     if run.report_error:
         print(f"shadecheck: {run.report_error}", file=sys.stderr)
         return 2

@@ -20,6 +20,24 @@ def print_matches(comparison) -> None:
               f" — {m['explanation']}")
     if comparison.identification:
         i = comparison.identification
+        stopped = f"; {i['stopped']}" if i.get("stopped") else ""
         print(f"  identify: {i['judged']} of at most {i['bound']} candidates judged "
               f"({i['identical_references']} identical to another, {i['references_rendered']} rendered, "
-              f"{i['references_reused']} from the store) in {i['seconds']:.2f} s", file=sys.stderr)
+              f"{i['references_reused']} from the store, {i.get('greedy_steps', 0)} greedy steps) in "
+              f"{i['seconds']:.2f} s{stopped}", file=sys.stderr)
+
+
+def print_fingerprint(comparison, images, scene) -> None:
+    """The best passing candidate's fingerprint — every convention that differs — and the command that judges
+    the images as they are (stdout); nothing when no candidate passes."""
+    import shlex
+
+    best = next((m for m in comparison.matches or () if m["passed"] and m.get("fingerprint")), None)
+    if best is None:
+        return
+    fp = best["fingerprint"]
+    differs = ", ".join(f"{k} = {v['value']} (stated {v['stated']})" for k, v in fp["differs"].items())
+    print(f"  fingerprint: {differs}; closest profile {fp['profile']}"
+          + (f" with {', '.join(f'{k} = {v}' for k, v in fp['overrides'].items())}" if fp["overrides"] else ""))
+    command = ["shadecheck", "compare", *map(str, images), str(scene)]
+    print(f"  judge it with: {shlex.join(command)} {fp['options']}")

@@ -57,14 +57,25 @@ def add_convention_options(p) -> None:
     from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
 
     g = p.add_argument_group("pipeline conventions (over the scene's [raster] table)")
-    g.add_argument("--profile", choices=tuple(PROFILES), metavar="NAME",
+    g.add_argument("--profile", type=profile_argument, metavar="NAME",
                    help="the conventions of a real pipeline (shadecheck profiles): " + ", ".join(PROFILES)
-                        + "; replaces the scene's [raster] table, the single options below override it")
+                        + ", or a saved profile FILE.toml (compare --save-profile); replaces the scene's [raster] "
+                          "table, the single options below override it")
     for c in CONVENTIONS.values():
         if c.kind == "integer":
             g.add_argument(c.option, dest=c.name, type=_convention_value(c), metavar="N", help=c.help)
         else:
             g.add_argument(c.option, dest=c.name, choices=c.choices, help=c.help)
+
+
+def profile_argument(text: str) -> str:
+    """argparse type of ``--profile``: a built-in profile's name or a saved profile file (``FILE.toml``, read
+    when the scene is loaded: a damaged one is one line naming the file and the field)."""
+    from shadecheck.scenes.conventions import PROFILES, unknown_profile
+
+    if text in PROFILES or text.lower().endswith(".toml"):
+        return text
+    raise argparse.ArgumentTypeError(unknown_profile(text) + " or a saved profile file (FILE.toml)")
 
 
 def _convention_value(convention):

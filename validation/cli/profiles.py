@@ -13,7 +13,8 @@ def register(sub) -> None:
         description="List each profile (what one real pipeline computes: give it as [raster] profile = NAME or "
                     "--profile NAME) with its description, the conventions where it differs from the textbook "
                     "and the document each rule comes from.")
-    p.add_argument("name", nargs="?", metavar="NAME", help="one profile (default: all of them)")
+    p.add_argument("name", nargs="?", metavar="NAME",
+                   help="one profile, or a saved profile file FILE.toml (default: all of them)")
     p.add_argument("--all", action="store_true", dest="all_conventions",
                    help="list every convention, also those at the textbook's value")
     p.add_argument("--json", action="store_true", help="print the profiles as one JSON object")
@@ -38,6 +39,10 @@ def format_profiles(table: dict[str, dict]) -> str:
     blocks = []
     for p in table.values():
         lines = [f"{p['name']}: {p['description']}"]
+        if p.get("file"):
+            lines.append(f"  saved profile {p['file']}, on the {p['base']} profile")
+            lines += [f"  evidence: {e.get('image', '?')} on {e.get('scene', '?')} ({e.get('shading', '?')}), "
+                      f"max error {e.get('max_error', float('nan')):.3g}" for e in p.get("evidence", ())]
         if not p["conventions"]:
             lines.append("  every convention at its textbook value")
         rows = [(key, _shown(c["value"]), f"(textbook {_shown(c['textbook'])})" if c["differs"] else "(as the textbook)",
