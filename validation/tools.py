@@ -182,7 +182,7 @@ def _save_fingerprint(run: ValidationRun, path, images: list, named: str, loaded
             notes.append(f"not saved: the encoding {best['encoding']} (judge the images with --encoding "
                          f"{best['encoding']})")
     base, overrides = closest_profile(conventions, modes[0] if len(set(modes)) == 1 else None)
-    evidence = [{"image": str(i), "scene": named, "shading": str(m), "max_error": e}
+    evidence = [{"image": str(i), "scene": loaded.name, "shading": str(m), "max_error": e}
                 for i, m, e in zip(images, modes, errors)]
     description = (f"fingerprinted by shadecheck compare from {', '.join(map(str, images))} on {named}"
                    + (f" ({best['name']})" if best else " (the stated conventions pass)"))
