@@ -80,3 +80,12 @@ def test_text_table_lists_every_row(capsys):
     text = format_table(rows, quick=True)
     assert "a row" in text and "1.25 x" in text and "yes" in text
     assert "b row" in text and "n/a" in text and "unavailable: no GL" in text
+
+
+def test_the_identify_row_finds_the_fingerprint_and_reuses_the_store(bench):
+    row = next(r for r in bench["rows"] if r["name"].startswith("identify: "))
+    first, stored = row["data"]["first_run"], row["data"]["stored"]
+    assert first["found"] == {"flat": "fragment", "highlight": "blinn-phong", "diffuse": "kd-over-pi"}
+    assert first["rendered"] > 0 and first["greedy_steps"] >= 2 and stored["rendered"] == 0
+    assert stored["found"] == first["found"] and stored["candidates"] == first["candidates"]
+    assert row["data"]["reference_s"] > 0 and row["value"] > 0

@@ -44,7 +44,7 @@ CROSSCHECK_MAX_PIXELS = 64 * 48
 # (validation.performance.bench), as their options name them.
 COST_KNOBS = ("area-samples", "spp", "tessellation", "shading", "mitsuba-spp")
 BENCH_ROWS = ("raytrace", "threads", "triangles", "resolution", "raster-gl", "memory", "mitsuba", "workers",
-              "startup", "validate", "threejs")
+              "startup", "validate", "threejs", "identify")
 # Which comparisons compute FLIP (validation.suite.judge.FLIP_SETTINGS says what each computes).
 FLIP_POLICIES = ("auto", "all", "none")
 # Which failing verdicts search the other model references an image matches (validation.suite.identify):

@@ -28,6 +28,7 @@ from shadecheck.scenes.loader import load_scene
 from shadecheck.scenes.model import Scene
 
 from shadecheck.validation.performance.bench_row import REPEATS, Row, bench_scene, median_time
+from shadecheck.validation.performance.bench_identify import row_identify
 from shadecheck.validation.performance.bench_threejs import row_threejs
 from shadecheck.validation.performance.bench_usage import row_startup, row_validate_compare
 
@@ -507,6 +508,7 @@ def run_bench(quick: bool = False, threads: int | None = None, rows=ROWS, progre
         "startup": lambda: row_startup(quick),
         "validate": lambda: row_validate_compare(quick),
         "threejs": lambda: row_threejs(quick),
+        "identify": lambda: row_identify(quick),
     }
     out = []
     for key in tqdm(rows, desc="bench", unit="row", leave=False, file=sys.stderr,
