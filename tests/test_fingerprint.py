@@ -11,6 +11,7 @@ import pytest
 
 import shadecheck
 from shadecheck.validation.cli.main import main
+from shadecheck.validation.tools import write_exr
 from shadecheck.validation.suite.identify import EXACT
 
 
@@ -105,3 +106,28 @@ def test_a_profiles_candidate_is_tried_only_in_the_modes_that_pipeline_has(tmp_p
     assert best["profile"] == "threejs-gouraud" and "--profile threejs-gouraud" in best["explanation"]
     assert not any(m["profile"] == "threejs-lambert" and m["shading"] == "gouraud" for m in c.matches)
     assert "threejs-lambert" not in c.matches_line()
+
+
+def test_several_images_of_one_pipeline_are_explained_by_the_row_that_fits_them_all(tmp_path, capsys):
+    # Blinn-Phong and per-fragment flat shading: the Gouraud image alone is explained by the highlight alone
+    # (the flat rule does not show in it), the flat image needs both — judged together, only both pass.
+    pipeline = {"highlight": "blinn-phong", "flat": "fragment"}
+    scene = small("spheres")
+    paths = []
+    for mode in ("gouraud", "flat"):
+        image = shadecheck.render(scene.with_overrides(raster=pipeline), engine="raster", shading=mode).image
+        paths.append(tmp_path / f"{mode}.exr")
+        write_exr(paths[-1], image, {"settings": {"shading": mode}})  # its mode, not its conventions
+    alone = shadecheck.compare(paths[0], scene, store=tmp_path / "s")
+    assert passing(alone.matches)[0]["conventions"] == {"highlight": "blinn-phong"}
+    code, out, _ = cli(capsys, "compare", *paths, "spheres", "--width", 64, "--height", 48, "--store", tmp_path / "s",
+                       "--json")
+    results = json.loads(out)["results"]
+    assert code == 1 and [r["shading"] for r in results] == ["gouraud", "flat"]
+    for r in results:
+        best = passing(r["comparison"]["matches"])[0]
+        assert best["conventions"] == pipeline and best["shading"] is None
+        assert r["comparison"]["identify"]["images"] == 2
+    code, out, _ = cli(capsys, "compare", *paths, "spheres", "--width", 64, "--height", 48, "--store", tmp_path / "s")
+    assert sum(line.startswith("FAIL") for line in out.splitlines()) == 2
+    assert "judge it with: shadecheck compare" in out and "--flat fragment" in out and "--width 64" in out

@@ -10,6 +10,7 @@ import json
 import sys
 
 from shadecheck.validation.cli.commands import COMMANDS
+from shadecheck.validation.engines import DEFAULT_STORE
 
 
 def register(sub) -> None:
@@ -67,7 +68,7 @@ def run(args) -> int:
         shown = next((r for r in run.results if r.comparison.matches is not None), None)
         if shown is not None:  # one identification for all the images
             print_matches(shown.comparison)
-            print_fingerprint(shown.comparison, args.image, args.scene)
+            print_fingerprint(shown.comparison, args.image, args.scene, kept_options(args))
         if run.report:
             print(f"report: {run.report}", file=sys.stderr)
     saved = run.summary.get("saved_profile")
@@ -81,3 +82,20 @@ def run(args) -> int:
         print(f"shadecheck: {run.report_error}", file=sys.stderr)
         return 2
     return run.exit_code
+
+
+def kept_options(args) -> list[str]:
+    """The options given that the fingerprint's command line keeps: the size and sampling overrides, the store and
+    the encoding (the conventions and the profile are the fingerprint's)."""
+    kept = []
+    for name in ("width", "height", "spp", "seed", "area_samples", "area_estimator", "edge_tolerance"):
+        value = getattr(args, name, None)
+        if value is not None:
+            kept += ["--" + name.replace("_", "-"), str(value)]
+    if args.no_shadows:
+        kept.append("--no-shadows")
+    if args.store != DEFAULT_STORE:
+        kept += ["--store", str(args.store)]
+    if args.encoding != "srgb":
+        kept += ["--encoding", args.encoding]
+    return kept

@@ -27,9 +27,10 @@ def print_matches(comparison) -> None:
               f"{i['seconds']:.2f} s{stopped}", file=sys.stderr)
 
 
-def print_fingerprint(comparison, images, scene) -> None:
+def print_fingerprint(comparison, images, scene, kept: list[str] = ()) -> None:
     """The best passing candidate's fingerprint — every convention that differs — and the command that judges
-    the images as they are (stdout); nothing when no candidate passes."""
+    the images as they are (stdout; ``kept``: the options given that it keeps, such as ``--width 64``); nothing
+    when no candidate passes."""
     import shlex
 
     best = next((m for m in comparison.matches or () if m["passed"] and m.get("fingerprint")), None)
@@ -39,5 +40,8 @@ def print_fingerprint(comparison, images, scene) -> None:
     differs = ", ".join(f"{k} = {v['value']} (stated {v['stated']})" for k, v in fp["differs"].items())
     print(f"  fingerprint: {differs}; closest profile {fp['profile']}"
           + (f" with {', '.join(f'{k} = {v}' for k, v in fp['overrides'].items())}" if fp["overrides"] else ""))
-    command = ["shadecheck", "compare", *map(str, images), str(scene)]
+    if best.get("encoding") and "--encoding" in kept:  # the fingerprint's encoding replaces the one given
+        at = list(kept).index("--encoding")
+        kept = list(kept[:at]) + list(kept[at + 2:])
+    command = ["shadecheck", "compare", *map(str, images), str(scene), *kept]
     print(f"  judge it with: {shlex.join(command)} {fp['options']}")

@@ -271,8 +271,8 @@ def fingerprint(c: Candidate, stated_values: dict, stated_mode: str | None, stat
     mode = c.shading if c.shading is not None else stated_mode
     base, overrides = closest_profile(values, mode)
     options = [f"--profile {base}"] + [f"{CONVENTIONS[k].option} {v}" for k, v in overrides.items() if v is not None]
-    if c.shading is not None and c.shading != stated_mode:
-        options.insert(0, f"--shading {c.shading}")
+    if mode is not None:  # the mode the images are judged in (a PNG states none: phong otherwise)
+        options.insert(0, f"--shading {mode}")
     if c.encoding is not None:
         options.append(f"--encoding {c.encoding}")
     differs = {k: {"value": v, "stated": stated_values.get(k)} for k, v in c.conventions}
@@ -304,7 +304,7 @@ def explain(c: Candidate, mode: str | None, stated: dict, stated_encoding: str |
                 "not a convention (the pipeline must apply it)")
     if c.kind == "profile":
         profile = PROFILES[c.profile]
-        where = (f" in its {mode} mode" if c.shading == mode or mode is None
+        where = (" in each image's mode" if mode is None else f" in its {mode} mode" if c.shading == mode
                  else f", and {MODE_WORDS.get(c.shading, c.shading)} in its {mode} mode")
         return (f"this pipeline follows the {profile.name} profile ({profile.description}){where}: judge it with "
                 f"--profile {profile.name}")
