@@ -21,18 +21,20 @@ MODE = "flat"
 
 def row_identify(quick: bool) -> Row:
     """Identification's first and stored runs against one reference render (see the module docstring)."""
-    from shadecheck.validation.api import compare, load_scene, render
+    from shadecheck.scenes.loader import load_scene
+    from shadecheck.validation.engines import render_with
     from shadecheck.validation.suite.identify import MAX_CANDIDATES, MAX_SECONDS, MAX_STEPS
+    from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
 
     width, height = (48, 36) if quick else (160, 120)
-    scene = load_scene("spheres", width=width, height=height)
-    image = render(scene.with_overrides(raster=CONVENTIONS), engine="raster", shading=MODE).image
-    one, _ = median_time(lambda: render(scene, shading=MODE, local_only=True), REPEATS)
+    scene = load_scene("spheres").with_overrides(width=width, height=height)
+    image = render_with("raster", scene.with_overrides(raster=CONVENTIONS), shading=MODE).image
+    one, _ = median_time(lambda: render_with("raytrace", scene, shading=MODE, local_only=True), REPEATS)
     runs = {}
     with tempfile.TemporaryDirectory(prefix="shadecheck-bench-identify-") as store:
         for run in ("first run", "stored"):
             t0 = time.perf_counter()
-            c = compare(image, scene, shading=MODE, store=store)
+            c = compare_with_scene(image, scene, shading=MODE, options=SuiteOptions(store=store)).comparison
             seconds = time.perf_counter() - t0
             stats = c.identification or {}
             best = next((m for m in c.matches or () if m["passed"]), None)
