@@ -2,7 +2,7 @@
 
 An image of the numpy rasterizer under three conventions that differ from the stated ones (Blinn-Phong,
 per-fragment flat, kd/π diffuse: no single convention explains it) is judged and identified twice into one
-fresh store — the first run renders the candidates' references, the second finds them stored. The baseline,
+fresh store (spheres at 160×120; lowpoly at 48×36 when quick) — the first run renders the candidates' references, the second finds them stored. The baseline,
 measured in the same run: one model reference render of the same scene and mode (the median of
 :data:`REPEATS`). The ratio is the first identification's seconds over that render's: a search that costs
 about one render per candidate it renders, and far less once they are stored.
@@ -27,7 +27,7 @@ def row_identify(quick: bool) -> Row:
     from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
 
     width, height = (48, 36) if quick else (160, 120)
-    scene = load_scene("spheres").with_overrides(width=width, height=height)
+    scene = load_scene("lowpoly" if quick else "spheres").with_overrides(width=width, height=height)
     image = render_with("raster", scene.with_overrides(raster=CONVENTIONS), shading=MODE).image
     one, _ = median_time(lambda: render_with("raytrace", scene, shading=MODE, local_only=True), REPEATS)
     runs = {}
@@ -44,7 +44,7 @@ def row_identify(quick: bool) -> Row:
                          "greedy_steps": stats.get("greedy_steps", 0), "found": best["conventions"] if best else None}
     first, stored = runs["first run"], runs["stored"]
     ratio = first["identify_s"] / one
-    detail = (f"{width}×{height} spheres, flat, 3 conventions off ({', '.join(f'{k} = {v}' for k, v in CONVENTIONS.items())}"
+    detail = (f"{width}×{height} {scene.name}, flat, 3 conventions off ({', '.join(f'{k} = {v}' for k, v in CONVENTIONS.items())}"
               f"): found {first['found']}; first run {first['identify_s']:.2f} s, {first['candidates']} candidates "
               f"judged ({first['identical']} identical, {first['rendered']} references rendered, "
               f"{first['greedy_steps']} greedy steps); stored {stored['identify_s']:.2f} s "
