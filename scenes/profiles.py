@@ -22,7 +22,8 @@ def profile_table(name: str | None = None, *, all_conventions: bool = False) -> 
     Returns
     -------
     dict
-        Profile name → ``{"name", "description", "default", "conventions"}``; ``conventions`` maps
+        Profile name → ``{"name", "description", "default", "modes", "conventions"}`` (``modes``: the shading
+        modes the pipeline has, the only ones identification tries it in); ``conventions`` maps
         each listed convention's name to ``{"value", "textbook", "differs", "source", "help",
         "equation"}``: its value under the profile, the textbook's, whether they differ, the
         document the profile's rule comes from (``None`` for a textbook value), the convention's help
@@ -49,7 +50,8 @@ def profile_table(name: str | None = None, *, all_conventions: bool = False) -> 
                                     "source": profile.sources.get(key) if differs else None, "help": c.help,
                                     "equation": key in EQUATION_CONVENTIONS}
         out[profile.name] = {"name": profile.name, "description": profile.description,
-                             "default": profile.name == DEFAULT_PROFILE, "conventions": conventions}
+                             "default": profile.name == DEFAULT_PROFILE, "modes": list(profile.modes),
+                             "conventions": conventions}
     return out
 
 
@@ -68,5 +70,6 @@ def saved_profile_table(saved, *, all_conventions: bool = False) -> dict[str, di
             conventions[key] = {"value": values[key], "textbook": c.default, "differs": differs, "source": source,
                                 "help": c.help, "equation": key in EQUATION_CONVENTIONS}
     return {saved.name: {"name": saved.name, "description": saved.description, "default": False,
+                         "modes": list(base.modes),
                          "conventions": conventions, "base": saved.base, "file": str(saved.path),
                          "evidence": list(saved.evidence)}}

@@ -106,6 +106,9 @@ def test_a_profiles_candidate_is_tried_only_in_the_modes_that_pipeline_has(tmp_p
     assert best["profile"] == "threejs-gouraud" and "--profile threejs-gouraud" in best["explanation"]
     assert not any(m["profile"] == "threejs-lambert" and m["shading"] == "gouraud" for m in c.matches)
     assert "threejs-lambert" not in c.matches_line()
+    # The modes are the registry's, and shadecheck profiles shows them.
+    assert shadecheck.profiles("threejs-lambert")["threejs-lambert"]["modes"] == ["flat", "phong"]
+    assert shadecheck.profiles("threejs-gouraud")["threejs-gouraud"]["modes"] == ["gouraud"]
 
 
 def test_several_images_of_one_pipeline_are_explained_by_the_row_that_fits_them_all(tmp_path, capsys):

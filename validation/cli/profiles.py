@@ -36,9 +36,13 @@ def run(args) -> int:
 def format_profiles(table: dict[str, dict]) -> str:
     """The table of :func:`profile_table` as text: per profile a heading, then one line per convention
     (its value, the textbook's where it differs, its source)."""
+    from shadecheck.scenes.conventions import SHADING_MODES
+
     blocks = []
     for p in table.values():
         lines = [f"{p['name']}: {p['description']}"]
+        if p.get("modes") and len(p["modes"]) < len(SHADING_MODES):  # a pipeline without every mode says which
+            lines.append(f"  modes: {', '.join(p['modes'])}")
         if p.get("file"):
             lines.append(f"  saved profile {p['file']}, on the {p['base']} profile")
             lines += [f"  evidence: {e.get('image', '?')} on {e.get('scene', '?')} ({e.get('shading', '?')}), "
