@@ -55,7 +55,7 @@ def compare_image(image: str | Path | list, scene: str | Path | Scene, *, shadin
     from shadecheck.validation.report.staging import ReportFolderError, StagedReport
     from shadecheck.validation.suite.runner import summary
 
-    images = [image] if isinstance(image, (str, Path)) else list(image)
+    images = list(image) if isinstance(image, (list, tuple)) else [image]
     if not images:
         raise InvalidArgument("image", "expected at least one image")
     if encoding not in ENCODINGS:
