@@ -440,6 +440,29 @@ def _exact(m: Match | None) -> bool:
     return m is not None and m.passed and m.max_error <= EXACT
 
 
+def _greedy(search: _Search, stated: dict, effects: tuple[str, ...], several_modes: bool,
+            max_steps: int) -> tuple[int, bool]:
+    """The second stage: from the lowest-error candidate so far, every single change, on to the best of them while
+    the error falls (at most ``max_steps`` − 1 steps). Returns the steps taken and whether an exact match was found."""
+    steps = 0
+    current = min(search.judged, key=lambda m: m.score, default=None)
+    while current is not None and steps < max_steps - 1 and not search.out_of_bounds():
+        step: list[Match] = []
+        for c in neighbours(current.candidate, stated, effects, several_modes):
+            if search.out_of_bounds():
+                break
+            m = search.judge(c)
+            if m is not None:
+                step.append(m)
+                if _exact(m):
+                    return steps + 1, True
+        best = min(step, key=lambda m: m.score, default=None)
+        if best is None or best.score >= current.score:
+            break  # no single change lowers the error: the search has converged
+        current, steps = best, steps + 1
+    return steps, False
+
+
 def identify_all(subjects: list[Subject], *, references, exhaustive: bool = False,
                  max_candidates: int = MAX_CANDIDATES, max_seconds: float = MAX_SECONDS,
                  max_steps: int = MAX_STEPS) -> Identification:
@@ -481,22 +504,8 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
             break
     steps = 0
     exact = exact or any(_exact(m) for m in search.judged)
-    current = min(search.judged, key=lambda m: m.score, default=None)
-    while current is not None and not exact and steps < max_steps - 1 and not search.out_of_bounds():
-        step: list[Match] = []
-        for c in neighbours(current.candidate, stated, effects, mode is None):
-            if search.out_of_bounds():
-                break
-            m = search.judge(c)
-            if m is not None:
-                step.append(m)
-                if _exact(m):
-                    exact = True
-                    break
-        best = min(step, key=lambda m: m.score, default=None)
-        if best is None or best.score >= current.score:
-            break  # no single change lowers the error: the search has converged
-        current, steps = best, steps + 1
+    if not exact:
+        steps, exact = _greedy(search, stated, effects, mode is None, max_steps)
     ranked = sorted(search.judged, key=lambda m: (not m.passed, m.max_error, m.candidate.steps))
     top = ranked[:BEST]
     for m in top:  # advice only where the candidate passes (a failing one says nothing about the pipeline)
