@@ -77,6 +77,19 @@ def test_the_saved_profile_passes_the_pipelines_other_mode_and_fails_a_planted_m
     code, out, _ = cli(capsys, "compare", phong, "spheres", *SIZE, "--shading", "phong", "--store", folder / "store",
                        "--profile", folder / "mine.toml")
     assert code == 0 and out.startswith("PASS")
+    # Another scene of the same pipeline.
+    from PIL import Image
+
+    import numpy as np
+
+    from shadecheck.shading.image_io import srgb_encode
+
+    other = shadecheck.load_scene("lowpoly", width=64, height=48).with_overrides(raster=PIPELINE)
+    beauty = shadecheck.render(other, engine="raster", shading="flat").image.beauty
+    Image.fromarray(np.round(srgb_encode(np.clip(beauty, 0, 1)) * 255).astype(np.uint8)).save(folder / "low.png")
+    code, out, _ = cli(capsys, "compare", folder / "low.png", "lowpoly", *SIZE, "--shading", "flat", "--store",
+                       folder / "store", "--profile", folder / "mine.toml")
+    assert code == 0 and out.startswith("PASS")
     # The same pipeline but with the scene's highlight (a planted mistake): the saved profile fails it.
     wrong = png(folder / "wrong.png", {"flat": "fragment"}, "phong")
     code, out, _ = cli(capsys, "compare", wrong, "spheres", *SIZE, "--shading", "phong", "--store", folder / "store",
