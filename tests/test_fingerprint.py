@@ -134,3 +134,25 @@ def test_several_images_of_one_pipeline_are_explained_by_the_row_that_fits_them_
     code, out, _ = cli(capsys, "compare", *paths, "spheres", "--width", 64, "--height", 48, "--store", tmp_path / "s")
     assert sum(line.startswith("FAIL") for line in out.splitlines()) == 2
     assert "judge it with: shadecheck compare" in out and "--flat fragment" in out and "--width 64" in out
+
+
+def test_the_search_stops_at_its_candidate_bound_and_says_so(tmp_path):
+    from shadecheck.validation.comparison.compare import as_inputs
+    from shadecheck.validation.suite.identify import Subject, identify_all
+
+    scene = small("spheres")
+    image = shadecheck.render(scene.with_overrides(raster={"highlight": "blinn-phong", "flat": "fragment"}),
+                              engine="raster", shading="flat")
+    stated = shadecheck.render(scene, shading="flat", local_only=True).image
+    tolerances = shadecheck.compare(image, scene, shading="flat", store=tmp_path, identify="none").tolerances
+    calls = []
+
+    def references(variant, s):
+        calls.append(variant)
+        return shadecheck.render(s, shading=variant, local_only=True).image, None
+
+    subject = Subject(as_inputs(image.image, "test"), scene, "flat", stated, tolerances, lambda im: None)
+    found = identify_all([subject], references=references, max_candidates=4)
+    assert len(calls) <= 4 and found.judged + found.identical <= 4
+    assert found.stopped == "stopped at the bound of 4 candidates" and found.stats()["stopped"] == found.stopped
+    assert not any(m.passed for m in found.matches)  # the combination lies beyond the bound
