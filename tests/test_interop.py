@@ -118,26 +118,31 @@ def test_export_says_what_a_pipeline_cannot_render(tmp_path, capsys):
     # fog: a lamp attenuated by the viewer distance with a two-term attenuation; cornell: an area light.
     code, out, _ = cli(capsys, "export", "fog", "-o", tmp_path / "fog")
     lines = [line for line in out.splitlines() if "cannot render" in line]
-    assert code == 0 and len(lines) == 1  # one line per pipeline that cannot render the scene
-    assert lines[0].startswith("export: threejs cannot render fog as exported: lights[0]: ")
-    assert "distance to the viewer" in lines[0] and "[1, 0.08, 0]" in lines[0] and "one term" in lines[0]
+    # one line per pipeline that cannot render the scene: every browser or VTK pipeline, for the lamp
+    assert code == 0 and sorted(line.split()[1] for line in lines) == ["babylon", "threejs", "vtk"]
+    three = next(line for line in lines if line.startswith("export: threejs "))
+    assert three.startswith("export: threejs cannot render fog as exported: lights[0]: ")
+    assert "distance to the viewer" in three and "[1, 0.08, 0]" in three and "one term" in three
     code, out, _ = cli(capsys, "export", "cornell", "-o", tmp_path / "cornell", "--json")
     assert code == 0 and "Lambertian emitter" in json.loads(out)["cannot_render"]["threejs"]
     code, out, _ = cli(capsys, "export", "spheres", "-o", tmp_path / "spheres", "--json")
-    assert code == 0 and json.loads(out)["cannot_render"] == {}  # three.js renders it in every mode
+    # three.js renders it in every mode; babylon and vtk in every mode they have (no gouraud)
+    told = json.loads(out)["cannot_render"]
+    assert code == 0 and "threejs" not in told and all("no gouraud mode" in told[e] for e in ("babylon", "vtk"))
     code, out, _ = cli(capsys, "export", "spheres", "-o", tmp_path / "spheres")
-    assert code == 0 and "cannot render" not in out
+    assert code == 0 and "threejs cannot render" not in out
 
 
 def test_the_export_summary_carries_what_a_pipeline_cannot_render(tmp_path):
     import shadecheck
 
     summary = shadecheck.export("fog", tmp_path / "fog")
-    assert set(summary.cannot_render) == {"threejs"} and summary.to_dict()["cannot_render"] == summary.cannot_render
+    assert set(summary.cannot_render) == {"threejs", "babylon", "vtk"}
+    assert summary.to_dict()["cannot_render"] == summary.cannot_render
     assert "lights[0]" in summary.cannot_render["threejs"]
     lambert = shadecheck.export("spheres", tmp_path / "lambert", profile="threejs-lambert")
     assert lambert.cannot_render["threejs"].startswith("no gouraud mode: MeshLambertMaterial")
-    assert shadecheck.export("lowpoly", tmp_path / "lowpoly").cannot_render == {}
+    assert set(shadecheck.export("lowpoly", tmp_path / "lowpoly").cannot_render) == {"babylon", "vtk"}  # gouraud
 
 
 # --- an independent renderer, through compare and --external ------------------------------------------
