@@ -359,11 +359,11 @@ def test_the_fixture_takes_a_profile_keyword_and_marker(pytester, tmp_path):
         "*TypeError: shadecheck_compare: profile 'threejs-phong' applies when the reference is a scene*"])
 
 
-def test_the_readme_table_is_the_registry():
-    """The README's profiles table says what PROFILES holds (a profile added or changed there shows here)."""
+def test_the_docs_table_is_the_registry():
+    """docs/conventions.md's profiles table says what PROFILES holds (a profile added or changed there shows here)."""
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    text = (Path(__file__).resolve().parents[1] / "docs" / "conventions.md").read_text(encoding="utf-8")
     rows = {}
     for line in text.split("| profile | pipeline | what differs from the textbook |")[1].splitlines()[2:]:
         if not line.startswith("| `"):
