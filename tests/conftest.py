@@ -1,21 +1,13 @@
-"""Shared test helpers: scenes from TOML text, and skips that SHADECHECK_REQUIRE_ALL=1 turns into failures."""
+"""Fixtures of both tiers (tests/unit and tests/integration): scenes from TOML text, and the one reference
+store the library-wide runs share. Skips that SHADECHECK_REQUIRE_ALL=1 turns into failures live in
+tests/support.py (``skip_optional``, ``need_gl``, …); they are importable from here too."""
 
 from __future__ import annotations
-
-import os
 
 import pytest
 
 from shadecheck.scenes.loader import loads_scene
-
-REQUIRE_ALL = os.environ.get("SHADECHECK_REQUIRE_ALL") == "1"
-
-
-def skip_optional(reason: str) -> None:
-    """Skip a test whose optional system part is missing — or fail it under SHADECHECK_REQUIRE_ALL=1."""
-    if REQUIRE_ALL:
-        pytest.fail(f"SHADECHECK_REQUIRE_ALL=1 but: {reason}")
-    pytest.skip(reason)
+from tests.support import REQUIRE_ALL, TESTS, skip_optional  # noqa: F401 (tests import them from here too)
 
 
 @pytest.fixture
@@ -38,3 +30,38 @@ def scene_file(tmp_path):
         return path
 
     return write
+
+
+@pytest.fixture(scope="session")
+def library_store(tmp_path_factory):
+    """One reference store for every run over the whole built-in library (marker ``library``).
+
+    The store keys each reference by scene, settings and conventions, so runs at the same size share
+    what they can (the truth and the model references) and render only what they differ in.
+    """
+    return tmp_path_factory.mktemp("library-store")
+
+
+TIER_MARKERS = ("library", "browser", "mitsuba", "subprocess")  # registered in pyproject.toml
+
+
+def pytest_collection_modifyitems(config, items):
+    """Keep the tiers honest: no test under tests/unit/ carries a tier marker, and every module under
+    tests/integration/ holds at least one test that does (else it belongs in the fast tier)."""
+    wrong, marked_modules, integration_modules = [], set(), set()
+    for item in items:
+        try:
+            tier, *rest = item.path.resolve().relative_to(TESTS).parts
+        except ValueError:  # a pytester run's own tests
+            continue
+        marked = {m.name for m in item.iter_markers()} & set(TIER_MARKERS)
+        if tier == "unit" and marked:
+            wrong.append(f"{item.nodeid}: a unit test marked {sorted(marked)}")
+        elif tier == "integration":
+            integration_modules.add(item.path)
+            if marked:
+                marked_modules.add(item.path)
+    wrong += [f"{path.relative_to(TESTS.parent)}: no test marked {', '.join(TIER_MARKERS)}: it belongs in tests/unit/"
+              for path in sorted(integration_modules - marked_modules)]
+    if wrong:
+        raise pytest.UsageError("tests in the wrong tier:\n  " + "\n  ".join(wrong[:20]))

@@ -10,6 +10,8 @@ import pytest
 
 import shadecheck
 
+pytestmark = pytest.mark.subprocess
+
 
 def test_import_is_cheap_and_names_resolve_lazily():
     code = ("import sys, shadecheck; heavy = [m for m in ('numpy', 'shadecheck.validation', 'embreex') "

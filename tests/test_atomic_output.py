@@ -23,6 +23,9 @@ import pytest
 from shadecheck.raytrace import render
 from shadecheck.scenes.loader import load_scene
 from shadecheck.shading.image_io import read_exr, read_exr_metadata
+from tests.support import ROOT
+
+pytestmark = pytest.mark.subprocess
 
 SCENE = """
 [camera]
@@ -156,7 +159,7 @@ def start_stalled_render(scene_path, out, tmp_path):
     script = tmp_path / "child.py"
     script.write_text(CHILD)
     child = subprocess.Popen([sys.executable, str(script), str(scene_path), str(out), str(marker)],
-                             stderr=subprocess.PIPE, text=True, cwd=Path(__file__).resolve().parents[1])
+                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
     deadline = time.monotonic() + 120
     while not marker.exists():
         assert child.poll() is None, child.stderr.read()

@@ -28,7 +28,9 @@ from shadecheck.raytrace import render
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.geometry import build_geometry
 from shadecheck.scenes.loader import load_scene
-from shadecheck.validation.cli.main import main
+from tests.support import cli
+
+pytestmark = pytest.mark.subprocess
 
 SCENE = """\
 [camera]
@@ -83,13 +85,6 @@ TRIANGLE = "v -1 -1 -1\nv 1 -1 -1\nv 0 1 -1\nf 1 2 3\n"
 def workdir(tmp_path):
     (tmp_path / "tri.obj").write_text(TRIANGLE)
     return tmp_path
-
-
-def run_cli(args, capsys):
-    """``shadecheck ARGS`` in this process: (exit status, stdout, stderr)."""
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def assert_one_line_error(code, err, path, field, out_dir, output):
@@ -178,14 +173,14 @@ def test_malformed_scene_exits_2_with_one_line_naming_file_and_field(case, workd
     out_dir = workdir / "out"
     out_dir.mkdir()
     output = out_dir / "image.exr"
-    code, _, err = run_cli(["render", path, "-o", output], capsys)
+    code, _, err = cli(capsys, "render", path, "-o", output)
     assert_one_line_error(code, err, path, field, out_dir, output)
 
 
 def test_the_unmodified_scene_renders(workdir, capsys):
     """The catalogue's base scene is valid: each error above comes from its one change."""
     output = workdir / "ok.exr"
-    code, _, err = run_cli(["render", _write(workdir, SCENE), "-o", output], capsys)
+    code, _, err = cli(capsys, "render", _write(workdir, SCENE), "-o", output)
     assert code == 0, err
     assert output.is_file()
 
@@ -212,7 +207,7 @@ def test_unreadable_mesh_file(workdir, capsys, monkeypatch):
                                 lambda p, mode: False if os.path.samefile(p, mesh) else real_access(p, mode))
         path = _write(workdir, SCENE)
         output = workdir / "out.exr"
-        code, _, err = run_cli(["render", path, "-o", output], capsys)
+        code, _, err = cli(capsys, "render", path, "-o", output)
         assert_one_line_error(code, err, path, "objects[1].path", workdir, output)
         assert "not readable" in err
     finally:
@@ -222,13 +217,13 @@ def test_unreadable_mesh_file(workdir, capsys, monkeypatch):
 def test_unreadable_scene_file_and_unknown_builtin(workdir, capsys):
     directory = workdir / "dir.toml"
     directory.mkdir()
-    code, _, err = run_cli(["render", directory, "-o", workdir / "o.exr"], capsys)
+    code, _, err = cli(capsys, "render", directory, "-o", workdir / "o.exr")
     assert code == 2 and err.count("\n") == 1 and str(directory) in err
-    code, _, err = run_cli(["render", "hard/no_such_case", "-o", workdir / "o.exr"], capsys)
+    code, _, err = cli(capsys, "render", "hard/no_such_case", "-o", workdir / "o.exr")
     assert code == 2 and err.count("\n") == 1 and "hard/no_such_case" in err
     binary = _write(workdir, "", "binary.toml")
     binary.write_bytes(b"\xff\xfe\x00garbage")
-    code, _, err = run_cli(["render", binary, "-o", workdir / "o.exr"], capsys)
+    code, _, err = cli(capsys, "render", binary, "-o", workdir / "o.exr")
     assert code == 2 and err.count("\n") == 1 and err.startswith(f"shadecheck: {binary}: expected a UTF-8")
 
 

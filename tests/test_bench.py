@@ -10,6 +10,8 @@ import pytest
 from shadecheck.validation.performance.bench import ROWS, time_at_error
 from shadecheck.validation.cli.main import main
 
+pytestmark = [pytest.mark.mitsuba, pytest.mark.subprocess]
+
 
 @pytest.fixture(scope="module")
 def bench():

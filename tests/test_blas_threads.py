@@ -6,7 +6,11 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from shadecheck.validation.parallel.blas import BLAS_ENVIRONMENT, environment
+
+pytestmark = pytest.mark.subprocess
 
 PROBE = """
 import os, sys

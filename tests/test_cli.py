@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.subprocess
+
 SCENE = """
 [camera]
 position = [0, 2, 4]

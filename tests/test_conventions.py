@@ -10,26 +10,15 @@ with V = −forward — and each renderer must match it to 1e-4 of its peak.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from shadecheck.raster import gl_context
 from shadecheck.scenes.loader import loads_scene
 from shadecheck.validation.engines import render_with
-from tests.conftest import skip_optional
+from tests.support import NORMALS, PLY, camera_frame, need_gl, weights
 
-VERTICES = np.array([[-2.2, -1.4, -1.0], [2.0, -1.6, 1.6], [0.3, 1.7, -3.5]])
-NORMALS = np.array([[0.3, 0.4, 0.87], [0.9, -0.3, 0.3], [-0.8, -0.3, 0.5]])  # N·L ≈ 1, 0.43, 0.03
-NORMALS = NORMALS / np.linalg.norm(NORMALS, axis=1, keepdims=True)
 LIGHT = np.array([-0.4, -0.5, -1.0])  # travel direction
 TOLERANCE = 1e-4
-
-PLY = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n" \
-      "property float nx\nproperty float ny\nproperty float nz\nelement face 1\n" \
-      "property list uchar int vertex_indices\nend_header\n" + "".join(
-          " ".join(f"{c:.9g}" for c in (*v, *n)) + "\n" for v, n in zip(VERTICES, NORMALS)) + "3 0 1 2\n"
 
 SCENE = """
 [camera]
@@ -61,9 +50,7 @@ intensity = {intensity}
 @pytest.fixture(params=["raytrace", "raster", "gl"])
 def engine(request):
     if request.param == "gl":
-        ok, detail = gl_context.probe()
-        if not ok:
-            skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+        need_gl()
     return request.param
 
 
@@ -80,53 +67,6 @@ def make(tmp_path):
 
 def render(engine, scene, mode):
     return render_with(engine, scene, shading=mode).image  # the ray tracer's is the model reference
-
-
-def camera_frame(scene):
-    cam = scene.camera
-    eye = np.array(cam.position, float)
-    f = np.array(cam.look_at, float) - eye
-    f /= np.linalg.norm(f)
-    r = np.cross(f, cam.up)
-    r /= np.linalg.norm(r)
-    return eye, f, r, np.cross(r, f), math.tan(math.radians(cam.fov) / 2)
-
-
-def weights(scene):
-    """Perspective and screen weights (H, W, 3) of every pixel centre, and a mask of centres at
-    least 1.5 pixels inside the triangle."""
-    cam = scene.camera
-    eye, f, r, u, tan = camera_frame(scene)
-    j, i = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
-    x = (2 * j / cam.width - 1) * tan * cam.width / cam.height
-    y = (1 - 2 * i / cam.height) * tan
-    d = f + x[..., None] * r + y[..., None] * u
-    a, b, c = VERTICES
-    n = np.cross(b - a, c - a)
-    t = ((a - eye) @ n) / (d @ n)
-    p = eye + t[..., None] * d
-    area = n @ n
-
-    def bary(q):
-        return np.stack([np.cross(c - b, q - b) @ n, np.cross(a - c, q - c) @ n, np.cross(b - a, q - a) @ n],
-                        -1) / area
-
-    perspective = bary(p)
-    # Screen: the vertices projected with the same convention, 2-D barycentrics of the centre.
-    rel = VERTICES - eye
-    px = ((rel @ r) / (rel @ f) / (tan * cam.width / cam.height) + 1) * cam.width / 2
-    py = (1 - (rel @ u) / (rel @ f) / tan) * cam.height / 2
-    (x0, x1, x2), (y0, y1, y2) = px, py
-    det = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-    l1 = ((j - x0) * (y2 - y0) - (x2 - x0) * (i - y0)) / det
-    l2 = ((x1 - x0) * (i - y0) - (j - x0) * (y1 - y0)) / det
-    screen = np.stack([1 - l1 - l2, l1, l2], -1)
-    # Distance in pixels to the nearest edge line, from the screen weights and the edge heights.
-    heights = [abs(det) / math.hypot(px[(k + 2) % 3] - px[(k + 1) % 3], py[(k + 2) % 3] - py[(k + 1) % 3])
-               for k in range(3)]
-    inside = np.min(screen * np.array(heights), axis=-1) > 1.5
-    assert inside.sum() > 300
-    return perspective, screen, inside, p
 
 
 def vertex_colours(intensity):

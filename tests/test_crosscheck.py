@@ -15,6 +15,8 @@ from shadecheck.scenes.model import AreaLight
 from shadecheck.shading.camera import PinholeCamera
 from tests.conftest import skip_optional
 
+pytestmark = pytest.mark.mitsuba
+
 W, H = 48, 36
 SPP, SEEDS, RT_SPP = 36, 16, 8  # small but enough: the verdict is noise-aware (36 = a 6×6 multijitter grid)
 

@@ -18,10 +18,12 @@ import pytest
 
 from shadecheck.raytrace import render
 from shadecheck.scenes.loader import load_scene
-from tests.test_tiles import assert_same_render
 from shadecheck.validation.parallel import executors as dist
 from shadecheck.validation.parallel.render_jobs import RenderRequest, render_all
 from shadecheck.validation.parallel.executors import DaskExecutor, Job, LocalExecutor
+from tests.support import ROOT, assert_same_render
+
+pytestmark = pytest.mark.subprocess
 
 distributed = pytest.importorskip("distributed")
 
@@ -421,7 +423,7 @@ def test_ctrl_c_keeps_finished_references_and_stops_the_workers(tmp_path):
     cmd = [sys.executable, "-m", "shadecheck", "references", str(slow), "spheres", "--store", str(store),
            "--workers", "2", "--shading", "none"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=Path(__file__).resolve().parents[1])
+                            cwd=ROOT)
     try:
         first = proc.stdout.readline()  # the first reference is stored: spheres, while slow renders
         assert first.split()[0] == "rendered" and "spheres/" in first, first

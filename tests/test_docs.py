@@ -11,8 +11,8 @@ import pytest
 
 from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
 from shadecheck.validation import docs_conventions
+from tests.support import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 # The pages written here (other docs/*.md come from other work and are checked by their own tests).
 PAGES = ["guide.md", "reference.md", "design.md", "conventions.md"]

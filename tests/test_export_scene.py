@@ -17,15 +17,9 @@ from shadecheck.scenes.errors import SceneError
 from shadecheck.validation.cli.main import main
 from shadecheck.validation.engines import render_with
 from shadecheck.validation.interop.export import GLTF_DIELECTRIC_F0, gltf_roughness
+from tests.support import DATA, cli
 
-HERE = Path(__file__).resolve().parent
-MINI = HERE / "data" / "mini.toml"
-
-
-def cli(capsys, *args):
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
+MINI = DATA / "mini.toml"
 
 
 @pytest.fixture(scope="module")

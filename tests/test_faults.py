@@ -26,6 +26,9 @@ import numpy as np
 import pytest
 
 from shadecheck.validation.cli.main import main
+from tests.support import cli
+
+pytestmark = pytest.mark.subprocess
 
 SCENE = """
 name = "{name}"
@@ -61,12 +64,6 @@ def write_scene(folder: Path, name: str = "small", intensity: float = 1.0, file:
     path = folder / file
     path.write_text(SCENE.format(name=name.replace("\\", "\\\\").replace('"', '\\"'), intensity=intensity))
     return path
-
-
-def cli(capsys, *args):
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def run(*args, cwd=None, timeout=180, env=None):

@@ -12,7 +12,9 @@ import pytest
 from shadecheck.validation.cli.main import main
 from shadecheck.validation.comparison import metrics
 from shadecheck.validation.comparison.flip_cache import FlipCache
-from tests.test_validate import broken_shader, need_raster
+from tests.support import need_raster
+
+from .test_validate import broken_shader
 
 SIZE = ["--width", "96", "--height", "72"]
 

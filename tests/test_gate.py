@@ -10,9 +10,8 @@ import json
 import pytest
 
 import shadecheck
-from shadecheck.raster import gl_context
 from shadecheck.scenes.loader import builtin_names
-from tests.conftest import skip_optional
+from tests.support import need_gl
 
 FRESH = """
 [camera]
@@ -53,15 +52,14 @@ intensity = 0.4
 
 
 def engines() -> list[str]:
-    ok, detail = gl_context.probe()
-    if not ok:
-        skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+    need_gl()
     return ["raster", "gl"]
 
 
-def test_every_built_in_and_hard_case_scene_passes_the_one_gate(tmp_path):
+@pytest.mark.library
+def test_every_built_in_and_hard_case_scene_passes_the_one_gate(library_store):
     run = shadecheck.validate(builtin_names(include_hard=True), engines=engines(),
-                              overrides={"width": 64, "height": 48}, store=tmp_path / "refs")
+                              overrides={"width": 64, "height": 48}, store=library_store)
     bad = [r.message for r in run.results if r.status != "pass"]
     assert run.passed and not bad, bad
     assert len(run.results) == len(builtin_names(include_hard=True)) * 2 * 3

@@ -8,18 +8,15 @@ import re
 
 import pytest
 
-from shadecheck.raster import gl_context
 from shadecheck.raster.gl import load_shader_sources
-from tests.conftest import skip_optional
+from tests.support import need_gl
 from tests.glsl_conformance import MIRRORS, NOT_MIRRORED, measure
 from tests.glsl_harness import LIGHTING, functions
 
 
 @pytest.fixture(scope="module")
 def gl():
-    ok, detail = gl_context.probe()
-    if not ok:
-        skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+    need_gl()
 
 
 @pytest.mark.parametrize("mirror", MIRRORS, ids=lambda m: m.glsl)

@@ -12,8 +12,8 @@ import pytest
 import shadecheck
 from shadecheck.scenes.conventions import CONVENTIONS, PROFILES
 from shadecheck.scenes.conventions import SHADING_MODES
-from shadecheck.validation.cli.main import main
 from shadecheck.validation.suite.identify import EXACT, candidates, search_bound
+from tests.support import cli
 
 pytest_plugins = ["pytester"]
 
@@ -23,12 +23,6 @@ MATCH_KEYS = {"shading", "profile", "conventions", "encoding", "max_error", "pas
 def small(name="lowpoly", **raster):
     scene = shadecheck.load_scene(name, width=96, height=72)
     return scene.with_overrides(raster=raster) if raster else scene
-
-
-def cli(capsys, *args):
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def passing(matches):

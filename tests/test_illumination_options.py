@@ -15,7 +15,7 @@ import pytest
 
 from shadecheck.raster import gl_context
 from shadecheck.validation.engines import render_with
-from tests.conftest import skip_optional
+from tests.support import need_gl
 
 TOLERANCE = 1e-4  # relative to the peak of the compared layer
 
@@ -54,9 +54,7 @@ def engines():
 @pytest.fixture(params=["raytrace", "raster", "gl"])
 def engine(request):
     if request.param == "gl":
-        ok, detail = gl_context.probe()
-        if not ok:
-            skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+        need_gl()
     return request.param
 
 
@@ -259,9 +257,7 @@ color = {colour.tolist()}
 @pytest.mark.parametrize("shading", ["flat", "gouraud", "phong"])
 def test_gl_and_numpy_rasterizers_agree_with_every_option(scene_from_toml, shading):
     """The GLSL mirror of the new options, in every mode, against the numpy rasterizer."""
-    ok, detail = gl_context.probe()
-    if not ok:
-        skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+    need_gl()
     scene = scene_from_toml("""
 [camera]
 position = [0.5, 1.5, 5.0]
@@ -320,7 +316,7 @@ mode = "exponential"
 density = 0.08
 color = [0.4, 0.45, 0.5]
 """)
-    from tests.test_raster_gl import compare
+    from .test_raster_gl import compare
 
     gl = render_with("gl", scene, shading=shading)
     numpy_ = render_with("raster", scene, shading=shading).image

@@ -7,7 +7,6 @@ import os
 import struct
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,16 +14,12 @@ import pytest
 import shadecheck
 from shadecheck.scenes.geometry import build_geometry
 from shadecheck.validation.cli.main import main
+from tests.support import DATA, TESTS, cli, need_fixed_function
 
-HERE = Path(__file__).resolve().parent
-MINI = HERE / "data" / "mini.toml"
-RENDERER = HERE / "independent_renderer.py"
+pytestmark = pytest.mark.subprocess
 
-
-def cli(capsys, *args):
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
+MINI = DATA / "mini.toml"
+RENDERER = TESTS / "independent_renderer.py"
 
 
 def independent(export_dir, output, shading, bug=""):
@@ -260,13 +255,7 @@ def test_compare_bad_input_is_one_line(gouraud, capsys, tmp_path):
 
 @pytest.fixture(scope="module")
 def ff():
-    from shadecheck.raster import fixed_function
-    from tests.conftest import skip_optional
-
-    ok, detail = fixed_function.probe()
-    if not ok:
-        skip_optional(f"no compatibility-profile OpenGL (EGL) context: {detail}")
-    return fixed_function
+    return need_fixed_function()
 
 
 def test_the_opengl_engine_passes_validate_where_it_can_render(ff, tmp_path):

@@ -21,7 +21,9 @@ from shadecheck.shading.illumination import direct_terms
 from shadecheck.validation.comparison.metrics import threshold_error
 from shadecheck.validation.engines import ENGINES, render_with
 from shadecheck.validation.suite.runner import SuiteCache, SuiteOptions, Task, run_task
-from tests.conftest import skip_optional
+from tests.support import need_gl
+
+pytestmark = pytest.mark.library
 
 SIZE = {"width": 80, "height": 60}  # a quarter of the library's size: the bugs must show even here
 VISIBLE_SHARE, VISIBLE_ERROR = 0.005, 0.01
@@ -181,9 +183,10 @@ def planted(engine: str, bug: str, monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def references(tmp_path_factory):
-    """One store and cache for the whole suite: every bug is judged against the same references."""
-    return SuiteOptions(store=str(tmp_path_factory.mktemp("mutation-store")), flip="none"), SuiteCache()
+def references(library_store):
+    """One store and cache for the whole suite: every bug is judged against the same references (those of
+    the other library-wide runs at this size: the store is the session's)."""
+    return SuiteOptions(store=str(library_store), flip="none"), SuiteCache()
 
 
 def changed_share(clean, mutated) -> float:
@@ -197,11 +200,7 @@ CASES = [(engine, bug, mode) for engine, bugs in (("raster", NUMPY_BUGS), ("gl",
 @pytest.mark.parametrize("engine, bug, mode", CASES, ids=[f"{e}-{b}-{m}" for e, b, m in CASES])
 def test_a_planted_bug_fails_validate_wherever_it_shows(engine, bug, mode, references, monkeypatch):
     if engine == "gl":
-        from shadecheck.raster import gl_context
-
-        ok, detail = gl_context.probe()
-        if not ok:
-            skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+        need_gl()
     options, cache = references
     overrides = tuple(sorted(SIZE.items()))
     visible = 0

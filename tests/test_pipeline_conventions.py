@@ -18,13 +18,11 @@ import math
 import numpy as np
 import pytest
 
-from shadecheck.raster import gl_context
 from shadecheck.scenes.conventions import PROFILES
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.loader import loads_scene
 from shadecheck.validation.engines import render_with
-from tests.conftest import skip_optional
-from tests.test_conventions import NORMALS, PLY, VERTICES, camera_frame, weights
+from tests.support import NORMALS, PLY, VERTICES, camera_frame, need_gl, weights
 
 TOLERANCE = 1e-4
 LIGHT_POSITION = np.array([0.6, 1.2, 2.4])
@@ -69,9 +67,7 @@ MODE_ENGINES = ENGINES[1:]  # the truth has no shading mode
 
 def available(engine: str) -> str:
     if engine == "gl":
-        ok, detail = gl_context.probe()
-        if not ok:
-            skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+        need_gl()
     return engine
 
 
@@ -494,13 +490,11 @@ GL_CONVENTIONS = {
 @pytest.mark.parametrize("conventions", list(GL_CONVENTIONS))
 @pytest.mark.parametrize("shading", ["flat", "gouraud", "phong"])
 def test_gl_agrees_with_the_numpy_rasterizer(scene_from_toml, conventions, shading):
-    ok, detail = gl_context.probe()
-    if not ok:
-        skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+    need_gl()
     from shadecheck.raster import gl, software
-    from tests.test_raster_gl import BASE, compare, layers_of
+    from .test_raster_gl import BASE, compare, layers_of
 
-    scene = scene_from_toml(BASE.format(normals="") + GL_LIGHTS).with_overrides(raster=GL_CONVENTIONS[conventions])
+    scene = scene_from_toml(BASE + GL_LIGHTS).with_overrides(raster=GL_CONVENTIONS[conventions])
     reference = layers_of(software.render(scene, shading))
     reference["depth_cue"] = software.render(scene, shading).image.depth_cue
     m = compare(scene, reference, gl.render(scene, shading), layers=("beauty", "ambient", "diffuse", "specular",

@@ -20,6 +20,9 @@ from shadecheck.scenes.conventions import CONVENTIONS, EQUATION_CONVENTIONS, PRO
 from shadecheck.scenes.errors import SceneError
 from shadecheck.scenes.loader import loads_scene
 from shadecheck.scenes.model import RasterConventions
+from tests.support import ROOT
+
+pytestmark = pytest.mark.subprocess
 
 pytest_plugins = ["pytester"]
 
@@ -361,9 +364,7 @@ def test_the_fixture_takes_a_profile_keyword_and_marker(pytester, tmp_path):
 
 def test_the_docs_table_is_the_registry():
     """docs/conventions.md's profiles table says what PROFILES holds (a profile added or changed there shows here)."""
-    from pathlib import Path
-
-    text = (Path(__file__).resolve().parents[1] / "docs" / "conventions.md").read_text(encoding="utf-8")
+    text = (ROOT / "docs" / "conventions.md").read_text(encoding="utf-8")
     rows = {}
     for line in text.split("| profile | pipeline | what differs from the textbook |")[1].splitlines()[2:]:
         if not line.startswith("| `"):

@@ -21,7 +21,7 @@ from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term
 from shadecheck.shading.image_io import read_exr
 from shadecheck.shading.samplers import light_samplers
 from shadecheck.shading.plan import make_plan
-from tests.conftest import skip_optional
+from tests.support import need_gl, scene_text, with_object_lines
 from shadecheck.validation.engines import EngineUnavailable, render_with
 
 REL = 2e-3  # the required agreement, relative, at every compared pixel and layer
@@ -31,9 +31,7 @@ LAYER_NAMES = ("beauty", "ambient", "diffuse", "specular")
 
 @pytest.fixture(scope="module")
 def gl():
-    ok, detail = gl_context.probe()
-    if not ok:
-        skip_optional(f"no headless OpenGL (EGL) context: {detail}")
+    need_gl()
     from shadecheck.raster import gl as engine
 
     return engine
@@ -45,60 +43,7 @@ def raytrace_local(scene):
     return render(scene, local_only=True)
 
 
-BASE = """
-name = "glcheck"
-[camera]
-position = [0.3, 1.5, 6.0]
-look_at = [0.0, 0.8, 0.0]
-fov = 40.0
-width = 64
-height = 48
-[ambient]
-intensity = 0.1
-[render]
-seed = 7
-[materials.floor]
-ka = 0.2
-kd = [0.6, 0.6, 0.5]
-ks = 0.2
-n = 10.0
-[materials.red]
-ka = [0.3, 0.05, 0.05]
-kd = [0.75, 0.12, 0.1]
-ks = 0.6
-n = 40.0
-[materials.blue]
-ka = [0.05, 0.05, 0.3]
-kd = [0.15, 0.25, 0.8]
-ks = 0.8
-n = 100.0
-[[objects]]
-shape = "plane"
-size = [10.0, 10.0]
-material = "floor"
-{normals}
-[[objects]]   # seen from behind: its normal points away from the camera
-shape = "plane"
-size = [10.0, 4.0]
-material = "floor"
-rotate = [-90.0, 0.0, 0.0]
-translate = [0.0, 2.0, -2.5]
-{normals}
-[[objects]]
-shape = "sphere"
-radius = 0.8
-subdivisions = 3
-material = "red"
-translate = [-1.1, 1.1, 0.0]
-{normals}
-[[objects]]
-shape = "sphere"
-radius = 0.6
-subdivisions = 2
-material = "blue"
-translate = [1.0, 0.9, 0.6]
-{normals}
-"""
+BASE = scene_text("glcheck")  # lights are appended; with_object_lines(BASE, 'normals = "flat"') for flat normals
 
 LIGHTS = """
 [[lights]]
@@ -191,7 +136,7 @@ def test_probe_reports_the_renderer(gl):
 
 def test_phong_equals_the_local_ray_tracer(gl, scene_from_toml):
     # Spheres, a floor, a wall seen from behind; point (two attenuations), directional and area light.
-    scene = scene_from_toml(BASE.format(normals="") + LIGHTS)
+    scene = scene_from_toml(BASE + LIGHTS)
     result = gl.render(scene, "phong")
     m = compare(scene, layers_of(raytrace_local(scene)), result)
     assert m["compared"] > 0.9 * 64 * 48 and m["worst"] < REL
@@ -202,7 +147,7 @@ def test_geometry_behind_the_camera_is_clipped_at_the_near_plane(gl, scene_from_
     # The floor reaches behind the camera: GL clips it at the near plane, the ray tracer
     # needs no clipping; a wrong near plane or depth mapping would break the agreement.
     # The camera looks down steeply, so the nearest visible floor is ~1.7 units away.
-    text = BASE.format(normals="").replace("size = [10.0, 10.0]", "size = [40.0, 40.0]\ntranslate = [0.0, 0.0, 6.0]") \
+    text = BASE.replace("size = [10.0, 10.0]", "size = [40.0, 40.0]\ntranslate = [0.0, 0.0, 6.0]") \
         .replace("look_at = [0.0, 0.8, 0.0]", "look_at = [-0.3, 0.5, 3.0]")
     scene = scene_from_toml(text + LIGHTS)
     cam = PinholeCamera.from_scene(scene.camera).to_camera_space(build_geometry(scene).vertices)
@@ -216,7 +161,7 @@ def test_geometry_behind_the_camera_is_clipped_at_the_near_plane(gl, scene_from_
 def test_flat_equals_the_ray_tracers_flat_shading(gl, scene_from_toml):
     # With face normals, a directional light and ks = 0 the equation is constant over each
     # triangle, so evaluating it at the centroid must reproduce the per-pixel ray tracer.
-    text = (BASE.format(normals='normals = "flat"') + SUN).replace("ks = 0.6", "ks = 0.0") \
+    text = (with_object_lines(BASE, 'normals = "flat"') + SUN).replace("ks = 0.6", "ks = 0.0") \
         .replace("ks = 0.8", "ks = 0.0").replace("ks = 0.2", "ks = 0.0")
     scene = scene_from_toml(text)
     result = gl.render(scene, "flat")
@@ -287,7 +232,7 @@ def vertex_and_face_reference(scene, shading: str) -> dict:
 def test_vertex_and_face_shading_use_the_numpy_equation_and_streams(gl, scene_from_toml, shading):
     # The area light makes every evaluation depend on its stream id (vertex or face index):
     # a wrong id, a missed back side or a wrong interpolation breaks the agreement.
-    scene = scene_from_toml(BASE.format(normals="") + LIGHTS)
+    scene = scene_from_toml(BASE + LIGHTS)
     result = gl.render(scene, shading)
     m = compare(scene, vertex_and_face_reference(scene, shading), result)
     assert m["compared"] > 0.9 * 64 * 48 and m["worst"] < REL
@@ -301,7 +246,7 @@ def test_agrees_with_the_numpy_rasterizer(gl, scene_from_toml, shading):
     # vertex / pixel evaluation, stream ids): measured worst 1.6e-5, 3.6e-4 and 7.2e-5.
     from shadecheck.raster import software
 
-    scene = scene_from_toml(BASE.format(normals="") + LIGHTS)
+    scene = scene_from_toml(BASE + LIGHTS)
     m = compare(scene, layers_of(software.render(scene, shading)), gl.render(scene, shading))
     assert m["compared"] > 0.9 * 64 * 48 and m["worst"] < REL
 
@@ -325,7 +270,7 @@ def test_gouraud_misses_the_lowpoly_highlight_that_phong_keeps(gl):
 
 
 def test_hdr_survives_into_the_exr(gl, scene_from_toml, tmp_path):
-    scene = scene_from_toml(BASE.format(normals="") + """
+    scene = scene_from_toml(BASE + """
 [[lights]]
 type = "point"
 position = [0.0, 3.0, 3.0]
@@ -351,7 +296,7 @@ def test_a_thousand_point_lights(gl, scene_from_toml):
         intensity = "[0.0, 0.0, 0.6]" if k == 999 else "[0.0015, 0.001, 0.0]"
         lights.append(f"[[lights]]\ntype = \"point\"\nposition = [{pos[0]:.4f}, {pos[1]:.4f}, {pos[2]:.4f}]\n"
                       f"intensity = {intensity}\nshadows = false\n")
-    scene = scene_from_toml(BASE.format(normals="").replace("width = 64", "width = 48")
+    scene = scene_from_toml(BASE.replace("width = 64", "width = 48")
                             .replace("height = 48", "height = 36") + "\n".join(lights))
     result = gl.render(scene, "phong")
     m = compare(scene, layers_of(raytrace_local(scene)), result)
@@ -361,7 +306,7 @@ def test_a_thousand_point_lights(gl, scene_from_toml):
 
 
 def test_a_broken_shader_is_caught(gl, scene_from_toml):
-    scene = scene_from_toml(BASE.format(normals="") + LIGHTS)
+    scene = scene_from_toml(BASE + LIGHTS)
     good = gl.render(scene, "phong")
     source = gl.load_shader_sources()["phong_lighting.glsl"]
     broken_text = source.replace("max(cos_theta, 0.0)", "cos_theta")  # drop the clamp of N·L
@@ -378,7 +323,7 @@ def test_a_broken_shader_is_caught(gl, scene_from_toml):
 
 
 def test_result_stats_plan_settings_and_determinism(gl, scene_from_toml):
-    scene = scene_from_toml(BASE.format(normals="") + LIGHTS)
+    scene = scene_from_toml(BASE + LIGHTS)
     result = render_with("gl", scene, shading="gouraud")
     again = render_with("gl", scene, shading="gouraud")
     assert result.engine == "gl"
@@ -427,7 +372,7 @@ def test_missing_egl_is_reported_not_crashed(monkeypatch, scene_from_toml, capsy
     from shadecheck.validation.cli.main import main
 
     with pytest.raises(EngineUnavailable, match="libEGL"):
-        engine.render(scene_from_toml(BASE.format(normals="") + SUN), "phong")
+        engine.render(scene_from_toml(BASE + SUN), "phong")
     assert main(["render", "spheres", "--engine", "gl", "-o", "/tmp/never.png", "--width", "8", "--height", "8"]) == 2
     assert "libEGL" in capsys.readouterr().err
 

@@ -16,8 +16,8 @@ import pytest
 import shadecheck
 from shadecheck.scenes.conventions import AREA_ESTIMATORS, CONVENTIONS, PROFILES, SHADING_MODES
 from shadecheck.validation.engines import ENGINES, FLIP_POLICIES, Engine, engine, engine_modes, register
+from tests.support import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("scenes", "shading", "raytrace", "raster", "validation", "shadecheck")
 REGISTRY = {ROOT / "scenes" / "conventions.py", ROOT / "validation" / "engines.py"}
 

@@ -16,6 +16,8 @@ from tests.conftest import skip_optional
 from shadecheck.validation.cli.main import main
 from shadecheck.validation.engines import ENGINES, EngineUnavailable, engine_names
 
+pytestmark = pytest.mark.browser
+
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 

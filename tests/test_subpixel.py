@@ -10,7 +10,6 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,9 +24,9 @@ from shadecheck.shading.image_io import RenderImage
 from shadecheck.validation import api
 from shadecheck.validation.cli.main import main
 from shadecheck.validation.interop.clip_range import clip_range, frustum_depth_range
+from tests.support import TESTS
 
-HERE = Path(__file__).resolve().parent
-RENDERER = HERE / "independent_renderer.py"
+RENDERER = TESTS / "independent_renderer.py"
 W, H = 96, 72
 LEFT, RIGHT, TOP, BOTTOM = 30.5, 60.5, 20.25, 50.25  # the card's window rectangle (x: on centres)
 

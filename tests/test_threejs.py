@@ -18,7 +18,6 @@ error is printed by each test (``-s``).
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import subprocess
 import sys
@@ -28,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import skip_optional
+from tests.support import ROOT, scene_text, skip_optional, with_profile, with_range
 
 from shadecheck.scenes.geometry import build_geometry
 from shadecheck.scenes.loader import loads_scene
@@ -36,44 +35,13 @@ from shadecheck.validation.comparison.tolerances import TIGHT
 from shadecheck.validation.engines import EngineUnavailable, render_with
 from shadecheck.validation.interop.threejs import browser
 
+pytestmark = pytest.mark.browser
+
 RELATIVE = 1e-4  # SwiftShader's float32 shading against float64 closed forms (measured: 4e-6 to 2.4e-5)
 FLOOR = 1e-3  # values below this are compared absolutely (the relative error of ~0 is meaningless)
 
-PLANE = """
-[camera]
-position = [0.0, 2.5, 3.0]
-look_at = [0.0, 0.0, -0.3]
-fov = 45
-width = 96
-height = 72
-[ambient]
-intensity = [0.1, 0.12, 0.15]
-[materials.m]
-ka = 0.3
-kd = [0.6, 0.5, 0.4]
-ks = [0.5, 0.4, 0.3]
-n = 20
-[[objects]]
-shape = "plane"
-size = [3.0, 3.0]
-material = "m"
-[[lights]]
-type = "directional"
-direction = [-0.3, -1.0, -0.2]
-intensity = [0.7, 0.6, 0.5]
-[[lights]]
-type = "point"
-position = [0.4, 0.8, 0.3]
-intensity = [1.0, 0.9, 0.8]
-attenuation = "quadratic"
-"""
-FOG = """
-[depth_cue]
-mode = "linear"
-near = 2.5
-far = 5.0
-color = [0.3, 0.32, 0.36]
-"""
+PLANE = scene_text("threejs_plane")
+FOG = scene_text("fog_linear")
 
 
 @pytest.fixture(scope="module")
@@ -83,25 +51,6 @@ def threejs_here():
         skip_optional(f"threejs engine unavailable: {reason}")
     yield
     browser.close()
-
-
-def with_profile(scene, profile: str):
-    """The scene under ``[raster] profile`` (the model's field where it exists; set directly otherwise)."""
-    try:
-        return scene.with_overrides(raster={"profile": profile})
-    except Exception:
-        raster = dataclasses.replace(scene.raster)
-        object.__setattr__(raster, "profile", profile)
-        return dataclasses.replace(scene, raster=raster)
-
-
-def with_range(scene, index: int, value: float):
-    """The scene with point light ``index`` given a ``range`` (the model's field where it exists)."""
-    light = dataclasses.replace(scene.lights[index])
-    object.__setattr__(light, "range", value)
-    lights = list(scene.lights)
-    lights[index] = light
-    return dataclasses.replace(scene, lights=tuple(lights))
 
 
 # ---- the closed form --------------------------------------------------------------------------------
@@ -404,11 +353,11 @@ def _chromium_children(pid: int) -> list[int]:
 def test_no_chromium_outlives_its_process(threejs_here):
     code = ("import os, shadecheck\n"
             "from shadecheck.validation.engines import render_with\n"
-            "from tests.test_threejs import _chromium_children\n"
+            f"from {__name__} import _chromium_children\n"
             "render_with('threejs', shadecheck.load_scene('spheres', width=32, height=24))\n"
             "print(' '.join(map(str, _chromium_children(os.getpid()))))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180,
-                          cwd=Path(__file__).resolve().parents[1])
+                          cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     pids = [int(p) for p in proc.stdout.split()]
     assert pids, "the render started no chromium?"

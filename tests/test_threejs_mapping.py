@@ -8,10 +8,12 @@ import json
 
 import numpy as np
 
-from tests.test_threejs import FOG, PLANE, with_profile, with_range
-
 from shadecheck.scenes.loader import loads_scene
 from shadecheck.validation.interop.threejs.mapping import threejs_pipeline
+from tests.support import scene_text, with_profile, with_range
+
+PLANE = scene_text("threejs_plane")
+FOG = scene_text("fog_linear")
 
 
 def test_mapping_is_the_identity_where_threejs_has_the_parameter():

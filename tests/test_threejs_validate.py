@@ -21,6 +21,8 @@ from shadecheck.validation.interop.threejs import browser
 from shadecheck.validation.interop.threejs.engine import MISTAKE_VARIABLE, threejs
 from tests.conftest import skip_optional
 
+pytestmark = pytest.mark.browser
+
 SIZE = {"width": 64, "height": 48}
 # lowpoly: a faceted mesh under a point light with quadratic attenuation (decay 2); spheres: curved
 # meshes, two point lights without attenuation (decay 0) and sharp highlights.
@@ -137,13 +139,14 @@ def test_a_per_fragment_gouraud_image_from_threejs_is_identified_as_phong(threej
     assert "lights per fragment" in c.summary() and "gouraud mode" in c.summary()
 
 
-def test_validate_passes_every_built_in_scene_three_js_can_express(threejs_here, store):
+@pytest.mark.library
+def test_validate_passes_every_built_in_scene_three_js_can_express(threejs_here, library_store):
     """The issue's bar: ``validate --engines threejs`` over the built-in library, flat, gouraud and phong
     under the engine's profiles: every row passes, or is unavailable with the reason three.js cannot
     express the scene (an area light, attenuation by the viewer distance) — never a failure."""
     from shadecheck.scenes.loader import builtin_names
 
-    run = shadecheck.validate(None, engines=["threejs"], overrides=SIZE, store=store, report=None, workers=1)
+    run = shadecheck.validate(None, engines=["threejs"], overrides=SIZE, store=library_store, report=None, workers=1)
     rows = {(r.scene_name, r.task.shading): r for r in run.results}
     assert len(rows) == 3 * len(builtin_names())
     bad = {k: r.message for k, r in rows.items() if r.status not in ("pass", "unavailable")}

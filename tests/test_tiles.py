@@ -11,12 +11,7 @@ import shadecheck.raytrace.renderer as renderer
 import shadecheck.raytrace.tiles as tiles
 from shadecheck.raytrace import render
 from shadecheck.scenes.loader import load_scene
-
-LAYERS = ("beauty", "ambient", "diffuse", "specular", "alpha")
-# Stats that are counts (identical by construction); timings and the thread count are not.
-COUNTS = ("primary_rays", "hits", "shadow_rays", "shadow_rays_per_light", "light_samples_per_hit",
-          "triangles", "chunks")
-
+from tests.support import assert_same_render
 
 @pytest.fixture
 def small_chunks(monkeypatch):
@@ -26,18 +21,6 @@ def small_chunks(monkeypatch):
     tiles._cache.clear()  # cached frames hold the grid they were built with
     yield
     tiles._cache.clear()
-
-
-def assert_same_render(whole, tiled):
-    for name in LAYERS:
-        a, b = whole.image.layer(name), tiled.image.layer(name)
-        assert a.dtype == b.dtype == np.float32 and a.shape == b.shape
-        # Bit-identical, not close: compare the raw bytes (NaN-safe, −0.0 vs 0.0 counts).
-        assert a.tobytes() == b.tobytes(), name
-    for key in COUNTS:
-        assert whole.stats[key] == tiled.stats[key], key
-    assert whole.plan == tiled.plan and whole.settings == tiled.settings and whole.notes == tiled.notes
-    assert (whole.scene, whole.scene_hash, whole.engine) == (tiled.scene, tiled.scene_hash, tiled.engine)
 
 
 CASES = [

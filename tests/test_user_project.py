@@ -10,6 +10,8 @@ import textwrap
 
 import pytest
 
+pytestmark = pytest.mark.subprocess
+
 USER_PACKAGES = ("validation", "scenes", "shading", "raster", "raytrace")
 
 TEST_FILE = '''

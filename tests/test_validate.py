@@ -12,6 +12,7 @@ import pytest
 from shadecheck.scenes.loader import builtin_names, load_scene
 from shadecheck.validation.cli.main import main
 from shadecheck.validation.engines import ENGINES, EngineUnavailable, engine_names, render_with
+from tests.support import need_raster
 
 
 @pytest.fixture(autouse=True)
@@ -31,19 +32,12 @@ def summary(tmp_path) -> dict:
     return json.loads((tmp_path / "report" / "summary.json").read_text())
 
 
-def need_raster():
-    try:
-        import shadecheck.raster.software as raster_software  # noqa: F401
-    except ModuleNotFoundError as exc:
-        from tests.conftest import skip_optional
-
-        skip_optional(f"the software rasterizer is not installed: {exc}")
-
-
-def test_the_built_in_library_passes_with_the_software_rasterizer(tmp_path, capsys):
+@pytest.mark.library
+def test_the_built_in_library_passes_with_the_software_rasterizer(tmp_path, capsys, library_store):
     need_raster()
     # a quarter of each scene's size in each direction: ties and rounding only, at any size
-    code = validate(tmp_path, "--engines", "raster", "--json", "--width", "80", "--height", "60")
+    code = validate(tmp_path, "--engines", "raster", "--json", "--width", "80", "--height", "60",
+                    store=library_store)
     out = capsys.readouterr().out
     data = json.loads(out)
     assert code == 0, [r["message"] for r in data["results"] if r["status"] != "pass"]
@@ -242,7 +236,7 @@ def test_a_broken_gl_shader_fails_validation_too(tmp_path, monkeypatch):
     try:
         gl_broken(load_scene("lowpoly").with_overrides(width=8, height=8))
     except EngineUnavailable as exc:
-        from tests.conftest import skip_optional
+        from tests.support import skip_optional
 
         skip_optional(f"OpenGL through EGL is unavailable: {exc}")
     monkeypatch.setitem(ENGINES, "gl", gl_broken)
