@@ -42,7 +42,7 @@ def library_store(tmp_path_factory):
     return tmp_path_factory.mktemp("library-store")
 
 
-TIER_MARKERS = ("library", "browser", "mitsuba", "subprocess")  # registered in pyproject.toml
+TIER_MARKERS = ("library", "browser", "mitsuba", "subprocess", "slow")  # registered in pyproject.toml
 
 
 def pytest_collection_modifyitems(config, items):

@@ -16,6 +16,8 @@ from tests.support import need_raster
 
 from .test_validate import broken_shader
 
+pytestmark = pytest.mark.slow  # validate runs computing FLIP: a minute and more
+
 SIZE = ["--width", "96", "--height", "72"]
 
 

@@ -152,6 +152,7 @@ def test_case9_broken_vertex_normals_are_repaired_from_face_normals(tmp_path):
     assert mismatched == 0 and max(worst.values()) < 1e-5
 
 
+@pytest.mark.subprocess
 def test_case9_render_command_prints_the_repair_as_a_warning(tmp_path):
     out = tmp_path / "o.exr"
     r = subprocess.run([sys.executable, "-m", "shadecheck", "render", "hard/bad_normals", "-o", str(out),

@@ -108,6 +108,7 @@ def test_case11_exr_keeps_hdr_png_clamps_and_counts_overflow(tmp_path):
     measured("11", f"PNG overflow count (of {overflow + (~np.any(over, -1)).sum()} pixels)", overflow)
 
 
+@pytest.mark.subprocess
 def test_case11_render_command_reports_the_overflow_count(tmp_path, capsys):
     from shadecheck.validation.cli.main import main
 

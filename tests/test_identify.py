@@ -138,6 +138,7 @@ def test_the_search_is_bounded_and_built_from_the_registry():
     assert ("gouraud", (), None) not in keys and len(set(keys)) == len(keys)
 
 
+@pytest.mark.subprocess  # the external program
 def test_validate_shows_the_match_in_its_failing_row_summary_and_report(tmp_path, capsys):
     # A program whose "gouraud" is per-fragment lighting: it renders the export it is given in phong.
     command = (f"{sys.executable} -m shadecheck render {{export}} --engine raster --shading phong -o {{output}}")

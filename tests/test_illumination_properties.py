@@ -9,6 +9,7 @@ n = 0, R = V, distance 0) are drawn on purpose.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -21,6 +22,8 @@ from shadecheck.shading.illumination import (
     direct_terms,
     n_dot_l,
 )
+
+pytestmark = pytest.mark.slow  # hypothesis sweeps: hundreds of examples per property
 
 F32 = np.float32
 

@@ -217,6 +217,7 @@ def compare_row(capsys, image, scene, shading, store, *extra):
     return code, row
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("shading", ["gouraud", "phong"])
 def test_a_renderer_snapping_to_a_sixteenth_passes_with_four_bits_and_fails_shifted(lowpoly_export, tmp_path,
                                                                                       capsys, shading):
@@ -294,6 +295,7 @@ def test_the_clip_range_holds_everything_visible_and_little_more(name):
     assert near > 0.8 * z.min()  # not half the nearest vertex: hard/grazing's vertices are far away
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("name", ["hard/grazing", "hard/near_plane"])
 @pytest.mark.parametrize("shading", ["gouraud", "phong"])
 def test_an_outside_renderer_clipping_at_the_exported_planes_passes(tmp_path, capsys, name, shading):
