@@ -12,6 +12,8 @@ import pytest
 
 from tests.import_cycles import ROOT, cycles, describe, import_graph, package_dirs
 
+pytestmark = pytest.mark.subprocess  # grimp builds the graph in a fresh interpreter
+
 
 def test_no_module_imports_itself_through_others(tmp_path):
     graph = import_graph(ROOT, tmp_path)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 pytest_plugins = ["pytester"]
+pytestmark = pytest.mark.slow  # whole pytest sessions (pytester) that render and judge scenes
 
 # A test module the pytester runs: images built from numbers, so each outcome is known.
 IMAGES = '''
