@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from shadecheck.scenes.loader import loads_scene
-from tests.support import REQUIRE_ALL, TESTS, skip_optional  # noqa: F401 (tests import them from here too)
+from tests.support import REQUIRE_ALL, skip_optional, tier_problems  # noqa: F401 (tests import them from here too)
 
 
 @pytest.fixture
@@ -42,26 +42,9 @@ def library_store(tmp_path_factory):
     return tmp_path_factory.mktemp("library-store")
 
 
-TIER_MARKERS = ("library", "browser", "mitsuba", "subprocess", "slow")  # registered in pyproject.toml
-
-
 def pytest_collection_modifyitems(config, items):
-    """Keep the tiers honest: no test under tests/unit/ carries a tier marker, and every module under
-    tests/integration/ holds at least one test that does (else it belongs in the fast tier)."""
-    wrong, marked_modules, integration_modules = [], set(), set()
-    for item in items:
-        try:
-            tier, *rest = item.path.resolve().relative_to(TESTS).parts
-        except ValueError:  # a pytester run's own tests
-            continue
-        marked = {m.name for m in item.iter_markers()} & set(TIER_MARKERS)
-        if tier == "unit" and marked:
-            wrong.append(f"{item.nodeid}: a unit test marked {sorted(marked)}")
-        elif tier == "integration":
-            integration_modules.add(item.path)
-            if marked:
-                marked_modules.add(item.path)
-    wrong += [f"{path.relative_to(TESTS.parent)}: no test marked {', '.join(TIER_MARKERS)}: it belongs in tests/unit/"
-              for path in sorted(integration_modules - marked_modules)]
+    """Keep the tiers honest (:func:`tests.support.tier_problems`): a collection that puts a test in the
+    wrong tier stops with the list."""
+    wrong = tier_problems(items)
     if wrong:
         raise pytest.UsageError("tests in the wrong tier:\n  " + "\n  ".join(wrong[:20]))

@@ -186,3 +186,31 @@ def with_range(scene, index: int, value: float):
     lights = list(scene.lights)
     lights[index] = light
     return dataclasses.replace(scene, lights=tuple(lights))
+
+
+# ---- the tiers ------------------------------------------------------------------------------------------
+
+# What puts a test in tests/integration/ (registered in pyproject.toml); tests/unit/ holds none of them.
+TIER_MARKERS = ("library", "browser", "mitsuba", "subprocess", "slow")
+
+
+def tier_problems(items, tests: Path = TESTS) -> list[str]:
+    """What is in the wrong tier among collected pytest ``items``: a test under ``tests/unit/`` that carries
+    a tier marker, and a module under ``tests/integration/`` none of whose tests carries one (it belongs in
+    the fast tier). Items outside ``tests`` (a pytester run's own) are ignored."""
+    wrong, marked_modules, integration_modules = [], set(), set()
+    for item in items:
+        try:
+            tier = Path(item.path).resolve().relative_to(tests).parts[0]
+        except ValueError:
+            continue
+        marked = {m.name for m in item.iter_markers()} & set(TIER_MARKERS)
+        if tier == "unit" and marked:
+            wrong.append(f"{item.nodeid}: a unit test marked {', '.join(sorted(marked))}")
+        elif tier == "integration":
+            integration_modules.add(Path(item.path))
+            if marked:
+                marked_modules.add(Path(item.path))
+    wrong += [f"{path.relative_to(tests.parent)}: no test marked {', '.join(TIER_MARKERS)}: it belongs in tests/unit/"
+              for path in sorted(integration_modules - marked_modules)]
+    return wrong
