@@ -1,5 +1,5 @@
 """The conformance table: each GLSL function that mirrors a numpy one, its numpy twin, hard inputs
-and the ulp bound it must keep (``tests/test_glsl_conformance.py`` runs it; ``python -m
+and the ulp bound it must keep (``tests/unit/test_glsl_conformance.py`` runs it; ``python -m
 tests.glsl_conformance`` prints the measured ulp per function).
 
 A row of :data:`MIRRORS` is ``Mirror(glsl name, numpy callable, input rows, ulp bound, why, …)``:
@@ -472,7 +472,7 @@ MIRRORS = [
 # requires every GLSL function to be in MIRRORS or here, with the reason).
 NOT_MIRRORED = {
     "shade": "the loop over the lights of shading/shade.py; its pieces are rows above, the whole is "
-             "checked pixel by pixel against the ray tracer in tests/test_raster_gl.py",
+             "checked pixel by pixel against the ray tracer in tests/unit/test_raster_gl.py",
     "lobe_viewer": "raster/software.py Frame.lobe_viewer: a choice between two vectors",
     "vertex_beauty": "raster/software.py Frame.clamped: a sum and a clamp",
     "interpolation_weight": "GL's interpolators, no numpy twin",

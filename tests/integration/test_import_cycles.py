@@ -1,6 +1,6 @@
 """No import cycles: every module pair of shadecheck, imports inside functions included (grimp).
 
-A ``layers`` contract (pyproject.toml, checked in tests/test_packaging.py) forbids imports that
+A ``layers`` contract (pyproject.toml, checked in tests/integration/test_packaging.py) forbids imports that
 point up between layers, but not a cycle inside one layer or one room; this test finds those.
 """
 

@@ -5,8 +5,8 @@ one by editing its shader source) and never into the references. For every built
 bug's effect is measured (the mutated render against the clean one, same engine): where it changes
 at least 0.5 % of the pixels by more than 0.01, the comparison against the model-matched reference
 must fail under the default gate; where it changes less, it is "not visible" and nothing is
-required. The unmodified rasterizers pass everything (tests/test_validate.py and the hard cases in
-tests/test_gate.py).
+required. The unmodified rasterizers pass everything (tests/integration/test_validate.py and the hard cases in
+tests/integration/test_gate.py).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@ pytest plugin to the judge (the model reference, the truth and the approximation
 
 These tests check the plumbing — which conventions reach the scene, the references, their store keys,
 the settings and the outputs — not the rendered values of the conventions (checked in
-tests/test_conventions.py against closed forms).
+tests/unit/test_conventions.py against closed forms).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The conventions of real pipelines (three.js and the like) against closed forms and a transcription of three.js.
 
-One triangle with three different vertex normals (tests/test_conventions.py's), lit by a point
+One triangle with three different vertex normals (tests/unit/test_conventions.py's), lit by a point
 light, seen at a slant. The test computes in float64, from the formulas alone, what each convention
 must give at every pixel centre well inside the triangle — the highlight's N·L factor, its
 (n + 2)/(8π) normalization, Schlick's and three.js's Fresnel, kd/π diffuse and ambient, the floored
