@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shadecheck.scenes.conventions import CONVENTIONS, PROFILES, SHADING_MODES
+from shadecheck.scenes.conventions import PROFILES, SHADING_MODES
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import NEAR_FRACTION, PinholeCamera
@@ -142,32 +142,18 @@ def stated_conventions(scene: Scene) -> dict:
     return conv
 
 
-# The equation conventions glLight/glMaterial cannot compute (any value but the default), and why.
-UNSUPPORTED_CONVENTIONS = {
-    "specular": "glMaterial's GL_SPECULAR always adds the highlight where ks > 0",
-    "specular_cosine": "the fixed-function highlight is not multiplied by N·L (OpenGL 4.6 compatibility §12.2.1.1)",
-    "specular_normalization": "glMaterial's highlight is ks·(N·H)^s, never normalized",
-    "fresnel": "the fixed-function highlight has no Fresnel term",
-    "diffuse": "the fixed-function diffuse term is kd·cos θ·I (no 1/π)",
-    "ambient": "the fixed-function ambient term is Ia·ka (GL_AMBIENT of the material)",
-    "falloff": "glLight attenuates by 1/(c0 + c1·d + c2·d²) only (no floored inverse power)",
-}
-
-
 def refusal(scene: Scene, geometry: TriangleGeometry, shading: str, max_lights: int) -> str | None:
-    """Why the fixed-function pipeline cannot render ``scene`` in ``shading`` (None: it can)."""
+    """Why the fixed-function pipeline cannot render ``scene`` in ``shading`` (None: it can).
+
+    The conventions it cannot compute are its registry record's data (``validation.engines``: the
+    ``opengl`` engine's ``supports``), checked there before it is called; this is the rest.
+    """
     if shading not in MODES:
         return f"the fixed-function pipeline lights vertices only: no {shading} shading (it has {', '.join(MODES)})"
-    if scene.raster.interpolation != "perspective":
-        return "the fixed-function pipeline interpolates perspective-correctly only (no screen-space interpolation)"
     if scene.depth_cue is not None:
         return "depth cueing: GL fog blends per fragment by the eye-space depth, not the model's per-vertex distance"
     if any(l.attenuation_distance != "light" for l in scene.lights):
         return "attenuation by the viewer distance: glLight attenuates by the distance to the light only"
-    for name, why in UNSUPPORTED_CONVENTIONS.items():
-        value = getattr(scene.raster, name)
-        if value != CONVENTIONS[name].default:
-            return f"{name} = {value}: {why}"
     ranged = [i for i, l in enumerate(scene.lights) if getattr(l, "range", None) is not None]
     if ranged:
         return f"lights[{ranged[0]}].range: glLight has no range window (its falloff never reaches zero)"
@@ -332,7 +318,7 @@ def _draw(context: FixedFunctionContext, scene: Scene, geometry: TriangleGeometr
         GL.glLoadMatrixd(np.ascontiguousarray(camera.view_matrix().T))
         GL.glEnable(GL.GL_LIGHTING)
         GL.glLightModelfv(GL.GL_LIGHT_MODEL_AMBIENT, _four(scene.ambient))
-        GL.glLightModeli(GL.GL_LIGHT_MODEL_LOCAL_VIEWER, int(scene.raster.viewer == "local"))
+        GL.glLightModeli(GL.GL_LIGHT_MODEL_LOCAL_VIEWER, int(not scene.raster.forms.evaluation.infinite_viewer))
         GL.glLightModeli(GL.GL_LIGHT_MODEL_TWO_SIDE, 1)
         GL.glLightModeli(GL.GL_LIGHT_MODEL_COLOR_CONTROL, GL.GL_SINGLE_COLOR)
         for i, light in enumerate(lights):  # positions go through the modelview loaded above: world space

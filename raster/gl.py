@@ -39,6 +39,7 @@ from shadecheck.shading.settings import rasterizer_settings
 from shadecheck.shading.setup import render_setup
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT
 from shadecheck.scenes.conventions import SHADING_MODES
+from shadecheck.scenes.forms import EquationForm, EvaluationForm, FlatRule, Fresnel
 from shadecheck.shading.engine import EngineUnavailable
 
 from shadecheck.raster.conventions import convention_notes
@@ -184,14 +185,14 @@ def pack_lights(samplers: list) -> dict[str, tuple[np.ndarray, int]]:
     return out
 
 
-def pack_materials(geometry: TriangleGeometry, highlight: str = "scene") -> np.ndarray:
+def pack_materials(geometry: TriangleGeometry, highlight_model: str | None = None) -> np.ndarray:
     """(Mt, 16) float32: ka, kd, ks, (n, blinn, 0, 0) per material (blinn 1 for Blinn-Phong, per
-    material or, with a pipeline ``highlight``, for all)."""
+    material or, with a pipeline's ``highlight_model`` (:attr:`scenes.forms.EquationForm.highlight_model`), for all)."""
     m = geometry.materials
     count = max(1, len(m.names))
     out = np.zeros((count, 16), np.float32)
     out[: len(m.names), 0:3], out[: len(m.names), 4:7], out[: len(m.names), 8:11] = m.ka, m.kd, m.ks
-    blinn = m.blinn if highlight == "scene" else np.full(len(m.names), highlight == "blinn-phong")
+    blinn = m.blinn if highlight_model is None else np.full(len(m.names), highlight_model == "blinn-phong")
     out[: len(m.names), 12], out[: len(m.names), 13] = m.n, blinn
     return out
 
@@ -318,8 +319,7 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     if max(width, height) > gl.max_size:
         raise EngineUnavailable(f"the gl engine cannot render {width}×{height}: {gl.renderer} "
                                 f"allows framebuffers up to {gl.max_size} pixels a side")
-    setup = render_setup(scene, "gl", highlight=scene.raster.highlight,
-                         fixed_area_samples=scene.raster.area_sampling == "fixed")
+    setup = render_setup(scene, "gl", fixed_area_samples=scene.raster.forms.evaluation.fixed_area_samples)
     geometry, plan, camera = setup.geometry, setup.plan, setup.camera
     vertex_src, fragment_src = program_sources(shading, load_shader_sources(shader_overrides))
     t_geometry = time.perf_counter()
@@ -372,25 +372,36 @@ def _depth_cue_uniforms(plan: RenderPlan) -> dict:
             "u_depth_cue_density": float(cue.get("density", 0.0))}
 
 
-FRESNEL_FORMS = {"none": 0, "schlick": 1, "schlick-sg": 2}  # u_fresnel
+FRESNEL_FORMS = {Fresnel.NONE: 0, Fresnel.SCHLICK: 1, Fresnel.SCHLICK_SG: 2}  # u_fresnel
 
 
-def _convention_uniforms(scene: Scene, plan: RenderPlan, shading: str) -> dict:
-    """The uniforms of the equation conventions and the per-mode ones (flat = fragment, depth_cue_at)."""
-    conv = scene.raster
-    per_pixel = shading == "phong" or (shading == "flat" and conv.flat == "fragment")
+def equation_uniforms(equation: EquationForm, cue_mode: str | None) -> dict:
+    """The uniforms of the equation form, named after its fields (``u_`` + field): what ``shade`` takes.
+
+    ``cue_mode`` is the plan's depth-cue mode (None: no cue), which the smoothstep curve applies to.
+    """
     return {
-        "u_specular_cosine": conv.specular_cosine == "n-dot-l",
-        "u_specular_normalized": conv.specular_normalization == "normalized",
-        "u_fresnel": FRESNEL_FORMS[conv.fresnel],
-        "u_diffuse_over_pi": conv.diffuse == "kd-over-pi",
-        "u_ambient_from_kd": conv.ambient == "kd-over-pi",
-        "u_inverse_power": conv.falloff == "inverse-power",
-        "u_depth_cue_smoothstep": (plan.depth_cue is not None and plan.depth_cue["mode"] == "linear"
-                                   and conv.depth_cue_curve == "smoothstep"),
-        "u_depth_cue_view_depth": conv.depth_cue_distance == "view-depth",
-        "u_depth_cue_fragment": conv.depth_cue_at == "fragment" and not per_pixel and plan.depth_cue is not None,
-        "u_flat_fragment": shading == "flat" and conv.flat == "fragment",
+        "u_specular_cosine": equation.highlight.cosine,
+        "u_specular_normalized": equation.highlight.normalized,
+        "u_fresnel": FRESNEL_FORMS[equation.highlight.fresnel],
+        "u_diffuse_over_pi": equation.diffuse_over_pi,
+        "u_ambient_from_kd": equation.ambient_from_kd,
+        "u_inverse_power": equation.inverse_power,
+        "u_depth_cue_smoothstep": equation.smoothstep_cue(cue_mode),
+        "u_depth_cue_view_depth": equation.depth_cue_view_depth,
+    }
+
+
+def evaluation_uniforms(evaluation: EvaluationForm, shading: str, has_cue: bool) -> dict:
+    """The uniforms of where the mode evaluates the equation (the evaluation form, for ``shading``)."""
+    return {
+        "u_infinite_viewer": evaluation.infinite_viewer,
+        "u_clamp_vertex": evaluation.clamps(shading),
+        "u_flat_provoking": evaluation.flat is FlatRule.PROVOKING,
+        "u_screen_interpolation": evaluation.screen_interpolation,
+        "u_fixed_area_samples": evaluation.fixed_area_samples,
+        "u_depth_cue_fragment": evaluation.fragment_cue(shading, has_cue),
+        "u_flat_fragment": evaluation.flat_per_fragment(shading),
     }
 
 
@@ -404,10 +415,10 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
     program = _program(gl, shading, vertex_src, fragment_src)
     t_compile = time.perf_counter()
     lights = pack_lights(samplers)
+    forms = scene.raster.forms
     storage = [np.ascontiguousarray(lights["point"][0]), np.ascontiguousarray(lights["directional"][0]),
-               np.ascontiguousarray(lights["area"][0]), pack_materials(geometry, scene.raster.highlight), pack_faces(geometry)]
+               np.ascontiguousarray(lights["area"][0]), pack_materials(geometry, forms.equation.highlight_model), pack_faces(geometry)]
     near = near_plane(camera, geometry)
-    per_pixel = shading == "phong" or (shading == "flat" and scene.raster.flat == "fragment")
     frame = _Frame(gl, camera.width, camera.height)
     buffers = []
     vao = None
@@ -425,14 +436,10 @@ def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderP
             "u_point_count": lights["point"][1], "u_directional_count": lights["directional"][1],
             "u_area_count": lights["area"][1],
             "u_width": camera.width, "u_height": camera.height,
-            "u_infinite_viewer": scene.raster.viewer == "infinite",
             "u_forward": tuple(float(c) for c in camera.forward),
-            "u_clamp_vertex": scene.raster.clamp == "vertex" and not per_pixel,
-            "u_flat_provoking": scene.raster.flat == "provoking",
-            "u_screen_interpolation": scene.raster.interpolation == "screen",
-            "u_fixed_area_samples": scene.raster.area_sampling == "fixed",
             **_depth_cue_uniforms(plan),
-            **_convention_uniforms(scene, plan, shading),
+            **equation_uniforms(forms.equation, None if plan.depth_cue is None else plan.depth_cue["mode"]),
+            **evaluation_uniforms(forms.evaluation, shading, plan.depth_cue is not None),
         })
         if geometry.triangle_count:
             vao, mesh_buffers = _mesh_buffers(ctx, program, shading, geometry,

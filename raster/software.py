@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shadecheck.scenes.conventions import SHADING_MODES
+from shadecheck.scenes.forms import EvaluationForm
 from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.camera import NEAR_FRACTION, PinholeCamera
@@ -92,8 +93,8 @@ class Frame:
     @classmethod
     def build(cls, scene: Scene) -> "Frame":
         # Shader as this module names it: the mutation tests plant a broken equation here.
-        setup = render_setup(scene, "raster", highlight=scene.raster.highlight,
-                             fixed_area_samples=scene.raster.area_sampling == "fixed", shader=Shader)
+        setup = render_setup(scene, "raster", fixed_area_samples=scene.raster.forms.evaluation.fixed_area_samples,
+                             shader=Shader)
         geometry, plan, camera = setup.geometry, setup.plan, setup.camera
         world = geometry.vertices.astype(np.float64)
         corners = np.ascontiguousarray(geometry.faces.T, dtype=np.int64)
@@ -101,16 +102,22 @@ class Frame:
         layers = ("ambient", "diffuse", "specular") + (("depth_cue",) if plan.depth_cue else ())
         cam = np.take(cam_vertices, corners, axis=1)
         weight_cam = None
-        if scene.raster.subpixel_bits is not None:  # coverage and depth of the snapped triangles
-            if scene.raster.subpixel_weights == "exact":
+        grid = scene.raster.forms.grid
+        if grid.snapped:  # coverage and depth of the snapped triangles
+            if grid.weights_exact:
                 weight_cam = cam  # … and the weights of the unsnapped ones
             unsnapped = cam
-            cam = snapped_corners(cam, camera, scene.raster.subpixel_bits, NEAR_FRACTION * geometry.extent)
+            cam = snapped_corners(cam, camera, grid.subpixel_bits, NEAR_FRACTION * geometry.extent)
         sides = geometry.face_normals
-        if scene.raster.subpixel_bits is not None and scene.raster.facing == "winding":
+        if grid.winding_sides:
             sides = sides * winding_turned(unsnapped, cam)[:, None]  # gl_FrontFacing of the snapped triangle
         return cls(scene, geometry, plan, camera, setup.samplers, setup.shader, layers, world, corners, cam,
                    weight_cam, sides.astype(np.float32))
+
+    @property
+    def evaluation(self) -> EvaluationForm:
+        """Where and how this scene's pipeline evaluates the equation (decoded once, :mod:`scenes.forms`)."""
+        return self.scene.raster.forms.evaluation
 
     @property
     def samples_per_point(self) -> int:
@@ -118,13 +125,13 @@ class Frame:
 
     def lobe_viewer(self, toward_eye: np.ndarray) -> np.ndarray:
         """The V of the highlight: ``toward_eye`` (M, 3), or −forward for an infinite viewer."""
-        if self.scene.raster.viewer == "infinite":
+        if self.evaluation.infinite_viewer:
             return np.broadcast_to(-self.camera.forward, toward_eye.shape).astype(np.float32)
         return toward_eye
 
     def clamps(self, shading: str) -> bool:
         """Whether vertex (or flat triangle) colours are clamped: ``clamp = "vertex"`` in a mode that has them."""
-        return self.scene.raster.clamp == "vertex" and not self.per_pixel(shading)
+        return self.evaluation.clamps(shading)
 
     def clamped(self, terms: Terms, shading: str) -> Terms:
         """``terms`` plus, where :meth:`clamps`, their beauty clamped to [0, 1] (interpolated as a layer)."""
@@ -134,12 +141,11 @@ class Frame:
 
     def per_pixel(self, shading: str) -> bool:
         """Whether the mode evaluates the equation at every pixel: phong, and flat under ``flat = "fragment"``."""
-        return shading == "phong" or (shading == "flat" and self.scene.raster.flat == "fragment")
+        return self.evaluation.per_pixel(shading)
 
     def fragment_cue(self, shading: str) -> bool:
         """``depth_cue_at = "fragment"`` in a mode with vertex or triangle colours: the cue is applied per pixel."""
-        return (self.scene.raster.depth_cue_at == "fragment" and not self.per_pixel(shading)
-                and self.shader.depth_cue is not None)
+        return self.evaluation.fragment_cue(shading, self.shader.depth_cue is not None)
 
     def chunk_points(self) -> int:
         """Points per shading chunk, so (points, samples, 3) arrays stay within the budget."""
@@ -268,7 +274,7 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     d = cam.ray_components(dx, dy)
     geometric = np.take(g.face_normals, tri, axis=0)
     side = np.take(frame.side_normals, tri, axis=0)  # whose side toward the eye is lit (facing)
-    if frame.scene.raster.interpolation == "screen":
+    if frame.evaluation.screen_interpolation:
         return _shade_phong_screen(frame, vis, pixel, tri, dx, dy, d, geometric, face_normal, side)
     denom = dot_ray(vis.rays.total, rows, dx, dy)
     z = vis.rays.depth(rows, denom)  # forward depth of the ray–plane hit
@@ -283,7 +289,7 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     inv = np.where(usable, np.sign(denom) / np.where(usable, scaled_len, 1.0), 0.0)
     normal = np.where(usable[:, None], (scaled * inv).T, geometric)
     to_viewer = toward_viewer(d)
-    if frame.scene.raster.subpixel_bits is not None and frame.scene.raster.subpixel_weights == "snapped":
+    if frame.scene.raster.forms.grid.weights_snapped:
         # the snapped triangle's weights on the original corners
         position, to_viewer = snapped_surface(frame, vis, tri, dx, dy)
     normal = two_sided(normal, side, to_viewer)
@@ -387,7 +393,7 @@ def shade_gouraud(frame: Frame, vis: VisibleTriangles, vterms: VertexTerms, pixe
                   tri: np.ndarray) -> Terms:
     """Each term interpolated (in float64, perspective-correctly or in screen space) from the corners."""
     bary = barycentrics(frame, vis, tri, *pixel_centres(pixel, frame.camera.width))  # (3, M)
-    if frame.scene.raster.interpolation == "screen":
+    if frame.evaluation.screen_interpolation:
         bary = screen_weights(frame, tri, bary)
     rows = vterms.corner_row[vis.row[tri]]  # (M, 3)
     return _table_terms(sum(np.take(vterms.terms, rows[:, k], axis=1) * bary[k] for k in range(3)))
@@ -404,7 +410,7 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
     g = frame.geometry
     tris = vis.tris
     geometric = g.face_normals[tris]
-    if frame.scene.raster.flat == "provoking":  # OpenGL: the last vertex's colour, its own normal
+    if frame.evaluation.flat_at_provoking("flat"):  # OpenGL: the last vertex's colour, its own normal
         vert = frame.corners[2, tris]
         point, normal, ids = frame.world[vert], g.vertex_normals[vert], vert.astype(np.int64)
     else:
@@ -424,7 +430,7 @@ def pixel_positions(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri:
     cam = frame.camera
     dx, dy = cam.image_plane(*pixel_centres(pixel, cam.width))
     rows = vis.row[tri]
-    if frame.scene.raster.interpolation == "screen":
+    if frame.evaluation.screen_interpolation:
         a = screen_weights(frame, tri, vis.rays.weights(rows, dx, dy)[0])
         corners = frame.corners[:, tri]
         return sum(a[k][:, None] * frame.world[corners[k]] for k in range(3))

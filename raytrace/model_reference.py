@@ -33,7 +33,7 @@ import numpy as np
 
 from shadecheck.scenes.conventions import SHADING_MODES as MODES
 from shadecheck.scenes.geometry import TriangleGeometry
-from shadecheck.scenes.model import RasterConventions
+from shadecheck.scenes.forms import EvaluationForm
 from shadecheck.shading.camera import PinholeCamera
 from shadecheck.shading.illumination import apply_depth_cue
 from shadecheck.shading.shade import Shader, SurfacePoints
@@ -54,30 +54,29 @@ class ModelShading:
     shader : Shader, of the local plan (no shadows)
     camera : PinholeCamera
     mode : {"flat", "gouraud", "phong"}
-    conventions : RasterConventions
+    evaluation : EvaluationForm, where and how the pipeline evaluates the equation (``scene.raster.forms``)
     layers : tuple of str, the term layers the render has (``depth_cue`` with fog)
     sides : (T,) bool, optional, whether each triangle is front-facing (``facing = "winding"``: its snapped
         window winding, :func:`raytrace.snapping.window_front`); None: the face normal against the view ray
     """
 
     def __init__(self, geometry: TriangleGeometry, shader: Shader, camera: PinholeCamera, mode: str,
-                 conventions: RasterConventions, layers: tuple[str, ...], sides: np.ndarray | None = None):
+                 evaluation: EvaluationForm, layers: tuple[str, ...], sides: np.ndarray | None = None):
         if mode not in MODES:
             raise ValueError(f"shading: expected one of {', '.join(MODES)}, got {mode!r}")
-        self.g, self.shader, self.camera, self.mode, self.conv, self.layers = (
-            geometry, shader, camera, mode, conventions, layers)
+        self.g, self.shader, self.camera, self.mode, self.evaluation, self.layers = (
+            geometry, shader, camera, mode, evaluation, layers)
         self.sides = sides
         self.vertices = geometry.vertices.astype(np.float64)
         # Camera depth of every vertex: the screen-space weights need it.
         self.depth = (self.vertices - camera.position) @ camera.forward
-        self.per_pixel = mode == "phong" or (mode == "flat" and conventions.flat == "fragment")
-        self.clamped = conventions.clamp == "vertex" and not self.per_pixel  # no vertex colours per pixel
+        self.per_pixel = evaluation.per_pixel(mode)
+        self.clamped = evaluation.clamps(mode)  # no vertex colours per pixel
         # The depth cue per fragment on the interpolated (or flat) colour, not at the shaded points.
-        self.fragment_cue = (conventions.depth_cue_at == "fragment" and not self.per_pixel
-                             and shader.depth_cue is not None)
+        self.fragment_cue = evaluation.fragment_cue(mode, shader.depth_cue is not None)
 
     def _to_viewer(self, position: np.ndarray) -> np.ndarray:
-        if self.conv.viewer == "infinite":
+        if self.evaluation.infinite_viewer:
             return np.broadcast_to(-self.camera.forward, position.shape).astype(np.float32)
         return _unit_rows(self.camera.position - position).astype(np.float32)
 
@@ -100,7 +99,7 @@ class ModelShading:
     def weights(self, face: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Interpolation weights (M, 3) float64 of the hits: Embree's (1 − u − v, u, v), or screen-space ones."""
         b = np.stack([1.0 - u.astype(np.float64) - v, u.astype(np.float64), v.astype(np.float64)], axis=1)
-        if self.conv.interpolation == "perspective":
+        if not self.evaluation.screen_interpolation:
             return b
         a = b * np.take(self.depth, self.g.faces[face])  # a_k ∝ b_k·z_k
         return a / a.sum(axis=1, keepdims=True)
@@ -125,13 +124,13 @@ class ModelShading:
             side = self.sides[face]
             turned, front = side != front, side
         if self.per_pixel:
-            pts = surface(face, u, v, dirs, None if self.conv.interpolation == "perspective"
+            pts = surface(face, u, v, dirs, None if not self.evaluation.screen_interpolation
                           else self.weights(face, u, v).T)
             if turned is not None and turned.any():  # the hit reconstruction took the face normal's side
                 flip = np.where(turned, -1.0, 1.0).astype(np.float32)[:, None]
                 pts.normal, pts.geometric = pts.normal * flip, pts.geometric * flip
-            pts.to_viewer = self._to_viewer(pts.position) if (self.conv.viewer == "infinite"
-                                                               or self.conv.interpolation == "screen") else pts.to_viewer
+            pts.to_viewer = self._to_viewer(pts.position) if (self.evaluation.infinite_viewer
+                                                               or self.evaluation.screen_interpolation) else pts.to_viewer
             if self.mode == "flat":  # flat = "fragment": the face normal, facing the viewer, at every pixel
                 pts.normal = pts.geometric.copy()
             shaded = self.shader.shade(pts, ids)
@@ -156,7 +155,7 @@ class ModelShading:
     def _interpolated(self, face: np.ndarray, u: np.ndarray, v: np.ndarray, front: np.ndarray) -> np.ndarray:
         """Flat (centroid, provoking) and gouraud: the layers evaluated where the mode says, spread over the hits."""
         g = self.g
-        if self.mode == "flat" and self.conv.flat == "centroid":
+        if self.evaluation.flat_at_centroid(self.mode):
             key = face * 2 + (~front)  # (triangle, side)
             uniq, inverse = np.unique(key, return_inverse=True)
             tri, back = np.divmod(uniq, 2)

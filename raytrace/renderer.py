@@ -183,8 +183,9 @@ class _Tracer:
         self.camera = setup.camera
         # A model reference under subpixel_bits casts against the snapped triangles (raytrace.snapping)
         # and interpolates the original attributes (self.faces) with the hit's weights.
-        self.bits = scene.raster.subpixel_bits if mode is not None else None
-        self.exact_weights = self.bits is not None and scene.raster.subpixel_weights == "exact"
+        grid = scene.raster.forms.grid
+        self.bits = grid.subpixel_bits if mode is not None else None
+        self.exact_weights = self.bits is not None and grid.weights_exact
         caster = RayCaster(geometry if self.bits is None else snapped_geometry(geometry, self.camera, self.bits))
         # Embree builds the BVH on the first query; do it here, once, so that the chunks'
         # threads never race to build it and the "bvh" stage time is the build's.
@@ -194,7 +195,7 @@ class _Tracer:
         self.faces = FaceTable.build(geometry)
         self.offsets = self.faces.offsets  # = face_offsets(geometry)
         self.samplers = setup.samplers
-        self.notes = estimator_notes(scene.lights, scene.render.area_estimator, scene.raster.falloff)
+        self.notes = estimator_notes(scene.lights, scene.render.area_estimator, scene.raster.forms.equation.inverse_power)
         self.shader = setup.shader
         self.layers = layer_names(plan)
         self.model = None
@@ -203,8 +204,9 @@ class _Tracer:
             # gl_FrontFacing), which snapping can turn against its face normal on slivers.
             sides = (window_front(self.camera, geometry.vertices, geometry.faces, geometry.face_normals, self.bits,
                                   geometry.extent)
-                     if self.bits is not None and scene.raster.facing == "winding" else None)
-            self.model = ModelShading(geometry, self.shader, self.camera, mode, scene.raster, self.layers,
+                     if self.bits is not None and grid.winding_sides else None)
+            self.model = ModelShading(geometry, self.shader, self.camera, mode, scene.raster.forms.evaluation,
+                                      self.layers,
                                       sides=sides)
             self.layers = self.model.columns + ("edge_distance",)
             self.edges = self._edge_distances()
@@ -364,7 +366,7 @@ class PixelBlock:
 
 def fixed_area_samples(scene: Scene, shading: str | None) -> bool:
     """Whether area lights are sampled on the fixed lattice: only in a model reference whose pipeline does."""
-    return shading is not None and scene.raster.area_sampling == "fixed"
+    return shading is not None and scene.raster.forms.evaluation.fixed_area_samples
 
 
 def model_scene(scene: Scene, shading: str | None) -> Scene:
@@ -386,7 +388,6 @@ def prepare_frame(scene: Scene, local_only: bool = False, shading: str | None = 
     # A model reference samples area lights as the rasterizer under test does (its convention).
     setup = render_setup(scene, "raytrace", shadows_supported=not local_only and shading is None,
                          area_estimator="sampled" if shading is not None else scene.render.area_estimator,
-                         highlight=scene.raster.highlight,
                          fixed_area_samples=fixed_area_samples(scene, shading))
     t1 = time.perf_counter()
     tracer = _Tracer(setup, shading, caster_hook)

@@ -28,7 +28,10 @@ class Convention:
     """One pipeline rule: the ``[raster]`` key ``name``, its allowed ``choices`` and ``default``.
 
     ``help`` is one line for ``--help`` and ``shadecheck profiles``; the command-line option is
-    :attr:`option` (``area_sampling`` → ``--area-sampling``). ``kind = "integer"``: the value is
+    :attr:`option` (``area_sampling`` → ``--area-sampling``). ``stage`` says which typed form of
+    :mod:`scenes.forms` decodes it: ``equation`` (what is computed at a shaded point; the truth of a
+    profile follows it), ``evaluation`` (where and how a rasterizer evaluates it) or ``grid`` (the
+    GPU's sub-pixel grid, no profile's business). ``kind = "integer"``: the value is
     an optional integer in [``minimum``, ``maximum``] (``choices`` empty, ``default`` None = not
     set); :meth:`parse` is the one place such a value is checked.
     """
@@ -41,6 +44,7 @@ class Convention:
     minimum: int | None = None
     maximum: int | None = None
     typical: tuple[int, ...] = ()  # an integer's values that real pipelines use (identification tries them)
+    stage: str = "evaluation"
 
     @property
     def values(self) -> tuple:
@@ -91,27 +95,27 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
     Convention("area_sampling", ("stratified", "fixed"), "stratified",
                "area lights: stratified per shaded point, or fixed (the same lattice points everywhere)"),
     Convention("highlight", ("scene",) + SPECULAR_MODELS, "scene",
-               "the highlight the pipeline computes: the scene's per material, or one for all"),
+               "the highlight the pipeline computes: the scene's per material, or one for all", stage="equation"),
     Convention("specular", ("computed", "none"), "computed",
-               "none: the mode computes no highlight at all (three.js's MeshGouraudMaterial, MeshLambertMaterial)"),
+               "none: the mode computes no highlight at all (three.js's MeshGouraudMaterial, MeshLambertMaterial)", stage="equation"),
     Convention("specular_cosine", ("none", "n-dot-l"), "none",
-               "n-dot-l: the highlight is also multiplied by max(0, N·L), as physically based pipelines light a BRDF"),
+               "n-dot-l: the highlight is also multiplied by max(0, N·L), as physically based pipelines light a BRDF", stage="equation"),
     Convention("specular_normalization", ("none", "normalized"), "none",
-               "normalized: the lobe times (n + 2)/(8π), the energy normalization of normalized Blinn-Phong"),
+               "normalized: the lobe times (n + 2)/(8π), the energy normalization of normalized Blinn-Phong", stage="equation"),
     Convention("fresnel", ("none", "schlick", "schlick-sg"), "none",
                "the highlight's ks replaced by Schlick's F(V·H) with F0 = ks, F90 = 1: schlick (1 − v)^5, "
-               "schlick-sg three.js's exp2((−5.55473·v − 6.98316)·v)"),
+               "schlick-sg three.js's exp2((−5.55473·v − 6.98316)·v)", stage="equation"),
     Convention("diffuse", ("kd", "kd-over-pi"), "kd",
-               "the diffuse reflection: kd·cos θ·I, or kd/π·cos θ·I (a Lambert BRDF lit by the irradiance)"),
+               "the diffuse reflection: kd·cos θ·I, or kd/π·cos θ·I (a Lambert BRDF lit by the irradiance)", stage="equation"),
     Convention("ambient", ("ka", "kd-over-pi"), "ka",
-               "the ambient term: Ia·ka, or Ia·kd/π (three.js's AmbientLight)"),
+               "the ambient term: Ia·ka, or Ia·kd/π (three.js's AmbientLight)", stage="equation"),
     Convention("falloff", ("polynomial", "inverse-power"), "polynomial",
                "distance falloff: 1/(c0 + c1·d + c2·d²), or three.js's floored inverse power "
-               "1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k"),
+               "1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k", stage="equation"),
     Convention("depth_cue_curve", ("scene", "smoothstep"), "scene",
-               "a linear depth cue as the scene's ramp, or three.js's Fog: 1 − smoothstep(near, far, d)"),
+               "a linear depth cue as the scene's ramp, or three.js's Fog: 1 − smoothstep(near, far, d)", stage="equation"),
     Convention("depth_cue_distance", ("eye", "view-depth"), "eye",
-               "depth cue by the distance to the eye, or by the view depth −z_view (three.js's fog depth)"),
+               "depth cue by the distance to the eye, or by the view depth −z_view (three.js's fog depth)", stage="equation"),
     Convention("depth_cue_at", ("shading", "fragment"), "shading",
                "the depth cue where the mode shades (per vertex in gouraud, per triangle in flat), or per "
                "fragment on the interpolated colour (three.js's fog_fragment, even for MeshGouraudMaterial)"),
@@ -121,10 +125,10 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
                "only where snapping flips a sliver's winding"),
     Convention("subpixel_bits", (), None,
                "projected vertices snapped to 1/2^N pixel as a GPU rasterizer does (GL_SUBPIXEL_BITS); "
-               "unset: exact arithmetic", kind="integer", minimum=0, maximum=16, typical=(4, 8)),
+               "unset: exact arithmetic", kind="integer", minimum=0, maximum=16, typical=(4, 8), stage="grid"),
     Convention("subpixel_weights", ("snapped", "exact"), "snapped",
                "with subpixel_bits: the perspective-correct weights from the snapped triangle (SwiftShader), or "
-               "from the unsnapped one, only coverage snapped (llvmpipe)"),
+               "from the unsnapped one, only coverage snapped (llvmpipe)", stage="grid"),
 )}
 
 
@@ -219,12 +223,11 @@ DEFAULT_PROFILE = "textbook"
 # point — as opposed to where and how a rasterizer evaluates it (interpolation, vertex clamping, the
 # flat rule, the infinite viewer, area-light sampling). The truth of a profile (per-pixel, with
 # shadows) follows these; the others stay in the approximation line, the mode's cost.
-EQUATION_CONVENTIONS = ("highlight", "specular", "specular_cosine", "specular_normalization", "fresnel",
-                        "diffuse", "ambient", "falloff", "depth_cue_curve", "depth_cue_distance")
+EQUATION_CONVENTIONS = tuple(name for name, c in CONVENTIONS.items() if c.stage == "equation")
 
 # The conventions of a rasterizer's sub-pixel grid: properties of the GPU that runs a pipeline, not of
 # the pipeline (no profile sets them), so a profile tried in their place keeps the values stated.
-GRID_CONVENTIONS = ("subpixel_bits", "subpixel_weights")
+GRID_CONVENTIONS = tuple(name for name, c in CONVENTIONS.items() if c.stage == "grid")
 
 
 def unknown_profile(name: object) -> str:

@@ -290,7 +290,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
         raise r.fail("description", f"expected a string, got {_fmt(description)}")
     render, depth_cue = _render(r, top.get("render", {})), _depth_cue(r, top.get("depth_cue"))
     raster = _raster(r, top.get("raster", {}))
-    problem = falloff_problem(lights, raster.falloff)
+    problem = falloff_problem(lights, raster.forms.equation)
     if problem is not None:
         raise r.fail(*problem)
     return Scene(

@@ -7,12 +7,14 @@ Vectors are tuples of Python floats so that scenes are hashable and immutable.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import functools
+from dataclasses import dataclass, field, make_dataclass, replace
 from pathlib import Path
 from typing import Mapping
 
 from shadecheck.scenes.conventions import (CONVENTIONS, DEFAULT_PROFILE, EQUATION_CONVENTIONS, PROFILES,
                                            unknown_profile)
+from shadecheck.scenes.forms import EquationForm, Forms, decode
 
 Vec3 = tuple[float, float, float]
 
@@ -152,54 +154,8 @@ AREA_SAMPLINGS = CONVENTIONS["area_sampling"].choices
 HIGHLIGHTS = CONVENTIONS["highlight"].choices
 
 
-@dataclass(frozen=True)
-class RasterConventions:
-    """The pipeline conventions a rasterizer follows (the ``[raster]`` table); real pipelines differ.
-
-    ``interpolation``: ``perspective`` (what GPUs do) or ``screen`` (linear in the image plane,
-    the lecture's scanline Gouraud and Phong). ``clamp``: ``none`` (HDR) or ``vertex`` (each
-    vertex's colour clamped to [0, 1] before it is interpolated, as OpenGL's fixed-function
-    pipeline does; the beauty only). ``viewer``: ``local`` (V toward the eye) or ``infinite``
-    (V = −forward everywhere, OpenGL's default). ``flat``: ``centroid`` (the face normal at the
-    triangle's centroid) or ``provoking`` (the colour of its last vertex, with that vertex's
-    normal, OpenGL's provoking-vertex rule). ``area_sampling``: ``stratified`` (each shaded point its
-    own shifted samples, from the project's streams) or ``fixed`` (the same unshifted lattice points
-    for every shaded point: an area light as a fixed set of point lights, as a rasterizer that has
-    only point lights draws it). ``highlight``: ``scene`` (each material's ``specular_model``) or one
-    model the pipeline computes for every material (OpenGL's fixed function: ``blinn-phong``).
-
-    ``profile`` names the :class:`scenes.conventions.Profile` the values started from (the
-    ``[raster]`` table's ``profile`` key; ``textbook`` by default): build a set with
-    :meth:`from_profile`; :attr:`overridden` holds the values that differ from that profile's.
-    ``subpixel_bits``: None (exact arithmetic) or N, projected vertices snapped to 1/2^N pixel
-    (a GPU's GL_SUBPIXEL_BITS); exact ties on that grid are the only pixels not judged.
-    ``subpixel_weights``: ``snapped`` (the weights from the snapped triangle) or ``exact`` (only
-    coverage snapped, the weights from the unsnapped triangle, as llvmpipe interpolates).
-    ``facing``: ``normal`` (a hit is lit on the side its face normal shows the viewer) or ``winding``
-    (the side of its triangle's winding in window coordinates, snapped under ``subpixel_bits``: a GPU's
-    gl_FrontFacing); without a grid the two are the same.
-    """
-
-    interpolation: str = CONVENTIONS["interpolation"].default
-    clamp: str = CONVENTIONS["clamp"].default
-    viewer: str = CONVENTIONS["viewer"].default
-    flat: str = CONVENTIONS["flat"].default
-    area_sampling: str = CONVENTIONS["area_sampling"].default
-    highlight: str = CONVENTIONS["highlight"].default
-    specular: str = CONVENTIONS["specular"].default
-    specular_cosine: str = CONVENTIONS["specular_cosine"].default
-    specular_normalization: str = CONVENTIONS["specular_normalization"].default
-    fresnel: str = CONVENTIONS["fresnel"].default
-    diffuse: str = CONVENTIONS["diffuse"].default
-    ambient: str = CONVENTIONS["ambient"].default
-    falloff: str = CONVENTIONS["falloff"].default
-    depth_cue_curve: str = CONVENTIONS["depth_cue_curve"].default
-    depth_cue_distance: str = CONVENTIONS["depth_cue_distance"].default
-    subpixel_bits: int | None = CONVENTIONS["subpixel_bits"].default
-    subpixel_weights: str = CONVENTIONS["subpixel_weights"].default
-    depth_cue_at: str = CONVENTIONS["depth_cue_at"].default
-    facing: str = CONVENTIONS["facing"].default
-    profile: str = DEFAULT_PROFILE
+class _ConventionSet:
+    # The methods of RasterConventions; its fields are generated from the registry below.
 
     def __post_init__(self):
         if self.profile not in PROFILES:
@@ -262,6 +218,45 @@ class RasterConventions:
     @property
     def is_default(self) -> bool:
         return self == RasterConventions()
+
+
+    @functools.cached_property
+    def forms(self) -> Forms:
+        """These conventions decoded once (:func:`scenes.forms.decode`): what renderers and references take."""
+        return decode(self.values())
+
+
+# One field per convention of the registry (its default), then the profile's name: adding a
+# convention to scenes.conventions adds its field here.
+RasterConventions = make_dataclass(
+    "RasterConventions",
+    [(name, "int | None" if c.kind == "integer" else "str", field(default=c.default)) for name, c in CONVENTIONS.items()]
+    + [("profile", "str", field(default=DEFAULT_PROFILE))],
+    bases=(_ConventionSet,), frozen=True, namespace={"__module__": __name__, "__doc__": """The pipeline conventions a rasterizer follows (the ``[raster]`` table); real pipelines differ.
+
+    ``interpolation``: ``perspective`` (what GPUs do) or ``screen`` (linear in the image plane,
+    the lecture's scanline Gouraud and Phong). ``clamp``: ``none`` (HDR) or ``vertex`` (each
+    vertex's colour clamped to [0, 1] before it is interpolated, as OpenGL's fixed-function
+    pipeline does; the beauty only). ``viewer``: ``local`` (V toward the eye) or ``infinite``
+    (V = −forward everywhere, OpenGL's default). ``flat``: ``centroid`` (the face normal at the
+    triangle's centroid) or ``provoking`` (the colour of its last vertex, with that vertex's
+    normal, OpenGL's provoking-vertex rule). ``area_sampling``: ``stratified`` (each shaded point its
+    own shifted samples, from the project's streams) or ``fixed`` (the same unshifted lattice points
+    for every shaded point: an area light as a fixed set of point lights, as a rasterizer that has
+    only point lights draws it). ``highlight``: ``scene`` (each material's ``specular_model``) or one
+    model the pipeline computes for every material (OpenGL's fixed function: ``blinn-phong``).
+
+    ``profile`` names the :class:`scenes.conventions.Profile` the values started from (the
+    ``[raster]`` table's ``profile`` key; ``textbook`` by default): build a set with
+    :meth:`from_profile`; :attr:`overridden` holds the values that differ from that profile's.
+    ``subpixel_bits``: None (exact arithmetic) or N, projected vertices snapped to 1/2^N pixel
+    (a GPU's GL_SUBPIXEL_BITS); exact ties on that grid are the only pixels not judged.
+    ``subpixel_weights``: ``snapped`` (the weights from the snapped triangle) or ``exact`` (only
+    coverage snapped, the weights from the unsnapped triangle, as llvmpipe interpolates).
+    ``facing``: ``normal`` (a hit is lit on the side its face normal shows the viewer) or ``winding``
+    (the side of its triangle's winding in window coordinates, snapped under ``subpixel_bits``: a GPU's
+    gl_FrontFacing); without a grid the two are the same.
+    """})
 
 
 @dataclass(frozen=True)
@@ -343,7 +338,7 @@ class Scene:
                 light = replace(light, samples=area_samples)
             lights.append(light)
         conventions = self.raster.with_overrides(raster)
-        problem = falloff_problem(tuple(lights), conventions.falloff)
+        problem = falloff_problem(tuple(lights), conventions.forms.equation)
         if problem is not None:  # e.g. --falloff inverse-power on a scene with 1/(1 + d²)
             from shadecheck.scenes.errors import SceneError
 
@@ -352,13 +347,13 @@ class Scene:
                        turntable=self.turntable if turntable is None else float(turntable))
 
 
-def falloff_problem(lights: tuple, falloff: str) -> tuple[str, str] | None:
-    """(field, message) of the first light the ``falloff`` convention cannot express, or None.
+def falloff_problem(lights: tuple, equation: EquationForm) -> tuple[str, str] | None:
+    """(field, message) of the first light the ``falloff`` convention of ``equation`` cannot express, or None.
 
     ``inverse-power`` is 1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k (three.js's
     decay k): an attenuation with two or more non-zero terms has no such form.
     """
-    if falloff != "inverse-power":
+    if not equation.inverse_power:
         return None
     for i, light in enumerate(lights):
         terms = sum(1 for c in getattr(light, "attenuation", (1.0, 0.0, 0.0)) if c != 0)

@@ -26,6 +26,7 @@ from typing import Callable
 
 import numpy as np
 
+from shadecheck.scenes.forms import falloff_label
 from shadecheck.scenes.model import AreaLight
 
 from shadecheck.shading.light_sampler import SamplerKind
@@ -37,11 +38,11 @@ from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, uniform
 VISIBILITY_BATCH = 1 << 15
 
 
-def analytic_supported(light: AreaLight, falloff: str = "polynomial") -> bool:
+def analytic_supported(light: AreaLight, inverse_power: bool = False) -> bool:
     """Whether Lambert's formula is exact for ``light``: attenuation 1/(c2·d²) of the light distance, c2 > 0
-    (not under ``falloff = "inverse-power"``, whose floor max(d², 0.01) has no closed form)."""
+    (not under ``falloff = "inverse-power"``, ``inverse_power``, whose floor max(d², 0.01) has no closed form)."""
     c0, c1, c2 = light.attenuation
-    return c0 == 0 and c1 == 0 and c2 > 0 and light.attenuation_distance == "light" and falloff == "polynomial"
+    return c0 == 0 and c1 == 0 and c2 > 0 and light.attenuation_distance == "light" and not inverse_power
 
 
 class AnalyticAreaLight(AreaLightSampler):
@@ -177,16 +178,16 @@ def sample_weights(intensity: np.ndarray, cos_theta: np.ndarray) -> np.ndarray:
     return (intensity.sum(axis=-1, dtype=np.float32) * np.maximum(cos_theta, np.float32(0))).astype(np.float32)
 
 
-def estimator_notes(lights, estimator: str, falloff: str = "polynomial") -> list[str]:
+def estimator_notes(lights, estimator: str, inverse_power: bool = False) -> list[str]:
     """Why an area light of ``lights`` (scene lights) cannot use the requested estimator."""
     if estimator != "analytic":
         return []
     def why(light) -> str:
         if light.attenuation_distance != "light":
             return "is attenuated by the viewer distance"
-        if falloff != "polynomial":
-            return f"falls off as [raster] falloff = {falloff!r} (its floor has no closed form)"
+        if inverse_power:
+            return f"falls off as [raster] falloff = {falloff_label(True)!r} (its floor has no closed form)"
         return f"has attenuation {tuple(light.attenuation)}, not 1/(c2·d²)"
 
     return [f"light {i}: {why(light)}, so Lambert's formula does not apply; its diffuse term stays sampled"
-            for i, light in enumerate(lights) if isinstance(light, AreaLight) and not analytic_supported(light, falloff)]
+            for i, light in enumerate(lights) if isinstance(light, AreaLight) and not analytic_supported(light, inverse_power)]

@@ -25,6 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shadecheck.scenes.forms import Fresnel, HighlightForm
+
+
 # A light closer than this fraction of the scene's extent is treated as at this distance:
 # it keeps 1/(c0 + c1·d + c2·d²) finite for a light on (or 1e-9 from) a surface.
 MIN_DISTANCE_FRACTION = 1e-6
@@ -76,17 +79,32 @@ def n_dot_l(normal: np.ndarray, to_light: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", normal, to_light).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class Reflectance:
+    """What the surface reflects at M points: the coefficients :func:`direct_terms` multiplies.
+
+    Attributes
+    ----------
+    kd, ks : (M, 1, 3) float32
+    shininess : (M, 1) float32
+        The exponent n ≥ 0; n = 0 gives ks·I wherever N·L > 0.
+    """
+
+    kd: np.ndarray
+    ks: np.ndarray
+    shininess: np.ndarray
+
+
 def direct_terms(
     normal: np.ndarray,
     to_viewer: np.ndarray,
     to_light: np.ndarray,
     incident: np.ndarray,
-    kd: np.ndarray,
-    ks: np.ndarray,
-    shininess: np.ndarray,
+    surface: Reflectance,
+    *,
     specular: bool = True,
     blinn: bool | np.ndarray = False,
-    form: "HighlightForm | None" = None,
+    form: HighlightForm | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Diffuse and specular reflection of one light sample per (point, sample) pair.
 
@@ -98,9 +116,8 @@ def direct_terms(
         Unit direction L to each light sample.
     incident : (M, K, 3) float32
         f_att(d)·I·visibility of each sample.
-    kd, ks : (M, 1, 3) float32
-    shininess : (M, 1) float32
-        The exponent n ≥ 0; n = 0 gives ks·I wherever N·L > 0.
+    surface : Reflectance
+        kd, ks (M, 1, 3) and the exponent (M, 1) of each point.
     specular : bool
         False skips the specular term (the plan found every ks zero).
     blinn : bool or (M, 1) bool
@@ -115,6 +132,7 @@ def direct_terms(
     diffuse : (M, K, 3) float32
     specular : (M, K, 3) float32, or None when ``specular`` is False
     """
+    kd, ks, shininess = surface.kd, surface.ks, surface.shininess
     cos_theta = n_dot_l(normal, to_light)  # (M, K)
     lit = cos_theta > 0
     diffuse = incident * kd * np.maximum(cos_theta, 0)[..., None]
@@ -130,7 +148,7 @@ def direct_terms(
     lobe = np.power(cosine, shininess, dtype=np.float32)  # 0**0 = 1 by convention
     if form is not None and not form.is_plain:
         lobe = highlight_weight(lobe, shininess, cos_theta, form)
-        if form.fresnel != "none":
+        if form.fresnel is not Fresnel.NONE:
             ks = fresnel_reflectance(ks, view_half_cosine(to_viewer, to_light), form.fresnel)
     spec = np.where(lit[..., None], incident * ks * lobe[..., None], np.float32(0))
     return diffuse.astype(np.float32), spec.astype(np.float32)
@@ -196,30 +214,6 @@ RECIPROCAL_PI = np.float32(1.0 / np.pi)  # three.js's RECIPROCAL_PI, rounded onc
 INVERSE_POWER_FLOOR = np.float32(0.01)
 
 
-@dataclass(frozen=True)
-class HighlightForm:
-    """How the highlight is weighted beyond ks·lobe (``[raster]`` specular_cosine, specular_normalization, fresnel).
-
-    Attributes
-    ----------
-    cosine : bool
-        × max(0, N·L): the BRDF lit by the irradiance (``specular_cosine = "n-dot-l"``).
-    normalized : bool
-        × (n + 2)/(8π), computed as three.js's G·D = 0.25 · (0.5·n + 1)/π.
-    fresnel : {"none", "schlick", "schlick-sg"}
-        ks replaced by F(V·H) with F0 = ks, F90 = 1.
-    """
-
-    cosine: bool = False
-    normalized: bool = False
-    fresnel: str = "none"
-
-    @property
-    def is_plain(self) -> bool:
-        """True for the textbook ks·lobe (nothing to do beyond it)."""
-        return not (self.cosine or self.normalized) and self.fresnel == "none"
-
-
 def diffuse_reflectance(kd: np.ndarray, over_pi: bool) -> np.ndarray:
     """The diffuse coefficient the equation multiplies by cos θ·I: kd, or kd/π (``diffuse = "kd-over-pi"``).
 
@@ -256,7 +250,7 @@ def view_half_cosine(to_viewer: np.ndarray, to_light: np.ndarray) -> np.ndarray:
     return np.clip(cos, 0, 1).astype(np.float32)
 
 
-def fresnel_reflectance(ks: np.ndarray, cos_vh: np.ndarray, form: str) -> np.ndarray:
+def fresnel_reflectance(ks: np.ndarray, cos_vh: np.ndarray, form: Fresnel) -> np.ndarray:
     """Schlick's F(v) = F0·(1 − s) + F90·s with F0 = ks, F90 = 1 (three.js's F_Schlick order of operations).
 
     ``schlick``: s = (1 − v)^5; ``schlick-sg``: three.js's spherical-Gaussian
@@ -266,19 +260,20 @@ def fresnel_reflectance(ks: np.ndarray, cos_vh: np.ndarray, form: str) -> np.nda
     ----------
     ks : (..., 1, 3) or (..., 3) float32
     cos_vh : (..., K) float32, :func:`view_half_cosine`
+    form : Fresnel, SCHLICK or SCHLICK_SG
 
     Returns
     -------
     (..., K, 3) float32
     """
     v = np.asarray(cos_vh, np.float32)
-    if form == "schlick":
+    if form is Fresnel.SCHLICK:
         one_minus = np.float32(1) - v
         s = (one_minus * one_minus) * (one_minus * one_minus) * one_minus
-    elif form == "schlick-sg":
+    elif form is Fresnel.SCHLICK_SG:
         s = np.exp2((np.float32(-5.55473) * v - np.float32(6.98316)) * v)
     else:
-        raise ValueError(f"fresnel: expected 'schlick' or 'schlick-sg', got {form!r}")
+        raise ValueError(f"fresnel: expected Fresnel.SCHLICK or Fresnel.SCHLICK_SG, got {form!r}")
     s = s.astype(np.float32)[..., None]
     return (ks * (np.float32(1) - s) + s).astype(np.float32)
 

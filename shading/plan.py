@@ -49,7 +49,7 @@ class RenderPlan:
 
 
 def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_supported: bool = True,
-              area_estimator: str = "sampled", highlight: str = "scene",
+              area_estimator: str = "sampled", highlight: str | None = None,
               fixed_area_samples: bool = False) -> RenderPlan:
     """Decide which terms and lights matter, from the materials actually used by triangles.
 
@@ -60,9 +60,10 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
     area_estimator : str
         The area-light estimator this engine uses ("sampled" | "analytic"). With "analytic",
         a light that Lambert's formula covers needs samples only for shadows or specular.
-    highlight : str
-        "scene" (each material's ``specular_model``) or the one highlight model a pipeline
-        computes for every material (``[raster] highlight``).
+    highlight : str, optional
+        The one highlight model an engine computes for every material (``"blinn-phong"``); None:
+        the scene's conventions' (each material's ``specular_model`` unless ``[raster] highlight``
+        names one, :attr:`scenes.forms.EquationForm.highlight_model`).
     fixed_area_samples : bool
         Area lights sampled on the fixed lattice (``[raster] area_sampling = "fixed"``), which
         the analytic estimator does not replace.
@@ -70,6 +71,7 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
     The light samples decided here are the only count: the samplers are built to draw them
     (:func:`shading.samplers.light_samplers` ``samples``), nobody changes them afterwards.
     """
+    equation = scene.raster.forms.equation
     used = np.unique(geometry.face_material)
     mats = geometry.materials
     any_ka = bool(used.size and mats.ka[used].max() > 0)
@@ -81,17 +83,19 @@ def make_plan(scene: Scene, geometry: TriangleGeometry, engine: str, *, shadows_
         contributes = max(emission) > 0 and (any_kd or any_ks)
         shadow_rays = contributes and light.shadows and shadows_supported
         samples = (light.samples if isinstance(light, AreaLight) else 1) if contributes else 0
-        if (analytic_sampler(light, area_estimator, fixed_area_samples, scene.raster.falloff) and not shadow_rays
-                and not (any_ks and scene.raster.specular != "none")):
+        if (analytic_sampler(light, area_estimator, fixed_area_samples, equation.inverse_power) and not shadow_rays
+                and not (any_ks and equation.specular)):
             samples = 0  # the diffuse term is Lambert's closed form: nothing to sample
         lights.append(LightPlan(i, light.type, samples, shadow_rays, contributes, light.attenuation_distance))
     any_light = any(l.contributes for l in lights)
     # specular = "none": the pipeline's mode computes no highlight, so none is scheduled.
-    specular = any_ks and any_light and scene.raster.specular != "none"
+    specular = any_ks and any_light and equation.specular
     # ambient = "kd-over-pi": Ia lights the diffuse colour (three.js's AmbientLight), not ka.
-    ambient_coefficient = any_kd if scene.raster.ambient == "kd-over-pi" else any_ka
+    ambient_coefficient = any_kd if equation.ambient_from_kd else any_ka
     shiny = used[mats.ks[used].max(axis=1) > 0] if specular else used[:0]
-    models = sorted({("blinn-phong" if mats.blinn[i] else "phong") if highlight == "scene" else highlight
+    if highlight is None:
+        highlight = equation.highlight_model
+    models = sorted({("blinn-phong" if mats.blinn[i] else "phong") if highlight is None else highlight
                      for i in shiny})
     cue = scene.depth_cue
     return RenderPlan(

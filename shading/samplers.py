@@ -10,56 +10,53 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from shadecheck.scenes.conventions import CONVENTIONS
 from shadecheck.scenes.model import AreaLight, DirectionalLight, Light, PointLight
 from shadecheck.shading.area_estimators import AnalyticAreaLight, analytic_supported
 from shadecheck.shading.light_sampler import LightSampler
 from shadecheck.shading.lights import AreaLightSampler, DirectionalLights, PointLights
 
 
-def analytic_sampler(light: Light, estimator: str, fixed: bool = False, falloff: str = "polynomial") -> bool:
+def analytic_sampler(light: Light, estimator: str, fixed: bool = False, inverse_power: bool = False) -> bool:
     """Whether ``light`` gets the analytic estimator's sampler (``SamplerKind.ANALYTIC``).
 
     The one test of it: :func:`area_sampler` builds by it and :func:`shading.plan.make_plan`
     decides the light's samples by it. "analytic" applies where Lambert's formula does
-    (inverse-square attenuation under the polynomial ``falloff``), and not to ``fixed`` lattices,
+    (inverse-square attenuation under the polynomial falloff, not ``inverse_power``), and not to ``fixed`` lattices,
     which a rasterizer samples.
     """
-    return (isinstance(light, AreaLight) and estimator == "analytic" and analytic_supported(light, falloff)
+    return (isinstance(light, AreaLight) and estimator == "analytic" and analytic_supported(light, inverse_power)
             and not fixed)
 
 
-def area_sampler(index: int, light: AreaLight, seed: int, min_distance: float, estimator: str = "sampled",
-                 fixed: bool = False, samples: int | None = None, falloff: str = "polynomial"):
+def area_sampler(index: int, light: AreaLight, seed: int, min_distance: float, *, estimator: str = "sampled",
+                 fixed: bool = False, samples: int | None = None, inverse_power: bool = False):
     """The sampler of one area light for the ``[render] area_estimator`` ("sampled" | "analytic").
 
     "analytic" gives an :class:`shading.area_estimators.AnalyticAreaLight` where Lambert's
     formula applies (inverse-square attenuation), else the plain sampler; ``fixed`` samples the
     same unshifted lattice for every point (``[raster] area_sampling = "fixed"``). ``samples``
     is what the render plan gives an analytic light (0 when it needs neither shadows nor the
-    highlight; None: the light's ``samples``); ``falloff`` is the ``[raster] falloff`` convention.
+    highlight; None: the light's ``samples``); ``inverse_power``: the ``[raster] falloff`` convention's
+    floored inverse power (:attr:`scenes.forms.EquationForm.inverse_power`).
     """
-    if analytic_sampler(light, estimator, fixed, falloff):
+    if analytic_sampler(light, estimator, fixed, inverse_power):
         return AnalyticAreaLight(index, light, seed, min_distance, samples)
-    return AreaLightSampler(index, light, seed, min_distance, fixed=fixed, inverse_power=falloff == "inverse-power")
+    return AreaLightSampler(index, light, seed, min_distance, fixed=fixed, inverse_power=inverse_power)
 
 
-def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
+def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float, *,
                    include: set[int] | None = None, area_estimator: str = "sampled",
                    fixed_area_samples: bool = False, samples: Mapping[int, int] | None = None,
-                   falloff: str = "polynomial") -> list[LightSampler]:
+                   inverse_power: bool = False) -> list[LightSampler]:
     """Samplers for the lights whose indices are in ``include`` (default: all that emit).
 
     Lights of zero intensity are always skipped; samplers keep the scene's light indices.
     ``area_estimator`` picks the area lights' samplers (see :func:`area_sampler`);
     ``fixed_area_samples`` gives every point the same area-light sample points; ``samples``
     (scene light index → samples per point, :attr:`shading.plan.LightPlan.samples`) is what
-    the render plan decided each light draws, which an analytic light follows; ``falloff`` is the
-    ``[raster] falloff`` convention ("polynomial" | "inverse-power").
+    the render plan decided each light draws, which an analytic light follows; ``inverse_power`` is
+    the ``[raster] falloff`` convention decoded (:attr:`scenes.forms.EquationForm.inverse_power`).
     """
-    if falloff not in CONVENTIONS["falloff"].choices:
-        raise ValueError(f"falloff: expected one of {CONVENTIONS['falloff'].choices}, got {falloff!r}")
-    inverse_power = falloff == "inverse-power"
     bright = [(i, l) for i, l in enumerate(lights)
               if (include is None or i in include)
               and max(l.radiance if isinstance(l, AreaLight) else l.intensity) > 0]
@@ -70,7 +67,7 @@ def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float,
     directional = [(i, l) for i, l in bright if isinstance(l, DirectionalLight)]
     if directional:
         samplers.append(DirectionalLights(directional, min_distance, inverse_power))
-    samplers += [area_sampler(i, l, seed, min_distance, area_estimator, fixed_area_samples,
-                              None if samples is None else samples[i], falloff)
+    samplers += [area_sampler(i, l, seed, min_distance, estimator=area_estimator, fixed=fixed_area_samples,
+                              samples=None if samples is None else samples[i], inverse_power=inverse_power)
                  for i, l in bright if isinstance(l, AreaLight)]
     return samplers

@@ -51,7 +51,7 @@ class RenderSetup:
 
 
 def render_setup(scene: Scene, engine: str, *, shadows_supported: bool = False, area_estimator: str = "sampled",
-                 highlight: str = "scene", fixed_area_samples: bool = False,
+                 highlight: str | None = None, fixed_area_samples: bool = False,
                  shader: type[Shader] = Shader) -> RenderSetup:
     """Build the geometry, plan, camera, light samplers and shader of ``scene`` for ``engine``.
 
@@ -63,8 +63,8 @@ def render_setup(scene: Scene, engine: str, *, shadows_supported: bool = False, 
         Whether the plan may cast shadow rays (only the ray tracer's physical reference).
     area_estimator : str
         "sampled" | "analytic": the plan's and the area-light samplers' estimator (the same one).
-    highlight : str
-        "scene" or the one highlight model of a pipeline (``[raster] highlight``).
+    highlight : str, optional
+        The one highlight model the engine computes for every material; None: the scene's conventions'.
     fixed_area_samples : bool
         Area lights sampled on the fixed lattice (``[raster] area_sampling = "fixed"``).
     shader : type
@@ -79,6 +79,6 @@ def render_setup(scene: Scene, engine: str, *, shadows_supported: bool = False, 
     planned = {lp.index: lp.samples for lp in plan.lights if lp.contributes}
     samplers = light_samplers(scene.lights, scene.render.seed, min_distance, include=set(planned),
                               area_estimator=plan.area_estimator, fixed_area_samples=fixed_area_samples,
-                              samples=planned, falloff=scene.raster.falloff)
+                              samples=planned, inverse_power=scene.raster.forms.equation.inverse_power)
     shading = shader(scene, geometry, plan, samplers, camera.position, forward=camera.forward)
     return RenderSetup(scene, geometry, plan, camera, samplers, shading, min_distance)

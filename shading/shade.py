@@ -26,7 +26,7 @@ from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.area_estimators import ratio_visibility, sample_weights
 from shadecheck.shading.illumination import (
-    HighlightForm,
+    Reflectance,
     ambient_reflectance,
     ambient_term,
     apply_depth_cue,
@@ -75,6 +75,23 @@ class ShadedTerms:
     shadow_seconds: float = 0.0
 
 
+@dataclass(frozen=True)
+class _Batch:
+    """What every light of one :meth:`Shader.shade` call shares: the points and their reflectance, set up once."""
+
+    points: SurfacePoints
+    ids: np.ndarray  # (M,) int64 random streams
+    eye_distance: np.ndarray | None  # (M,) float32, when a falloff or the depth cue needs it
+    visibility: "Visibility | None"
+    shadow_lights: set  # the scene light indices that cast shadow rays
+    normal: np.ndarray  # (M, 1, 3) float32
+    to_viewer: np.ndarray  # (M, 1, 3) float32
+    surface: Reflectance  # kd (possibly /π), ks, n as (M, 1, ·)
+    kd: np.ndarray  # (M, 3) float32, surface.kd without the sample axis (the analytic diffuse term)
+    blinn: bool | np.ndarray
+    counts: np.ndarray  # (n_lights,) int64 shadow rays, added to in place
+
+
 class Visibility(Protocol):
     """Shadow rays, as the ray tracer casts them (:mod:`shadecheck.raytrace.renderer`)."""
 
@@ -106,7 +123,7 @@ class Shader:
     def __init__(self, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, samplers: list[LightSampler],
                  eye: np.ndarray, forward: np.ndarray | None = None):
         m = geometry.materials
-        conv = scene.raster
+        equation = scene.raster.forms.equation  # the pipeline's equation, decoded once (scenes.forms)
         self.plan = plan
         self.samplers = samplers
         self.eye = np.asarray(eye, np.float64)
@@ -115,15 +132,13 @@ class Shader:
         # Only the highlight models of the shiny materials in use are computed.
         self.all_blinn = plan.specular_models == ("blinn-phong",)
         self.any_blinn = "blinn-phong" in plan.specular_models
-        # The pipeline's equation (scenes/conventions.py); the defaults are the textbook terms.
-        self.form = HighlightForm(cosine=conv.specular_cosine == "n-dot-l",
-                                  normalized=conv.specular_normalization == "normalized", fresnel=conv.fresnel)
-        self.diffuse_over_pi = conv.diffuse == "kd-over-pi"
-        self.ambient_from_kd = conv.ambient == "kd-over-pi"
+        # The defaults are the textbook terms.
+        self.form = equation.highlight
+        self.diffuse_over_pi = equation.diffuse_over_pi
+        self.ambient_from_kd = equation.ambient_from_kd
         self.depth_cue = scene.depth_cue if plan.depth_cue else None
-        self.cue_smoothstep = (self.depth_cue is not None and self.depth_cue.mode == "linear"
-                               and conv.depth_cue_curve == "smoothstep")
-        self.cue_view_depth = conv.depth_cue_distance == "view-depth"
+        self.cue_smoothstep = self.depth_cue is not None and equation.smoothstep_cue(self.depth_cue.mode)
+        self.cue_view_depth = equation.depth_cue_view_depth
         if self.depth_cue is not None and self.cue_view_depth and forward is None:
             raise ValueError("depth_cue_distance = 'view-depth' needs the camera's forward axis")
         self.forward = None if forward is None else np.asarray(forward, np.float64)
@@ -186,15 +201,14 @@ class Shader:
         eye_distance = viewer_distance(points.position, self.eye) if self.needs_eye_distance else None
         if self.samplers:
             kd = diffuse_reflectance(np.take(self.kd, mat, axis=0), self.diffuse_over_pi)
-            ks = np.take(self.ks, mat, axis=0)[:, None, :]
-            shininess = np.take(self.n, mat)[:, None]
-            blinn = self._blinn(mat)
-            normal = points.normal[:, None, :]
-            to_viewer = points.to_viewer[:, None, :]
-            shadow_lights = {lp.index for lp in plan.lights if lp.shadow_rays} if visibility is not None else set()
+            batch = _Batch(points, ids, eye_distance, visibility,
+                           {lp.index for lp in plan.lights if lp.shadow_rays} if visibility is not None else set(),
+                           points.normal[:, None, :], points.to_viewer[:, None, :],
+                           Reflectance(kd[:, None, :], np.take(self.ks, mat, axis=0)[:, None, :],
+                                       np.take(self.n, mat)[:, None]),
+                           kd, self._blinn(mat), counts)
             for sampler in self.samplers:
-                d, s, seconds = self._light(sampler, points, ids, eye_distance, visibility, shadow_lights,
-                                                  normal, to_viewer, kd, ks, shininess, blinn, counts)
+                d, s, seconds = self._light(sampler, batch)
                 diffuse += d
                 if s is not None:
                     specular += s
@@ -207,10 +221,11 @@ class Shader:
             cue = np.zeros((m, 3), np.float32)
         return ShadedTerms(ambient, diffuse, specular, cue, counts, shadow_seconds)
 
-    def _light(self, sampler, points, ids, eye_distance, visibility, shadow_lights, normal, to_viewer, kd, ks,
-               shininess, blinn, counts):
+    def _light(self, sampler: LightSampler, batch: "_Batch"):
         """One sampler's diffuse (M, 3) and specular (M, 3) or None, and the seconds spent on shadow rays."""
         plan = self.plan
+        points, ids, visibility, shadow_lights = batch.points, batch.ids, batch.visibility, batch.shadow_lights
+        normal, to_viewer, kd, blinn, counts = batch.normal, batch.to_viewer, batch.kd, batch.blinn, batch.counts
         seconds = 0.0
         analytic = sampler.kind is SamplerKind.ANALYTIC  # pbrt's IsDeltaLight(light.Type()): asked, not found
         irradiance = None
@@ -226,7 +241,7 @@ class Shader:
                 ratio, rays = visibility.visible_fraction(sampler, points, ids)
                 counts[sampler.index] += rays
                 return kd * (irradiance * ratio[:, None]), None, time.perf_counter() - t0
-        s = sampler.sample(points.position, ids, eye_distance)
+        s = sampler.sample(points.position, ids, batch.eye_distance)
         incident = s.intensity
         visible = None
         casts = np.array([i in shadow_lights for i in s.light_index]) & s.shadows
@@ -257,11 +272,11 @@ class Shader:
                 diffuse = kd * irradiance
             spec = None
             if plan.specular:  # no closed form for the highlight: it stays sampled
-                _, sp = self.direct_terms(normal, to_viewer, s.to_light, incident, kd[:, None, :], ks, shininess,
+                _, sp = self.direct_terms(normal, to_viewer, s.to_light, incident, batch.surface,
                                           blinn=blinn, **self._form_kwargs())
                 spec = sp.sum(axis=1, dtype=np.float32)
             return diffuse, spec, seconds
-        d, sp = self.direct_terms(normal, to_viewer, s.to_light, incident, kd[:, None, :], ks, shininess,
+        d, sp = self.direct_terms(normal, to_viewer, s.to_light, incident, batch.surface,
                                   specular=plan.specular, blinn=blinn, **self._form_kwargs())
         # One sample per point (delta lights): its value is the sum, exactly; no reduction needed.
         diffuse = d[:, 0] if d.shape[1] == 1 else d.sum(axis=1, dtype=np.float32)

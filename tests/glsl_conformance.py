@@ -101,8 +101,8 @@ def np_viewer_distance(p, e):
 
 def np_direct_terms(n, v, l, incident, kd, ks, shininess, specular, blinn):
     c = lambda x: np.asarray(x, F32)[None, None]
-    diffuse, spec = il.direct_terms(c(n), c(v), c(l), c(incident), c(kd), c(ks), np.array([[shininess]], F32),
-                                    specular, np.array([[blinn]]))
+    diffuse, spec = il.direct_terms(c(n), c(v), c(l), c(incident), il.Reflectance(c(kd), c(ks), np.array([[shininess]], F32)),
+                                    specular=specular, blinn=np.array([[blinn]]))
     return diffuse[0, 0], (np.zeros(3, F32) if spec is None else spec[0, 0])
 
 
@@ -177,7 +177,7 @@ def area_rows():
 
 # ---- the conventions of real pipelines (HighlightForm, falloff, range, fog curve, view depth) ----
 def np_fresnel(ks, v, form):
-    return (il.fresnel_reflectance(np.asarray(ks, F32), np.array([v], F32), {1: "schlick", 2: "schlick-sg"}[form])[0],)
+    return (il.fresnel_reflectance(np.asarray(ks, F32), np.array([v], F32), {1: il.Fresnel.SCHLICK, 2: il.Fresnel.SCHLICK_SG}[form])[0],)
 
 
 def fresnel_ulp(row):

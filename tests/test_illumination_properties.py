@@ -18,6 +18,7 @@ from shadecheck.shading.illumination import (
     apply_depth_cue,
     attenuation_factor,
     depth_cue_factor,
+    Reflectance,
     direct_terms,
     n_dot_l,
 )
@@ -75,7 +76,7 @@ def shading_batches(draw):
 @given(shading_batches())
 def test_every_term_is_finite_nonnegative_and_bounded(batch):
     normal, view, to_light, incident, kd, ks, n = batch
-    diffuse, specular = direct_terms(normal, view, to_light, incident, kd, ks, n)
+    diffuse, specular = direct_terms(normal, view, to_light, incident, Reflectance(kd, ks, n))
     assert diffuse.dtype == np.float32 and specular.dtype == np.float32
     assert diffuse.shape == specular.shape == incident.shape
     for term in (diffuse, specular):
@@ -90,7 +91,7 @@ def test_every_term_is_finite_nonnegative_and_bounded(batch):
 @given(shading_batches())
 def test_diffuse_is_kd_I_cos_theta_and_specular_needs_a_lit_side(batch):
     normal, view, to_light, incident, kd, ks, n = batch
-    diffuse, specular = direct_terms(normal, view, to_light, incident, kd, ks, n)
+    diffuse, specular = direct_terms(normal, view, to_light, incident, Reflectance(kd, ks, n))
     cos = np.sum(normal.astype(np.float64) * to_light, axis=-1)
     expected = kd.astype(np.float64) * incident * np.maximum(cos, 0)[..., None]
     # float32 N·L is off by a few ulps of 1 (absolute), the products by a few ulps (relative).
@@ -106,14 +107,14 @@ def test_specular_at_the_mirror_direction_is_ks_I_and_zero_exponent_is_ks_I(batc
     normal, view, to_light, incident, kd, ks, n = batch
     lit = (n_dot_l(normal, to_light) > 0)[..., None]
     # n = 0: (R·V)^0 = 1 wherever N·L > 0, whatever R·V (even R·V < 0, clipped to 0, 0^0 = 1).
-    _, flat = direct_terms(normal, view, to_light, incident, kd, ks, np.zeros_like(n))
+    _, flat = direct_terms(normal, view, to_light, incident, Reflectance(kd, ks, np.zeros_like(n)))
     np.testing.assert_array_equal(flat, np.where(lit, incident * ks, 0))
     # R = V exactly (computed in float64 and rounded): the lobe is 1 up to rounding of R·V.
     cos_v = np.sum(normal.astype(np.float64) * view, axis=-1, keepdims=True)
     mirror = (2 * cos_v * normal - view).astype(F32)
     ok = (np.sum(normal * mirror, axis=-1) > 0.1)[..., None]  # well above the horizon
     small_n = np.minimum(n, 100.0).astype(F32)
-    _, peak = direct_terms(normal, view, np.broadcast_to(mirror, to_light.shape).copy(), incident, kd, ks, small_n)
+    _, peak = direct_terms(normal, view, np.broadcast_to(mirror, to_light.shape).copy(), incident, Reflectance(kd, ks, small_n))
     full = (incident * ks).astype(np.float64)
     assert (np.abs(peak - full)[np.broadcast_to(ok, full.shape)] <= (full * 1e-3)[np.broadcast_to(ok, full.shape)]).all()
 
@@ -158,8 +159,8 @@ def test_attenuation_is_finite_positive_clamped_and_non_increasing(d, coeffs, d_
 def test_the_blinn_lobe_is_finite_and_within_zero_and_ks_I(batch, mixed):
     normal, view, to_light, incident, kd, ks, n = batch
     blinn = (np.arange(len(n)) % 2 == 0)[:, None] if mixed else True
-    diffuse, specular = direct_terms(normal, view, to_light, incident, kd, ks, n, blinn=blinn)
-    phong_diffuse, phong_specular = direct_terms(normal, view, to_light, incident, kd, ks, n)
+    diffuse, specular = direct_terms(normal, view, to_light, incident, Reflectance(kd, ks, n), blinn=blinn)
+    phong_diffuse, phong_specular = direct_terms(normal, view, to_light, incident, Reflectance(kd, ks, n))
     assert np.isfinite(specular).all() and (specular >= 0).all()
     assert (specular <= incident * ks).all()
     np.testing.assert_array_equal(diffuse, phong_diffuse)  # the model changes the highlight only
@@ -168,7 +169,7 @@ def test_the_blinn_lobe_is_finite_and_within_zero_and_ks_I(batch, mixed):
     if mixed:  # the Phong points are exactly what the Phong model gives
         np.testing.assert_array_equal(specular[1::2], phong_specular[1::2])
     # n = 0: ks·I wherever N·L > 0, as for Phong.
-    _, flat = direct_terms(normal, view, to_light, incident, kd, ks, np.zeros_like(n), blinn=True)
+    _, flat = direct_terms(normal, view, to_light, incident, Reflectance(kd, ks, np.zeros_like(n)), blinn=True)
     np.testing.assert_array_equal(flat, np.where((~dark)[..., None], incident * ks, 0))
 
 
@@ -180,8 +181,7 @@ def test_the_blinn_lobe_peaks_where_h_is_the_normal(batch):
     cos_v = np.sum(normal.astype(np.float64) * view, axis=-1, keepdims=True)
     mirror = (2 * cos_v * normal - view).astype(F32)
     ok = ((np.sum(normal * mirror, axis=-1) > 0.1) & (cos_v[..., 0] > 0.1))[..., None]
-    _, peak = direct_terms(normal, view, np.broadcast_to(mirror, to_light.shape).copy(), incident, kd, ks,
-                           np.minimum(n, 100.0).astype(F32), blinn=True)
+    _, peak = direct_terms(normal, view, np.broadcast_to(mirror, to_light.shape).copy(), incident, Reflectance(kd, ks, np.minimum(n, 100.0).astype(F32)), blinn=True)
     full = (incident * ks).astype(np.float64)
     where = np.broadcast_to(ok, full.shape)
     assert (np.abs(peak - full)[where] <= (full * 1e-3)[where]).all()

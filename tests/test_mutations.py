@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -38,25 +40,25 @@ def _shader(terms):
     return Mutant
 
 
-def _no_specular(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
-    d, s = direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular, blinn=blinn)
+def _no_specular(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
+    d, s = direct_terms(normal, to_viewer, to_light, incident, surface, specular=specular, blinn=blinn)
     return d, None if s is None else np.zeros_like(s)
 
 
-def _always_blinn(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
-    return direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular, blinn=True)
+def _always_blinn(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
+    return direct_terms(normal, to_viewer, to_light, incident, surface, specular=specular, blinn=True)
 
 
-def _half_exponent(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
-    return direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess * np.float32(0.5),
+def _half_exponent(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
+    return direct_terms(normal, to_viewer, to_light, incident, replace(surface, shininess=surface.shininess * np.float32(0.5)),
                         specular=specular, blinn=blinn)
 
 
-def _no_clamp_of_n_dot_l(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
+def _no_clamp_of_n_dot_l(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
     from shadecheck.shading.illumination import n_dot_l
 
-    _, s = direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular, blinn=blinn)
-    return (incident * kd * n_dot_l(normal, to_light)[..., None]).astype(np.float32), s
+    _, s = direct_terms(normal, to_viewer, to_light, incident, surface, specular=specular, blinn=blinn)
+    return (incident * surface.kd * n_dot_l(normal, to_light)[..., None]).astype(np.float32), s
 
 
 def _affine_gouraud(software):

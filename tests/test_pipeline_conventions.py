@@ -425,13 +425,20 @@ def test_the_truth_is_keyed_by_its_equation(make):
 def test_the_opengl_engine_refuses_what_glLight_cannot_compute(make):
     from shadecheck.raster.fixed_function import refusal
     from shadecheck.scenes.geometry import build_geometry
+    from shadecheck.validation.engines import EngineUnavailable, render_with, unsupported
 
+    # What it cannot compute is its registry record's data: one place, asked before the engine runs.
     for raster, expected in (('diffuse = "kd-over-pi"', "diffuse = kd-over-pi"),
                              ('fresnel = "schlick"', "fresnel = schlick"),
                              ('specular = "none"', "specular = none"),
-                             ('falloff = "inverse-power"', "falloff = inverse-power")):
+                             ('falloff = "inverse-power"', "falloff = inverse-power"),
+                             ('interpolation = "screen"', "interpolation = screen")):
         scene = make(raster)
-        assert expected in refusal(scene, build_geometry(scene), "gouraud", 8)
+        assert expected in unsupported("opengl", scene)
+        assert unsupported("raster", scene) is None
+    with pytest.raises(EngineUnavailable, match="cannot render .*diffuse = kd-over-pi"):
+        render_with("opengl", make('diffuse = "kd-over-pi"'), shading="gouraud")
+    assert unsupported("opengl", make()) is None
     scene = make(light_range=3.0)
     assert "lights[0].range" in refusal(scene, build_geometry(scene), "gouraud", 8)
     assert refusal(make(), build_geometry(make()), "gouraud", 8) is None

@@ -20,7 +20,7 @@ from shadecheck.raytrace.caster import RayCaster
 from shadecheck.scenes.geometry import build_geometry
 from shadecheck.scenes.loader import load_scene
 from shadecheck.shading.camera import PinholeCamera
-from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, ambient_term, direct_terms
+from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION, Reflectance, ambient_term, direct_terms
 from shadecheck.shading.samplers import light_samplers
 from shadecheck.validation.cli.main import main as cli_main
 
@@ -205,7 +205,7 @@ def per_vertex_reference(scene, shading: str):
         for s in samplers:
             ls = s.sample(point, ids)
             a, b = direct_terms(normal[:, None], v32[:, None], ls.to_light, ls.intensity,
-                                m.kd[mat][:, None], m.ks[mat][:, None], m.n[mat][:, None])
+                                Reflectance(m.kd[mat][:, None], m.ks[mat][:, None], m.n[mat][:, None]))
             dif += a.sum(axis=1)
             spe += b.sum(axis=1)
         return np.stack([ambient_term(np.asarray(scene.ambient, np.float32), m.ka[mat]), dif, spe])

@@ -76,13 +76,13 @@ def test_the_built_in_library_passes_with_the_software_rasterizer(tmp_path, caps
     assert spheres["approximation"]["attribution"]["dominant"] == "shadowed"
 
 
-def broken_direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
+def broken_direct_terms(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
     """The shared equation with the max(0, ·) on N·L dropped: light from behind the surface subtracts."""
     from shadecheck.shading.illumination import direct_terms, n_dot_l
 
     cos_theta = n_dot_l(normal, to_light)
-    diffuse = (incident * kd * cos_theta[..., None]).astype(np.float32)
-    _, spec = direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular, blinn=blinn)
+    diffuse = (incident * surface.kd * cos_theta[..., None]).astype(np.float32)
+    _, spec = direct_terms(normal, to_viewer, to_light, incident, surface, specular=specular, blinn=blinn)
     return diffuse, spec
 
 

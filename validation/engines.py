@@ -23,7 +23,7 @@ from shadecheck.shading.engine import EngineUnavailable
 if TYPE_CHECKING:  # listing engines must not import numpy: the CLI's start-up stays short
     from shadecheck.shading.result import RenderResult
 
-__all__ = ["Engine", "ENGINES", "ComparisonError", "DEFAULT_ENGINES", "DEFAULT_STORE", "MAX_WORKERS", "FLIP_POLICIES",
+__all__ = ["Engine", "Support", "unsupported", "ENGINES", "ComparisonError", "DEFAULT_ENGINES", "DEFAULT_STORE", "MAX_WORKERS", "FLIP_POLICIES",
            "IDENTIFY_POLICIES", "EngineUnavailable", "InvalidArgument", "check_flip", "check_identify", "register",
            "engine_names", "engine", "engine_modes", "resolve", "render_with", "optional_modules"]
 
@@ -71,6 +71,15 @@ class ComparisonError(ValueError):
     import-free, so that a front end can catch it without loading the comparison."""
 
 
+@dataclass(frozen=True)
+class Support:
+    """A convention an engine computes only some values of: ``values``, and ``why`` not the others."""
+
+    convention: str
+    values: tuple
+    why: str
+
+
 # Modules whose absence means "this part is not installed here", for every engine.
 _GL_MODULES = ("shadecheck.raster.gl_context", "moderngl", "glcontext")
 
@@ -97,6 +106,9 @@ class Engine:
     conventions : tuple of str
         The ``[raster]`` conventions it follows as a scene asks; any other it fixes itself and
         states in its render's settings, which is what it is judged by.
+    supports : tuple of Support
+        The conventions it computes only some values of (the others make it unavailable for that scene,
+        with the reason: :func:`unsupported`); a convention not named here it computes in every value.
     subpixel : str
         Its sub-pixel precision: ``"exact"`` (arithmetic in float; the ``subpixel_bits`` convention
         when set) or ``"context"`` (read from its GL context at render time and stated there).
@@ -112,6 +124,7 @@ class Engine:
     reference: bool = False
     optional_modules: tuple[str, ...] = ()
     conventions: tuple[str, ...] = _ALL_CONVENTIONS
+    supports: tuple[Support, ...] = ()
     subpixel: str = "exact"
     origin: str = "registered"
 
@@ -122,6 +135,24 @@ class Engine:
         return t if isinstance(t, str) else f"{getattr(t, '__module__', '?')}.{getattr(t, '__qualname__', repr(t))}"
 
 
+def _only_default(convention: str, why: str) -> Support:
+    return Support(convention, (CONVENTIONS[convention].default,), why)
+
+
+# What glLight/glMaterial compute (raster/fixed_function.py): only these conventions' defaults.
+_FIXED_FUNCTION = (
+    _only_default("interpolation", "the fixed-function pipeline interpolates perspective-correctly only "
+                                   "(no screen-space interpolation)"),
+    _only_default("specular", "glMaterial's GL_SPECULAR always adds the highlight where ks > 0"),
+    _only_default("specular_cosine", "the fixed-function highlight is not multiplied by N·L "
+                                     "(OpenGL 4.6 compatibility §12.2.1.1)"),
+    _only_default("specular_normalization", "glMaterial's highlight is ks·(N·H)^s, never normalized"),
+    _only_default("fresnel", "the fixed-function highlight has no Fresnel term"),
+    _only_default("diffuse", "the fixed-function diffuse term is kd·cos θ·I (no 1/π)"),
+    _only_default("ambient", "the fixed-function ambient term is Ia·ka (GL_AMBIENT of the material)"),
+    _only_default("falloff", "glLight attenuates by 1/(c0 + c1·d + c2·d²) only (no floored inverse power)"),
+)
+
 _BUILT_IN = (
     Engine("raytrace", "shadecheck.raytrace.engine:raytrace", modes=(), default_mode=None, shadows=True,
            reference=True, origin="built-in"),
@@ -131,7 +162,7 @@ _BUILT_IN = (
            subpixel="context", origin="built-in"),
     Engine("opengl", "shadecheck.raster.engines:opengl", modes=("flat", "gouraud"), default_mode="gouraud",
            optional_modules=("shadecheck.raster.fixed_function", "OpenGL") + _GL_MODULES,
-           conventions=("viewer", "area_sampling"), subpixel="context", origin="built-in"),
+           conventions=("viewer", "area_sampling"), supports=_FIXED_FUNCTION, subpixel="context", origin="built-in"),
     Engine("mitsuba", "shadecheck.validation.groundtruth.mitsuba_engine:mitsuba", modes=(), default_mode=None,
            shadows=True, reference=True, conventions=(),
            optional_modules=("mitsuba", "drjit", "shadecheck.validation.groundtruth.mitsuba_engine",
@@ -256,6 +287,18 @@ def check_identify(identify: str) -> str:
     return identify
 
 
+def unsupported(name: str, scene: Scene) -> str | None:
+    """Why the named engine cannot compute ``scene``'s conventions (``"diffuse = kd-over-pi: …"``), or None.
+
+    The one place an engine's limits on conventions are decided: its record's :attr:`Engine.supports`.
+    """
+    values = scene.raster.values()
+    for s in engine(name).supports:
+        if values[s.convention] not in s.values:
+            return f"{s.convention} = {values[s.convention]}: {s.why}"
+    return None
+
+
 def render_with(name: str, scene: Scene, *, shading: str | None = None, local_only: bool = False,
                 threads: int | None = None, progress=None) -> RenderResult:
     """Render ``scene`` with the named engine (its default mode when ``shading`` is None).
@@ -268,4 +311,7 @@ def render_with(name: str, scene: Scene, *, shading: str | None = None, local_on
         The engine cannot run on this machine.
     """
     fn = resolve(name)
+    reason = unsupported(name, scene)
+    if reason is not None:
+        raise EngineUnavailable(f"the {name} engine cannot render {scene.name}: {reason}")
     return fn(scene, shading=shading, local_only=local_only, threads=threads, progress=progress)
