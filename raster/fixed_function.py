@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shadecheck.scenes.conventions import PROFILES, SHADING_MODES
+from shadecheck.scenes.forms import ClampTerms
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import NEAR_FRACTION, PinholeCamera
@@ -161,8 +162,9 @@ def refusal(scene: Scene, geometry: TriangleGeometry, shading: str, max_lights: 
     mats = geometry.materials
     shiny = [i for i in used if mats.ks[i].max() > 0]
     too_sharp = [mats.names[i] for i in shiny if mats.n[i] > MAX_SHININESS]
-    if too_sharp:
-        return f"specular exponents above {MAX_SHININESS:g} (GL_MAX_SHININESS): materials {', '.join(too_sharp)}"
+    if too_sharp and not scene.raster.forms.equation.exponent_cap:  # exponent_cap = "128": GL's own clamp, stated
+        return (f"specular exponents above {MAX_SHININESS:g} (GL_MAX_SHININESS): materials {', '.join(too_sharp)} "
+                "(exponent_cap = 128 states the clamp)")
     count = sum(l.samples if isinstance(l, AreaLight) else 1 for l in scene.lights if _emits(l))
     if count > max_lights:
         return (f"{count} lights (area lights count their samples) but GL_MAX_LIGHTS is {max_lights}")
@@ -320,7 +322,10 @@ def _draw(context: FixedFunctionContext, scene: Scene, geometry: TriangleGeometr
         GL.glLightModelfv(GL.GL_LIGHT_MODEL_AMBIENT, _four(scene.ambient))
         GL.glLightModeli(GL.GL_LIGHT_MODEL_LOCAL_VIEWER, int(not scene.raster.forms.evaluation.infinite_viewer))
         GL.glLightModeli(GL.GL_LIGHT_MODEL_TWO_SIDE, 1)
-        GL.glLightModeli(GL.GL_LIGHT_MODEL_COLOR_CONTROL, GL.GL_SINGLE_COLOR)
+        # clamp_terms = "separate-specular": the primary and secondary colours clamped apart (OpenGL 1.2+).
+        separate = scene.raster.forms.evaluation.clamp_terms is ClampTerms.SEPARATE_SPECULAR
+        GL.glLightModeli(GL.GL_LIGHT_MODEL_COLOR_CONTROL,
+                         GL.GL_SEPARATE_SPECULAR_COLOR if separate else GL.GL_SINGLE_COLOR)
         for i, light in enumerate(lights):  # positions go through the modelview loaded above: world space
             n = GL.GL_LIGHT0 + i
             GL.glEnable(n)

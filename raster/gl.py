@@ -39,7 +39,7 @@ from shadecheck.shading.settings import rasterizer_settings
 from shadecheck.shading.setup import render_setup
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT
 from shadecheck.scenes.conventions import SHADING_MODES
-from shadecheck.scenes.forms import EquationForm, EvaluationForm, FlatRule, Fresnel
+from shadecheck.scenes.forms import ClampTerms, EquationForm, EvaluationForm, FlatRule, Fresnel
 from shadecheck.shading.engine import EngineUnavailable
 
 from shadecheck.raster.conventions import convention_notes
@@ -373,6 +373,7 @@ def _depth_cue_uniforms(plan: RenderPlan) -> dict:
 
 
 FRESNEL_FORMS = {Fresnel.NONE: 0, Fresnel.SCHLICK: 1, Fresnel.SCHLICK_SG: 2}  # u_fresnel
+CLAMP_TERMS = {ClampTerms.SUM: 0, ClampTerms.SEPARATE_SPECULAR: 1, ClampTerms.AMBIENT_DIFFUSE: 2}  # u_clamp_terms
 
 
 def equation_uniforms(equation: EquationForm, cue_mode: str | None) -> dict:
@@ -389,6 +390,10 @@ def equation_uniforms(equation: EquationForm, cue_mode: str | None) -> dict:
         "u_inverse_power": equation.inverse_power,
         "u_depth_cue_smoothstep": equation.smoothstep_cue(cue_mode),
         "u_depth_cue_view_depth": equation.depth_cue_view_depth,
+        "u_specular_ungated": not equation.highlight.gated,
+        "u_exponent_floor": equation.exponent_floor,
+        "u_exponent_cap": equation.exponent_cap,
+        "u_linear_range": equation.linear_range,
     }
 
 
@@ -397,6 +402,8 @@ def evaluation_uniforms(evaluation: EvaluationForm, shading: str, has_cue: bool)
     return {
         "u_infinite_viewer": evaluation.infinite_viewer,
         "u_clamp_vertex": evaluation.clamps(shading),
+        "u_clamp_fragment": evaluation.clamp_fragment,
+        "u_clamp_terms": CLAMP_TERMS[evaluation.clamp_terms],
         "u_flat_provoking": evaluation.flat is FlatRule.PROVOKING,
         "u_screen_interpolation": evaluation.screen_interpolation,
         "u_fixed_area_samples": evaluation.fixed_area_samples,

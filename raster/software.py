@@ -45,7 +45,7 @@ from shadecheck.scenes.forms import EvaluationForm
 from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.model import Scene
 from shadecheck.shading.camera import NEAR_FRACTION, PinholeCamera
-from shadecheck.shading.illumination import apply_depth_cue
+from shadecheck.shading.illumination import apply_depth_cue, clamped_color
 from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.plan import RenderPlan
 from shadecheck.shading.result import RenderResult
@@ -137,7 +137,8 @@ class Frame:
         """``terms`` plus, where :meth:`clamps`, their beauty clamped to [0, 1] (interpolated as a layer)."""
         if not self.clamps(shading):
             return terms
-        return terms + (np.clip(sum(terms[1:], terms[0]), 0, 1).astype(np.float32),)
+        return terms + (clamped_color(*terms[:3], terms[3] if len(terms) > 3 else None,
+                                      self.evaluation.clamp_terms),)
 
     def per_pixel(self, shading: str) -> bool:
         """Whether the mode evaluates the equation at every pixel: phong, and flat under ``flat = "fragment"``."""
@@ -543,7 +544,8 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
         evaluations = len(vis.tris)
     t_prepare = time.perf_counter()
 
-    columns = frame.layers + (("beauty",) if frame.clamps(shading) else ())
+    clamp_fragment = frame.evaluation.clamp_fragment
+    columns = frame.layers + (("beauty",) if frame.clamps(shading) or clamp_fragment else ())
     layers = [np.zeros((w * h, 3), np.float32) for _ in columns]
     step = frame.chunk_points()
     done = 0
@@ -560,6 +562,9 @@ def render(scene: Scene, shading: str = "phong", progress=None) -> RenderResult:
             terms = _table_terms(np.take(fterms, vis.row[tri], axis=1))
         if fragment_cue:
             terms = fragment_depth_cue(frame, vis, pixel, tri, terms)
+        if clamp_fragment:  # clamp = "fragment": the pixel's colour, after interpolation and its depth cue
+            terms = terms + (clamped_color(*terms[:3], terms[3] if len(terms) > 3 else None,
+                                           frame.evaluation.clamp_terms),)
         for layer, term in zip(layers, terms):
             layer[pixel] = term
         if progress is not None:

@@ -35,7 +35,7 @@ from shadecheck.scenes.conventions import SHADING_MODES as MODES
 from shadecheck.scenes.geometry import TriangleGeometry
 from shadecheck.scenes.forms import EvaluationForm
 from shadecheck.shading.camera import PinholeCamera
-from shadecheck.shading.illumination import apply_depth_cue
+from shadecheck.shading.illumination import apply_depth_cue, clamped_color
 from shadecheck.shading.shade import Shader, SurfacePoints
 
 
@@ -87,14 +87,14 @@ class ModelShading:
         shaded = self.shader.shade(pts, ids, depth_cue=not self.fragment_cue)
         out = [getattr(shaded, name) for name in self.layers]
         if self.clamped:
-            beauty = out[0] + out[1] + out[2] + (out[3] if len(out) > 3 else 0)
-            out.append(np.clip(beauty, 0, 1).astype(np.float32))
+            out.append(clamped_color(out[0], out[1], out[2], out[3] if len(out) > 3 else None,
+                                     self.evaluation.clamp_terms))
         return np.stack(out)
 
     @property
     def columns(self) -> tuple[str, ...]:
         """The layers :meth:`shade` returns, in order: the term layers, then ``beauty`` when clamped."""
-        return self.layers + (("beauty",) if self.clamped else ())
+        return self.layers + (("beauty",) if self.clamped or self.evaluation.clamp_fragment else ())
 
     def weights(self, face: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Interpolation weights (M, 3) float64 of the hits: Embree's (1 − u − v, u, v), or screen-space ones."""
@@ -134,8 +134,16 @@ class ModelShading:
             if self.mode == "flat":  # flat = "fragment": the face normal, facing the viewer, at every pixel
                 pts.normal = pts.geometric.copy()
             shaded = self.shader.shade(pts, ids)
-            return np.stack([getattr(shaded, name) for name in self.layers])
-        return self._cued(self._interpolated(face, u, v, front), face, u, v)
+            return self._fragment_clamped(np.stack([getattr(shaded, name) for name in self.layers]))
+        return self._fragment_clamped(self._cued(self._interpolated(face, u, v, front), face, u, v))
+
+    def _fragment_clamped(self, values: np.ndarray) -> np.ndarray:
+        """``clamp = "fragment"``: the layers (L, M, 3) and the colour clamped at each hit, the last row."""
+        if not self.evaluation.clamp_fragment:
+            return values
+        beauty = clamped_color(values[0], values[1], values[2], values[3] if len(values) > 3 else None,
+                               self.evaluation.clamp_terms)
+        return np.concatenate([values, beauty[None]])
 
     def _cued(self, values: np.ndarray, face: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``depth_cue_at = "fragment"``: the depth cue of each hit applied to its interpolated layers (L, M, 3)."""

@@ -85,8 +85,13 @@ class Convention:
 CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
     Convention("interpolation", ("perspective", "screen"), "perspective",
                "perspective-correct (GPUs) or screen (linear in the image plane, scanline)"),
-    Convention("clamp", ("none", "vertex"), "none",
-               "vertex: colours clamped to [0, 1] before interpolation"),
+    Convention("clamp", ("none", "vertex", "fragment"), "none",
+               "vertex: colours clamped to [0, 1] before interpolation (modes with vertex or triangle colours); "
+               "fragment: at every pixel, after interpolation (Babylon.js's finalDiffuse)"),
+    Convention("clamp_terms", ("sum", "separate-specular", "ambient-diffuse"), "sum",
+               "what clamp clamps: the sum, or ambient + diffuse (+ the depth cue's term) and the highlight apart "
+               "(separate-specular: GL_SEPARATE_SPECULAR_COLOR), or ambient + diffuse only, the highlight added "
+               "unclamped (ambient-diffuse: Babylon.js)"),
     Convention("viewer", ("local", "infinite"), "local",
                "local (V toward the eye) or infinite (V = -forward)"),
     Convention("flat", ("centroid", "provoking", "fragment"), "centroid",
@@ -105,13 +110,24 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
     Convention("fresnel", ("none", "schlick", "schlick-sg"), "none",
                "the highlight's ks replaced by Schlick's F(V·H) with F0 = ks, F90 = 1: schlick (1 − v)^5, "
                "schlick-sg three.js's exp2((−5.55473·v − 6.98316)·v)", stage="equation"),
+    Convention("specular_gate", ("n-dot-l", "none"), "n-dot-l",
+               "the highlight only where N·L > 0 (n-dot-l), or wherever its lobe is positive (none: Babylon.js's "
+               "computeLighting, not gated by N·L)", stage="equation"),
+    Convention("exponent_floor", ("none", "1"), "none",
+               "the highlight's exponent n as the material gives it, or at least 1 (Babylon.js: pow(·, max(1, n)))",
+               stage="equation"),
+    Convention("exponent_cap", ("none", "128"), "none",
+               "the highlight's exponent n as given, or at most 128 (OpenGL's GL_SHININESS range [0, 128])",
+               stage="equation"),
     Convention("diffuse", ("kd", "kd-over-pi"), "kd",
                "the diffuse reflection: kd·cos θ·I, or kd/π·cos θ·I (a Lambert BRDF lit by the irradiance)", stage="equation"),
     Convention("ambient", ("ka", "kd-over-pi"), "ka",
                "the ambient term: Ia·ka, or Ia·kd/π (three.js's AmbientLight)", stage="equation"),
-    Convention("falloff", ("polynomial", "inverse-power"), "polynomial",
+    Convention("falloff", ("polynomial", "inverse-power", "linear-range"), "polynomial",
                "distance falloff: 1/(c0 + c1·d + c2·d²), or three.js's floored inverse power "
-               "1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k", stage="equation"),
+               "1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k, or Babylon.js's linear "
+               "max(0, 1 − d/range) of a point light's range (1 without one; no other attenuation)",
+               stage="equation"),
     Convention("depth_cue_curve", ("scene", "smoothstep"), "scene",
                "a linear depth cue as the scene's ramp, or three.js's Fog: 1 − smoothstep(near, far, d)", stage="equation"),
     Convention("depth_cue_distance", ("eye", "view-depth"), "eye",
@@ -213,6 +229,41 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
          "depth_cue_at": "MeshGouraudMaterial.js: #include <fog_fragment> after the interpolated colour; "
                          "vFogDepth (linear in the position) is interpolated, smoothstep is per fragment",
          "facing": "MeshGouraudMaterial.js: gl_FrontFacing ? vLightFront : vLightBack (and vIndirectFront/Back)"},
+    ),
+    Profile(
+        "babylon-standard",
+        "Babylon.js 9.35.0 StandardMaterial (per-fragment Blinn-Phong; flat mode as facet normals), WebGL2",
+        {"flat": "fragment", "highlight": "blinn-phong", "specular_gate": "none", "exponent_floor": "1",
+         "falloff": "linear-range", "facing": "winding", "clamp": "fragment", "clamp_terms": "ambient-diffuse"},
+        {"flat": "default.fragment.fx: every light is computed per fragment (computeLighting); a flat mesh "
+                 "(convertToFlatShadedMesh) carries the face normal to each fragment",
+         "highlight": "lightsFragmentFunctions.fx computeLighting: angleW = normalize(viewDirectionW + "
+                      "lightVectorW), specComp = max(0, dot(vNormal, angleW))",
+         "specular_gate": "lightsFragmentFunctions.fx computeLighting: result.specular = specComp·specularColor·"
+                          "attenuation, not multiplied by or gated on ndl",
+         "exponent_floor": "lightsFragmentFunctions.fx computeLighting: specComp = pow(specComp, max(1., glossiness))",
+         "falloff": "lightsFragmentFunctions.fx computeLighting: attenuation = max(0., 1.0 − length(direction)/range) "
+                    "for point lights, no other falloff (range defaults to Number.MAX_VALUE: 1)",
+         "facing": "default.fragment.fx: the rasterizer's winding decides front and back (gl_FrontFacing), "
+                   "a triangle is drawn on its window winding's side",
+         "clamp": "default.fragment.fx: finalDiffuse = clamp(diffuseBase·diffuseColor + vAmbientColor, 0.0, 1.0) "
+                  "per fragment",
+         "clamp_terms": "default.fragment.fx: color = finalDiffuse·baseAmbientColor + finalSpecular, the "
+                        "highlight added after the clamp"},
+    ),
+    Profile(
+        "opengl-fixed-function-separate-specular",
+        "OpenGL's fixed-function lighting with GL_LIGHT_MODEL_COLOR_CONTROL = GL_SEPARATE_SPECULAR_COLOR "
+        "(OpenGL 1.2+), as the opengl engine draws it",
+        {"clamp": "vertex", "clamp_terms": "separate-specular", "flat": "provoking", "highlight": "blinn-phong",
+         "exponent_cap": "128"},
+        {"clamp": "OpenGL 4.6 compatibility profile §12.2.1: the lit colours are clamped to [0, 1] per vertex",
+         "clamp_terms": "OpenGL 4.6 compatibility profile §12.2.1 (GL_SEPARATE_SPECULAR_COLOR): the primary colour "
+                        "(emission + ambient + diffuse) and the secondary colour (specular) are computed and "
+                        "clamped apart, and summed per fragment (§14.9, colour sum)",
+         "flat": "OpenGL 4.6 §13.6: flat shading takes the provoking (last) vertex's colour",
+         "highlight": "OpenGL 4.6 compatibility profile §12.2.1.1: (N·H)^s with H = normalize(L + V)",
+         "exponent_cap": "OpenGL 4.6 compatibility profile Table 12.8: GL_SHININESS (s_rm) in [0, 128]"},
     ),
 )}
 

@@ -31,6 +31,14 @@ class Fresnel(Enum):
     SCHLICK_SG = "schlick-sg"
 
 
+class ClampTerms(Enum):
+    """What a clamp clamps (``clamp_terms``): the sum, or the highlight apart, or ambient + diffuse only."""
+
+    SUM = "sum"
+    SEPARATE_SPECULAR = "separate-specular"
+    AMBIENT_DIFFUSE = "ambient-diffuse"
+
+
 class FlatRule(Enum):
     """Where flat shading lights a triangle (``flat``): at its centroid, its provoking vertex, or per fragment."""
 
@@ -51,16 +59,19 @@ class HighlightForm:
         × (n + 2)/(8π), computed as three.js's G·D = 0.25 · (0.5·n + 1)/π.
     fresnel : Fresnel
         ks replaced by F(V·H) with F0 = ks, F90 = 1.
+    gated : bool
+        The highlight only where N·L > 0 (``specular_gate = "n-dot-l"``); False: wherever its lobe is positive.
     """
 
     cosine: bool = False
     normalized: bool = False
     fresnel: Fresnel = Fresnel.NONE
+    gated: bool = True
 
     @property
     def is_plain(self) -> bool:
         """True for the textbook ks·lobe (nothing to do beyond it)."""
-        return not (self.cosine or self.normalized) and self.fresnel is Fresnel.NONE
+        return not (self.cosine or self.normalized) and self.fresnel is Fresnel.NONE and self.gated
 
 
 @dataclass(frozen=True)
@@ -85,6 +96,11 @@ class EquationForm:
         A linear depth cue follows 1 − smoothstep(near, far, d) (``depth_cue_curve = "smoothstep"``).
     depth_cue_view_depth : bool
         The depth cue's d is the view depth −z_view, not the eye distance (``depth_cue_distance``).
+    exponent_floor, exponent_cap : float
+        The highlight's exponent is clamped to [floor, cap] (``exponent_floor``, ``exponent_cap``);
+        0 leaves that side as the material gives it (no pipeline caps the exponent at 0).
+    linear_range : bool
+        A point light falls off as max(0, 1 − d/range), nothing else (``falloff = "linear-range"``).
     """
 
     highlight_model: str | None = None
@@ -95,6 +111,14 @@ class EquationForm:
     inverse_power: bool = False
     depth_cue_smoothstep: bool = False
     depth_cue_view_depth: bool = False
+    exponent_floor: float = 0.0
+    exponent_cap: float = 0.0
+    linear_range: bool = False
+
+    @property
+    def bounds_exponent(self) -> bool:
+        """Whether the exponent is clamped at all (the textbook leaves it untouched)."""
+        return self.exponent_floor > 0 or self.exponent_cap > 0
 
     def smoothstep_cue(self, cue_mode: str | None) -> bool:
         """Whether a depth cue of ``cue_mode`` (a scene's ``depth_cue.mode``, None: none) follows the smoothstep."""
@@ -115,6 +139,10 @@ class EvaluationForm:
         Weights linear in the image plane, not perspective-correct (``interpolation = "screen"``).
     clamp_vertex : bool
         Vertex (or flat triangle) colours clamped to [0, 1] before interpolation (``clamp = "vertex"``).
+    clamp_fragment : bool
+        The colour clamped at every pixel, after interpolation and the fragment's depth cue (``clamp = "fragment"``).
+    clamp_terms : ClampTerms
+        What either clamp clamps.
     infinite_viewer : bool
         V = −forward everywhere (``viewer = "infinite"``).
     flat : FlatRule
@@ -128,6 +156,8 @@ class EvaluationForm:
 
     screen_interpolation: bool = False
     clamp_vertex: bool = False
+    clamp_fragment: bool = False
+    clamp_terms: ClampTerms = ClampTerms.SUM
     infinite_viewer: bool = False
     flat: FlatRule = FlatRule.CENTROID
     fixed_area_samples: bool = False
@@ -215,12 +245,16 @@ def decode_equation(values: Mapping) -> EquationForm:
         specular=not _is(values, "specular", "none"),
         highlight=HighlightForm(cosine=_is(values, "specular_cosine", "n-dot-l"),
                                 normalized=_is(values, "specular_normalization", "normalized"),
-                                fresnel=Fresnel(values["fresnel"])),
+                                fresnel=Fresnel(values["fresnel"]),
+                                gated=_is(values, "specular_gate", "n-dot-l")),
         diffuse_over_pi=_is(values, "diffuse", "kd-over-pi"),
         ambient_from_kd=_is(values, "ambient", "kd-over-pi"),
         inverse_power=_is(values, "falloff", "inverse-power"),
         depth_cue_smoothstep=_is(values, "depth_cue_curve", "smoothstep"),
         depth_cue_view_depth=_is(values, "depth_cue_distance", "view-depth"),
+        exponent_floor=0.0 if _is(values, "exponent_floor", "none") else float(values["exponent_floor"]),
+        exponent_cap=0.0 if _is(values, "exponent_cap", "none") else float(values["exponent_cap"]),
+        linear_range=_is(values, "falloff", "linear-range"),
     )
 
 
@@ -229,6 +263,8 @@ def decode_evaluation(values: Mapping) -> EvaluationForm:
     return EvaluationForm(
         screen_interpolation=_is(values, "interpolation", "screen"),
         clamp_vertex=_is(values, "clamp", "vertex"),
+        clamp_fragment=_is(values, "clamp", "fragment"),
+        clamp_terms=ClampTerms(values["clamp_terms"]),
         infinite_viewer=_is(values, "viewer", "infinite"),
         flat=FlatRule(values["flat"]),
         fixed_area_samples=_is(values, "area_sampling", "fixed"),
@@ -250,6 +286,6 @@ def decode(values: Mapping) -> Forms:
     return Forms(decode_equation(full), decode_evaluation(full), decode_grid(full))
 
 
-def falloff_label(inverse_power: bool) -> str:
-    """The ``falloff`` value an :attr:`EquationForm.inverse_power` decodes (for notes and messages)."""
-    return "inverse-power" if inverse_power else "polynomial"
+def falloff_label(inverse_power: bool, linear_range: bool = False) -> str:
+    """The ``falloff`` value an :attr:`EquationForm.inverse_power` / ``linear_range`` decodes (for messages)."""
+    return "inverse-power" if inverse_power else ("linear-range" if linear_range else "polynomial")

@@ -353,6 +353,13 @@ def falloff_problem(lights: tuple, equation: EquationForm) -> tuple[str, str] | 
     ``inverse-power`` is 1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k (three.js's
     decay k): an attenuation with two or more non-zero terms has no such form.
     """
+    if equation.linear_range:
+        for i, light in enumerate(lights):
+            if tuple(getattr(light, "attenuation", (1.0, 0.0, 0.0))) != (1.0, 0.0, 0.0):
+                return (f"lights[{i}].attenuation",
+                        "expected \"none\" (1, 0, 0) under [raster] falloff = 'linear-range' (Babylon.js's "
+                        f"max(0, 1 − d/range) is the only falloff), got {list(light.attenuation)}")
+        return None
     if not equation.inverse_power:
         return None
     for i, light in enumerate(lights):

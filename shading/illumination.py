@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shadecheck.scenes.forms import Fresnel, HighlightForm
+from shadecheck.scenes.forms import ClampTerms, Fresnel, HighlightForm
 
 
 # A light closer than this fraction of the scene's extent is treated as at this distance:
@@ -150,7 +150,9 @@ def direct_terms(
         lobe = highlight_weight(lobe, shininess, cos_theta, form)
         if form.fresnel is not Fresnel.NONE:
             ks = fresnel_reflectance(ks, view_half_cosine(to_viewer, to_light), form.fresnel)
-    spec = np.where(lit[..., None], incident * ks * lobe[..., None], np.float32(0))
+    spec = incident * ks * lobe[..., None]
+    if form is None or form.gated:  # specular_gate = "none" (Babylon.js): wherever the lobe is positive
+        spec = np.where(lit[..., None], spec, np.float32(0))
     return diffuse.astype(np.float32), spec.astype(np.float32)
 
 
@@ -305,6 +307,49 @@ def inverse_power_factor(distance: np.ndarray, coefficients: np.ndarray) -> np.n
     ck = c[..., 0] + c[..., 1] + c[..., 2]  # the one non-zero term
     with np.errstate(over="ignore"):
         return (np.float32(1) / (ck * np.maximum(power, INVERSE_POWER_FLOOR))).astype(np.float32)
+
+
+def clamped_color(ambient: np.ndarray, diffuse: np.ndarray, specular: np.ndarray, cue: np.ndarray | None,
+                  terms: ClampTerms) -> np.ndarray:
+    """The colour a pipeline clamps to [0, 1] (``clamp_terms``): (..., 3) float32 layers to (..., 3) float32.
+
+    ``sum``: clamp(((ambient + diffuse) + specular) + cue), the layers' own order of addition;
+    ``separate-specular`` (GL_SEPARATE_SPECULAR_COLOR): clamp((ambient + diffuse) + cue) + clamp(specular);
+    ``ambient-diffuse`` (Babylon.js): clamp((ambient + diffuse) + cue) + specular. ``cue`` (the depth
+    cue's term) is None without one.
+    """
+    if terms is ClampTerms.SUM:
+        total = ambient + diffuse + specular
+        if cue is not None:
+            total = total + cue
+        return np.clip(total, 0, 1).astype(np.float32)
+    primary = ambient + diffuse
+    if cue is not None:
+        primary = primary + cue
+    secondary = np.clip(specular, 0, 1) if terms is ClampTerms.SEPARATE_SPECULAR else specular
+    return (np.clip(primary, 0, 1) + secondary).astype(np.float32)
+
+
+def bounded_exponent(shininess: np.ndarray, floor: float, cap: float) -> np.ndarray:
+    """The highlight's exponent clamped to [floor, cap] (``exponent_floor``, ``exponent_cap``): (...,) float32.
+
+    Babylon.js's pow(·, max(1, n)) is floor 1; OpenGL's GL_SHININESS range [0, 128] is cap 128; a cap
+    of 0 is none (no pipeline has it; the GLSL uniform's zero default then leaves n alone).
+    """
+    n = np.maximum(np.asarray(shininess, np.float32), np.float32(floor))
+    return (np.minimum(n, np.float32(cap)) if cap > 0 else n).astype(np.float32)
+
+
+def linear_range_factor(distance: np.ndarray, light_range: np.ndarray) -> np.ndarray:
+    """Babylon.js's point-light falloff max(0, 1 − d/range), 1 where range is 0 (none) (``falloff = "linear-range"``).
+
+    (...,) float32 distances to the light and ranges, broadcast; returns (...,) float32 in [0, 1].
+    """
+    d = np.asarray(distance, np.float32)
+    r = np.asarray(light_range, np.float32)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.maximum(np.float32(1) - d / np.where(r > 0, r, np.float32(1)), np.float32(0))
+    return np.where(r > 0, f, np.float32(1)).astype(np.float32)
 
 
 def range_window(distance: np.ndarray, light_range: np.ndarray) -> np.ndarray:

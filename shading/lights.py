@@ -22,7 +22,7 @@ import numpy as np
 
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight
 
-from shadecheck.shading.illumination import light_falloff, range_window
+from shadecheck.shading.illumination import light_falloff, linear_range_factor, range_window
 from shadecheck.shading.light_sampler import LightSamples, SamplerKind  # noqa: F401 - LightSamples re-exported
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT, lattice_2d, stratified_2d
 
@@ -40,9 +40,11 @@ class PointLights:
 
     kind = SamplerKind.DELTA
 
-    def __init__(self, lights: list[tuple[int, PointLight]], min_distance: float, inverse_power: bool = False):
+    def __init__(self, lights: list[tuple[int, PointLight]], min_distance: float, inverse_power: bool = False,
+                 linear_range: bool = False):
         self.index = np.array([i for i, _ in lights])
         self.inverse_power = inverse_power
+        self.linear_range = linear_range  # falloff = "linear-range": max(0, 1 − d/range) instead of the window
         self.range = np.array([l.range or 0.0 for _, l in lights], np.float32)  # 0: no range
         self.windowed = bool((self.range > 0).any())
         self.position = np.array([l.position for _, l in lights], np.float64)  # (P, 3)
@@ -61,7 +63,8 @@ class PointLights:
         att_distance = np.where(self.viewer[None], eye_distance[:, None], dist) if self.viewer_attenuated else dist
         att = light_falloff(att_distance, self.coefficients[None], self.min_distance, self.inverse_power)
         if self.windowed:
-            att = att * range_window(dist, self.range[None])
+            window = linear_range_factor if self.linear_range else range_window
+            att = att * window(dist, self.range[None])
         return LightSamples(to_light.astype(np.float32), dist, att[..., None] * self.intensity[None],
                             self.index, self.shadows)
 

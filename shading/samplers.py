@@ -47,7 +47,7 @@ def area_sampler(index: int, light: AreaLight, seed: int, min_distance: float, *
 def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float, *,
                    include: set[int] | None = None, area_estimator: str = "sampled",
                    fixed_area_samples: bool = False, samples: Mapping[int, int] | None = None,
-                   inverse_power: bool = False) -> list[LightSampler]:
+                   inverse_power: bool = False, linear_range: bool = False) -> list[LightSampler]:
     """Samplers for the lights whose indices are in ``include`` (default: all that emit).
 
     Lights of zero intensity are always skipped; samplers keep the scene's light indices.
@@ -55,7 +55,8 @@ def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float, *,
     ``fixed_area_samples`` gives every point the same area-light sample points; ``samples``
     (scene light index → samples per point, :attr:`shading.plan.LightPlan.samples`) is what
     the render plan decided each light draws, which an analytic light follows; ``inverse_power`` is
-    the ``[raster] falloff`` convention decoded (:attr:`scenes.forms.EquationForm.inverse_power`).
+    the ``[raster] falloff`` convention decoded (:attr:`scenes.forms.EquationForm.inverse_power`), and so
+    is ``linear_range`` (a point light's range as max(0, 1 − d/range), :attr:`~scenes.forms.EquationForm.linear_range`).
     """
     bright = [(i, l) for i, l in enumerate(lights)
               if (include is None or i in include)
@@ -63,7 +64,7 @@ def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float, *,
     samplers: list[LightSampler] = []
     points = [(i, l) for i, l in bright if isinstance(l, PointLight)]
     if points:
-        samplers.append(PointLights(points, min_distance, inverse_power))
+        samplers.append(PointLights(points, min_distance, inverse_power, linear_range))
     directional = [(i, l) for i, l in bright if isinstance(l, DirectionalLight)]
     if directional:
         samplers.append(DirectionalLights(directional, min_distance, inverse_power))

@@ -30,6 +30,7 @@ from shadecheck.shading.illumination import (
     ambient_reflectance,
     ambient_term,
     apply_depth_cue,
+    bounded_exponent,
     depth_cue_factor,
     diffuse_reflectance,
     direct_terms,
@@ -134,6 +135,8 @@ class Shader:
         self.any_blinn = "blinn-phong" in plan.specular_models
         # The defaults are the textbook terms.
         self.form = equation.highlight
+        self.exponent_bounds = ((equation.exponent_floor, equation.exponent_cap) if equation.bounds_exponent
+                                else None)
         self.diffuse_over_pi = equation.diffuse_over_pi
         self.ambient_from_kd = equation.ambient_from_kd
         self.depth_cue = scene.depth_cue if plan.depth_cue else None
@@ -201,11 +204,14 @@ class Shader:
         eye_distance = viewer_distance(points.position, self.eye) if self.needs_eye_distance else None
         if self.samplers:
             kd = diffuse_reflectance(np.take(self.kd, mat, axis=0), self.diffuse_over_pi)
+            shininess = np.take(self.n, mat)[:, None]
+            if self.exponent_bounds is not None:
+                shininess = bounded_exponent(shininess, *self.exponent_bounds)
             batch = _Batch(points, ids, eye_distance, visibility,
                            {lp.index for lp in plan.lights if lp.shadow_rays} if visibility is not None else set(),
                            points.normal[:, None, :], points.to_viewer[:, None, :],
                            Reflectance(kd[:, None, :], np.take(self.ks, mat, axis=0)[:, None, :],
-                                       np.take(self.n, mat)[:, None]),
+                                       shininess),
                            kd, self._blinn(mat), counts)
             for sampler in self.samplers:
                 d, s, seconds = self._light(sampler, batch)
@@ -247,7 +253,8 @@ class Shader:
         casts = np.array([i in shadow_lights for i in s.light_index]) & s.shadows
         if visibility is not None and casts.any():
             t0 = time.perf_counter()
-            lit_side = n_dot_l(normal, s.to_light) > 0
+            # An ungated highlight (specular_gate = "none") is lit from below the shading normal too.
+            lit_side = n_dot_l(normal, s.to_light) > 0 if self.form.gated else np.True_
             # Behind the geometric plane, the shaded side cannot see the light: dark, no ray needed.
             above = n_dot_l(points.geometric[:, None, :], s.to_light) > 0
             brightest = np.maximum(np.maximum(incident[..., 0], incident[..., 1]), incident[..., 2])

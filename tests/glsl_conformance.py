@@ -99,11 +99,19 @@ def np_viewer_distance(p, e):
     return (il.viewer_distance(np.asarray(p, F32).astype(np.float64)[None], np.asarray(e, F32).astype(np.float64))[0],)
 
 
-def np_direct_terms(n, v, l, incident, kd, ks, shininess, specular, blinn):
+def np_direct_terms(n, v, l, incident, kd, ks, shininess, specular, blinn, form=None):
     c = lambda x: np.asarray(x, F32)[None, None]
     diffuse, spec = il.direct_terms(c(n), c(v), c(l), c(incident), il.Reflectance(c(kd), c(ks), np.array([[shininess]], F32)),
-                                    specular=specular, blinn=np.array([[blinn]]))
+                                    specular=specular, blinn=np.array([[blinn]]), form=form)
     return diffuse[0, 0], (np.zeros(3, F32) if spec is None else spec[0, 0])
+
+
+CLAMP_TERMS = {0: il.ClampTerms.SUM, 1: il.ClampTerms.SEPARATE_SPECULAR, 2: il.ClampTerms.AMBIENT_DIFFUSE}
+
+
+def np_direct_terms_ungated(*row):
+    """specular_gate = "none" (Babylon.js): the highlight wherever its lobe is positive, N·L or not."""
+    return np_direct_terms(*row, form=il.HighlightForm(gated=False))
 
 
 def np_depth_cue(d, mode, near, far, density):
@@ -375,6 +383,12 @@ MIRRORS = [
             for n, v, l in GEOMETRY[:14] for e in EXPONENTS for spec in (True, False) for blinn in (False, True)],
            pow_ulp(16), "N·L and the highlight cosine as above, in ulps of I·kd and I·ks; the lobe is GLSL pow "
            "(see pow_ulp)", scale=lambda row: (np.abs(np.float64(1) * row[3] * row[4]), np.abs(np.float64(1) * row[3] * row[5]))),
+    Mirror("direct_terms", np_direct_terms_ungated,
+           [(n, v, l, v3(1, 0.5, 3e38), v3(0.8, 0.1, 1e-30), v3(0.5, 1, 0), F32(e), True, blinn)
+            for n, v, l in GEOMETRY[:14] for e in EXPONENTS for blinn in (False, True)],
+           pow_ulp(16), "as above, ungated (specular_gate = \"none\"): lights behind N keep their highlight",
+           scale=lambda row: (np.abs(np.float64(1) * row[3] * row[4]), np.abs(np.float64(1) * row[3] * row[5])),
+           uniforms={"u_specular_ungated": True}),
     Mirror("depth_cue_factor", np_depth_cue,
            [(d, 1, 4.0, 24.0, 1.0) for d in (0.0, 4.0, 10.0, 24.0, 1e30, INF)]
            + [(d, 1, near, far, 1.0) for near, far in CLOSE_EDGES for d in CLOSE_DISTANCES]
@@ -438,6 +452,21 @@ MIRRORS = [
                            (1.0, True), (1.000001, True), (2.0, True), (1e30, False), (INF, False))], 6,
            "x = d/range within 2.5 ulp, x⁴ and 1 − x⁴ (an fma) then squared: in ulps of 1, the size of what cancels",
            scale=lambda row: 1.0),
+    Mirror("linear_range_factor", lambda d, r: (il.linear_range_factor(np.array([d], F32), np.array([r], F32))[0],),
+           [(F32(d * r if rel else d), F32(r)) for r in (0.0, -1.0, 1e-40, TINY, 1e-9, 1.0, 10.0, 1e30, 3e38)
+            for d, rel in ((0.0, False), (TINY, False), (1e-9, False), (0.5, True), (0.9, True), (0.999999, True),
+                           (1.0, True), (1.000001, True), (2.0, True), (1e30, False), (INF, False))], 3,
+           "d/range within 2.5 ulp, then 1 − x: in ulps of 1, the size of what cancels", scale=lambda row: 1.0),
+    Mirror("bounded_exponent", lambda n, lo, hi: (il.bounded_exponent(np.array([n], F32), lo, hi)[0],),
+           [(F32(n), F32(lo), F32(hi)) for n in (0.0, 1e-40, 0.3, 1.0, 5.0, 128.0, 128.00002, 1e7, 3e38, INF)
+            for lo in (0.0, 1.0) for hi in (0.0, 128.0)], 0, "max and min: exact"),
+    Mirror("clamped_color",
+           lambda a, d, s, cue, t: (il.clamped_color(np.asarray(a, F32), np.asarray(d, F32), np.asarray(s, F32),
+                                                     np.asarray(cue, F32), CLAMP_TERMS[t]),),
+           [(a, d, s, cue, t) for a, d, s in ((v3(0.1, 0.6, 0), v3(0.5, 0.6, 1e-40), v3(0.2, 0.9, 3e38)),
+                                              (v3(0, 0, 0), v3(1, 0, 2), v3(-0.5, 0, 1e30)))
+            for cue in (v3(0, 0, 0), v3(0.3, 0.1, 0.9)) for t in (0, 1, 2)], 0,
+           "sums in numpy's order and clamps: each one correctly rounded op"),
     Mirror("light_falloff", np_light_falloff,
            [(F32(d), c, m, ip) for d in (0.0, 1e-9, 0.005, 0.5, 3.0, 1e20, INF)
             for c in (v3(1, 0, 0), v3(0, 1, 0), v3(0, 0, 1), v3(0, 0, 1e-40)) for m in (0.0, MIN_D) for ip in (False, True)],

@@ -150,7 +150,13 @@ _FIXED_FUNCTION = (
     _only_default("fresnel", "the fixed-function highlight has no Fresnel term"),
     _only_default("diffuse", "the fixed-function diffuse term is kd·cos θ·I (no 1/π)"),
     _only_default("ambient", "the fixed-function ambient term is Ia·ka (GL_AMBIENT of the material)"),
-    _only_default("falloff", "glLight attenuates by 1/(c0 + c1·d + c2·d²) only (no floored inverse power)"),
+    _only_default("falloff", "glLight attenuates by 1/(c0 + c1·d + c2·d²) only (no floored inverse power, "
+                             "no linear range)"),
+    _only_default("specular_gate", "the fixed-function highlight is zero where N·L ≤ 0 (OpenGL 4.6 compatibility "
+                                   "§12.2.1.1: f_i = 0 unless N·L > 0)"),
+    _only_default("exponent_floor", "GL_SHININESS is used as given in [0, 128], never raised to 1"),
+    Support("clamp_terms", ("sum", "separate-specular"), "GL_LIGHT_MODEL_COLOR_CONTROL clamps the sum "
+                                                         "(GL_SINGLE_COLOR) or both colours (GL_SEPARATE_SPECULAR_COLOR)"),
 )
 
 _BUILT_IN = (
@@ -162,7 +168,7 @@ _BUILT_IN = (
            subpixel="context", origin="built-in"),
     Engine("opengl", "shadecheck.raster.engines:opengl", modes=("flat", "gouraud"), default_mode="gouraud",
            optional_modules=("shadecheck.raster.fixed_function", "OpenGL") + _GL_MODULES,
-           conventions=("viewer", "area_sampling"), supports=_FIXED_FUNCTION, subpixel="context", origin="built-in"),
+           conventions=("viewer", "area_sampling", "clamp_terms", "exponent_cap"), supports=_FIXED_FUNCTION, subpixel="context", origin="built-in"),
     Engine("mitsuba", "shadecheck.validation.groundtruth.mitsuba_engine:mitsuba", modes=(), default_mode=None,
            shadows=True, reference=True, conventions=(),
            optional_modules=("mitsuba", "drjit", "shadecheck.validation.groundtruth.mitsuba_engine",

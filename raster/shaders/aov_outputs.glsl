@@ -20,6 +20,8 @@ void write_layers(vec3 beauty, vec3 ambient, vec3 diffuse, vec3 specular, vec3 c
 
 void write_terms(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
 {
-    // RenderImage.from_layers' order: ((ambient + diffuse) + specular) + depth cue
-    write_layers(ambient + diffuse + specular + cue, ambient, diffuse, specular, cue);
+    // RenderImage.from_layers' order: ((ambient + diffuse) + specular) + depth cue; clamp = "fragment":
+    // the pixel's colour clamped (raster/software.py's render loop)
+    write_layers(u_clamp_fragment ? clamped_color(ambient, diffuse, specular, cue, u_clamp_terms)
+                                  : ambient + diffuse + specular + cue, ambient, diffuse, specular, cue);
 }

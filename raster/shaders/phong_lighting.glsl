@@ -24,6 +24,9 @@
 //   highlight_weight     shading/illumination.py  highlight_weight     (normalization, N.L factor)
 //   inverse_power_factor  shading/illumination.py  inverse_power_factor  (falloff = "inverse-power")
 //   range_window         shading/illumination.py  range_window         (a point light's range)
+//   linear_range_factor  shading/illumination.py  linear_range_factor  (falloff = "linear-range")
+//   bounded_exponent     shading/illumination.py  bounded_exponent     (exponent_floor, exponent_cap)
+//   clamped_color        shading/illumination.py  clamped_color        (clamp_terms)
 //   light_falloff        shading/illumination.py  light_falloff        (the falloff convention)
 //   smoothstep_curve     shading/illumination.py  smoothstep_curve     (GLSL's smoothstep, spelled out)
 //   smoothstep_depth_cue_factor  shading/illumination.py  smoothstep_depth_cue_factor
@@ -53,6 +56,8 @@ uniform int u_area_count;
 uniform bool u_infinite_viewer; // [raster] viewer = "infinite": the highlight's V is -forward everywhere
 uniform vec3 u_forward;         // the camera's forward direction
 uniform bool u_clamp_vertex;    // [raster] clamp = "vertex": vertex colours clamped to [0, 1] (beauty only)
+uniform bool u_clamp_fragment;  // [raster] clamp = "fragment": the colour clamped at every pixel (beauty only)
+uniform int u_clamp_terms;      // clamp_terms: 0 sum, 1 separate-specular, 2 ambient-diffuse
 uniform bool u_screen_interpolation;  // [raster] interpolation = "screen": linear in the image plane
 uniform bool u_fixed_area_samples;    // [raster] area_sampling = "fixed": the unshifted lattice everywhere
 uniform int u_depth_cue_mode;    // 0 off (plan.depth_cue is None), 1 linear, 2 exponential, 3 exponential2
@@ -72,6 +77,10 @@ uniform bool u_inverse_power;         // falloff = "inverse-power"
 uniform bool u_depth_cue_smoothstep;  // depth_cue_curve = "smoothstep" on a linear depth cue
 uniform bool u_depth_cue_view_depth;  // depth_cue_distance = "view-depth"
 uniform bool u_depth_cue_fragment;    // depth_cue_at = "fragment" (gouraud; flat per triangle)
+uniform bool u_specular_ungated;      // specular_gate = "none": the highlight not gated by N.L (Babylon.js)
+uniform float u_exponent_floor;       // exponent_floor: 0 (none) or 1
+uniform float u_exponent_cap;         // exponent_cap: 0 (none) or 128
+uniform bool u_linear_range;          // falloff = "linear-range": max(0, 1 - d/range) instead of range_window
 // Set by a vertex stage under depth_cue_at = "fragment": shade() leaves the terms un-cued, the
 // fragment stage cues the interpolated colour (Shader.shade's depth_cue=False). Per invocation.
 bool defer_depth_cue = false;
@@ -243,6 +252,30 @@ float range_window(float distance, float light_range)
     return w * w;
 }
 
+float linear_range_factor(float distance, float light_range)
+{
+    if (!(light_range > 0.0)) {
+        return 1.0;
+    }
+    return max(1.0 - distance / light_range, 0.0);  // Babylon.js's computeLighting attenuation
+}
+
+float bounded_exponent(float shininess, float floor_value, float cap)
+{
+    float n = max(shininess, floor_value);
+    return cap > 0.0 ? min(n, cap) : n;
+}
+
+vec3 clamped_color(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue, int terms)
+{
+    // cue is 0 without a depth cue: adding it changes nothing (x + 0 = x), as numpy's cue = None
+    if (terms == 0) {
+        return clamp(ambient + diffuse + specular + cue, 0.0, 1.0);
+    }
+    vec3 primary = clamp(ambient + diffuse + cue, 0.0, 1.0);
+    return primary + (terms == 1 ? clamp(specular, 0.0, 1.0) : specular);
+}
+
 float light_falloff(float distance, vec3 coefficients, float min_distance, bool inverse_power)
 {
     return inverse_power ? inverse_power_factor(distance, coefficients)
@@ -284,13 +317,13 @@ void direct_terms(vec3 normal, vec3 to_viewer, vec3 to_light, vec3 incident, vec
     // numpy's 0**0 = 1 and 0**n = 0; GLSL leaves pow(0, y) undefined for y <= 0, so spell it out.
     float lobe = shininess == 0.0 ? 1.0 : (cosine > 0.0 ? pow(cosine, shininess) : 0.0);
     vec3 reflect_ks = ks;
-    if (u_specular_cosine || u_specular_normalized || u_fresnel != 0) {
+    if (u_specular_cosine || u_specular_normalized || u_fresnel != 0) {  // (the gate is applied below)
         lobe = highlight_weight(lobe, shininess, cos_theta, u_specular_cosine, u_specular_normalized);
         if (u_fresnel != 0) {
             reflect_ks = fresnel_reflectance(ks, view_half_cosine(to_viewer, to_light), u_fresnel);
         }
     }
-    spec = lit ? incident * reflect_ks * lobe : vec3(0.0);
+    spec = (lit || u_specular_ungated) ? incident * reflect_ks * lobe : vec3(0.0);
 }
 
 float depth_cue_factor(float distance, int mode, double near, double far, float density)
@@ -338,7 +371,8 @@ void point_light_sample(PointLight light, vec3 point, float eye_distance, out ve
     float att_distance = light.attenuation.w != 0.0 ? eye_distance : dist;
     float att = light_falloff(att_distance, light.attenuation.xyz, u_min_distance, u_inverse_power);
     if (light.position.w > 0.0) {
-        att = att * range_window(dist, light.position.w);
+        att = att * (u_linear_range ? linear_range_factor(dist, light.position.w)
+                                    : range_window(dist, light.position.w));
     }
     intensity = att * light.intensity.rgb;
 }
@@ -393,17 +427,18 @@ void shade(vec3 position, vec3 normal, vec3 to_viewer, Material m, uint id,
     cue = vec3(0.0);
     float eye_distance = viewer_distance(position, u_camera);
     bool blinn = m.shininess.y != 0.0;
+    float shininess = bounded_exponent(m.shininess.x, u_exponent_floor, u_exponent_cap);
     vec3 to_light, incident, d, s;
     for (int i = 0; i < u_point_count; ++i) {
         point_light_sample(point_lights[i], position, eye_distance, to_light, incident);
-        direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, m.shininess.x, u_specular_on, blinn,
+        direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, shininess, u_specular_on, blinn,
                      d, s);
         diffuse += d;
         specular += s;
     }
     for (int i = 0; i < u_directional_count; ++i) {
         directional_sample(directional_lights[i], eye_distance, to_light, incident);
-        direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, m.shininess.x, u_specular_on, blinn,
+        direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, shininess, u_specular_on, blinn,
                      d, s);
         diffuse += d;
         specular += s;
@@ -412,7 +447,7 @@ void shade(vec3 position, vec3 normal, vec3 to_viewer, Material m, uint id,
         AreaLight light = area_lights[i];
         for (uint k = 0u; k < light.info.x; ++k) {
             area_light_sample(light, k, position, id, eye_distance, to_light, incident);
-            direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, m.shininess.x, u_specular_on,
+            direct_terms(normal, to_viewer, to_light, incident, kd, m.ks.rgb, shininess, u_specular_on,
                          blinn, d, s);
             diffuse += d;
             specular += s;
@@ -443,8 +478,8 @@ vec3 lobe_viewer(vec3 toward_eye)
 // raster/software.py Frame.clamped: a vertex colour clamped to [0, 1] before interpolation.
 vec3 vertex_beauty(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
 {
-    vec3 beauty = ambient + diffuse + specular + cue;
-    return u_clamp_vertex ? clamp(beauty, 0.0, 1.0) : beauty;
+    return u_clamp_vertex ? clamped_color(ambient, diffuse, specular, cue, u_clamp_terms)
+                          : ambient + diffuse + specular + cue;
 }
 
 // Screen-space interpolation through GL's perspective-correct interpolators: a vertex sends its
