@@ -20,8 +20,10 @@ void write_layers(vec3 beauty, vec3 ambient, vec3 diffuse, vec3 specular, vec3 c
 
 void write_terms(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
 {
-    // RenderImage.from_layers' order: ((ambient + diffuse) + specular) + depth cue; clamp = "fragment":
-    // the pixel's colour clamped (raster/software.py's render loop)
-    write_layers(u_clamp_fragment ? clamped_color(ambient, diffuse, specular, cue, u_clamp_terms)
-                                  : ambient + diffuse + specular + cue, ambient, diffuse, specular, cue);
+    if (u_clamp_fragment) {  // clamp = "fragment": the pixel's colour clamped (raster/software.py's render loop)
+        write_layers(clamped_color(ambient, diffuse, specular, cue, u_clamp_terms), ambient, diffuse, specular, cue);
+        return;
+    }
+    // RenderImage.from_layers' order: ((ambient + diffuse) + specular) + depth cue
+    write_layers(ambient + diffuse + specular + cue, ambient, diffuse, specular, cue);
 }
