@@ -145,3 +145,16 @@ def _runs(engine: str) -> bool:
         return ok
     ok, _ = gl_context.probe()
     return ok
+
+
+@pytest.mark.parametrize("mode", ["gouraud", "flat"])
+def test_the_fragment_clamp_after_interpolation(make, mode):
+    # Babylon's clamp in a mode with vertex (or triangle) colours: the interpolated colour clamped at each pixel.
+    scene = make('clamp = "fragment"\nclamp_terms = "ambient-diffuse"', intensity=40.0, ks=0.9, ambient=0.6)
+    inside = closed_form(scene)[3]
+    model = render("model", scene, mode)
+    want = np.clip(model.ambient + model.diffuse, 0, 1) + model.specular
+    close(model.beauty[..., 0], want[..., 0], inside, f"model {mode}: clamp(ambient + diffuse) + specular")
+    assert np.abs(np.clip(model.ambient + model.diffuse + model.specular, 0, 1) - want)[inside].max() > 0.03
+    for e in ["raster"] + (["gl"] if _runs("gl") else []):
+        close(render(e, scene, mode).beauty[..., 0], model.beauty[..., 0], inside, f"{e} {mode} fragment clamp")
