@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Mapping
 
+from shadecheck.scenes.forms import EquationForm
 from shadecheck.scenes.model import AreaLight, DirectionalLight, Light, PointLight
 from shadecheck.shading.area_estimators import AnalyticAreaLight, analytic_supported
 from shadecheck.shading.light_sampler import LightSampler
@@ -47,17 +48,17 @@ def area_sampler(index: int, light: AreaLight, seed: int, min_distance: float, *
 def light_samplers(lights: tuple[Light, ...], seed: int, min_distance: float, *,
                    include: set[int] | None = None, area_estimator: str = "sampled",
                    fixed_area_samples: bool = False, samples: Mapping[int, int] | None = None,
-                   inverse_power: bool = False, linear_range: bool = False) -> list[LightSampler]:
+                   equation: EquationForm = EquationForm()) -> list[LightSampler]:
     """Samplers for the lights whose indices are in ``include`` (default: all that emit).
 
     Lights of zero intensity are always skipped; samplers keep the scene's light indices.
     ``area_estimator`` picks the area lights' samplers (see :func:`area_sampler`);
     ``fixed_area_samples`` gives every point the same area-light sample points; ``samples``
     (scene light index → samples per point, :attr:`shading.plan.LightPlan.samples`) is what
-    the render plan decided each light draws, which an analytic light follows; ``inverse_power`` is
-    the ``[raster] falloff`` convention decoded (:attr:`scenes.forms.EquationForm.inverse_power`), and so
-    is ``linear_range`` (a point light's range as max(0, 1 − d/range), :attr:`~scenes.forms.EquationForm.linear_range`).
+    the render plan decided each light draws, which an analytic light follows; ``equation`` is the scene's
+    decoded equation (:class:`scenes.forms.EquationForm`), whose falloff the samplers compute.
     """
+    inverse_power, linear_range = equation.inverse_power, equation.linear_range
     bright = [(i, l) for i, l in enumerate(lights)
               if (include is None or i in include)
               and max(l.radiance if isinstance(l, AreaLight) else l.intensity) > 0]

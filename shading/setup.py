@@ -79,7 +79,6 @@ def render_setup(scene: Scene, engine: str, *, shadows_supported: bool = False, 
     planned = {lp.index: lp.samples for lp in plan.lights if lp.contributes}
     samplers = light_samplers(scene.lights, scene.render.seed, min_distance, include=set(planned),
                               area_estimator=plan.area_estimator, fixed_area_samples=fixed_area_samples,
-                              samples=planned, inverse_power=scene.raster.forms.equation.inverse_power,
-                              linear_range=scene.raster.forms.equation.linear_range)
+                              samples=planned, equation=scene.raster.forms.equation)
     shading = shader(scene, geometry, plan, samplers, camera.position, forward=camera.forward)
     return RenderSetup(scene, geometry, plan, camera, samplers, shading, min_distance)
