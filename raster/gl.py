@@ -36,7 +36,7 @@ from shadecheck.shading.light_sampler import LightSampler
 from shadecheck.shading.plan import RenderPlan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.settings import rasterizer_settings
-from shadecheck.shading.setup import render_setup
+from shadecheck.shading.setup import RenderSetup, render_setup
 from shadecheck.shading.sampling import STREAM_AREA_LIGHT
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.scenes.forms import ClampTerms, EquationForm, EvaluationForm, FlatRule, Fresnel
@@ -325,7 +325,7 @@ def render(scene: Scene, shading: str = "phong", progress=None, *,
     t_geometry = time.perf_counter()
 
     with gl.lock, gl.ctx:
-        layers, stage = _draw(gl, scene, geometry, plan, camera, setup.samplers, shading, vertex_src, fragment_src)
+        layers, stage = _draw(gl, setup, shading, vertex_src, fragment_src)
     t_end = time.perf_counter()
     if progress is not None:
         progress(width * height)
@@ -412,9 +412,9 @@ def evaluation_uniforms(evaluation: EvaluationForm, shading: str, has_cue: bool)
     }
 
 
-def _draw(gl: GLContext, scene: Scene, geometry: TriangleGeometry, plan: RenderPlan, camera: PinholeCamera,
-          samplers: list[LightSampler], shading: str, vertex_src: str, fragment_src: str) -> tuple[dict, dict]:
+def _draw(gl: GLContext, setup: RenderSetup, shading: str, vertex_src: str, fragment_src: str) -> tuple[dict, dict]:
     """Upload, draw and read back, with the context current; returns layers and stage seconds."""
+    scene, geometry, plan, camera, samplers = setup.scene, setup.geometry, setup.plan, setup.camera, setup.samplers
     import moderngl
 
     ctx = gl.ctx

@@ -158,7 +158,7 @@ Terms = tuple[np.ndarray, ...]  # one (M, 3) float32 array per layer of Frame.la
 
 
 def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer: np.ndarray,
-               material: np.ndarray, ids: np.ndarray, depth_cue: bool = True) -> Terms:
+               material: np.ndarray, ids: np.ndarray, *, depth_cue: bool = True) -> Terms:
     """The shared equation at M points, local illumination (every light sample visible).
 
     Parameters
@@ -181,14 +181,14 @@ def illuminate(frame: Frame, position: np.ndarray, normal: np.ndarray, to_viewer
     return tuple(getattr(shaded, name) for name in frame.layers)
 
 
-def illuminate_chunked(frame: Frame, position, normal, to_viewer, material, ids, depth_cue: bool = True) -> Terms:
+def illuminate_chunked(frame: Frame, position, normal, to_viewer, material, ids, *, depth_cue: bool = True) -> Terms:
     """:func:`illuminate` over bounded chunks of points."""
     out = [np.zeros((len(ids), 3), np.float32) for _ in frame.layers]
     step = frame.chunk_points()
     for a in range(0, len(ids), step):
         s = slice(a, a + step)
         for layer, term in zip(out, illuminate(frame, position[s], normal[s], to_viewer[s], material[s], ids[s],
-                                               depth_cue)):
+                                               depth_cue=depth_cue)):
             layer[s] = term
     return tuple(out)
 

@@ -61,7 +61,7 @@ class ModelShading:
     """
 
     def __init__(self, geometry: TriangleGeometry, shader: Shader, camera: PinholeCamera, mode: str,
-                 evaluation: EvaluationForm, layers: tuple[str, ...], sides: np.ndarray | None = None):
+                 evaluation: EvaluationForm, layers: tuple[str, ...], *, sides: np.ndarray | None = None):
         if mode not in MODES:
             raise ValueError(f"shading: expected one of {', '.join(MODES)}, got {mode!r}")
         self.g, self.shader, self.camera, self.mode, self.evaluation, self.layers = (

@@ -87,7 +87,7 @@ class FaceTable:
 
 
 def surface_points(geometry: TriangleGeometry, offsets: np.ndarray, face: np.ndarray, u: np.ndarray,
-                   v: np.ndarray, ray_dirs: np.ndarray, table: FaceTable | None = None,
+                   v: np.ndarray, ray_dirs: np.ndarray, *, table: FaceTable | None = None,
                    weights: np.ndarray | None = None) -> SurfacePoints:
     """Reconstruct hit points from barycentrics and orient normals two-sided, toward the viewer.
 
@@ -243,7 +243,7 @@ class _Tracer:
             ids = first * spp + idx.astype(np.int64)
 
             def surface(face, u, v, d, weights):
-                pts = surface_points(self.geometry, self.offsets, face, u, v, d, self.faces, weights)
+                pts = surface_points(self.geometry, self.offsets, face, u, v, d, table=self.faces, weights=weights)
                 if self.bits is not None and not self.exact_weights:  # off the snapped ray: V toward it, as a GPU's
                     pts.to_viewer = (self.camera.position - pts.position)
                     pts.to_viewer = (pts.to_viewer / np.linalg.norm(pts.to_viewer, axis=1, keepdims=True)
@@ -259,7 +259,7 @@ class _Tracer:
                 layers[name][idx] = value
         elif idx.size and self.model is None:
             pts = surface_points(self.geometry, self.offsets, hits.face[idx], hits.u[idx], hits.v[idx], dirs[idx],
-                                 self.faces)
+                                 table=self.faces)
             ids = first * spp + idx.astype(np.int64)
             shaded = self.shader.shade(pts, ids, RayVisibility(self.caster))
             for name in self.layers:

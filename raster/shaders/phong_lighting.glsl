@@ -478,8 +478,12 @@ vec3 lobe_viewer(vec3 toward_eye)
 // raster/software.py Frame.clamped: a vertex colour clamped to [0, 1] before interpolation.
 vec3 vertex_beauty(vec3 ambient, vec3 diffuse, vec3 specular, vec3 cue)
 {
-    return u_clamp_vertex ? clamped_color(ambient, diffuse, specular, cue, u_clamp_terms)
-                          : ambient + diffuse + specular + cue;
+    if (u_clamp_vertex && u_clamp_terms != 0) {  // the parts clamped apart (clamped_color)
+        return clamped_color(ambient, diffuse, specular, cue, u_clamp_terms);
+    }
+    // The sum as before, in its own statement: Mesa may re-associate it with clamped_color's otherwise.
+    vec3 beauty = ambient + diffuse + specular + cue;
+    return u_clamp_vertex ? clamp(beauty, 0.0, 1.0) : beauty;
 }
 
 // Screen-space interpolation through GL's perspective-correct interpolators: a vertex sends its
