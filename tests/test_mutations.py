@@ -131,7 +131,7 @@ GL_BUGS = {
     "Blinn-Phong for Phong": (("flat", "gouraud", "phong"),
                               {"phong_lighting.glsl": [("bool blinn = m.shininess.y != 0.0;", "bool blinn = true;")]}),
     "half the exponent": (("flat", "gouraud", "phong"),
-                          {"phong_lighting.glsl": [("m.shininess.x, u_specular_on", "m.shininess.x * 0.5, u_specular_on")]}),
+                          {"phong_lighting.glsl": [("m.ks.rgb, shininess, u_specular_on", "m.ks.rgb, shininess * 0.5, u_specular_on")]}),
     "no max(0, N·L)": (("flat", "gouraud", "phong"),
                        {"phong_lighting.glsl": [("diffuse = incident * kd * max(cos_theta, 0.0);",
                                                  "diffuse = incident * kd * cos_theta;")]}),
