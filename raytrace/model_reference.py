@@ -33,9 +33,9 @@ import numpy as np
 
 from shadecheck.scenes.conventions import SHADING_MODES as MODES
 from shadecheck.scenes.geometry import TriangleGeometry
-from shadecheck.scenes.model import RasterConventions
+from shadecheck.scenes.forms import EvaluationForm
 from shadecheck.shading.camera import PinholeCamera
-from shadecheck.shading.illumination import apply_depth_cue
+from shadecheck.shading.illumination import apply_depth_cue, clamped_color
 from shadecheck.shading.shade import Shader, SurfacePoints
 
 
@@ -54,30 +54,29 @@ class ModelShading:
     shader : Shader, of the local plan (no shadows)
     camera : PinholeCamera
     mode : {"flat", "gouraud", "phong"}
-    conventions : RasterConventions
+    evaluation : EvaluationForm, where and how the pipeline evaluates the equation (``scene.raster.forms``)
     layers : tuple of str, the term layers the render has (``depth_cue`` with fog)
     sides : (T,) bool, optional, whether each triangle is front-facing (``facing = "winding"``: its snapped
         window winding, :func:`raytrace.snapping.window_front`); None: the face normal against the view ray
     """
 
     def __init__(self, geometry: TriangleGeometry, shader: Shader, camera: PinholeCamera, mode: str,
-                 conventions: RasterConventions, layers: tuple[str, ...], sides: np.ndarray | None = None):
+                 evaluation: EvaluationForm, layers: tuple[str, ...], *, sides: np.ndarray | None = None):
         if mode not in MODES:
             raise ValueError(f"shading: expected one of {', '.join(MODES)}, got {mode!r}")
-        self.g, self.shader, self.camera, self.mode, self.conv, self.layers = (
-            geometry, shader, camera, mode, conventions, layers)
+        self.g, self.shader, self.camera, self.mode, self.evaluation, self.layers = (
+            geometry, shader, camera, mode, evaluation, layers)
         self.sides = sides
         self.vertices = geometry.vertices.astype(np.float64)
         # Camera depth of every vertex: the screen-space weights need it.
         self.depth = (self.vertices - camera.position) @ camera.forward
-        self.per_pixel = mode == "phong" or (mode == "flat" and conventions.flat == "fragment")
-        self.clamped = conventions.clamp == "vertex" and not self.per_pixel  # no vertex colours per pixel
+        self.per_pixel = evaluation.per_pixel(mode)
+        self.clamped = evaluation.clamps(mode)  # no vertex colours per pixel
         # The depth cue per fragment on the interpolated (or flat) colour, not at the shaded points.
-        self.fragment_cue = (conventions.depth_cue_at == "fragment" and not self.per_pixel
-                             and shader.depth_cue is not None)
+        self.fragment_cue = evaluation.fragment_cue(mode, shader.depth_cue is not None)
 
     def _to_viewer(self, position: np.ndarray) -> np.ndarray:
-        if self.conv.viewer == "infinite":
+        if self.evaluation.infinite_viewer:
             return np.broadcast_to(-self.camera.forward, position.shape).astype(np.float32)
         return _unit_rows(self.camera.position - position).astype(np.float32)
 
@@ -88,19 +87,19 @@ class ModelShading:
         shaded = self.shader.shade(pts, ids, depth_cue=not self.fragment_cue)
         out = [getattr(shaded, name) for name in self.layers]
         if self.clamped:
-            beauty = out[0] + out[1] + out[2] + (out[3] if len(out) > 3 else 0)
-            out.append(np.clip(beauty, 0, 1).astype(np.float32))
+            out.append(clamped_color(out[0], out[1], out[2], out[3] if len(out) > 3 else None,
+                                     self.evaluation.clamp_terms))
         return np.stack(out)
 
     @property
     def columns(self) -> tuple[str, ...]:
         """The layers :meth:`shade` returns, in order: the term layers, then ``beauty`` when clamped."""
-        return self.layers + (("beauty",) if self.clamped else ())
+        return self.layers + (("beauty",) if self.clamped or self.evaluation.clamp_fragment else ())
 
     def weights(self, face: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Interpolation weights (M, 3) float64 of the hits: Embree's (1 − u − v, u, v), or screen-space ones."""
         b = np.stack([1.0 - u.astype(np.float64) - v, u.astype(np.float64), v.astype(np.float64)], axis=1)
-        if self.conv.interpolation == "perspective":
+        if not self.evaluation.screen_interpolation:
             return b
         a = b * np.take(self.depth, self.g.faces[face])  # a_k ∝ b_k·z_k
         return a / a.sum(axis=1, keepdims=True)
@@ -125,18 +124,26 @@ class ModelShading:
             side = self.sides[face]
             turned, front = side != front, side
         if self.per_pixel:
-            pts = surface(face, u, v, dirs, None if self.conv.interpolation == "perspective"
+            pts = surface(face, u, v, dirs, None if not self.evaluation.screen_interpolation
                           else self.weights(face, u, v).T)
             if turned is not None and turned.any():  # the hit reconstruction took the face normal's side
                 flip = np.where(turned, -1.0, 1.0).astype(np.float32)[:, None]
                 pts.normal, pts.geometric = pts.normal * flip, pts.geometric * flip
-            pts.to_viewer = self._to_viewer(pts.position) if (self.conv.viewer == "infinite"
-                                                               or self.conv.interpolation == "screen") else pts.to_viewer
+            pts.to_viewer = self._to_viewer(pts.position) if (self.evaluation.infinite_viewer
+                                                               or self.evaluation.screen_interpolation) else pts.to_viewer
             if self.mode == "flat":  # flat = "fragment": the face normal, facing the viewer, at every pixel
                 pts.normal = pts.geometric.copy()
             shaded = self.shader.shade(pts, ids)
-            return np.stack([getattr(shaded, name) for name in self.layers])
-        return self._cued(self._interpolated(face, u, v, front), face, u, v)
+            return self._fragment_clamped(np.stack([getattr(shaded, name) for name in self.layers]))
+        return self._fragment_clamped(self._cued(self._interpolated(face, u, v, front), face, u, v))
+
+    def _fragment_clamped(self, values: np.ndarray) -> np.ndarray:
+        """``clamp = "fragment"``: the layers (L, M, 3) and the colour clamped at each hit, the last row."""
+        if not self.evaluation.clamp_fragment:
+            return values
+        beauty = clamped_color(values[0], values[1], values[2], values[3] if len(values) > 3 else None,
+                               self.evaluation.clamp_terms)
+        return np.concatenate([values, beauty[None]])
 
     def _cued(self, values: np.ndarray, face: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``depth_cue_at = "fragment"``: the depth cue of each hit applied to its interpolated layers (L, M, 3)."""
@@ -156,7 +163,7 @@ class ModelShading:
     def _interpolated(self, face: np.ndarray, u: np.ndarray, v: np.ndarray, front: np.ndarray) -> np.ndarray:
         """Flat (centroid, provoking) and gouraud: the layers evaluated where the mode says, spread over the hits."""
         g = self.g
-        if self.mode == "flat" and self.conv.flat == "centroid":
+        if self.evaluation.flat_at_centroid(self.mode):
             key = face * 2 + (~front)  # (triangle, side)
             uniq, inverse = np.unique(key, return_inverse=True)
             tri, back = np.divmod(uniq, 2)

@@ -28,7 +28,10 @@ class Convention:
     """One pipeline rule: the ``[raster]`` key ``name``, its allowed ``choices`` and ``default``.
 
     ``help`` is one line for ``--help`` and ``shadecheck profiles``; the command-line option is
-    :attr:`option` (``area_sampling`` → ``--area-sampling``). ``kind = "integer"``: the value is
+    :attr:`option` (``area_sampling`` → ``--area-sampling``). ``stage`` says which typed form of
+    :mod:`scenes.forms` decodes it: ``equation`` (what is computed at a shaded point; the truth of a
+    profile follows it), ``evaluation`` (where and how a rasterizer evaluates it) or ``grid`` (the
+    GPU's sub-pixel grid, no profile's business). ``kind = "integer"``: the value is
     an optional integer in [``minimum``, ``maximum``] (``choices`` empty, ``default`` None = not
     set); :meth:`parse` is the one place such a value is checked.
     """
@@ -41,6 +44,7 @@ class Convention:
     minimum: int | None = None
     maximum: int | None = None
     typical: tuple[int, ...] = ()  # an integer's values that real pipelines use (identification tries them)
+    stage: str = "evaluation"
 
     @property
     def values(self) -> tuple:
@@ -81,8 +85,13 @@ class Convention:
 CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
     Convention("interpolation", ("perspective", "screen"), "perspective",
                "perspective-correct (GPUs) or screen (linear in the image plane, scanline)"),
-    Convention("clamp", ("none", "vertex"), "none",
-               "vertex: colours clamped to [0, 1] before interpolation"),
+    Convention("clamp", ("none", "vertex", "fragment"), "none",
+               "vertex: colours clamped to [0, 1] before interpolation (modes with vertex or triangle colours); "
+               "fragment: at every pixel, after interpolation (Babylon.js's finalDiffuse)"),
+    Convention("clamp_terms", ("sum", "separate-specular", "ambient-diffuse"), "sum",
+               "what clamp clamps: the sum, or ambient + diffuse (+ the depth cue's term) and the highlight apart "
+               "(separate-specular: GL_SEPARATE_SPECULAR_COLOR), or ambient + diffuse only, the highlight added "
+               "unclamped (ambient-diffuse: Babylon.js)"),
     Convention("viewer", ("local", "infinite"), "local",
                "local (V toward the eye) or infinite (V = -forward)"),
     Convention("flat", ("centroid", "provoking", "fragment"), "centroid",
@@ -91,27 +100,38 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
     Convention("area_sampling", ("stratified", "fixed"), "stratified",
                "area lights: stratified per shaded point, or fixed (the same lattice points everywhere)"),
     Convention("highlight", ("scene",) + SPECULAR_MODELS, "scene",
-               "the highlight the pipeline computes: the scene's per material, or one for all"),
+               "the highlight the pipeline computes: the scene's per material, or one for all", stage="equation"),
     Convention("specular", ("computed", "none"), "computed",
-               "none: the mode computes no highlight at all (three.js's MeshGouraudMaterial, MeshLambertMaterial)"),
+               "none: the mode computes no highlight at all (three.js's MeshGouraudMaterial, MeshLambertMaterial)", stage="equation"),
     Convention("specular_cosine", ("none", "n-dot-l"), "none",
-               "n-dot-l: the highlight is also multiplied by max(0, N·L), as physically based pipelines light a BRDF"),
+               "n-dot-l: the highlight is also multiplied by max(0, N·L), as physically based pipelines light a BRDF", stage="equation"),
     Convention("specular_normalization", ("none", "normalized"), "none",
-               "normalized: the lobe times (n + 2)/(8π), the energy normalization of normalized Blinn-Phong"),
+               "normalized: the lobe times (n + 2)/(8π), the energy normalization of normalized Blinn-Phong", stage="equation"),
     Convention("fresnel", ("none", "schlick", "schlick-sg"), "none",
                "the highlight's ks replaced by Schlick's F(V·H) with F0 = ks, F90 = 1: schlick (1 − v)^5, "
-               "schlick-sg three.js's exp2((−5.55473·v − 6.98316)·v)"),
+               "schlick-sg three.js's exp2((−5.55473·v − 6.98316)·v)", stage="equation"),
+    Convention("specular_gate", ("n-dot-l", "none"), "n-dot-l",
+               "the highlight only where N·L > 0 (n-dot-l), or wherever its lobe is positive (none: Babylon.js's "
+               "computeLighting, not gated by N·L)", stage="equation"),
+    Convention("exponent_floor", ("none", "1"), "none",
+               "the highlight's exponent n as the material gives it, or at least 1 (Babylon.js: pow(·, max(1, n)))",
+               stage="equation"),
+    Convention("exponent_cap", ("none", "128"), "none",
+               "the highlight's exponent n as given, or at most 128 (OpenGL's GL_SHININESS range [0, 128])",
+               stage="equation"),
     Convention("diffuse", ("kd", "kd-over-pi"), "kd",
-               "the diffuse reflection: kd·cos θ·I, or kd/π·cos θ·I (a Lambert BRDF lit by the irradiance)"),
+               "the diffuse reflection: kd·cos θ·I, or kd/π·cos θ·I (a Lambert BRDF lit by the irradiance)", stage="equation"),
     Convention("ambient", ("ka", "kd-over-pi"), "ka",
-               "the ambient term: Ia·ka, or Ia·kd/π (three.js's AmbientLight)"),
-    Convention("falloff", ("polynomial", "inverse-power"), "polynomial",
+               "the ambient term: Ia·ka, or Ia·kd/π (three.js's AmbientLight)", stage="equation"),
+    Convention("falloff", ("polynomial", "inverse-power", "linear-range"), "polynomial",
                "distance falloff: 1/(c0 + c1·d + c2·d²), or three.js's floored inverse power "
-               "1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k"),
+               "1/(c_k·max(d^k, 0.01)) of a one-term attenuation c_k·d^k, or Babylon.js's linear "
+               "max(0, 1 − d/range) of a point light's range (1 without one; no other attenuation)",
+               stage="equation"),
     Convention("depth_cue_curve", ("scene", "smoothstep"), "scene",
-               "a linear depth cue as the scene's ramp, or three.js's Fog: 1 − smoothstep(near, far, d)"),
+               "a linear depth cue as the scene's ramp, or three.js's Fog: 1 − smoothstep(near, far, d)", stage="equation"),
     Convention("depth_cue_distance", ("eye", "view-depth"), "eye",
-               "depth cue by the distance to the eye, or by the view depth −z_view (three.js's fog depth)"),
+               "depth cue by the distance to the eye, or by the view depth −z_view (three.js's fog depth)", stage="equation"),
     Convention("depth_cue_at", ("shading", "fragment"), "shading",
                "the depth cue where the mode shades (per vertex in gouraud, per triangle in flat), or per "
                "fragment on the interpolated colour (three.js's fog_fragment, even for MeshGouraudMaterial)"),
@@ -121,10 +141,10 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
                "only where snapping flips a sliver's winding"),
     Convention("subpixel_bits", (), None,
                "projected vertices snapped to 1/2^N pixel as a GPU rasterizer does (GL_SUBPIXEL_BITS); "
-               "unset: exact arithmetic", kind="integer", minimum=0, maximum=16, typical=(4, 8)),
+               "unset: exact arithmetic", kind="integer", minimum=0, maximum=16, typical=(4, 8), stage="grid"),
     Convention("subpixel_weights", ("snapped", "exact"), "snapped",
                "with subpixel_bits: the perspective-correct weights from the snapped triangle (SwiftShader), or "
-               "from the unsnapped one, only coverage snapped (llvmpipe)"),
+               "from the unsnapped one, only coverage snapped (llvmpipe)", stage="grid"),
 )}
 
 
@@ -231,22 +251,44 @@ PROFILES: dict[str, Profile] = {p.name: p for p in (
                       "every material: the reflected ray R·V, gated by N·L > 0 (the floor 1e-5 adds ≤ 1e-5^n)",
          "facing": "vtkOpenGLPolyDataMapper.cxx ReplaceShaderNormal: if (gl_FrontFacing == false) "
                    "normalVCVSOutput = −normalVCVSOutput: the side from the window winding"},
+        modes=("flat", "phong"),  # its Gouraud is lit per fragment: no Gouraud mode
     ),
-    # Provisional: only the conventions that exist today. What StandardMaterial also computes — diffuse +
-    # ambient clamped to [0, 1] per fragment before the highlight, the highlight not gated by N·L, the
-    # exponent floored at 1, the range falloff max(0, 1 − d/range) — needs conventions of their own (issue
-    # 24); scenes that reach them fail under this row until then.
     Profile(
         "babylon-standard",
-        "Babylon.js 9.35.0 StandardMaterial (convertToFlatShadedMesh for flat mode), WebGL2; provisional: "
-        "without its clamp of diffuse + ambient, ungated highlight, exponent floor and linear range",
-        {"flat": "fragment", "highlight": "blinn-phong", "facing": "winding"},
-        {"flat": "Mesh.convertToFlatShadedMesh: one face normal per unshared vertex; default.fragment.fx lights "
-                 "per fragment (L, V and the falloff per fragment)",
-         "highlight": "ShadersInclude/lightsFragmentFunctions computeLighting: angleW = normalize(viewDirectionW + "
-                      "lightVectorW); pow(max(0, dot(vNormal, angleW)), max(1, glossiness))",
-         "facing": "Shaders/default.fragment.fx: #ifdef TWOSIDEDLIGHTING normalW = gl_FrontFacing ? normalW : −normalW "
-                   "(backFaceCulling off, twoSidedLighting on)"},
+        "Babylon.js 9.35.0 StandardMaterial (per-fragment Blinn-Phong; flat mode as facet normals), WebGL2",
+        {"flat": "fragment", "highlight": "blinn-phong", "specular_gate": "none", "exponent_floor": "1",
+         "falloff": "linear-range", "facing": "winding", "clamp": "fragment", "clamp_terms": "ambient-diffuse"},
+        {"flat": "default.fragment.fx: every light is computed per fragment (computeLighting); a flat mesh "
+                 "(convertToFlatShadedMesh) carries the face normal to each fragment",
+         "highlight": "lightsFragmentFunctions.fx computeLighting: angleW = normalize(viewDirectionW + "
+                      "lightVectorW), specComp = max(0, dot(vNormal, angleW))",
+         "specular_gate": "lightsFragmentFunctions.fx computeLighting: result.specular = specComp·specularColor·"
+                          "attenuation, not multiplied by or gated on ndl",
+         "exponent_floor": "lightsFragmentFunctions.fx computeLighting: specComp = pow(specComp, max(1., glossiness))",
+         "falloff": "lightsFragmentFunctions.fx computeLighting: attenuation = max(0., 1.0 − length(direction)/range) "
+                    "for point lights, no other falloff (range defaults to Number.MAX_VALUE: 1)",
+         "facing": "default.fragment.fx: the rasterizer's winding decides front and back (gl_FrontFacing), "
+                   "a triangle is drawn on its window winding's side",
+         "clamp": "default.fragment.fx: finalDiffuse = clamp(diffuseBase·diffuseColor + vAmbientColor, 0.0, 1.0) "
+                  "per fragment",
+         "clamp_terms": "default.fragment.fx: color = finalDiffuse·baseAmbientColor + finalSpecular, the "
+                        "highlight added after the clamp"},
+        modes=("flat", "phong"),  # no per-vertex lighting in any built-in material
+    ),
+    Profile(
+        "opengl-fixed-function-separate-specular",
+        "OpenGL's fixed-function lighting with GL_LIGHT_MODEL_COLOR_CONTROL = GL_SEPARATE_SPECULAR_COLOR "
+        "(OpenGL 1.2+), as the opengl engine draws it",
+        {"clamp": "vertex", "clamp_terms": "separate-specular", "flat": "provoking", "highlight": "blinn-phong",
+         "exponent_cap": "128"},
+        {"clamp": "OpenGL 4.6 compatibility profile §12.2.1: the lit colours are clamped to [0, 1] per vertex",
+         "clamp_terms": "OpenGL 4.6 compatibility profile §12.2.1 (GL_SEPARATE_SPECULAR_COLOR): the primary colour "
+                        "(emission + ambient + diffuse) and the secondary colour (specular) are computed and "
+                        "clamped apart, and summed per fragment (§14.9, colour sum)",
+         "flat": "OpenGL 4.6 §13.6: flat shading takes the provoking (last) vertex's colour",
+         "highlight": "OpenGL 4.6 compatibility profile §12.2.1.1: (N·H)^s with H = normalize(L + V)",
+         "exponent_cap": "OpenGL 4.6 compatibility profile Table 12.8: GL_SHININESS (s_rm) in [0, 128]"},
+        modes=("flat", "gouraud"),
     ),
 )}
 
@@ -265,12 +307,11 @@ DEFAULT_PROFILE = "textbook"
 # point — as opposed to where and how a rasterizer evaluates it (interpolation, vertex clamping, the
 # flat rule, the infinite viewer, area-light sampling). The truth of a profile (per-pixel, with
 # shadows) follows these; the others stay in the approximation line, the mode's cost.
-EQUATION_CONVENTIONS = ("highlight", "specular", "specular_cosine", "specular_normalization", "fresnel",
-                        "diffuse", "ambient", "falloff", "depth_cue_curve", "depth_cue_distance")
+EQUATION_CONVENTIONS = tuple(name for name, c in CONVENTIONS.items() if c.stage == "equation")
 
 # The conventions of a rasterizer's sub-pixel grid: properties of the GPU that runs a pipeline, not of
 # the pipeline (no profile sets them), so a profile tried in their place keeps the values stated.
-GRID_CONVENTIONS = ("subpixel_bits", "subpixel_weights")
+GRID_CONVENTIONS = tuple(name for name, c in CONVENTIONS.items() if c.stage == "grid")
 
 
 def unknown_profile(name: object) -> str:

@@ -326,7 +326,7 @@ def parse_scene(doc: dict, source: str, base: Path | None = None, name: str | No
     render, depth_cue = _render(r, top.get("render", {})), _depth_cue(r, top.get("depth_cue"))
     check_samples_per_pixel(source, "render.spp", render.spp, lights)
     raster = _raster(r, top.get("raster", {}), base)
-    problem = falloff_problem(lights, raster.falloff)
+    problem = falloff_problem(lights, raster.forms.equation)
     if problem is not None:
         raise r.fail(*problem)
     return Scene(

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -40,25 +42,25 @@ def _shader(terms):
     return Mutant
 
 
-def _no_specular(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
-    d, s = direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular, blinn=blinn)
+def _no_specular(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
+    d, s = direct_terms(normal, to_viewer, to_light, incident, surface, specular=specular, blinn=blinn)
     return d, None if s is None else np.zeros_like(s)
 
 
-def _always_blinn(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
-    return direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular, blinn=True)
+def _always_blinn(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
+    return direct_terms(normal, to_viewer, to_light, incident, surface, specular=specular, blinn=True)
 
 
-def _half_exponent(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
-    return direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess * np.float32(0.5),
+def _half_exponent(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
+    return direct_terms(normal, to_viewer, to_light, incident, replace(surface, shininess=surface.shininess * np.float32(0.5)),
                         specular=specular, blinn=blinn)
 
 
-def _no_clamp_of_n_dot_l(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=True, blinn=False):
+def _no_clamp_of_n_dot_l(normal, to_viewer, to_light, incident, surface, specular=True, blinn=False):
     from shadecheck.shading.illumination import n_dot_l
 
-    _, s = direct_terms(normal, to_viewer, to_light, incident, kd, ks, shininess, specular=specular, blinn=blinn)
-    return (incident * kd * n_dot_l(normal, to_light)[..., None]).astype(np.float32), s
+    _, s = direct_terms(normal, to_viewer, to_light, incident, surface, specular=specular, blinn=blinn)
+    return (incident * surface.kd * n_dot_l(normal, to_light)[..., None]).astype(np.float32), s
 
 
 def _affine_gouraud(software):
@@ -131,7 +133,7 @@ GL_BUGS = {
     "Blinn-Phong for Phong": (("flat", "gouraud", "phong"),
                               {"phong_lighting.glsl": [("bool blinn = m.shininess.y != 0.0;", "bool blinn = true;")]}),
     "half the exponent": (("flat", "gouraud", "phong"),
-                          {"phong_lighting.glsl": [("m.shininess.x, u_specular_on", "m.shininess.x * 0.5, u_specular_on")]}),
+                          {"phong_lighting.glsl": [("m.ks.rgb, shininess, u_specular_on", "m.ks.rgb, shininess * 0.5, u_specular_on")]}),
     "no max(0, N·L)": (("flat", "gouraud", "phong"),
                        {"phong_lighting.glsl": [("diffuse = incident * kd * max(cos_theta, 0.0);",
                                                  "diffuse = incident * kd * cos_theta;")]}),

@@ -204,7 +204,7 @@ def _children(pid: int) -> list[int]:
 def test_no_worker_outlives_its_process(vtk_here):
     code = ("import os, shadecheck\n"
             "from shadecheck.validation.engines import render_with\n"
-            "from tests.test_vtk import _children\n"
+            "from tests.integration.test_vtk import _children\n"
             "render_with('vtk', shadecheck.load_scene('spheres', width=32, height=24))\n"
             "print(' '.join(map(str, _children(os.getpid()))))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180,
