@@ -276,7 +276,8 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     geometric = np.take(g.face_normals, tri, axis=0)
     side = np.take(frame.side_normals, tri, axis=0)  # whose side toward the eye is lit (facing)
     if frame.evaluation.screen_interpolation:
-        return _shade_phong_screen(frame, vis, pixel, tri, dx, dy, d, geometric, face_normal, side)
+        return _shade_phong_screen(frame, vis, pixel, tri, dx=dx, dy=dy, d=d, geometric=geometric,
+                                   face_normal=face_normal, side=side)
     denom = dot_ray(vis.rays.total, rows, dx, dy)
     z = vis.rays.depth(rows, denom)  # forward depth of the ray–plane hit
     position = np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
@@ -307,7 +308,7 @@ def snapped_surface(frame: Frame, vis: VisibleTriangles, tri: np.ndarray, dx: np
     return position, _unit(frame.camera.position - position).astype(np.float32)
 
 
-def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, dx, dy, d, geometric,
+def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, *, dx, dy, d, geometric,
                         face_normal: bool = False, side: np.ndarray | None = None) -> Terms:
     """Phong with position and normal interpolated linearly in the image plane (the lecture's scanline)."""
     g = frame.geometry

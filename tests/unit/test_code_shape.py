@@ -36,17 +36,7 @@ PUBLIC_API = {
 # issue 27.1) rewrites to take typed convention forms — left alone here so that the two branches do not edit the
 # same signatures. The integrator removes these rows after merging that work; a row that no longer applies fails
 # test_the_allow_list_names_only_functions_still_over_a_limit.
-ALLOWED = {
-    ("shading/shade.py", "Shader._light"),  # 13 positional
-    ("shading/illumination.py", "direct_terms"),  # 10 positional
-    ("shading/samplers.py", "light_samplers"),  # 8 positional
-    ("shading/samplers.py", "area_sampler"),  # 8 positional
-    ("raster/gl.py", "_draw"),  # 9 positional
-    ("raster/software.py", "illuminate"),  # 7 positional
-    ("raster/software.py", "illuminate_chunked"),  # 7 positional
-    ("raster/software.py", "_shade_phong_screen"),  # 10 positional
-    ("raytrace/model_reference.py", "ModelShading.__init__"),  # 7 positional
-}
+ALLOWED: set[tuple[str, str]] = set()  # (module, function) rows excused while a change is under way: none now
 
 
 def modules() -> list[Path]:
