@@ -33,7 +33,8 @@ def passing(matches):
 
 
 @pytest.mark.parametrize("conventions", [
-    {"highlight": "blinn-phong", "flat": "fragment"},
+    # (blinn-phong with per-fragment flat alone is babylon-standard's reference on this scene: a profile's match)
+    {"flat": "fragment", "diffuse": "kd-over-pi"},
     {"highlight": "blinn-phong", "flat": "fragment", "diffuse": "kd-over-pi"},
 ], ids=["two", "three"])
 def test_an_image_that_differs_in_several_conventions_is_explained_by_a_passing_combination(tmp_path, conventions):

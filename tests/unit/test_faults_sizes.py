@@ -73,7 +73,7 @@ def rendered(tmp_path_factory):
 @pytest.mark.parametrize("field, value, expected", [
     ("interpolation", "sideways", "settings.raster.interpolation: expected one of 'perspective', 'screen', got 'sideways'"),
     ("facing", "upward", "settings.raster.facing: expected one of"),
-    ("clamp", ["vertex"], "settings.raster.clamp: expected one of 'none', 'vertex', got ['vertex']"),
+    ("clamp", ["vertex"], "settings.raster.clamp: expected one of 'none', 'vertex', 'fragment', got ['vertex']"),
     ("subpixel_bits", -1, "settings.raster.subpixel_bits: expected an integer from"),
     ("subpixel_bits", "8", "settings.raster.subpixel_bits: expected an integer from"),
     ("profile", "no-such-profile", "settings.raster.profile:"),

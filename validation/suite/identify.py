@@ -411,6 +411,21 @@ class _Search:
             images.append(image)
         return images
 
+    def exact_everywhere(self, c: Candidate) -> bool:
+        """Whether ``c`` matches every image exactly (passes, max error ≤ :data:`EXACT`); not counted as judged."""
+        from shadecheck.validation.comparison.compare import gate
+
+        images = self.images_for(c)
+        if images is None:
+            return False
+        for s, image in zip(self.subjects, images):
+            test = _redecoded(s.inputs, c.encoding) if c.encoding is not None else s.inputs
+            failures, beauty = gate(test, image, s.tolerances, exempt=s.ties(image), terms=s.terms,
+                                    silhouettes=s.silhouettes)
+            if failures or float(beauty.max_error) > EXACT:
+                return False
+        return True
+
     def judge(self, c: Candidate) -> Match | None:
         """``c`` judged on every image (None: already judged, bit-identical to an earlier one, or no reference)."""
         from shadecheck.validation.comparison.compare import gate
@@ -468,6 +483,25 @@ def _greedy(search: _Search, stated: dict, effects: tuple[str, ...], several_mod
     return steps, False
 
 
+def _simplest(search: _Search, m: Match) -> None:
+    """Drop from an exact match each convention the images do not determine — one whose absence still matches
+    every image exactly (``facing`` without a sub-pixel grid, a profile's rules the scene never reaches) — one
+    pass in registry order, so the fingerprint names only what the images show. A profile's match stays that
+    profile's (its reference passes exactly, so ``--profile`` is right advice); its conventions shrink."""
+    if not _exact(m) or (len(m.candidate.conventions) < 2 and m.candidate.kind != "profile"):
+        return
+    current = m.candidate
+    for name, _ in m.candidate.conventions:
+        fewer = tuple(kv for kv in current.conventions if kv[0] != name)
+        if not fewer and not current.effects and current.encoding is None and current.shading in (None, *{
+                s.mode for s in search.subjects}):
+            continue  # nothing left: that is the stated model, which the verdict failed
+        trial = replace(current, conventions=fewer)  # a profile's match stays that profile's (its advice holds)
+        if search.exact_everywhere(trial):
+            current = trial
+    m.candidate = current
+
+
 def identify_all(subjects: list[Subject], *, references, exhaustive: bool = False,
                  max_candidates: int = MAX_CANDIDATES, max_seconds: float = MAX_SECONDS,
                  max_steps: int = MAX_STEPS) -> Identification:
@@ -513,6 +547,11 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
         steps, exact = _greedy(search, stated, effects, mode is None, max_steps)
     ranked = sorted(search.judged, key=lambda m: (not m.passed, m.max_error, m.candidate.steps))
     top = ranked[:BEST]
+    for m in top:
+        if m.passed:
+            _simplest(search, m)
+    keys: set = set()  # one row per model (pruned matches may meet), the best kept
+    top = [m for m in top if not (m.candidate.key in keys or keys.add(m.candidate.key))]
     for m in top:  # advice only where the candidate passes (a failing one says nothing about the pipeline)
         if m.passed:
             m.fingerprint = fingerprint(m.candidate, stated, mode, stated_encoding) if m.candidate.conventions else {}
