@@ -125,7 +125,8 @@ class _Reader:
         return value
 
     def choice(self, value: Any, field: str, options: tuple[str, ...]) -> str:
-        if value not in options:
+        # The type first: a list or a table is never a name, and it must not reach a lookup (unhashable).
+        if not isinstance(value, str) or value not in options:
             raise self.fail(field, f"expected one of {', '.join(repr(o) for o in options)}, got {_fmt(value)}")
         return value
 

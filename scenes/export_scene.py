@@ -81,6 +81,12 @@ def _pick(table, keys: set[str]):
     return {k: v for k, v in table.items() if k in keys and v is not None} if isinstance(table, dict) else table
 
 
+def _name(value):
+    """``value`` if it is a string (a name to look up), else None: a list or a table in a name's place is passed
+    on unchanged for the loader's choice check to name, and must not reach a lookup (unhashable)."""
+    return value if isinstance(value, str) else None
+
+
 def to_document(data, depth_cue_fields: dict[str, set[str]]) -> dict:
     """The loader document of a parsed ``scene.json``.
 
@@ -115,12 +121,12 @@ def to_document(data, depth_cue_fields: dict[str, set[str]]) -> dict:
     lights = data.get("lights", [])
     if isinstance(lights, list):
         known = _light_fields()
-        lights = [_pick(l, known[l.get("type")]) if isinstance(l, dict) and l.get("type") in known else l
+        lights = [_pick(l, known[_name(l.get("type"))]) if isinstance(l, dict) and _name(l.get("type")) in known else l
                   for l in lights]
     doc["lights"] = lights
     cue = data.get("depth_cue")
     if isinstance(cue, dict):
-        used = depth_cue_fields.get(cue.get("mode"), set())
+        used = depth_cue_fields.get(_name(cue.get("mode")), set())
         cue = {k: v for k, v in cue.items() if k in _names(DepthCue) and (k in ("mode", "color") or k in used)}
     if cue is not None:
         doc["depth_cue"] = cue
@@ -150,6 +156,9 @@ def read_export(arg: str | Path, depth_cue_fields: dict[str, set[str]]) -> Expor
         raise SceneError(source, "", "expected a UTF-8 JSON file") from None
     except json.JSONDecodeError as exc:
         raise SceneError(source, "", f"invalid JSON: {exc}") from None
+    except RecursionError:  # arrays or objects thousands deep: Python's stack, not a traceback of ours
+        raise SceneError(source, "", "nested too deeply (arrays or objects thousands of levels deep; a scene "
+                                     "needs a few)") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise SceneError(source, "format", f"expected {FORMAT!r} (a scene.json written by shadecheck export), "

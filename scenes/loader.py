@@ -6,6 +6,7 @@ Every problem becomes a :class:`scenes.errors.SceneError` naming the file and th
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -310,6 +311,17 @@ def scene_hash(scene_bytes: bytes, objects: tuple[SceneObject, ...]) -> str:
     return h.hexdigest()
 
 
+@contextlib.contextmanager
+def nesting_bounded(source: str):
+    """Turn a ``RecursionError`` while reading ``source`` into its one line: arrays or tables nested thousands
+    deep exhaust the parsers' (and the checks') recursion, which is Python's stack, not this file's fault."""
+    try:
+        yield
+    except RecursionError:
+        raise SceneError(source, "", "nested too deeply (arrays or tables thousands of levels deep; a scene "
+                                     "needs a few)") from None
+
+
 def resolve_scene_path(arg: str | Path) -> Path:
     """A scene argument is a file path or the name of a built-in scene (``spheres``, ``hard/grazing``)."""
     p = Path(arg)
@@ -335,23 +347,25 @@ def load_scene(arg: str | Path) -> Scene:
         raw = path.read_bytes()
     except OSError as exc:
         raise SceneError(source, "", f"cannot read file: {exc.strerror}") from None
-    try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise SceneError(source, "", "expected a UTF-8 TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(source, "", f"invalid TOML: {exc}") from None
-    scene = parse_scene(doc, source, base=path.parent, name=path.stem)
+    with nesting_bounded(source):
+        try:
+            doc = tomllib.loads(raw.decode("utf-8"))
+        except UnicodeDecodeError:
+            raise SceneError(source, "", "expected a UTF-8 TOML file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(source, "", f"invalid TOML: {exc}") from None
+        scene = parse_scene(doc, source, base=path.parent, name=path.stem)
     return replace(scene, path=path.resolve(), source_hash=scene_hash(raw, scene.objects))
 
 
 def loads_scene(text: str, source: str = "<string>", base: Path | None = None) -> Scene:
     """Load a scene from TOML text (tests and generated scenes); mesh paths resolve against ``base``."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(source, "", f"invalid TOML: {exc}") from None
-    scene = parse_scene(doc, source, base=base, name=Path(source).stem)
+    with nesting_bounded(source):
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(source, "", f"invalid TOML: {exc}") from None
+        scene = parse_scene(doc, source, base=base, name=Path(source).stem)
     return replace(scene, source_hash=scene_hash(text.encode(), scene.objects))
 
 
@@ -372,7 +386,8 @@ def load_export(arg: str | Path) -> Scene:
     export = read_export(arg, _DEPTH_CUE_FIELDS)
     source = str(export.path)
     try:
-        scene = parse_scene(export.doc, source, base=export.base, name=export.path.parent.name)
+        with nesting_bounded(source):
+            scene = parse_scene(export.doc, source, base=export.base, name=export.path.parent.name)
     except SceneError as exc:
         raise SceneError(source, json_field(exc.field), exc.message) from None
     return replace(scene, name=scene.name + NAME_SUFFIX, path=export.path.resolve(),

@@ -22,6 +22,8 @@ from typing import Callable
 
 import numpy as np
 
+from shadecheck.shading.folders import make_folders
+
 LAYERS = ("ambient", "diffuse", "specular")  # the three Phong terms every render has
 OPTIONAL_LAYERS = ("depth_cue",)  # layers only a scene that asks for them has
 HEADER_KEY = "shadecheck"  # one EXR string attribute holding the metadata as JSON
@@ -139,7 +141,7 @@ def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
     """
     path = Path(path)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        make_folders(path.parent)
         _sweep_dead_temporaries(path)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{temp_host()}.{os.getpid()}.",
                                    suffix=".tmp" + path.suffix, dir=path.parent)

@@ -52,6 +52,20 @@ def profiles(name: str | None = None, *, all_conventions: bool = False) -> dict[
     return profile_table(name, all_conventions=all_conventions)
 
 
+def check_store(store: str | Path) -> str:
+    """``store`` as a string, if the system can name the folders and files in it (a path thousands of folders
+    deep cannot be); else :class:`InvalidArgument` naming ``store``, before anything renders."""
+    from shadecheck.shading.folders import check_path_length
+    from shadecheck.validation.engines import InvalidArgument
+
+    try:  # a stored reference is STORE/SCENE/VARIANT-HASH.exr: leave room for that below it
+        check_path_length(Path(store) / ("x" * 64) / ("x" * 64))
+    except OSError as exc:
+        raise InvalidArgument("store", f"{store if len(str(store)) <= 120 else exc.filename}: {exc.strerror} "
+                                       "(give a shorter path)") from None
+    return str(store)
+
+
 def with_profile(overrides: dict, profile: str | None) -> dict:
     """``overrides`` (of :meth:`Scene.with_overrides`) with ``profile`` under their ``raster``: the profile
     replaces the scene's conventions, the single ones in ``overrides["raster"]`` override it."""
@@ -219,7 +233,7 @@ def compare_detailed(test, reference, *, shading: str | None = None, scene: Scen
                              "not an image")
         target = load_scene(target, profile=profile)
     if target is not None:
-        options = SuiteOptions(store=str(store), update=update, flip=flip, identify=identify)
+        options = SuiteOptions(store=check_store(store), update=update, flip=flip, identify=identify)
         return compare_with_scene(test, target, shading=shading, options=options, tolerances=tolerances,
                                   labels=labels, edge_tolerance_px=edge_tolerance_px, encoding=encoding)
     ref = as_inputs(reference, "reference")
@@ -313,13 +327,16 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         anything renders).
     """
     from shadecheck.scenes.loader import builtin_names
-    from shadecheck.validation.engines import Engine, InvalidArgument, engine_names, register
+    from shadecheck.validation.engines import (CROSSCHECK_MAX_SPP, MAX_EXTERNAL_TIMEOUT, MAX_TURNTABLE_FRAMES, Engine,
+                                               InvalidArgument, check_count, check_seconds, engine_names, register)
 
     from shadecheck.validation.interop.external import DEFAULT_TIMEOUT, ExternalEngine, parse_external
 
     start = time.perf_counter()
-    if external_timeout is not None and not external_timeout > 0:
-        raise InvalidArgument("external_timeout", f"expected seconds > 0, got {external_timeout:g}")
+    if external_timeout is not None:
+        external_timeout = check_seconds("external_timeout", external_timeout, MAX_EXTERNAL_TIMEOUT)
+    if crosscheck_spp is not None:
+        crosscheck_spp = check_count("crosscheck_spp", crosscheck_spp, 1, CROSSCHECK_MAX_SPP, "samples per pixel")
     parsed = []
     for n, c in (externals or {}).items():
         try:
@@ -343,8 +360,8 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
         if s not in SHADING_MODES:
             raise InvalidArgument("shadings", f"unknown shading mode {s!r} "
                                               f"(expected one of: {', '.join(SHADING_MODES)})")
-    if turntable is not None and turntable < 2:
-        raise InvalidArgument("turntable", f"expected at least 2 frames, got {turntable}")
+    if turntable is not None:
+        turntable = check_count("turntable", turntable, 2, MAX_TURNTABLE_FRAMES, "frames")
     scene_args = [str(s) for s in scenes] if scenes else builtin_names(include_hard=hard)
     overrides = with_profile({k: v for k, v in (overrides or {}).items() if v is not None}, profile)
     for arg in scene_args:  # bad input fails here, before anything is rendered
@@ -366,7 +383,7 @@ def validate(scenes: Iterable[str | Path] | None = None, *, engines: Iterable[st
             raise InvalidArgument("report", str(exc)) from None
     from shadecheck.validation.suite.runner import SuiteOptions
 
-    suite_options = SuiteOptions(store=str(store), update=update, threads=threads, engines=external, flip=flip,
+    suite_options = SuiteOptions(store=check_store(store), update=update, threads=threads, engines=external, flip=flip,
                                  identify=identify)
     try:
         return _validate(scene_args, engines, shadings, overrides, suite_options, staged, workers, scheduler,

@@ -24,7 +24,8 @@ if TYPE_CHECKING:  # listing engines must not import numpy: the CLI's start-up s
     from shadecheck.shading.result import RenderResult
 
 __all__ = ["Engine", "ENGINES", "ComparisonError", "DEFAULT_ENGINES", "DEFAULT_STORE", "MAX_WORKERS", "FLIP_POLICIES",
-           "IDENTIFY_POLICIES", "EngineUnavailable", "InvalidArgument", "check_flip", "check_identify", "register",
+           "IDENTIFY_POLICIES", "EngineUnavailable", "InvalidArgument", "check_flip", "check_identify", "check_count",
+           "check_seconds", "register",
            "engine_names", "engine", "engine_modes", "resolve", "render_with", "optional_modules"]
 
 ENTRY_POINT_GROUP = "shadecheck.engines"
@@ -40,6 +41,16 @@ CROSSCHECK_SPP = 64
 CROSSCHECK_SEEDS = 16
 CROSSCHECK_RAYTRACE_SPP = 16
 CROSSCHECK_MAX_PIXELS = 64 * 48
+# The caps on the counts a run is given (checked once, by :func:`check_count`, in the public API): beyond
+# them a run would go on for days or crash the engine underneath (drjit at a billion samples per pixel).
+# Mitsuba's and the ray tracer's samples per pixel per cross-check render (the scene file's render.spp
+# limit), the cross-check's independent renders per engine, turntable frames (one per degree), and the
+# seconds one external program may run (a day).
+MAX_SPP = 4096
+CROSSCHECK_MAX_SPP = MAX_SPP
+CROSSCHECK_MAX_SEEDS = 256
+MAX_TURNTABLE_FRAMES = 360
+MAX_EXTERNAL_TIMEOUT = 86400.0
 # The knobs ``shadecheck cost`` sweeps (validation.performance.cost) and the rows of ``shadecheck bench``
 # (validation.performance.bench), as their options name them.
 COST_KNOBS = ("area-samples", "spp", "tessellation", "shading", "mitsuba-spp")
@@ -246,6 +257,31 @@ def check_flip(flip: str) -> str:
     if flip not in FLIP_POLICIES:
         raise InvalidArgument("flip", f"unknown FLIP policy {flip!r} (expected one of: {', '.join(FLIP_POLICIES)})")
     return flip
+
+
+def check_count(argument: str, value, minimum: int, maximum: int, unit: str = "") -> int:
+    """``value`` as an int if it is an integer from ``minimum`` to ``maximum``; else :class:`InvalidArgument`
+    naming ``argument`` and the range (``unit`` says what is counted, for the message)."""
+    import numbers
+
+    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool) and minimum <= value <= maximum
+    if not ok:
+        what = f" ({unit})" if unit else ""
+        raise InvalidArgument(argument, f"expected an integer from {minimum} to {maximum}{what}, got {value!r}")
+    return int(value)
+
+
+def check_seconds(argument: str, value, maximum: float) -> float:
+    """``value`` as a float if it is a finite number of seconds > 0 and ≤ ``maximum``; else
+    :class:`InvalidArgument` (``inf`` would overflow the timers, ``nan`` compares false everywhere)."""
+    import math
+    import numbers
+
+    ok = (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+          and 0 < value <= maximum)
+    if not ok:
+        raise InvalidArgument(argument, f"expected seconds > 0 and ≤ {maximum:g}, got {value!r}")
+    return float(value)
 
 
 def check_identify(identify: str) -> str:

@@ -16,7 +16,7 @@ from typing import Callable, Iterable
 
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.scenes.model import Scene
-from shadecheck.validation.api import ValidationRun, check_scene, compare_detailed, load_scene
+from shadecheck.validation.api import ValidationRun, check_scene, check_store, compare_detailed, load_scene
 from shadecheck.validation.engines import DEFAULT_STORE, InvalidArgument, check_flip, check_identify
 
 ENCODINGS = ("srgb", "linear")  # how an integer image's codes map to values
@@ -178,23 +178,30 @@ def crosscheck(scene: str | Path | Scene, *, spp: int | None = None, seeds: int 
     Raises
     ------
     InvalidArgument
-        ``seeds`` < 2 (the noise is estimated from them).
+        ``seeds`` < 2 (the noise is estimated from them), or a count over its cap (``spp`` and ``raytrace_spp``
+        ≤ 4096, ``seeds`` ≤ 256: :mod:`validation.engines`).
     EngineUnavailable
         Mitsuba cannot run here.
     """
     from shadecheck.validation.groundtruth import crosscheck as cc
 
+    from shadecheck.validation.engines import CROSSCHECK_MAX_SEEDS, CROSSCHECK_MAX_SPP, MAX_SPP, check_count
+
     seeds = cc.DEFAULT_SEEDS if seeds is None else seeds
-    if seeds < 2:
+    if isinstance(seeds, int) and seeds < 2:
         raise InvalidArgument("seeds", f"expected at least 2 (the noise is estimated from them), got {seeds}")
+    seeds = check_count("seeds", seeds, 2, CROSSCHECK_MAX_SEEDS, "renders per engine")
+    spp = check_count("spp", cc.DEFAULT_SPP if spp is None else spp, 1, CROSSCHECK_MAX_SPP,
+                      "Mitsuba samples per pixel")
+    raytrace_spp = check_count("raytrace_spp", cc.DEFAULT_RAYTRACE_SPP if raytrace_spp is None else raytrace_spp,
+                               1, MAX_SPP, "ray-tracer samples per pixel")
     loaded = load_scene(scene)
     max_pixels = cc.DEFAULT_MAX_PIXELS
     if width or height:
         loaded = load_scene(loaded, width=width, height=height)
         max_pixels = loaded.camera.width * loaded.camera.height
-    return cc.crosscheck(loaded, spp=cc.DEFAULT_SPP if spp is None else spp, seeds=seeds,
-                         raytrace_spp=cc.DEFAULT_RAYTRACE_SPP if raytrace_spp is None else raytrace_spp,
-                         max_pixels=max_pixels, threads=threads)
+    return cc.crosscheck(loaded, spp=spp, seeds=seeds, raytrace_spp=raytrace_spp, max_pixels=max_pixels,
+                         threads=threads)
 
 
 def cost(scene: str | Path | Scene, knobs: Iterable[str] | None = None, *, quick: bool = False,
@@ -318,7 +325,7 @@ def references(scene_args: Iterable[str | Path] | None = None, *, store: str | P
     over = {k: v for k, v in (overrides or {}).items() if v is not None}
     loaded = [(str(arg), check_scene(load_scene(arg, profile=profile, **over)))
               for arg in (list(scene_args) if scene_args else builtin_names())]
-    reference_store = ReferenceStore(store)
+    reference_store = ReferenceStore(check_store(store))
     rows, interrupted = [], False
     try:
         executor = make_executor(workers, scheduler)
@@ -472,11 +479,12 @@ def write_report(folder: str | Path, records: list, *, title: str, notes: list[s
 
 def write_failure_images(folder: str | Path, result, test_image, reference_image) -> Path:
     """``test.png``, ``reference.png``, ``diff.png`` (heat map), ``flip.png`` and ``test.exr`` of a comparison."""
+    from shadecheck.shading.folders import make_folders
     from shadecheck.shading.image_io import write_exr as write, write_png, write_png_rgb8
     from shadecheck.validation.report.html import FLIP_COLORMAP, HEAT_COLORMAP, colorize, heat_scale_max
 
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    make_folders(folder)
     write_png(folder / "test.png", test_image.beauty)
     write_png(folder / "reference.png", reference_image.beauty)
     write(folder / "test.exr", test_image, {"comparison": result.to_dict()})

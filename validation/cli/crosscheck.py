@@ -9,8 +9,8 @@ from shadecheck.validation.cli.commands import COMMANDS
 
 
 def register(sub) -> None:
-    from shadecheck.validation.engines import (CROSSCHECK_MAX_PIXELS, CROSSCHECK_RAYTRACE_SPP, CROSSCHECK_SEEDS,
-                                               CROSSCHECK_SPP)
+    from shadecheck.validation.engines import (CROSSCHECK_MAX_PIXELS, CROSSCHECK_MAX_SEEDS, CROSSCHECK_MAX_SPP,
+                                               CROSSCHECK_RAYTRACE_SPP, CROSSCHECK_SEEDS, CROSSCHECK_SPP, MAX_SPP)
 
     p = sub.add_parser(
         "crosscheck", help=COMMANDS["crosscheck"],
@@ -18,11 +18,12 @@ def register(sub) -> None:
                     "independent seeds, and judge every pixel with a z-test against the estimated noise.")
     p.add_argument("scene", help="scene file or built-in scene name")
     p.add_argument("--spp", type=positive_int, default=CROSSCHECK_SPP,
-                   help=f"Mitsuba samples per pixel in each render (default {CROSSCHECK_SPP})")
+                   help=f"Mitsuba samples per pixel in each render (default {CROSSCHECK_SPP}, at most {CROSSCHECK_MAX_SPP})")
     p.add_argument("--seeds", type=positive_int, default=CROSSCHECK_SEEDS,
-                   help=f"independent renders per engine, at least 2 (default {CROSSCHECK_SEEDS})")
+                   help=f"independent renders per engine, 2 to {CROSSCHECK_MAX_SEEDS} (default {CROSSCHECK_SEEDS})")
     p.add_argument("--raytrace-spp", type=positive_int, default=CROSSCHECK_RAYTRACE_SPP,
-                   help=f"ray tracer's stratified rays per pixel in each render (default {CROSSCHECK_RAYTRACE_SPP})")
+                   help=f"ray tracer's stratified rays per pixel in each render (default {CROSSCHECK_RAYTRACE_SPP}, "
+                        f"at most {MAX_SPP})")
     p.add_argument("--width", type=positive_int, help="image width (default: the scene's, reduced to "
                    f"{CROSSCHECK_MAX_PIXELS} pixels)")
     p.add_argument("--height", type=positive_int, help="image height")

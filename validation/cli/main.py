@@ -37,6 +37,11 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
+def shortened(path: str, keep: int = 160) -> str:
+    """``path`` as a line can show it: a path thousands of bytes long (ENAMETOOLONG) as its start and end."""
+    return path if len(path) <= keep else f"{path[:keep // 2]}…{path[-keep // 2:]}"
+
+
 def command_of(argv: list[str]) -> str | None:
     """The subcommand ``argv`` names: its first argument that is not an option (the top level has no
     options that take values)."""
@@ -80,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"shadecheck: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # an unwritable output folder, a full disk: the user's to fix, not a crash
-        where = f"{exc.filename}: " if exc.filename else ""
+        where = f"{shortened(str(exc.filename))}: " if exc.filename else ""
         print(f"shadecheck: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

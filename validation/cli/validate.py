@@ -46,7 +46,7 @@ def register(sub) -> None:
                    help="a program as an engine, repeatable: COMMAND renders {export} (a folder from shadecheck "
                         "export) in {shading} at {width}x{height} into {output} (EXR) or {output_png} (PNG)")
     p.add_argument("--external-timeout", type=float, default=None, metavar="S",
-                   help="seconds each external run may take (default 300)")
+                   help="seconds each external run may take (default 300, at most a day: 86400)")
     p.add_argument("--shading", default=",".join(DEFAULT_SHADINGS),
                    help=f"comma-separated shading modes (default: {','.join(DEFAULT_SHADINGS)})")
     p.add_argument("--report", default=DEFAULT_REPORT, metavar="DIR",
@@ -60,13 +60,13 @@ def register(sub) -> None:
     p.add_argument("--crosscheck", action="store_true",
                    help="also cross-check each scene's diffuse term against Mitsuba (into the report)")
     p.add_argument("--crosscheck-spp", type=positive_int, metavar="N",
-                   help="Mitsuba samples per pixel for --crosscheck (default: the cross-check's own)")
+                   help="Mitsuba samples per pixel for --crosscheck (default: the cross-check's own; at most 4096)")
     p.add_argument("--cost", action="store_true",
                    help="also sweep each scene's accuracy-versus-time knobs (shadecheck cost) into the report")
     p.add_argument("--cost-quick", action="store_true", help="with --cost: the short sweep on a tiny image")
     p.add_argument("--turntable", type=positive_int, metavar="N",
                    help="also render N frames with every object turned by 360/N degrees more each time (camera "
-                        "and lights fixed): implementation and approximation error per frame and their change")
+                        "and lights fixed): implementation and approximation error per frame and their change; 2 to 360")
     p.add_argument("--threads", type=positive_int, help="render threads (default: all cores)")
     add_flip_option(p)
     add_identify_option(p)

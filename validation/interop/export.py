@@ -25,6 +25,7 @@ import numpy as np
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.folders import make_folders
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.lights import fixed_area_samples
 from shadecheck.shading.sampling import GOLDEN, STREAM_AREA_LIGHT
@@ -155,7 +156,7 @@ def write_meshes(scene: Scene, geometry: TriangleGeometry, folder: Path) -> None
     normals the reference shades with."""
     import trimesh
 
-    folder.mkdir(parents=True, exist_ok=True)
+    make_folders(folder)
     for i, name in enumerate(object_names(scene)):
         faces = geometry.faces[geometry.face_object == i]
         used, inverse = np.unique(faces, return_inverse=True)
@@ -378,7 +379,7 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
     description = scene_description(scene, geometry)
     description["notes"] = list(geometry.notes)
     description["pipelines"] = {"threejs": threejs_pipeline(scene, description["camera"]["near"], description["camera"]["far"])}
-    out.parent.mkdir(parents=True, exist_ok=True)
+    make_folders(out.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         as_if_created(tmp, directory=True)  # mkdtemp's 0700 would stay with the renamed folder

@@ -35,6 +35,7 @@ import numpy as np
 
 from shadecheck.scenes.conventions import AREA_ESTIMATORS
 from shadecheck.scenes.model import AreaLight, Scene
+from shadecheck.shading.folders import make_folders
 from shadecheck.shading.image_io import atomic_write
 from shadecheck.validation.engines import COST_KNOBS, DEFAULT_ENGINES
 
@@ -345,7 +346,7 @@ def _count(knob: str, scene: Scene, quick: bool) -> int:
 def write(result: CostResult, out_dir) -> tuple[Path, Path]:
     """Write ``cost.json`` and ``cost.png`` into ``out_dir`` (created); returns both paths."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    make_folders(out)
     png = out / "cost.png"
     plot_cost(result, png)
     result.plot_path = str(png)

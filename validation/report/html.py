@@ -22,6 +22,7 @@ from string import Template
 
 import numpy as np
 
+from shadecheck.shading.folders import make_folders
 from shadecheck.shading.image_io import atomic_write, png_preview, write_png_rgb8
 
 TEMPLATE = Path(__file__).parent / "templates" / "report.html"
@@ -447,7 +448,7 @@ def write_report(directory: str | Path, results: list, crosschecks: list = (), *
     from shadecheck.validation.suite.runner import counts, exit_code, summary
 
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    make_folders(directory)
     data = data if data is not None else summary(results, crosschecks)
     rows, details = [], []
     for i, r in enumerate(results, 1):

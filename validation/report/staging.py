@@ -62,12 +62,13 @@ class StagedReport:
     """
 
     def __init__(self, target: str | Path):
+        from shadecheck.shading.folders import make_folders
         from shadecheck.shading.image_io import as_if_created
 
         self.target = check_report_folder(target)
         self.given = str(target)
         try:
-            self.target.parent.mkdir(parents=True, exist_ok=True)
+            make_folders(self.target.parent)
             self.folder = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", suffix=".tmp",
                                                 dir=self.target.parent))
             as_if_created(self.folder, directory=True)  # mkdtemp's 0700 would stay with the renamed folder

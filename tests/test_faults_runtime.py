@@ -1,0 +1,163 @@
+"""Faults and hostile input, round two (issue #28, items 10-18): caps, types, depth, the environment, stops.
+
+Each test holds one promise of docs/faults-runtime.md: a count over its cap, a list where a name belongs, a
+file nested thousands deep, a path thousands of folders long, a bad environment variable, a page that fails,
+Ctrl-C, a scheduler address that is not TCP, a one-pixel image, Mitsuba's log and the messages that name
+the option the user gave. Bad input is one line and exit 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import skip_optional
+from tests.test_faults import FAST, cli, one_line, run, write_scene
+
+
+# --- 10. counts have caps, refused with one line before anything runs ----------------------------------
+
+@pytest.mark.parametrize("args, expected", [
+    (("crosscheck", "spheres", "--seeds", "1000000000"), "--seeds: expected an integer from 2 to 256"),
+    (("crosscheck", "spheres", "--spp", "1000000000"), "--spp: expected an integer from 1 to 4096"),
+    (("crosscheck", "spheres", "--raytrace-spp", "1000000000"), "--raytrace-spp: expected an integer from 1 to 4096"),
+    (("validate", "spheres", "--turntable", "1000000"), "--turntable: expected an integer from 2 to 360"),
+    (("validate", "spheres", "--crosscheck", "--crosscheck-spp", "1000000000"),
+     "--crosscheck-spp: expected an integer from 1 to 4096"),
+    (("validate", "spheres", "--external-timeout", "inf"), "--external-timeout: expected seconds > 0 and ≤ 86400"),
+    (("validate", "spheres", "--external-timeout", "nan"), "--external-timeout: expected seconds > 0 and ≤ 86400"),
+    (("validate", "spheres", "--external-timeout", "1e300"), "--external-timeout: expected seconds > 0 and ≤ 86400"),
+])
+def test_counts_over_their_caps_are_one_line_naming_the_option(tmp_path, capsys, args, expected):
+    store = tmp_path / "refs"
+    extra = ("--no-report", "--store", store, *FAST) if args[0] == "validate" else ()
+    code, out, err = cli(capsys, *args, *extra)
+    assert code == 2 and one_line(err) and err.startswith(f"shadecheck: {expected}"), err
+    assert out == "" and not store.exists()
+
+
+def test_the_api_holds_the_same_caps():
+    import shadecheck
+    from shadecheck.validation.engines import InvalidArgument
+
+    for kwargs, argument in (({"seeds": 10**9}, "seeds"), ({"spp": 10**9}, "spp"),
+                             ({"raytrace_spp": 10**9}, "raytrace_spp"), ({"seeds": True}, "seeds")):
+        with pytest.raises(InvalidArgument) as exc:
+            shadecheck.crosscheck("spheres", **kwargs)
+        assert exc.value.argument == argument
+    for kwargs, argument in (({"turntable": 10**6}, "turntable"), ({"crosscheck_spp": 10**9}, "crosscheck_spp"),
+                             ({"external_timeout": float("inf")}, "external_timeout")):
+        with pytest.raises(InvalidArgument) as exc:
+            shadecheck.validate(["spheres"], engines=["raster"], **kwargs)
+        assert exc.value.argument == argument
+
+
+# --- 11. a list or a table where a name belongs ---------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("export") / "spheres"
+    assert run("export", "spheres", "-o", out).returncode == 0
+    return out
+
+
+def damaged_export(exported: Path, folder: Path, change) -> Path:
+    shutil.copytree(exported, folder)
+    data = json.loads((folder / "scene.json").read_text())
+    change(data)
+    (folder / "scene.json").write_text(json.dumps(data))
+    return folder
+
+
+@pytest.mark.parametrize("value", [["point"], {"a": 1}])
+@pytest.mark.parametrize("where", ["lights[0].type", "depth_cue.mode"])
+def test_a_list_or_table_as_a_name_in_scene_json_is_one_line(exported, tmp_path, capsys, where, value):
+    def change(data):
+        if where == "lights[0].type":
+            data["lights"][0]["type"] = value
+        else:
+            data["depth_cue"] = {"mode": value, "color": [0, 0, 0], "near": 1.0, "far": 9.0}
+
+    folder = damaged_export(exported, tmp_path / "x", change)
+    code, _, err = cli(capsys, "render", folder, "-o", tmp_path / "x.exr")
+    assert code == 2 and one_line(err) and f"scene.json: {where}: expected one of" in err, err
+
+
+@pytest.mark.parametrize("line", ['type = ["point"]', "type = { a = 1 }"])
+def test_a_list_or_table_as_a_light_type_in_toml_is_one_line(tmp_path, capsys, line):
+    scene = write_scene(tmp_path)
+    scene.write_text(scene.read_text().replace('type = "point"', line))
+    code, _, err = cli(capsys, "render", scene, "-o", tmp_path / "x.exr")
+    assert code == 2 and one_line(err) and "lights[0].type: expected one of" in err, err
+
+
+def test_the_choice_check_takes_no_unhashable_value():
+    from shadecheck.scenes.checks import _Reader
+    from shadecheck.scenes.errors import SceneError
+
+    with pytest.raises(SceneError, match="expected one of 'a', 'b', got \\[1\\]"):
+        _Reader("f.toml").choice([1], "x", {"a": None, "b": None})  # a dict of names: a lookup, not a scan
+
+
+# --- 12. thousands of levels of nesting; paths thousands of folders deep ----------------------------------
+
+@pytest.mark.parametrize("name, text", [
+    ("deep.toml", "a = " + "[" * 5000 + "]" * 5000 + "\n"),
+    ("deep2.toml", 'name = "x"\n[camera]\nposition = [0, 0, 1]\nlook_at = [0, 0, 0]\n[validation]\nx = '
+     + "[" * 900 + "]" * 900 + "\n"),
+    ("deep.json", '{"format": "shadecheck scene", "camera": ' + "[" * 100000 + "]" * 100000 + "}"),
+])
+def test_nesting_thousands_deep_is_one_line_naming_the_file(tmp_path, capsys, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    code, _, err = cli(capsys, "render", path, "-o", tmp_path / "x.exr")
+    assert code == 2 and one_line(err) and err == f"shadecheck: {path}: nested too deeply (arrays or " \
+        f"{'objects' if name.endswith('json') else 'tables'} thousands of levels deep; a scene needs a few)\n", err
+
+
+def deep(tmp_path: Path, levels: int = 1500, name: str = "d") -> Path:
+    return tmp_path.joinpath(*[name] * levels)
+
+
+def remove_tree(top: Path) -> None:
+    """``shutil.rmtree`` without recursion (it recurses per level: pytest's clean-up of 1,500 levels would not)."""
+    stack = [top]
+    while stack:
+        folder = stack[-1]
+        children = [Path(e.path) for e in os.scandir(folder) if e.is_dir(follow_symlinks=False)]
+        if children:
+            stack.extend(children)
+            continue
+        for e in os.scandir(folder):
+            os.unlink(e.path)
+        os.rmdir(folder)
+        stack.pop()
+
+
+def test_an_output_1500_folders_deep_is_written(tmp_path, capsys):
+    out = deep(tmp_path) / "export"  # about 3,000 bytes: within PATH_MAX, but 1,500 recursive mkdir calls
+    try:
+        code, _, err = cli(capsys, "export", write_scene(tmp_path), "-o", out)
+        assert code == 0 and (out / "scene.json").is_file(), err[-400:]
+    finally:
+        if (tmp_path / "d").exists():
+            remove_tree(tmp_path / "d")
+
+
+@pytest.mark.parametrize("option", ["--report", "-o", "--store"])
+def test_an_output_path_too_long_for_the_system_is_one_line_and_makes_nothing(tmp_path, capsys, option):
+    scene = write_scene(tmp_path / "scene")
+    target = deep(tmp_path, name="dd") / "out"  # about 4,500 bytes: over PATH_MAX
+    if option == "-o":
+        args = ("export", scene, "-o", target)
+    elif option == "--report":
+        args = ("validate", scene, *FAST, "--store", tmp_path / "refs", "--report", target)
+    else:
+        args = ("validate", scene, *FAST, "--no-report", "--store", target)
+    code, out, err = cli(capsys, *args)
+    assert code == 2 and one_line(err) and "File name too long" in err and "Traceback" not in err, err[-600:]
+    assert len(err) < 600 and not (tmp_path / "dd").exists()
