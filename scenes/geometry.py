@@ -297,7 +297,14 @@ def build_geometry(scene: Scene) -> TriangleGeometry:
     names = tuple(sorted(scene.materials))
     mat_index = {name: i for i, name in enumerate(names)}
     notes: list[str] = []
-    parts = [_object_triangles(obj, i, source, notes) for i, obj in enumerate(scene.objects)]
+    try:
+        parts = [_object_triangles(obj, i, source, notes) for i, obj in enumerate(scene.objects)]
+    except SceneError as exc:  # an export's mesh: the field as its scene.json spells it (objects[0].mesh)
+        from shadecheck.scenes.export_scene import SCENE_FILE, json_field
+
+        if scene.path is None or scene.path.name != SCENE_FILE:
+            raise
+        raise SceneError(exc.source, json_field(exc.field), exc.message) from None
     if scene.turntable:
         parts = [_turned(part, scene.turntable, scene.camera.up) for part in parts]
     verts, faces, vnorm, fnorm, fmat, fsmooth, fobj = [], [], [], [], [], [], []

@@ -8,15 +8,17 @@ the option the user gave. Bad input is one line and exit 2, never a traceback.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
 
 from tests.conftest import skip_optional
-from tests.test_faults import FAST, cli, one_line, run, write_scene
+from tests.test_faults import FAST, cli, fill, one_line, run, small_tmpfs, write_scene
 
 
 # --- 10. counts have caps, refused with one line before anything runs ----------------------------------
@@ -161,3 +163,49 @@ def test_an_output_path_too_long_for_the_system_is_one_line_and_makes_nothing(tm
     code, out, err = cli(capsys, *args)
     assert code == 2 and one_line(err) and "File name too long" in err and "Traceback" not in err, err[-600:]
     assert len(err) < 600 and not (tmp_path / "dd").exists()
+
+
+# --- 18. messages that name what the user gave ------------------------------------------------------------
+
+def test_a_bad_mesh_in_an_export_names_the_field_as_scene_json_spells_it(exported, tmp_path, capsys):
+    folder = tmp_path / "x"
+    shutil.copytree(exported, folder)
+    (folder / "meshes" / "00_plane.ply").write_bytes(b"garbage")
+    for command in (("render", folder, "-o", tmp_path / "x.exr"),
+                    ("validate", folder, *FAST, "--no-report", "--store", tmp_path / "refs")):
+        code, _, err = cli(capsys, *command)
+        assert code == 2 and one_line(err) and "scene.json: objects[0].mesh: cannot load mesh" in err, err
+
+
+@contextlib.contextmanager
+def read_only_mount(path: Path):
+    """A read-only tmpfs at ``path`` (root only: root writes through chmod); skips where none can be mounted."""
+    path.mkdir(parents=True, exist_ok=True)
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(path)], capture_output=True,
+                          text=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a read-only tmpfs here ({proc.stderr.strip() or 'not root'})")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], capture_output=True)
+
+
+def test_export_on_a_read_only_disk_names_the_output_folder(tmp_path, capsys):
+    scene = write_scene(tmp_path)
+    with read_only_mount(tmp_path / "ro") as ro:
+        code, _, err = cli(capsys, "export", scene, "-o", ro / "out")
+    assert code == 2 and one_line(err), err
+    assert err == f"shadecheck: {ro / 'out'}: cannot export here: Read-only file system\n", err
+
+
+def test_export_on_a_full_disk_names_the_file(tmp_path, capsys):
+    scene = write_scene(tmp_path)
+    with small_tmpfs(tmp_path / "full", size="48k") as full:
+        fill(full, leave_bytes=8 << 10)
+        code, _, err = cli(capsys, "export", scene, "-o", full / "out")
+        left = sorted(os.listdir(full))
+    assert code == 2 and one_line(err) and "No space left on device" in err, err
+    named = err.removeprefix("shadecheck: ").split(": ")[0]
+    assert named.startswith(str(full / "out") + "/") and Path(named).suffix in (".ply", ".glb", ".json"), err
+    assert left == ["ballast"]  # nothing half-written is left

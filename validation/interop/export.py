@@ -162,8 +162,12 @@ def write_meshes(scene: Scene, geometry: TriangleGeometry, folder: Path) -> None
         used, inverse = np.unique(faces, return_inverse=True)
         mesh = trimesh.Trimesh(geometry.vertices[used], inverse.reshape(-1, 3),
                                vertex_normals=geometry.vertex_normals[used], process=False)
-        (folder / f"{name}.ply").write_bytes(trimesh.exchange.ply.export_ply(mesh, encoding="binary",
-                                                                            vertex_normal=True))
+        path = folder / f"{name}.ply"
+        data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True)
+        try:
+            path.write_bytes(data)
+        except OSError as exc:  # a full disk names no file: this one
+            raise OSError(exc.errno, exc.strerror or str(exc), exc.filename or str(path)) from None
 
 
 def write_glb(scene: Scene, geometry: TriangleGeometry, description: dict, path: Path) -> None:
@@ -379,13 +383,21 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
     description = scene_description(scene, geometry)
     description["notes"] = list(geometry.notes)
     description["pipelines"] = {"threejs": threejs_pipeline(scene, description["camera"]["near"], description["camera"]["far"])}
-    make_folders(out.parent)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        make_folders(out.parent)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    except OSError as exc:  # a read-only disk: the folder the user named, not our temporary one
+        raise OSError(exc.errno, f"cannot export here: {exc.strerror or exc}", str(out_dir)) from None
+    writing = out  # what is being written, for an error that names no file (a full disk)
     try:
         as_if_created(tmp, directory=True)  # mkdtemp's 0700 would stay with the renamed folder
+        writing = out / "meshes"
         write_meshes(scene, geometry, tmp / "meshes")
+        writing = out / "scene.glb"
         write_glb(scene, geometry, description, tmp / "scene.glb")
+        writing = out / "scene.json"
         (tmp / "scene.json").write_text(json.dumps(description, indent=1, sort_keys=True), encoding="utf-8")
+        writing = out
         if out.exists():
             check_output_folder(out)  # again: something may have arrived while we rendered
         if out.exists() and (Path.cwd() == out or out in Path.cwd().parents):
@@ -397,10 +409,22 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, out)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise _as_output(exc, tmp, out, writing) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out / "scene.json"
+
+
+def _as_output(exc: OSError, tmp: Path, out: Path, writing: Path) -> OSError:
+    """``exc`` naming the file of the export as it would have been (``-o``'s path, not the temporary folder
+    the export is written into), or ``writing`` when the system named none (a full disk at a write)."""
+    name = Path(exc.filename) if exc.filename else None
+    if name is not None and (name == tmp or tmp in name.parents):
+        name = out / name.relative_to(tmp)
+    return OSError(exc.errno, exc.strerror or str(exc), str(name or writing))
 
 
 def _replace_in_place(tmp: Path, out: Path) -> None:
