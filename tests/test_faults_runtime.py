@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -209,3 +210,36 @@ def test_export_on_a_full_disk_names_the_file(tmp_path, capsys):
     named = err.removeprefix("shadecheck: ").split(": ")[0]
     assert named.startswith(str(full / "out") + "/") and Path(named).suffix in (".ply", ".glb", ".json"), err
     assert left == ["ballast"]  # nothing half-written is left
+
+
+# --- 17. Mitsuba's log goes to stderr: crosscheck --json stays JSON ----------------------------------------
+
+NOISY_MITSUBA = """
+import sys
+import mitsuba as mi
+from shadecheck.validation.groundtruth import mitsuba_engine
+plain = mitsuba_engine.render_diffuse
+
+def render_diffuse(loaded, seed):  # a WARN as Mitsuba logs it (a degenerate mesh, an odd film) on every render
+    mi.Log(mi.LogLevel.Warn, "planted warning")
+    return plain(loaded, seed)
+
+mitsuba_engine.render_diffuse = render_diffuse
+from shadecheck.validation.cli.main import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_mitsuba_warnings_never_reach_stdout(tmp_path):
+    try:
+        from shadecheck.validation.groundtruth.mitsuba_variant import choose_variant
+
+        choose_variant()
+    except ImportError as exc:
+        skip_optional(f"Mitsuba cannot run here: {exc}")
+    proc = subprocess.run([sys.executable, "-c", NOISY_MITSUBA, "crosscheck", "spheres", "--json", "--seeds", "2",
+                           "--spp", "4", "--raytrace-spp", "1", "--width", "16", "--height", "12"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode in (0, 1), proc.stderr[-800:]
+    assert json.loads(proc.stdout)["scene"] == "spheres"  # stdout is the one JSON object and nothing else
+    assert "planted warning" in proc.stderr and "\x1b[" not in proc.stdout

@@ -128,7 +128,34 @@ def choose_variant() -> VariantChoice:
         _CHOICE = choice
     if mi.variant() != _CHOICE.variant:
         mi.set_variant(_CHOICE.variant)
+    log_to_stderr(mi)
     return _CHOICE
+
+
+_LOG_ROUTED = False
+_APPENDERS: list = []
+
+
+def log_to_stderr(mi) -> None:
+    """Send Mitsuba's log (its coloured ``WARN`` lines) to stderr, once per process: its default appender writes
+    to stdout, where ``crosscheck --json`` and ``validate --json`` print their one JSON object."""
+    global _LOG_ROUTED
+    if _LOG_ROUTED:
+        return
+
+    class Stderr(mi.Appender):
+        def append(self, level, text):
+            if level >= mi.LogLevel.Warn:  # what Mitsuba would show by default; no info lines
+                sys.stderr.write(f"mitsuba: {text.rstrip()}\n")
+
+        def log_progress(self, progress, name, formatted, eta, ptr=None):
+            pass  # Mitsuba's progress bar: the command's own bar is the one shown
+
+    logger = mi.logger() if hasattr(mi, "logger") else mi.Thread.thread().logger()
+    logger.clear_appenders()
+    _APPENDERS.append(Stderr())  # held here too: the logger's reference alone must not be the last
+    logger.add_appender(_APPENDERS[-1])
+    _LOG_ROUTED = True
 
 
 def probe() -> tuple[bool, str]:
