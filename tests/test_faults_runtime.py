@@ -243,3 +243,32 @@ def test_mitsuba_warnings_never_reach_stdout(tmp_path):
     assert proc.returncode in (0, 1), proc.stderr[-800:]
     assert json.loads(proc.stdout)["scene"] == "spheres"  # stdout is the one JSON object and nothing else
     assert "planted warning" in proc.stderr and "\x1b[" not in proc.stdout
+
+
+# --- 16. images one pixel wide or tall -------------------------------------------------------------------
+
+@pytest.mark.parametrize("size", [("--height", "1"), ("--width", "1")])
+def test_validate_a_one_pixel_image_gives_verdicts(tmp_path, capsys, size):
+    scene = write_scene(tmp_path)
+    code, out, err = cli(capsys, "validate", scene, "--engines", "raster", "--shading", "phong,flat", *size,
+                         "--no-report", "--store", tmp_path / "refs", "--json")
+    data = json.loads(out)
+    assert code == 0 and [r["status"] for r in data["results"]] == ["pass", "pass"], err
+    assert all("FLIP needs images of at least 2×2" in r["comparison"]["labels"]["flip"] for r in data["results"])
+
+
+def test_compare_a_one_pixel_row_skips_flip_and_says_so(tmp_path, capsys):
+    import numpy as np
+
+    import shadecheck
+
+    scene = write_scene(tmp_path)
+    image = tmp_path / "row.exr"
+    assert cli(capsys, "render", scene, "--engine", "raster", "--height", "1", "-o", image)[0] == 0
+    code, out, err = cli(capsys, "compare", image, scene, "--height", "1", "--store", tmp_path / "refs")
+    assert code == 0 and "Traceback" not in err and out.startswith("PASS"), err
+    column = shadecheck.load_scene(scene, width=1)  # one column through the ball
+    dark = np.asarray(shadecheck.render(column, "raster").image.beauty) * 0.5  # failing: a verdict that shows FLIP
+    result = shadecheck.compare(dark, column, shading="phong", store=tmp_path / "refs")
+    assert not result.passed and result.beauty.flip_mean is None
+    assert "FLIP not computed: FLIP needs images of at least 2×2 pixels, this one is 1×36" in result.summary()

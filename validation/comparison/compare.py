@@ -31,7 +31,7 @@ from shadecheck.validation.comparison.attribution import (
     shadow_mask,
     term_error_maps,
 )
-from shadecheck.validation.comparison.metrics import ImageMetrics, flip, image_metrics, json_number
+from shadecheck.validation.comparison.metrics import MIN_FLIP_SIDE, ImageMetrics, flip, image_metrics, json_number
 from shadecheck.validation.comparison.quantization import quantized_pair
 from shadecheck.validation.comparison.tolerances import Tolerances, tolerances_for
 from shadecheck.validation.comparison.truth_distance import TruthDistance
@@ -211,6 +211,8 @@ class ComparisonResult:
         b = self.beauty
         head = "PASS" if self.passed else "FAIL"
         flip = f", FLIP {b.flip_mean:.4f}" if b.flip_mean is not None else ""
+        if "flip" in self.labels and not self.passed:  # a failing verdict would show FLIP: say why it has none
+            flip = f", FLIP {self.labels['flip']}"
         psnr = "∞" if b.psnr == float("inf") else f"{b.psnr:.1f}"
         line = (f"{head}: {b.percent_over_fail:.3g} % of pixels over fail {self.tolerances.fail:g} "
                 f"(allowed {self.tolerances.failpercent:g} %), max error {b.max_error:.3g} "
@@ -429,7 +431,12 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
     only_failing = with_flip == "failing"
     evaluate = flip_cache.flip if flip_cache is not None else flip
 
+    h, w = r.image.shape
+    flip_defined = min(h, w) >= MIN_FLIP_SIDE  # FLIP's filters need 2×2 pixels: a 1-pixel row has no FLIP
+
     def flip_fn(test_rgb, ref_rgb):
+        if not flip_defined:
+            return None, None, None
         return evaluate(test_rgb, ref_rgb, None if flip_hdr else "LDR")
     flip_now = (tol.flip is not None) if only_failing else bool(with_flip)
     beauty, error, flip_map = image_metrics(test_image.beauty, ref_image.beauty, tol.fail, with_flip=flip_now,
@@ -484,6 +491,8 @@ def compare(test, reference, *, tolerances: Tolerances | dict | None = None, sce
         attribution=attribution, shadow_effect=effect, reference_has_shadows=bool(reference_has_shadows),
         width=w, height=h, seconds=time.perf_counter() - t0,
         labels={"test": t.label, "reference": r.label, **(labels or {}),
+                **({} if flip_defined else {"flip": f"not computed: FLIP needs images of at least {MIN_FLIP_SIDE}×"
+                                                    f"{MIN_FLIP_SIDE} pixels, this one is {w}×{h}"}),
                 **({"quantized": {"bits": t.quantization[1], "encoding": t.quantization[2],
                                   "pixels_within_half_a_code": n_quantized}} if t.quantization else {})},
         exempt_pixels=n_exempt, gated=gated,

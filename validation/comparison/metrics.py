@@ -32,6 +32,10 @@ PSNR_PEAK = 1.0
 NEGATIVE = -1e-6
 
 
+# The smallest image side FLIP is defined on (its filters); a comparison of a thinner image has no FLIP.
+MIN_FLIP_SIDE = 2
+
+
 class FlipError(ValueError):
     """FLIP could not evaluate the images (it would have called ``sys.exit``); the message says why."""
 
@@ -204,8 +208,9 @@ def flip(test: np.ndarray, ref: np.ndarray, mode: str | None = None,
     mode = mode or flip_mode(ref)
     if mode not in ("LDR", "HDR"):
         raise FlipError(f"FLIP mode must be 'LDR' or 'HDR', got {mode!r}")
-    if min(test.shape[:2]) < 2:
-        raise FlipError(f"FLIP needs images of at least 2×2 pixels, got {test.shape[1]}×{test.shape[0]}")
+    if min(test.shape[:2]) < MIN_FLIP_SIDE:
+        raise FlipError(f"FLIP needs images of at least {MIN_FLIP_SIDE}×{MIN_FLIP_SIDE} pixels, got "
+                        f"{test.shape[1]}×{test.shape[0]}")
     parameters = {} if ppd is None else {"ppd": float(ppd)}
     said = io.StringIO()
     try:
