@@ -272,3 +272,30 @@ def test_compare_a_one_pixel_row_skips_flip_and_says_so(tmp_path, capsys):
     result = shadecheck.compare(dark, column, shading="phong", store=tmp_path / "refs")
     assert not result.passed and result.beauty.flip_mean is None
     assert "FLIP not computed: FLIP needs images of at least 2×2 pixels, this one is 1×36" in result.summary()
+
+
+# --- 15. a scheduler address that is not tcp:// -------------------------------------------------------------
+
+def closed_port() -> int:
+    import socket
+
+    with socket.socket() as s:  # bound, never listening: connecting is refused at once
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("scheme, expected", [
+    ("tls", "cannot reach the Dask scheduler at tls://127.0.0.1:{port}: Connection refused"),
+    ("ws", "cannot reach the Dask scheduler at ws://127.0.0.1:{port}: Connection refused"),
+    ("inproc", "an in-process scheduler lives inside one Python process"),
+    ("ucx", "UCX comms are not supported"),
+    ("gopher", "unknown scheme"),
+])
+def test_a_scheduler_address_that_is_not_tcp_is_one_line_and_nothing_after(tmp_path, scheme, expected):
+    pytest.importorskip("distributed")
+    port = closed_port()
+    proc = run("validate", write_scene(tmp_path), *FAST, "--no-report", "--store", tmp_path / "refs",
+               "--scheduler", f"{scheme}://127.0.0.1:{port}", timeout=120)
+    assert proc.returncode == 2 and one_line(proc.stderr), proc.stderr[-1500:]
+    assert proc.stderr.startswith("shadecheck: --scheduler: ") and expected.format(port=port) in proc.stderr
+    assert "Exception ignored" not in proc.stderr and not (tmp_path / "refs").exists()

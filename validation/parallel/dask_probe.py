@@ -19,6 +19,16 @@ MAX_HANDSHAKE_BYTES = 1 << 16  # Dask's greeting is ~60 bytes
 HANDSHAKE_KEYS = (b"compression", b"pickle-protocol")
 
 
+# The comms a command-line run can reach a scheduler through, each a host and a port: tcp:// is probed for
+# Dask's greeting, the others (encrypted, or websockets) only for a listener at the port — a closed port is
+# then one line in seconds, where distributed.Client waits out its timeouts and complains again when collected.
+SCHEMES = ("tcp", "tls", "ws", "wss")
+SCHEMES_REFUSED = {
+    "inproc": "an in-process scheduler lives inside one Python process, never one a command line can join",
+    "ucx": "UCX comms are not supported (they need ucx-py and a UCX network; use tcp://)",
+}
+
+
 class NotAScheduler(ConnectionError):
     """No Dask scheduler answers at the address: one line that says what was found instead."""
 
@@ -34,8 +44,11 @@ def split_address(address: str) -> tuple[str, str, int | None]:
         port = parts.port
     except ValueError:
         raise ValueError(f"malformed scheduler address {address!r}: the port must be a number 0…65535") from None
-    if scheme in ("tcp", "tls") and (not parts.hostname or port is None):
-        raise ValueError(f"malformed scheduler address {address!r} (expected tcp://HOST:PORT)")
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheduler address {address!r}: {SCHEMES_REFUSED.get(scheme, 'unknown scheme')} "
+                         f"(expected tcp://HOST:PORT, or {', '.join(s + '://' for s in SCHEMES if s != 'tcp')})")
+    if not parts.hostname or port is None:
+        raise ValueError(f"malformed scheduler address {address!r} (expected {scheme}://HOST:PORT)")
     if parts.path not in ("", "/") or parts.query or parts.fragment:
         raise ValueError(f"malformed scheduler address {address!r} (expected tcp://HOST:PORT)")
     return scheme, parts.hostname or "", port
@@ -44,7 +57,8 @@ def split_address(address: str) -> tuple[str, str, int | None]:
 def probe_scheduler(address: str, timeout: float = PROBE_SECONDS) -> None:
     """Return when a Dask comm greets us at ``address`` within ``timeout`` seconds.
 
-    Only plain ``tcp://`` addresses are probed (TLS and in-process ones are left to ``Client``).
+    Plain ``tcp://`` addresses are probed for Dask's greeting; ``tls://``, ``ws://`` and ``wss://`` only for a
+    listener at their port (the encrypted greeting is ``Client``'s to read).
 
     Raises
     ------
@@ -54,14 +68,15 @@ def probe_scheduler(address: str, timeout: float = PROBE_SECONDS) -> None:
         Nothing listens there, or what answers is not Dask (silence, or other bytes).
     """
     scheme, host, port = split_address(address)
-    if scheme != "tcp":
-        return
     deadline = time.monotonic() + timeout
     try:
         sock = socket.create_connection((host, port), timeout=timeout)
     except OSError as exc:
         reason = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
         raise NotAScheduler(f"cannot reach the Dask scheduler at {address}: {reason}") from None
+    if scheme != "tcp":
+        sock.close()
+        return
     data = b""
     try:
         with sock:
