@@ -32,6 +32,7 @@ _API = {
     "RenderResult": "shadecheck.shading.result",
     "RenderImage": "shadecheck.shading.image_io",
     "EngineUnavailable": "shadecheck.shading.engine",
+    "RenderFailed": "shadecheck.shading.engine",
     "ComparisonResult": "shadecheck.validation.comparison.compare",
     "ComparisonError": "shadecheck.validation.engines",
     "Tolerances": "shadecheck.validation.comparison.tolerances",

@@ -10,3 +10,8 @@ from __future__ import annotations
 
 class EngineUnavailable(RuntimeError):
     """An engine that this machine cannot run (missing EGL, Mitsuba, ...); the message says why."""
+
+
+class RenderFailed(RuntimeError):
+    """An engine that runs here but whose render failed (a page error, a timeout, a broken install it
+    found only while rendering): one line that says why, never a traceback."""

@@ -299,3 +299,48 @@ def test_a_scheduler_address_that_is_not_tcp_is_one_line_and_nothing_after(tmp_p
     assert proc.returncode == 2 and one_line(proc.stderr), proc.stderr[-1500:]
     assert proc.stderr.startswith("shadecheck: --scheduler: ") and expected.format(port=port) in proc.stderr
     assert "Exception ignored" not in proc.stderr and not (tmp_path / "refs").exists()
+
+
+# --- 13. the three.js engine: its settings checked, its page failures one line ------------------------------
+
+@pytest.mark.parametrize("value", ["abc", "-1", "nan", "inf", "0", "1e9"])
+def test_a_bad_threejs_timeout_is_one_line_naming_the_variable(tmp_path, capsys, monkeypatch, value):
+    monkeypatch.setenv("SHADECHECK_THREEJS_TIMEOUT", value)
+    code, _, err = cli(capsys, "render", write_scene(tmp_path), "--engine", "threejs", "-o", tmp_path / "x.exr")
+    assert code == 2 and err == ("shadecheck: SHADECHECK_THREEJS_TIMEOUT: expected seconds > 0 and ≤ 3600, "
+                                 f"got {value!r}\n"), err
+
+
+def test_a_bad_planted_mistake_is_one_line_naming_the_variable(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("SHADECHECK_THREEJS_MISTAKE", "bogus")
+    code, _, err = cli(capsys, "render", write_scene(tmp_path), "--engine", "threejs", "-o", tmp_path / "x.exr")
+    assert code == 2 and one_line(err) and err.startswith("shadecheck: SHADECHECK_THREEJS_MISTAKE: expected one of")
+
+
+def threejs_here():
+    from shadecheck.validation.interop.threejs import browser
+
+    reason = browser.missing()
+    if reason is not None:
+        skip_optional(f"threejs engine unavailable: {reason}")
+    return browser
+
+
+def test_a_page_that_times_out_is_one_line(tmp_path):
+    threejs_here()
+    proc = run("render", write_scene(tmp_path), "--engine", "threejs", "-o", tmp_path / "x.exr",
+               env={"SHADECHECK_THREEJS_TIMEOUT": "0.01"})
+    assert proc.returncode == 1 and one_line(proc.stderr), proc.stderr[-1500:]
+    assert proc.stderr == "shadecheck: render failed: the three.js page did not finish within 0.01 s\n"
+    assert not (tmp_path / "x.exr").exists()
+
+
+def test_a_broken_three_dir_is_one_line_at_once(tmp_path):
+    browser = threejs_here()
+    broken = tmp_path / "three"
+    shutil.copytree(browser.three_dir(), broken)
+    (broken / "build" / "three.module.js").write_text("this is not JavaScript (((\n")
+    proc = run("render", write_scene(tmp_path), "--engine", "threejs", "-o", tmp_path / "x.exr",
+               env={"SHADECHECK_THREE_DIR": str(broken)}, timeout=100)  # not the page's 120 s
+    assert proc.returncode == 1 and one_line(proc.stderr), proc.stderr[-1500:]
+    assert proc.stderr.startswith(f"shadecheck: render failed: the three.js page failed to start (is {broken} ")

@@ -14,7 +14,7 @@ import signal
 import sys
 import threading
 
-from shadecheck import ComparisonError, EngineUnavailable, InvalidArgument, SceneError
+from shadecheck import ComparisonError, EngineUnavailable, InvalidArgument, RenderFailed, SceneError
 from shadecheck.validation.cli.commands import COMMANDS
 from shadecheck.validation.cli.options import UsageError, option_name
 # Process set-up, before numpy loads (nothing above imports it): see validation.parallel.blas.
@@ -84,6 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, EngineUnavailable, ComparisonError) as exc:  # an unreadable image, the wrong size
         print(f"shadecheck: {exc}", file=sys.stderr)
         return 2
+    except RenderFailed as exc:  # the engine ran and failed (a page that timed out): not bad input, still one line
+        print(f"shadecheck: render failed: {exc}", file=sys.stderr)
+        return 1
     except OSError as exc:  # an unwritable output folder, a full disk: the user's to fix, not a crash
         where = f"{shortened(str(exc.filename))}: " if exc.filename else ""
         print(f"shadecheck: {where}{exc.strerror or exc}", file=sys.stderr)

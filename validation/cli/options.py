@@ -22,7 +22,7 @@ _OPTIONS = {"output": "-o/--output", "edge_tolerance_px": "--edge-tolerance", "k
 def option_name(argument: str) -> str:
     """How the command line spells the API's argument ``argument`` (``report`` → ``--report``); a
     value the user gave positionally (an image's path, which the API names itself) is shown as it is."""
-    if not argument.isidentifier():
+    if not argument.isidentifier() or argument.isupper():  # an image's path; an environment variable
         return argument
     return _OPTIONS.get(argument, "--" + argument.replace("_", "-"))
 

@@ -31,6 +31,7 @@ from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from pathlib import Path
 
+from shadecheck.shading.engine import RenderFailed as EngineRenderFailed
 from shadecheck.validation.interop.threejs.mapping import THREE_VERSION
 
 PAGE_DIR = Path(__file__).resolve().parent
@@ -46,7 +47,7 @@ class BrowserUnavailable(RuntimeError):
     """Why the three.js engine cannot run here: one line naming what is missing."""
 
 
-class RenderFailed(RuntimeError):
+class RenderFailed(EngineRenderFailed):
     """The page could not render an export (its error, or the timeout)."""
 
 
@@ -210,13 +211,27 @@ class _Session:
             pass
 
     def _open(self, timeout: float) -> None:
+        from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+        errors: list[str] = []
         page = self.browser.new_page()
         page.on("console", lambda m: self.console.append(m.text) if m.type in ("error", "warning") else None)
-        page.on("pageerror", lambda e: self.console.append(str(e)))
+        page.on("pageerror", lambda e: (self.console.append(str(e)), errors.append(str(e))))
         page.route("**/*", self._serve)
         page.set_default_timeout(timeout * 1000)
         page.goto(ORIGIN + "/", wait_until="load")
-        page.wait_for_function("window.shadecheckReady === true", timeout=timeout * 1000)
+        deadline = time.monotonic() + timeout
+        while True:  # in short waits: a page whose modules fail to load (a broken three.js) never gets ready
+            try:
+                page.wait_for_function("window.shadecheckReady === true",
+                                       timeout=max(0.05, min(0.5, deadline - time.monotonic())) * 1000)
+                break
+            except PlaywrightTimeout:
+                if errors:
+                    raise RenderFailed(f"the three.js page failed to start (is {three_dir()} three.js "
+                                       f"{THREE_VERSION}?): {' '.join(errors[0].split())[:300]}") from None
+                if time.monotonic() >= deadline:
+                    raise
         self.page = page
 
     def _serve(self, route) -> None:

@@ -19,6 +19,7 @@ they are caught (and ``output-srgb``, the canvas's colour space, which must chan
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import time
@@ -34,6 +35,7 @@ from shadecheck.shading.image_io import RenderImage
 from shadecheck.shading.plan import make_plan
 from shadecheck.shading.result import RenderResult
 from shadecheck.shading.settings import render_settings
+from shadecheck.validation.engines import InvalidArgument
 from shadecheck.validation.interop.threejs import browser
 from shadecheck.validation.interop.threejs.mapping import THREE_VERSION, modes, threejs_pipeline
 
@@ -41,6 +43,7 @@ MISTAKES = ("intensity-pi", "decay", "flat-shading-off", "shininess",
             "output-srgb")  # the last changes nothing: outputColorSpace applies to the canvas only
 MISTAKE_VARIABLE = "SHADECHECK_THREEJS_MISTAKE"
 TIMEOUT_VARIABLE = "SHADECHECK_THREEJS_TIMEOUT"
+MAX_TIMEOUT = 3600.0  # seconds one three.js render may take (SwiftShader renders the library in seconds)
 # three.js unrolls its light loops (#pragma unroll_loop_start): one copy of the lighting code per light.
 # Measured on SwiftShader: 64 lights compile and draw in 2.4 s, 256 in 15 s, 1,000 not within 120 s.
 MAX_LIGHTS = 256
@@ -75,9 +78,36 @@ def refusal(scene: Scene, shading: str) -> str | None:
 
 
 def _mistake(value: str | None) -> str | None:
-    value = value if value is not None else os.environ.get(MISTAKE_VARIABLE) or None
+    given = value is not None
+    value = value if given else os.environ.get(MISTAKE_VARIABLE) or None
     if value is not None and value not in MISTAKES:
-        raise ValueError(f"{MISTAKE_VARIABLE}: expected one of {', '.join(MISTAKES)}, got {value!r}")
+        raise InvalidArgument("mistake" if given else MISTAKE_VARIABLE,
+                              f"expected one of {', '.join(MISTAKES)}, got {value!r}")
+    return value
+
+
+def timeout_setting(timeout: float | None = None) -> float:
+    """Seconds a render may take: ``timeout``, else ``SHADECHECK_THREEJS_TIMEOUT``, else the default (120).
+
+    Raises
+    ------
+    InvalidArgument
+        Not a finite number of seconds > 0 and ≤ :data:`MAX_TIMEOUT` (``0`` would switch Playwright's page-start
+        timeout off, ``inf`` and ``nan`` overflow or never compare), naming the argument or the variable.
+    """
+    from shadecheck.validation.engines import check_seconds
+
+    if timeout is not None:
+        return check_seconds("timeout", timeout, MAX_TIMEOUT)
+    text = os.environ.get(TIMEOUT_VARIABLE)
+    if text is None or not text.strip():
+        return browser.DEFAULT_TIMEOUT
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not math.isfinite(value) or not 0 < value <= MAX_TIMEOUT:
+        raise InvalidArgument(TIMEOUT_VARIABLE, f"expected seconds > 0 and ≤ {MAX_TIMEOUT:g}, got {text!r}")
     return value
 
 
@@ -97,14 +127,14 @@ def threejs(scene: Scene, *, shading=None, local_only=False, threads=None, progr
 
     mode = shading or "phong"
     t0 = time.perf_counter()
+    planted = _mistake(mistake)  # the settings first: a bad one is refused on any machine
+    limit = timeout_setting(timeout)
     reason = browser.missing()
     if reason is not None:
         raise EngineUnavailable(f"the threejs engine needs Playwright, Chromium and three.js {THREE_VERSION}: {reason}")
     reason = refusal(scene, mode)
     if reason is not None:
         raise EngineUnavailable(f"the threejs engine cannot render {scene.name} in {mode}: {reason}")
-    planted = _mistake(mistake)
-    limit = float(timeout or os.environ.get(TIMEOUT_VARIABLE) or browser.DEFAULT_TIMEOUT)
     profile = modes(scene)[mode]["profile"]
     geometry = build_geometry(scene)
     with tempfile.TemporaryDirectory(prefix="shadecheck-threejs-") as tmp:
