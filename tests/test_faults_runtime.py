@@ -344,3 +344,81 @@ def test_a_broken_three_dir_is_one_line_at_once(tmp_path):
                env={"SHADECHECK_THREE_DIR": str(broken)}, timeout=100)  # not the page's 120 s
     assert proc.returncode == 1 and one_line(proc.stderr), proc.stderr[-1500:]
     assert proc.stderr.startswith(f"shadecheck: render failed: the three.js page failed to start (is {broken} ")
+
+
+# --- 14. Ctrl-C: never lost, and a stuck three.js render stops in seconds ------------------------------------
+
+SIGINT_AT_EXIT = """
+import atexit, os, signal, sys, time
+from shadecheck.validation.cli.main import main
+sys.argv = ["shadecheck", "scenes"]
+code = main()
+# A SIGINT that lands while the process winds down (a worker pool or a thread joined at exit): the
+# command has finished, the user pressed Ctrl-C before the process ended.
+atexit.register(lambda: (os.kill(os.getpid(), signal.SIGINT), time.sleep(0.2)))
+sys.exit(code)
+"""
+
+
+def test_a_sigint_during_the_exit_is_status_130():
+    proc = subprocess.run([sys.executable, "-c", SIGINT_AT_EXIT], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 130, (proc.returncode, proc.stderr[-800:])
+    assert proc.stderr.endswith("shadecheck: interrupted\n") and "Traceback" not in proc.stderr
+    assert "spheres" in proc.stdout  # the command's own output is kept
+
+
+SWALLOWED = """
+import sys
+from shadecheck.validation.cli import main as cli
+import shadecheck
+
+def list_scenes(**kwargs):  # a library call that catches Ctrl-C and carries on (as a pool's shutdown may)
+    import os, signal
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        import time; time.sleep(1)
+    except KeyboardInterrupt:
+        pass
+    return []
+
+shadecheck.list_scenes = list_scenes
+sys.argv = ["shadecheck", "scenes"]
+sys.exit(cli.main())
+"""
+
+
+def test_a_sigint_swallowed_below_the_command_is_still_status_130():
+    proc = subprocess.run([sys.executable, "-c", SWALLOWED], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 130, (proc.returncode, proc.stdout[-300:], proc.stderr[-800:])
+    assert "shadecheck: interrupted" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_ctrl_c_during_a_stuck_threejs_page_stops_in_seconds(tmp_path):
+    import signal
+
+    psutil = pytest.importorskip("psutil")
+    browser = threejs_here()
+    stuck = tmp_path / "three"
+    shutil.copytree(browser.three_dir(), stuck)
+    (stuck / "build" / "three.module.js").write_text("while (true) {}\n")  # the page never gets ready
+    proc = subprocess.Popen([sys.executable, "-m", "shadecheck", "render", str(write_scene(tmp_path)), "--engine",
+                             "threejs", "-o", str(tmp_path / "x.exr")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "SHADECHECK_THREE_DIR": str(stuck), "SHADECHECK_THREEJS_TIMEOUT": "600"})
+    try:
+        me = psutil.Process(proc.pid)
+        for _ in range(600):  # the stated point: Chromium is running the stuck page
+            if any("chrom" in c.name().lower() for c in me.children(recursive=True)):
+                break
+            psutil.wait_procs([me], timeout=0.2)
+        else:
+            pytest.fail("Chromium never started")
+        children = me.children(recursive=True)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)  # was 35-60 s: two 30 s joins of the stuck browser thread
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err[-800:]
+    _, alive = psutil.wait_procs(children, timeout=10)
+    assert not [c for c in alive if c.status() != psutil.STATUS_ZOMBIE], alive

@@ -9,7 +9,10 @@ MESSAGE`` on stderr, never a traceback.
 from __future__ import annotations
 
 import argparse
+import atexit
+import contextlib
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -66,7 +69,50 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+# Ctrl-C as the program (not a caller of main()) sees it: a SIGINT at any moment before the process ends gives
+# exit status 130, also one that lands after the command has finished, while the process winds down (joining
+# worker pools and threads at exit, where Python would print "Exception ignored" and exit 0).
+_SIGINT = {"seen": False, "exiting": False, "code": None}
+
+
+def _interrupt(signum, frame):
+    _SIGINT["seen"] = True
+    if not _SIGINT["exiting"]:
+        raise KeyboardInterrupt
+
+
+def _last_word() -> None:
+    """The last ``atexit`` handler (registered first): a SIGINT that arrived during the exit is status 130."""
+    if _SIGINT["seen"] and _SIGINT["code"] != 130:
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            print("shadecheck: interrupted", file=sys.stderr, flush=True)
+        os._exit(130)
+
+
 def main(argv: list[str] | None = None) -> int:
+    program = argv is None and threading.current_thread() is threading.main_thread()
+    if program:  # the command itself (console script, python -m): Ctrl-C is never lost, even at exit
+        _SIGINT.update(seen=False, exiting=False, code=None)
+        atexit.register(_last_word)
+        signal.signal(signal.SIGINT, _interrupt)
+    try:
+        code = _main(argv)
+    except KeyboardInterrupt:  # before _main's own handler was reached (building the parser)
+        if not program:
+            raise
+        print("shadecheck: interrupted", file=sys.stderr)
+        code = 130
+    if program:
+        _SIGINT["exiting"] = True  # from here a SIGINT is only recorded: nothing may raise past main
+        if _SIGINT["seen"] and code != 130:  # one that something below swallowed
+            print("shadecheck: interrupted", file=sys.stderr)
+            code = 130
+        _SIGINT["code"] = code
+    return code
+
+
+def _main(argv: list[str] | None) -> int:
     single_threaded_blas()
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=command_of(argv) or "")

@@ -104,6 +104,57 @@ def node_version() -> str | None:
         return None
 
 
+CLOSE_WAIT = 2.0  # seconds the browser thread gets to close the browser at exit before it is killed
+
+
+def _children() -> dict[int, list[int]]:
+    """Parent pid → child pids of every process this user can see (from /proc; empty elsewhere)."""
+    out: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc") if os.path.isdir("/proc") else ():
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as f:
+                ppid = int(f.read().rsplit(b")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        out.setdefault(ppid, []).append(int(entry))
+    return out
+
+
+def kill_driver_tree() -> None:
+    """SIGKILL Playwright's driver (this process's child running playwright) and everything under it, each
+    browser by its process group (Playwright starts Chromium detached, in a group of its own)."""
+    import signal
+
+    children = _children()
+
+    def cmdline(pid: int) -> bytes:
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                return f.read()
+        except OSError:
+            return b""
+
+    drivers = [p for p in children.get(os.getpid(), []) if b"playwright" in cmdline(p)]
+    own_group = os.getpgid(0)
+    for driver in drivers:
+        stack, tree = [driver], []
+        while stack:
+            pid = stack.pop()
+            tree.append(pid)
+            stack.extend(children.get(pid, []))
+        for pid in reversed(tree):
+            try:
+                group = os.getpgid(pid)
+                if group != own_group and group == pid:
+                    os.killpg(group, signal.SIGKILL)
+                else:
+                    os.kill(pid, signal.SIGKILL)
+            except OSError:  # gone already
+                pass
+
+
 class _Host:
     """The thread that owns Playwright and the browser (see the module docstring)."""
 
@@ -129,11 +180,18 @@ class _Host:
         except FutureTimeout:
             raise RenderFailed(f"the browser did not answer within {limit:g} s") from None
 
-    def close(self, wait: float = 30.0) -> None:
+    def close(self, wait: float = CLOSE_WAIT) -> None:
+        """Ask the browser thread to close the browser and wait ``wait`` seconds at most; a thread still stuck
+        then (a page that never answers) has its browser and driver killed, so Ctrl-C stops in seconds. Called
+        from ``atexit`` and from the multiprocessing finalizer: the second call finds nothing left to wait for."""
         thread = self._thread
         if thread is not None and thread.is_alive() and self._pid == os.getpid():
             self._queue.put(None)
             thread.join(wait)
+            if thread.is_alive():
+                kill_driver_tree()
+                thread.join(wait)
+            self._thread = None
 
     def _run(self) -> None:
         from playwright.sync_api import Error as PlaywrightError
