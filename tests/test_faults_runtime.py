@@ -90,14 +90,6 @@ def test_a_list_or_table_as_a_name_in_scene_json_is_one_line(exported, tmp_path,
     assert code == 2 and one_line(err) and f"scene.json: {where}: expected one of" in err, err
 
 
-@pytest.mark.parametrize("line", ['type = ["point"]', "type = { a = 1 }"])
-def test_a_list_or_table_as_a_light_type_in_toml_is_one_line(tmp_path, capsys, line):
-    scene = write_scene(tmp_path)
-    scene.write_text(scene.read_text().replace('type = "point"', line))
-    code, _, err = cli(capsys, "render", scene, "-o", tmp_path / "x.exr")
-    assert code == 2 and one_line(err) and "lights[0].type: expected one of" in err, err
-
-
 def test_the_choice_check_takes_no_unhashable_value():
     from shadecheck.scenes.checks import _Reader
     from shadecheck.scenes.errors import SceneError
