@@ -18,7 +18,8 @@ def register(sub) -> None:
                     "independent seeds, and judge every pixel with a z-test against the estimated noise.")
     p.add_argument("scene", help="scene file or built-in scene name")
     p.add_argument("--spp", type=positive_int, default=CROSSCHECK_SPP,
-                   help=f"Mitsuba samples per pixel in each render (default {CROSSCHECK_SPP}, at most {CROSSCHECK_MAX_SPP})")
+                   help=f"Mitsuba samples per pixel in each render (default {CROSSCHECK_SPP}, "
+                        f"at most {CROSSCHECK_MAX_SPP})")
     p.add_argument("--seeds", type=positive_int, default=CROSSCHECK_SEEDS,
                    help=f"independent renders per engine, 2 to {CROSSCHECK_MAX_SEEDS} (default {CROSSCHECK_SEEDS})")
     p.add_argument("--raytrace-spp", type=positive_int, default=CROSSCHECK_RAYTRACE_SPP,

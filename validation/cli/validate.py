@@ -66,7 +66,8 @@ def register(sub) -> None:
     p.add_argument("--cost-quick", action="store_true", help="with --cost: the short sweep on a tiny image")
     p.add_argument("--turntable", type=positive_int, metavar="N",
                    help="also render N frames with every object turned by 360/N degrees more each time (camera "
-                        "and lights fixed): implementation and approximation error per frame and their change; 2 to 360")
+                        "and lights fixed): implementation and approximation error per frame and their change; "
+                        "2 to 360")
     p.add_argument("--threads", type=positive_int, help="render threads (default: all cores)")
     add_flip_option(p)
     add_identify_option(p)
