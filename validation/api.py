@@ -19,6 +19,7 @@ from shadecheck.validation.request import (  # noqa: F401 - the front ends build
     Extras,
     JudgeRequest,
     ValidateRequest,
+    check_store,
 )
 
 if TYPE_CHECKING:

@@ -9,19 +9,37 @@ anything renders: a bad one is an :class:`InvalidArgument` naming it. Importing 
 from __future__ import annotations
 
 import shlex
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
 from shadecheck.scenes.conventions import SHADING_MODES
 from shadecheck.validation.engines import (
+    CROSSCHECK_MAX_SPP,
     DEFAULT_STORE,
+    MAX_EXTERNAL_TIMEOUT,
+    MAX_TURNTABLE_FRAMES,
     ComparisonError,
     InvalidArgument,
+    check_count,
     check_flip,
     check_identify,
+    check_seconds,
     engine_names,
 )
+
+def check_store(store: str | Path) -> str:
+    """``store`` as a string, if the system can name the folders and files in it (a path thousands of folders
+    deep cannot be); else :class:`InvalidArgument` naming ``store``, before anything renders."""
+    from shadecheck.shading.folders import check_path_length
+
+    try:  # a stored reference is STORE/SCENE/VARIANT-HASH.exr: leave room for that below it
+        check_path_length(Path(store) / ("x" * 64) / ("x" * 64))
+    except OSError as exc:
+        raise InvalidArgument("store", f"{store if len(str(store)) <= 120 else exc.filename}: {exc.strerror} "
+                                       "(give a shorter path)") from None
+    return str(store)
+
 
 # The words an external program's command may hold ({export}, {output}, …), filled in per render.
 PLACEHOLDERS = ("export", "output", "output_png", "shading", "width", "height", "scene")
@@ -99,7 +117,7 @@ class JudgeRequest:
         if self.edge_tolerance_px is not None and not self.edge_tolerance_px >= 0:
             raise InvalidArgument("edge_tolerance_px",
                                   f"expected a number of pixels ≥ 0, got {self.edge_tolerance_px}")
-        object.__setattr__(self, "store", str(self.store))
+        object.__setattr__(self, "store", check_store(self.store))
 
 
 @dataclass(frozen=True)
@@ -187,7 +205,7 @@ class ValidateRequest:
         put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731 - normalizing a frozen one
         put("scenes", tuple(str(s) for s in self.scenes or ()))
         put("shadings", tuple(dict.fromkeys(self.shadings)))
-        put("store", str(self.store))
+        put("store", check_store(self.store))
         put("report", None if self.report is None else str(self.report))
         put("overrides", {k: v for k, v in (self.overrides or {}).items() if v is not None})
         if isinstance(self.externals, Mapping):
@@ -197,8 +215,17 @@ class ValidateRequest:
         self._check()
 
     def _check(self) -> None:
-        if self.external_timeout is not None and not self.external_timeout > 0:
-            raise InvalidArgument("external_timeout", f"expected seconds > 0, got {self.external_timeout:g}")
+        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731 - normalizing a frozen one
+        if self.external_timeout is not None:
+            put("external_timeout", check_seconds("external_timeout", self.external_timeout, MAX_EXTERNAL_TIMEOUT))
+        extras = self.extras
+        if extras.crosscheck_spp is not None:
+            extras = replace(extras, crosscheck_spp=check_count("crosscheck_spp", extras.crosscheck_spp, 1,
+                                                                 CROSSCHECK_MAX_SPP, "samples per pixel"))
+        if extras.turntable is not None:
+            extras = replace(extras, turntable=check_count("turntable", extras.turntable, 2, MAX_TURNTABLE_FRAMES,
+                                                           "frames"))
+        put("extras", extras)
         parsed = []
         for n, c in self.externals:
             try:
@@ -214,8 +241,6 @@ class ValidateRequest:
         check_identify(self.identify)
         for s in self.shadings:
             _check_shading(s, lambda message: InvalidArgument("shadings", message.removeprefix("shading: ")))
-        if self.extras.turntable is not None and self.extras.turntable < 2:
-            raise InvalidArgument("turntable", f"expected at least 2 frames, got {self.extras.turntable}")
 
     @property
     def report_path(self) -> Path | None:

@@ -31,7 +31,7 @@ from shadecheck.validation.comparison.attribution import (
     shadow_mask,
     term_error_maps,
 )
-from shadecheck.validation.comparison.metrics import ImageMetrics, flip, image_metrics, json_number
+from shadecheck.validation.comparison.metrics import MIN_FLIP_SIDE, ImageMetrics, flip, image_metrics, json_number
 from shadecheck.validation.comparison.quantization import quantized_pair
 from shadecheck.validation.comparison.tolerances import Tolerances, tolerances_for
 from shadecheck.validation.comparison.truth_distance import TruthDistance
@@ -216,6 +216,8 @@ class ComparisonResult:
         b = self.beauty
         head = "PASS" if self.passed else "FAIL"
         flip = f", FLIP {b.flip_mean:.4f}" if b.flip_mean is not None else ""
+        if "flip" in self.labels and not self.passed:  # a failing verdict would show FLIP: say why it has none
+            flip = f", FLIP {self.labels['flip']}"
         psnr = "∞" if b.psnr == float("inf") else f"{b.psnr:.1f}"
         line = (f"{head}: {b.percent_over_fail:.3g} % of pixels over fail {self.tolerances.fail:g} "
                 f"(allowed {self.tolerances.failpercent:g} %), max error {b.max_error:.3g} "
@@ -434,7 +436,14 @@ class Prepared:
     n_quantized: int | None
     t0: float
 
+    @property
+    def flip_defined(self) -> bool:
+        """FLIP's filters need 2×2 pixels: a one-pixel row or column has no FLIP."""
+        return min(self.reference.image.shape) >= MIN_FLIP_SIDE
+
     def flip_fn(self, test_rgb, ref_rgb):
+        if not self.flip_defined:
+            return None, None, None
         evaluate = self.request.flip_cache.flip if self.request.flip_cache is not None else flip
         return evaluate(test_rgb, ref_rgb, None if self.request.flip_hdr else "LDR")
 
@@ -595,6 +604,8 @@ def explain(p: Prepared, g: Gated) -> ComparisonResult:
         attribution=attribution, shadow_effect=p.effect, reference_has_shadows=p.reference_has_shadows,
         width=w, height=h, seconds=time.perf_counter() - p.t0,
         labels={"test": t.label, "reference": p.reference.label, **(q.labels or {}),
+                **({} if p.flip_defined else {"flip": f"not computed: FLIP needs images of at least {MIN_FLIP_SIDE}×"
+                                                      f"{MIN_FLIP_SIDE} pixels, this one is {w}×{h}"}),
                 **({"quantized": {"bits": t.quantization[1], "encoding": t.quantization[2],
                                   "pixels_within_half_a_code": p.n_quantized}} if t.quantization else {})},
         exempt_pixels=p.n_exempt, gated=q.gated, interior_over_fail=g.interior,

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from shadecheck.shading.engine import RenderFailed as EngineRenderFailed
+
 ORIGIN = "http://127.0.0.1"
 CHROMIUM_ARGS = ("--no-sandbox", "--headless=new", "--use-angle=swiftshader", "--enable-unsafe-swiftshader")
 DEFAULT_TIMEOUT = 120.0  # seconds a render may take, page start included
@@ -43,7 +45,7 @@ class BrowserUnavailable(RuntimeError):
     """Why a browser engine cannot run here: one line naming what is missing."""
 
 
-class RenderFailed(RuntimeError):
+class RenderFailed(EngineRenderFailed):
     """The page could not render an export (its error, or the timeout)."""
 
 
@@ -51,13 +53,14 @@ class RenderFailed(RuntimeError):
 class Site:
     """One engine's page: ``name`` (its label in messages), ``roots`` (URL folder → a function giving the
     local folder, read at every request so environment overrides apply), ``missing`` (what this
-    machine lacks for it beyond the browser, as one line, or None) and ``page`` (the file in ``/page/``
-    that ``/`` serves)."""
+    machine lacks for it beyond the browser, as one line, or None), ``page`` (the file in ``/page/``
+    that ``/`` serves) and ``library`` (the library the page loads, in words, for a page that fails to start)."""
 
     name: str
     roots: tuple[tuple[str, Callable[[], Path]], ...]
     missing: Callable[[], str | None]
     page: str = "page.html"
+    library: Callable[[], str] | None = None  # the library it loads, in words ("FOLDER three.js 0.171.0")
 
 
 def chromium_path() -> str | None:
@@ -92,6 +95,57 @@ def node_version() -> str | None:
         return None
 
 
+CLOSE_WAIT = 2.0  # seconds the browser thread gets to close the browser at exit before it is killed
+
+
+def _children() -> dict[int, list[int]]:
+    """Parent pid → child pids of every process this user can see (from /proc; empty elsewhere)."""
+    out: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc") if os.path.isdir("/proc") else ():
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as f:
+                ppid = int(f.read().rsplit(b")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        out.setdefault(ppid, []).append(int(entry))
+    return out
+
+
+def kill_driver_tree() -> None:
+    """SIGKILL Playwright's driver (this process's child running playwright) and everything under it, each
+    browser by its process group (Playwright starts Chromium detached, in a group of its own)."""
+    import signal
+
+    children = _children()
+
+    def cmdline(pid: int) -> bytes:
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                return f.read()
+        except OSError:
+            return b""
+
+    drivers = [p for p in children.get(os.getpid(), []) if b"playwright" in cmdline(p)]
+    own_group = os.getpgid(0)
+    for driver in drivers:
+        stack, tree = [driver], []
+        while stack:
+            pid = stack.pop()
+            tree.append(pid)
+            stack.extend(children.get(pid, []))
+        for pid in reversed(tree):
+            try:
+                group = os.getpgid(pid)
+                if group != own_group and group == pid:
+                    os.killpg(group, signal.SIGKILL)
+                else:
+                    os.kill(pid, signal.SIGKILL)
+            except OSError:  # gone already
+                pass
+
+
 class _Host:
     """The thread that owns Playwright and the browser (see the module docstring)."""
 
@@ -117,11 +171,18 @@ class _Host:
         except FutureTimeout:
             raise RenderFailed(f"the browser did not answer within {limit:g} s") from None
 
-    def close(self, wait: float = 30.0) -> None:
+    def close(self, wait: float = CLOSE_WAIT) -> None:
+        """Ask the browser thread to close the browser and wait ``wait`` seconds at most; a thread still stuck
+        then (a page that never answers) has its browser and driver killed, so Ctrl-C stops in seconds. Called
+        from ``atexit`` and from the multiprocessing finalizer: the second call finds nothing left to wait for."""
         thread = self._thread
         if thread is not None and thread.is_alive() and self._pid == os.getpid():
             self._queue.put(None)
             thread.join(wait)
+            if thread.is_alive():
+                kill_driver_tree()
+                thread.join(wait)
+            self._thread = None
 
     def _run(self) -> None:
         from playwright.sync_api import Error as PlaywrightError
@@ -203,13 +264,28 @@ class _Page:
         return self.browser.is_connected() and (self.page is None or not self.page.is_closed())
 
     def _open(self, timeout: float) -> None:
+        from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+        errors: list[str] = []
         page = self.browser.new_page()
         page.on("console", lambda m: self.console.append(m.text) if m.type in ("error", "warning") else None)
-        page.on("pageerror", lambda e: self.console.append(str(e)))
+        page.on("pageerror", lambda e: (self.console.append(str(e)), errors.append(str(e))))
         page.route("**/*", self._serve)
         page.set_default_timeout(timeout * 1000)
         page.goto(ORIGIN + "/", wait_until="load")
-        page.wait_for_function("window.shadecheckReady === true", timeout=timeout * 1000)
+        deadline = time.monotonic() + timeout
+        while True:  # in short waits: a page whose modules fail to load (a broken library) never gets ready
+            try:
+                page.wait_for_function("window.shadecheckReady === true",
+                                       timeout=max(0.05, min(0.5, deadline - time.monotonic())) * 1000)
+                break
+            except PlaywrightTimeout:
+                if errors:
+                    where = f" (is {self.site.library()}?)" if self.site.library is not None else ""
+                    raise RenderFailed(f"the {self.site.name} page failed to start{where}: "
+                                       f"{' '.join(errors[0].split())[:300]}") from None
+                if time.monotonic() >= deadline:
+                    raise
         self.page = page
 
     def _serve(self, route) -> None:

@@ -25,6 +25,7 @@ import numpy as np
 from shadecheck.scenes.geometry import TriangleGeometry, build_geometry
 from shadecheck.scenes.model import AreaLight, DirectionalLight, PointLight, Scene
 from shadecheck.shading.camera import PinholeCamera
+from shadecheck.shading.folders import make_folders
 from shadecheck.shading.illumination import MIN_DISTANCE_FRACTION
 from shadecheck.shading.lights import fixed_area_samples
 from shadecheck.shading.sampling import GOLDEN, STREAM_AREA_LIGHT
@@ -157,14 +158,18 @@ def write_meshes(scene: Scene, geometry: TriangleGeometry, folder: Path) -> None
     normals the reference shades with."""
     import trimesh
 
-    folder.mkdir(parents=True, exist_ok=True)
+    make_folders(folder)
     for i, name in enumerate(object_names(scene)):
         faces = geometry.faces[geometry.face_object == i]
         used, inverse = np.unique(faces, return_inverse=True)
         mesh = trimesh.Trimesh(geometry.vertices[used], inverse.reshape(-1, 3),
                                vertex_normals=geometry.vertex_normals[used], process=False)
-        (folder / f"{name}.ply").write_bytes(trimesh.exchange.ply.export_ply(mesh, encoding="binary",
-                                                                            vertex_normal=True))
+        path = folder / f"{name}.ply"
+        data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True)
+        try:
+            path.write_bytes(data)
+        except OSError as exc:  # a full disk names no file: this one
+            raise OSError(exc.errno, exc.strerror or str(exc), exc.filename or str(path)) from None
 
 
 def write_glb(scene: Scene, geometry: TriangleGeometry, description: dict, path: Path) -> None:
@@ -400,13 +405,21 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
     near, far = description["camera"]["near"], description["camera"]["far"]
     description["pipelines"] = {"threejs": threejs_pipeline(scene, near, far), "vtk": vtk_pipeline(scene, near, far),
                                 "babylon": babylon_pipeline(scene, near, far)}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        make_folders(out.parent)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    except OSError as exc:  # a read-only disk: the folder the user named, not our temporary one
+        raise OSError(exc.errno, f"cannot export here: {exc.strerror or exc}", str(out_dir)) from None
+    writing = out  # what is being written, for an error that names no file (a full disk)
     try:
         as_if_created(tmp, directory=True)  # mkdtemp's 0700 would stay with the renamed folder
+        writing = out / "meshes"
         write_meshes(scene, geometry, tmp / "meshes")
+        writing = out / "scene.glb"
         write_glb(scene, geometry, description, tmp / "scene.glb")
+        writing = out / "scene.json"
         (tmp / "scene.json").write_text(json.dumps(description, indent=1, sort_keys=True), encoding="utf-8")
+        writing = out
         if out.exists():
             check_output_folder(out)  # again: something may have arrived while we rendered
         if out.exists() and (Path.cwd() == out or out in Path.cwd().parents):
@@ -418,10 +431,22 @@ def export(scene: Scene, out_dir: str | Path) -> Path:
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, out)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise _as_output(exc, tmp, out, writing) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out / "scene.json"
+
+
+def _as_output(exc: OSError, tmp: Path, out: Path, writing: Path) -> OSError:
+    """``exc`` naming the file of the export as it would have been (``-o``'s path, not the temporary folder
+    the export is written into), or ``writing`` when the system named none (a full disk at a write)."""
+    name = Path(exc.filename) if exc.filename else None
+    if name is not None and (name == tmp or tmp in name.parents):
+        name = out / name.relative_to(tmp)
+    return OSError(exc.errno, exc.strerror or str(exc), str(name or writing))
 
 
 def _replace_in_place(tmp: Path, out: Path) -> None:

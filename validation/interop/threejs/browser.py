@@ -52,7 +52,12 @@ def missing() -> str | None:
     return chromium.missing_browser() or missing_three()
 
 
-SITE = chromium.Site("three.js", (("page", lambda: PAGE_DIR), ("three", three_dir)), missing_three)
+def _library() -> str:
+    return f"{three_dir()} three.js {THREE_VERSION}"
+
+
+SITE = chromium.Site("three.js", (("page", lambda: PAGE_DIR), ("three", three_dir)), missing_three,
+                     library=_library)
 
 
 def site_of(page: Path) -> chromium.Site:
@@ -61,7 +66,7 @@ def site_of(page: Path) -> chromium.Site:
     if page == PAGE:
         return SITE
     return chromium.Site(f"three.js page {page}", (("page", lambda: page.parent), ("three", three_dir)),
-                         missing_three, page=page.name)
+                         missing_three, page=page.name, library=_library)
 
 
 def render(export_dir: Path, mode: str, *, mistake: str | None = None, timeout: float = DEFAULT_TIMEOUT,
