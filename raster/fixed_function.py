@@ -321,7 +321,8 @@ def _draw(context: FixedFunctionContext, scene: Scene, geometry: TriangleGeometr
         GL.glEnable(GL.GL_LIGHTING)
         GL.glLightModelfv(GL.GL_LIGHT_MODEL_AMBIENT, _four(scene.ambient))
         GL.glLightModeli(GL.GL_LIGHT_MODEL_LOCAL_VIEWER, int(not scene.raster.forms.evaluation.infinite_viewer))
-        GL.glLightModeli(GL.GL_LIGHT_MODEL_TWO_SIDE, 1)
+        # lit_sides = "front": one-sided lighting, back faces lit with the normal as given (GL_FALSE)
+        GL.glLightModeli(GL.GL_LIGHT_MODEL_TWO_SIDE, int(not scene.raster.forms.evaluation.front_only))
         # clamp_terms = "separate-specular": the primary and secondary colours clamped apart (OpenGL 1.2+).
         separate = scene.raster.forms.evaluation.clamp_terms is ClampTerms.SEPARATE_SPECULAR
         GL.glLightModeli(GL.GL_LIGHT_MODEL_COLOR_CONTROL,

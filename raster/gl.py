@@ -409,6 +409,7 @@ def evaluation_uniforms(evaluation: EvaluationForm, shading: str, has_cue: bool)
         "u_fixed_area_samples": evaluation.fixed_area_samples,
         "u_depth_cue_fragment": evaluation.fragment_cue(shading, has_cue),
         "u_flat_fragment": evaluation.flat_per_fragment(shading),
+        "u_lit_front_only": evaluation.front_only,
     }
 
 

@@ -120,6 +120,11 @@ class Frame:
         return self.scene.raster.forms.evaluation
 
     @property
+    def both_sides(self) -> bool:
+        """Two-sided lighting (``lit_sides = "both"``): a back face's normal is turned toward the viewer."""
+        return not self.evaluation.front_only
+
+    @property
     def samples_per_point(self) -> int:
         return sum(s.samples_per_point for s in self.samplers)
 
@@ -213,8 +218,13 @@ def winding_turned(unsnapped: np.ndarray, snapped: np.ndarray) -> np.ndarray:
     return np.where((eye_side(unsnapped) > 0) == (eye_side(snapped) > 0), 1.0, -1.0)
 
 
-def two_sided(normal: np.ndarray, geometric: np.ndarray, to_viewer: np.ndarray) -> np.ndarray:
-    """Flip shading normals (M, 3) whose geometric normal faces away from the viewer, as the ray tracer does."""
+def two_sided(normal: np.ndarray, geometric: np.ndarray, to_viewer: np.ndarray, *, both: bool = True) -> np.ndarray:
+    """Flip shading normals (M, 3) whose geometric normal faces away from the viewer, as the ray tracer does.
+
+    ``both = False`` (``lit_sides = "front"``, one-sided lighting): the normals as given, back faces too.
+    """
+    if not both:
+        return normal.astype(np.float32)
     facing = np.einsum("ij,ij->i", geometric, to_viewer) >= 0  # the ray tracer's own expression
     return np.where(facing[:, None], normal, -normal).astype(np.float32)
 
@@ -283,7 +293,7 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     position = np.stack([cam.position[c] + z * d[c] for c in range(3)], axis=1)
     if face_normal:
         to_viewer = toward_viewer(d)
-        normal = two_sided(geometric, side, to_viewer)
+        normal = two_sided(geometric, side, to_viewer, both=frame.both_sides)
         return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
     scaled = dot_ray(vis.normal_map, rows, dx, dy)  # (3, M): interpolated normal × denom
     scaled_len = np.sqrt(scaled[0] * scaled[0] + scaled[1] * scaled[1] + scaled[2] * scaled[2])
@@ -294,7 +304,7 @@ def shade_phong(frame: Frame, vis: VisibleTriangles, pixel: np.ndarray, tri: np.
     if frame.scene.raster.forms.grid.weights_snapped:
         # the snapped triangle's weights on the original corners
         position, to_viewer = snapped_surface(frame, vis, tri, dx, dy)
-    normal = two_sided(normal, side, to_viewer)
+    normal = two_sided(normal, side, to_viewer, both=frame.both_sides)
     return illuminate(frame, position, normal, frame.lobe_viewer(to_viewer), g.face_material[tri], pixel)
 
 
@@ -322,7 +332,8 @@ def _shade_phong_screen(frame: Frame, vis: VisibleTriangles, pixel, tri, *, dx, 
         length = np.sqrt((interp * interp).sum(axis=1))
         usable = g.face_smooth[tri] & (length > NORMAL_EPSILON)
         normal = np.where(usable[:, None], interp / np.where(usable, length, 1.0)[:, None], geometric)
-    normal = two_sided(normal, geometric if side is None else side, toward_viewer(d))  # the side: the pixel's ray
+    normal = two_sided(normal, geometric if side is None else side, toward_viewer(d),  # the side: the pixel's ray
+                       both=frame.both_sides)
     to_viewer = frame.lobe_viewer(_unit(frame.camera.position - position).astype(np.float32))
     return illuminate(frame, position, normal, to_viewer, g.face_material[tri], pixel)
 
@@ -354,6 +365,7 @@ def vertex_terms(frame: Frame, vis: VisibleTriangles) -> VertexTerms:
     corners = frame.corners[:, tris].T  # (Tv, 3)
     to_cam = frame.camera.position - frame.world[corners]  # (Tv, 3, 3)
     facing = np.einsum("tc,tkc->tk", frame.side_normals[tris].astype(np.float64), to_cam) >= 0
+    facing |= not frame.both_sides  # lit_sides = "front": every corner lit with its normal as given
     n_vert = len(g.vertices)
     used = np.zeros((2, n_vert), bool)  # [front-facing use, back-facing use]
     used[0, corners[facing]] = True
@@ -420,6 +432,7 @@ def face_terms(frame: Frame, vis: VisibleTriangles) -> np.ndarray:
     toward_eye = _unit(frame.camera.position - point).astype(np.float32)
     # The side is the triangle's (its face normal against the eye); the highlight's V is the convention's.
     facing = np.einsum("ij,ij->i", frame.side_normals[tris], toward_eye) >= 0
+    facing |= not frame.both_sides  # lit_sides = "front": the normal as given
     normal = np.where(facing[:, None], normal, -normal).astype(np.float32)
     terms = illuminate_chunked(frame, point, normal, frame.lobe_viewer(toward_eye), g.face_material[tris], ids,
                                depth_cue=not frame.fragment_cue("flat"))

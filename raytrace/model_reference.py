@@ -15,6 +15,7 @@ illumination, with the rasterizers' light-sample streams), combined as the conve
 
 ``facing = "winding"`` (with ``subpixel_bits``): each hit is lit on the side of its triangle's snapped
 window winding (``sides``, a GPU's gl_FrontFacing) rather than the side its face normal shows the ray.
+``lit_sides = "front"``: every hit is lit with its normals as given, back faces too (one-sided lighting).
 
 ``depth_cue_at = "fragment"`` (gouraud and per-triangle flat): the terms are interpolated
 un-cued and the depth cue is applied at each pixel's hit (three.js's fog_fragment).
@@ -120,13 +121,15 @@ class ModelShading:
         # The two-sided rule of every hit, per triangle: the face normal against the view ray.
         front = np.einsum("ij,ij->i", geometric, -dirs) >= 0
         turned = None
-        if self.sides is not None:  # facing = "winding": the side of the (snapped) window winding
+        if self.evaluation.front_only:  # lit_sides = "front": every hit lit with the normals as given
+            turned, front = ~front, np.ones_like(front)
+        elif self.sides is not None:  # facing = "winding": the side of the (snapped) window winding
             side = self.sides[face]
             turned, front = side != front, side
         if self.per_pixel:
             pts = surface(face, u, v, dirs, None if not self.evaluation.screen_interpolation
                           else self.weights(face, u, v).T)
-            if turned is not None and turned.any():  # the hit reconstruction took the face normal's side
+            if turned is not None and turned.any():  # the hit reconstruction took the face normal's side: undo it
                 flip = np.where(turned, -1.0, 1.0).astype(np.float32)[:, None]
                 pts.normal, pts.geometric = pts.normal * flip, pts.geometric * flip
             pts.to_viewer = self._to_viewer(pts.position) if (self.evaluation.infinite_viewer

@@ -152,6 +152,9 @@ class EvaluationForm:
         The depth cue applied per fragment on the interpolated colour (``depth_cue_at = "fragment"``).
     facing_winding : bool
         A triangle is lit on the side of its window winding (``facing = "winding"``); see :attr:`GridForm.winding_sides`.
+    front_only : bool
+        One-sided lighting (``lit_sides = "front"``): the normal is used as given, never turned toward the
+        viewer, so a back face is lit with the normal facing away (GL_LIGHT_MODEL_TWO_SIDE = GL_FALSE).
     """
 
     screen_interpolation: bool = False
@@ -163,6 +166,7 @@ class EvaluationForm:
     fixed_area_samples: bool = False
     depth_cue_at_fragment: bool = False
     facing_winding: bool = False
+    front_only: bool = False
 
     def per_pixel(self, mode: str) -> bool:
         """Whether ``mode`` evaluates the equation at every pixel: phong, and flat under ``flat = "fragment"``."""
@@ -270,6 +274,7 @@ def decode_evaluation(values: Mapping) -> EvaluationForm:
         fixed_area_samples=_is(values, "area_sampling", "fixed"),
         depth_cue_at_fragment=_is(values, "depth_cue_at", "fragment"),
         facing_winding=_is(values, "facing", "winding"),
+        front_only=_is(values, "lit_sides", "front"),
     )
 
 

@@ -506,7 +506,8 @@ NOT_MIRRORED = {
     "vertex_beauty": "raster/software.py Frame.clamped: a sum and a clamp",
     "interpolation_weight": "GL's interpolators, no numpy twin",
     "screen_interpolated": "GL's interpolators, no numpy twin",
-    "facing_sign": "raytrace/renderer.py surface_points' sign choice",
+    "facing_sign": "raytrace/renderer.py surface_points' sign choice (u_lit_front_only: always +1, as "
+                   "raster/software.py two_sided(both=False))",
     "write_layers": "aov_outputs.glsl: writes the draw buffers",
     "write_terms": "aov_outputs.glsl: writes the draw buffers",
     "main": "each shading mode's entry point",

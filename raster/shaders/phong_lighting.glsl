@@ -58,6 +58,7 @@ uniform vec3 u_forward;         // the camera's forward direction
 uniform bool u_clamp_vertex;    // [raster] clamp = "vertex": vertex colours clamped to [0, 1] (beauty only)
 uniform bool u_clamp_fragment;  // [raster] clamp = "fragment": the colour clamped at every pixel (beauty only)
 uniform int u_clamp_terms;      // clamp_terms: 0 sum, 1 separate-specular, 2 ambient-diffuse
+uniform bool u_lit_front_only;      // [raster] lit_sides = "front": normals never turned toward the viewer
 uniform bool u_screen_interpolation;  // [raster] interpolation = "screen": linear in the image plane
 uniform bool u_fixed_area_samples;    // [raster] area_sampling = "fixed": the unshifted lattice everywhere
 uniform int u_depth_cue_mode;    // 0 off (plan.depth_cue is None), 1 linear, 2 exponential, 3 exponential2
@@ -501,8 +502,9 @@ vec3 screen_interpolated(vec3 weighted, float weight)
     return u_screen_interpolation ? weighted / weight : weighted;
 }
 
-// raytrace.renderer.surface_points' two-sided rule: +1 where the geometric normal faces the viewer.
+// raytrace.renderer.surface_points' two-sided rule: +1 where the geometric normal faces the viewer;
+// lit_sides = "front" (one-sided lighting, raster/software.py two_sided(both=False)): always +1.
 float facing_sign(vec3 geometric, vec3 to_viewer)
 {
-    return dot(geometric, to_viewer) >= 0.0 ? 1.0 : -1.0;
+    return (u_lit_front_only || dot(geometric, to_viewer) >= 0.0) ? 1.0 : -1.0;
 }
