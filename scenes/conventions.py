@@ -141,8 +141,9 @@ CONVENTIONS: dict[str, Convention] = {c.name: c for c in (
                "only where snapping flips a sliver's winding"),
     Convention("lit_sides", ("both", "front"), "both",
                "both: a back face is lit with its normal turned toward the viewer (two-sided lighting); front: "
-               "every face is lit with its normal as given, back faces too (one-sided: OpenGL's "
-               "GL_LIGHT_MODEL_TWO_SIDE = GL_FALSE, per-pixel shaders that never flip the normal)"),
+               "every face is lit with its normal as given, back faces too (one-sided: OpenGL 4.6 compatibility "
+               "profile §12.2.1, GL_LIGHT_MODEL_TWO_SIDE = GL_FALSE; per-pixel shaders that never flip the "
+               "normal, Babylon.js without TWOSIDEDLIGHTING)"),
     Convention("subpixel_bits", (), None,
                "projected vertices snapped to 1/2^N pixel as a GPU rasterizer does (GL_SUBPIXEL_BITS); "
                "unset: exact arithmetic", kind="integer", minimum=0, maximum=16, typical=(4, 8), stage="grid"),
