@@ -182,6 +182,28 @@ def test_clockwise_front_faces_cannot_show_in_flat_mode(babylon_here, store):
     assert shadecheck.compare(planted, scene, store=store, identify="none").passed
 
 
+def test_one_sided_lighting_is_lit_sides_front(babylon_here, store):
+    # twoSidedLighting left false (Babylon's default): no TWOSIDEDLIGHTING, so the back faces of hard/backfaces are
+    # lit with their normals facing away. babylon-standard (lit_sides = "both") fails it; the model reference
+    # under lit_sides = "front" is that image, and the correct page is "both"'s.
+    from shadecheck.raytrace.renderer import render as trace
+
+    scene = shadecheck.load_scene("hard/backfaces", **SIZE)
+    planted = babylon(scene, shading="phong", mistake="one-sided")
+    assert not shadecheck.compare(planted, scene, store=store, identify="none").passed
+    grid = {k: planted.settings["raster"][k] for k in ("subpixel_bits", "subpixel_weights")}
+    error = {}
+    for sides in ("both", "front"):
+        model = shadecheck.load_scene("hard/backfaces", profile="babylon-standard", raster={"lit_sides": sides, **grid},
+                                      **SIZE)
+        ref = trace(model, shading="phong", threads=1).image
+        for name, image in (("planted", planted), ("correct", babylon(scene, shading="phong"))):
+            interior = (ref.alpha == 1) & (ref.edge_distance > 1)  # pixel centres a pixel from any edge
+            error[name, sides] = float(np.abs(image.image.beauty - ref.beauty)[interior].max())
+    assert error["planted", "front"] < 1e-4 and error["correct", "both"] < 1e-4, error
+    assert error["planted", "both"] > 0.1 and error["correct", "front"] > 0.1, error
+
+
 def test_validate_runs_the_engine_and_fails_a_planted_mistake(babylon_here, store, monkeypatch):
     run = shadecheck.validate(["lowpoly", "cornell"], engines=["babylon"], overrides=SIZE, store=store, report=None,
                               workers=1)

@@ -11,10 +11,11 @@ profile's, with ``profile``, the WebGL context's ``subpixel_bits`` and the drive
 
 What Babylon cannot express (area lights, distance falloff other than its range, attenuation by the
 viewer distance, depth cueing) makes the engine unavailable for the scene, with the reason.
-``SHADECHECK_BABYLON_MISTAKE`` (or the ``mistake`` keyword) plants one of Babylon's two defaults a
+``SHADECHECK_BABYLON_MISTAKE`` (or the ``mistake`` keyword) plants one of Babylon's defaults a
 user forgets — ``left-handed`` (``useRightHandedSystem`` left false: the image is mirrored) and
-``clockwise`` (``sideOrientation`` left clockwise: the front faces are lit from behind) — for the tests
-that prove they are caught.
+``clockwise`` (``sideOrientation`` left clockwise: the front faces are lit from behind) — and
+``one-sided`` (``twoSidedLighting`` left false: back faces lit with the normal facing away, what
+``lit_sides = "front"`` describes) for the tests that prove they are caught.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from shadecheck.shading.settings import render_settings
 from shadecheck.validation.interop.babylon import browser
 from shadecheck.validation.interop.babylon.mapping import BABYLON_VERSION, PROFILE, babylon_pipeline, modes
 
-MISTAKES = ("left-handed", "clockwise")
+MISTAKES = ("left-handed", "clockwise", "one-sided")
 MISTAKE_VARIABLE = "SHADECHECK_BABYLON_MISTAKE"
 TIMEOUT_VARIABLE = "SHADECHECK_BABYLON_TIMEOUT"
 # StandardMaterial unrolls its light loop (#include<lightFragment>[0..maxSimultaneousLights]): one copy of

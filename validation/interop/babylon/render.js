@@ -82,6 +82,8 @@ function plant(mistake, mapping) {
   if (!mistake) return;
   if (mistake === 'left-handed') mapping.scene.parameters.useRightHandedSystem = false;
   if (mistake === 'clockwise') mapping.meshes.parameters.sideOrientation = 'Material.ClockWiseSideOrientation';
+  // twoSidedLighting left at its default (false): no TWOSIDEDLIGHTING, back faces lit with the normal facing away
+  if (mistake === 'one-sided') for (const m of Object.values(mapping.materials)) m.parameters.twoSidedLighting = false;
 }
 
 function color3(c) { return new BABYLON.Color3(c[0], c[1], c[2]); }
