@@ -158,18 +158,27 @@ def _save_fingerprint(run: ValidationRun, path, images: list, named: str, loaded
 
     verdicts = [j.comparison for j in judgements]
     stated = loaded.raster.values()
-    notes = []
+    notes, ties = [], []
     if all(v.passed for v in verdicts):
         conventions, best = stated, None
         errors = [float(v.beauty.max_error) for v in verdicts]
         modes = [v.labels.get("shading") for v in verdicts]
     else:
-        best = next((m for m in verdicts[[v.passed for v in verdicts].index(False)].matches or () if m["passed"]),
-                    None)
+        failing = verdicts[[v.passed for v in verdicts].index(False)]
+        best = next((m for m in failing.matches or () if m["passed"]), None)
         if best is None:
             run.summary["save_profile_error"] = (f"{path}: not saved: no candidate passes every image "
                                                  "(the fingerprint is unknown)")
             return
+        ties = (failing.identification or {}).get("undetermined") or []
+        if ties and best["kind"] != "profile":  # saving one of them would be a guess the images do not support
+            run.summary["save_profile_error"] = (
+                f"{path}: not saved: the images do not tell apart {'; '.join(ties)} (each matches every image "
+                "exactly); add an image of a scene where they differ (compare IMG1 IMG2 … SCENE --save-profile FILE)")
+            return
+        if ties:
+            notes.append(f"the images do not tell the profile from {'; '.join(ties[1:])}: saved the profile's "
+                         "rules these images show (a documented pipeline), the alternatives in its description")
         conventions = {**stated, **best["conventions"]}
         errors = [float(best["max_error"])] * len(images)
         modes = [best["shading"] or v.labels.get("shading") for v in verdicts]
@@ -182,7 +191,8 @@ def _save_fingerprint(run: ValidationRun, path, images: list, named: str, loaded
     evidence = [{"image": str(i), "scene": loaded.name, "shading": str(m), "max_error": e}
                 for i, m, e in zip(images, modes, errors)]
     description = (f"fingerprinted by shadecheck compare from {', '.join(map(str, images))} on {named}"
-                   + (f" ({best['name']})" if best else " (the stated conventions pass)"))
+                   + (f" ({best['name']})" if best else " (the stated conventions pass)")
+                   + (f"; these images match {'; '.join(ties[1:])} as exactly" if best and ties else ""))
     saved = SavedProfile(Path(path).stem, description, base, overrides, evidence)
     try:
         run.summary["saved_profile"] = str(write_profile_file(path, saved))

@@ -20,6 +20,8 @@ def print_matches(comparison) -> None:
               f" — {m['explanation']}")
     if comparison.identification:
         i = comparison.identification
+        if i.get("ambiguity"):
+            print(f"  undetermined: {i['ambiguity']}")
         stopped = f"; {i['stopped']}" if i.get("stopped") else ""
         print(f"  identify: {i['judged']} of at most {i['bound']} candidates judged "
               f"({i['identical_references']} identical to another, {i['references_rendered']} rendered, "

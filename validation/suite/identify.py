@@ -164,12 +164,16 @@ class Identification:
     steps: int = 0
     images: int = 1
     stopped: str = ""
+    undetermined: list[str] = field(default_factory=list)
 
     def stats(self) -> dict:
         return {"bound": self.bound, "judged": self.judged, "identical_references": self.identical,
                 "references_rendered": self.rendered, "references_reused": self.reused,
                 "stopped_at_exact_match": self.exact, "seconds": self.seconds, "notes": list(self.notes),
-                "greedy_steps": self.steps, "images": self.images, "stopped": self.stopped}
+                "greedy_steps": self.steps, "images": self.images, "stopped": self.stopped,
+                "undetermined": list(self.undetermined),
+                "ambiguity": ambiguity(self.undetermined, self.matches[0].candidate.kind == "profile")
+                if self.undetermined else ""}
 
 
 def _shown(value) -> str:
@@ -374,7 +378,8 @@ class _Search:
         self.max_candidates, self.max_seconds = max_candidates, max_seconds
         self.t0 = time.perf_counter()
         self.layers = all(s.inputs.has_layers for s in subjects)
-        self.seen = {(None, tuple(_digest(s.reference, self.layers) for s in subjects))}
+        # digest → the kind of the first candidate with those references ("stated": the verdict's own)
+        self.seen = {(None, tuple(_digest(s.reference, self.layers) for s in subjects)): "stated"}
         self.keys: set = set()
         self.judged: list[Match] = []
         self.notes: list[str] = []
@@ -439,10 +444,13 @@ class _Search:
             return None
         # Bit-identical references are one model only under one decoding of the test.
         digest = (c.encoding, tuple(_digest(im, self.layers) for im in images))
-        if digest in self.seen:
+        owner = self.seen.get(digest)
+        # A profile bit-identical to an earlier single change is still judged: the same model, but a documented
+        # pipeline, reported under its name (identification prefers it among exact matches: :func:`_rank`).
+        if owner is not None and not (c.kind == "profile" and owner not in ("profile", "stated")):
             self.identical += 1
             return None
-        self.seen.add(digest)
+        self.seen.setdefault(digest, c.kind)
         passed, worst, over, squares = True, 0.0, 0.0, []
         for s, image in zip(self.subjects, images):
             test = _redecoded(s.inputs, c.encoding) if c.encoding is not None else s.inputs
@@ -458,6 +466,33 @@ class _Search:
 
 def _exact(m: Match | None) -> bool:
     return m is not None and m.passed and m.max_error <= EXACT
+
+
+def _rank(m: Match) -> tuple:
+    """Best first: passing, then exact matches — among those a profile whose rules the images show first (a
+    documented pipeline explains them as well as any flip of the stated conventions, and is the likelier; a
+    profile pruned to nothing by :func:`_simplest` shows none of its rules and is no likelier than its mode), then
+    the fewest changes — then the lowest max error."""
+    exact = _exact(m)
+    documented = m.candidate.kind == "profile" and bool(m.candidate.conventions)
+    return (not m.passed, not exact, exact and not documented, 0.0 if exact else m.max_error,
+            m.candidate.steps, len(m.candidate.conventions))
+
+
+def undetermined(matches: list[Match]) -> list[str]:
+    """The names of the exact matches when there are several: models the images cannot tell apart (empty when
+    one model, or none, matches exactly)."""
+    ties = [m.name for m in matches if _exact(m)]
+    return ties if len(ties) > 1 else []
+
+
+def ambiguity(ties: list[str], profile_first: bool) -> str:
+    """The line that says which models the images do not tell apart, what is advised and how to decide."""
+    return (f"these images do not tell apart {'; '.join(ties)} (each matches every image exactly): "
+            + ("the profile is advised (a documented pipeline); " if profile_first else
+               "none is advised over the others (--save-profile saves none); ")
+            + "to decide, add an image of a scene where they differ (compare IMG1 IMG2 … SCENE): one where the "
+              "conventions act, e.g. a vertex colour over 1 for what clamp clamps")
 
 
 def _greedy(search: _Search, stated: dict, effects: tuple[str, ...], several_modes: bool,
@@ -535,23 +570,28 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
     effects = tuple(e for e in MISSING_EFFECTS if has_effect(first.scene, e))
     search = _Search(subjects, references, max_candidates, max_seconds)
     exact = False
-    for c in candidates(mode, stated, encodings, effects):
+    first_stage = candidates(mode, stated, encodings, effects)
+    for at, c in enumerate(first_stage):
         if search.out_of_bounds():
             break
         if _exact(search.judge(c)) and not exhaustive:
             exact = True
+            # The profiles still: where one matches as exactly, it (a documented pipeline) is the answer.
+            for p in first_stage[at + 1:]:
+                if p.kind == "profile" and not search.out_of_bounds():
+                    search.judge(p)
             break
     steps = 0
     exact = exact or any(_exact(m) for m in search.judged)
     if not exact:
         steps, exact = _greedy(search, stated, effects, mode is None, max_steps)
-    ranked = sorted(search.judged, key=lambda m: (not m.passed, m.max_error, m.candidate.steps))
+    for m in search.judged:
+        _simplest(search, m)  # exact matches only: what the images show, before they are ranked
+    ranked = sorted(search.judged, key=_rank)
+    keys: set = set()  # one row per model (pruned matches may meet: a profile and its single change), the best kept
+    ranked = [m for m in ranked if not (m.candidate.key in keys or keys.add(m.candidate.key))]
+    ties = undetermined(ranked)
     top = ranked[:BEST]
-    for m in top:
-        if m.passed:
-            _simplest(search, m)
-    keys: set = set()  # one row per model (pruned matches may meet), the best kept
-    top = [m for m in top if not (m.candidate.key in keys or keys.add(m.candidate.key))]
     for m in top:  # advice only where the candidate passes (a failing one says nothing about the pipeline)
         if m.passed:
             m.fingerprint = fingerprint(m.candidate, stated, mode, stated_encoding) if m.candidate.conventions else {}
@@ -561,4 +601,4 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
     bound = search_bound(mode, stated, encodings, effects)
     return Identification(top, bound, len(search.judged), search.identical, search.rendered, search.reused,
                           exact, time.perf_counter() - search.t0, search.notes, steps, len(subjects),
-                          search.stopped)
+                          search.stopped, ties)
