@@ -196,3 +196,22 @@ def test_the_profile_file_is_written_atomically_and_never_over_a_users_file(tmp_
         code, out, err = cli(capsys, "compare", "missing.png", "spheres", "--save-profile", target)
         assert code == 2 and f"--save-profile: {target}" in err and reason in err, err
     assert notes.read_text() == "my notes = [\n"
+
+
+def test_save_profile_refuses_to_pick_among_exact_ties_that_hold_no_profile(tmp_path, capsys):
+    # No clamp, judged as clamping per vertex: in an 8-bit file clamp = none and clamp = fragment are the same
+    # image (the file clamps at 1), so the images cannot tell them apart, and no profile matches: nothing to save.
+    from tests.support import SCENES
+
+    scene_path = SCENES / "separate_specular.toml"
+    small = ("--width", 48, "--height", 36)
+    image = tmp_path / "none.png"
+    code, _, err = cli(capsys, "render", scene_path, "--engine", "raster", "--shading", "gouraud", *small,
+                       "-o", image)
+    assert code == 0, err
+    code, out, err = cli(capsys, "compare", image, scene_path, *small, "--shading", "gouraud", "--clamp", "vertex",
+                         "--store", tmp_path / "store", "--identify", "--save-profile", tmp_path / "tie.toml")
+    assert code == 1 and "undetermined: these images do not tell apart clamp = none; clamp = fragment" in out, out
+    assert "none is advised over the others" in out
+    assert "not saved: the images do not tell apart clamp = none; clamp = fragment" in err, err
+    assert not (tmp_path / "tie.toml").exists()
