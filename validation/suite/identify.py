@@ -28,6 +28,14 @@ exact match (it passes and its max error is at most :data:`EXACT`) — in ``exha
 first stage is complete. Candidate references come through the same ``references`` callable as the
 verdict's — the reference store, under their own keys — so a second identification renders nothing.
 
+Exact ties: the images may not tell several models apart (``clamp = none``, ``clamp = fragment`` and
+``GL_SEPARATE_SPECULAR_COLOR`` are one image where no vertex colour exceeds 1 in a part). The search never
+picks among them by the order it tried them: a profile is judged even when its reference is bit-identical to an
+earlier single change (and, when the search stops at an exact match, the profiles after it still are); a
+profile whose rules the images show ranks first (:func:`_rank`: a documented pipeline); the tie is reported
+(:attr:`Identification.undetermined`, :func:`ambiguity`), and a saved profile is refused when no profile is
+among the ties (validation/tools.py).
+
 Several images of one pipeline (:func:`identify_all`, ``compare IMG1 IMG2 … SCENE``) are judged together:
 a candidate passes only where it passes *every* image, so a convention that fits some of them is never
 advised when another row explains all. Advice ("judge it with …") is given for passing candidates only.
