@@ -171,14 +171,15 @@ def _save_fingerprint(run: ValidationRun, path, images: list, named: str, loaded
                                                  "(the fingerprint is unknown)")
             return
         ties = (failing.identification or {}).get("undetermined") or []
-        if ties and best["kind"] != "profile":  # saving one of them would be a guess the images do not support
+        if ties and not best.get("profiles"):  # saving one of them would be a guess the images do not support
             run.summary["save_profile_error"] = (
                 f"{path}: not saved: the images do not tell apart {'; '.join(ties)} (each matches every image "
                 "exactly); add an image of a scene where they differ (compare IMG1 IMG2 … SCENE --save-profile FILE)")
             return
         if ties:
-            notes.append(f"the images do not tell the profile from {'; '.join(ties[1:])}: saved the profile's "
-                         "rules these images show (a documented pipeline), the alternatives in its description")
+            notes.append(f"the images do not tell {ties[0]} from {'; '.join(ties[1:])}: saved the first, what the "
+                         f"{best['profiles'][0]} profile computes (a documented pipeline), the alternatives in its "
+                         "description")
         conventions = {**stated, **best["conventions"]}
         errors = [float(best["max_error"])] * len(images)
         modes = [best["shading"] or v.labels.get("shading") for v in verdicts]

@@ -102,11 +102,14 @@ def test_where_the_images_cannot_tell_the_rule_from_no_clamp_the_profile_is_advi
                          "--store", folder / "store", "--identify", "--save-profile", folder / "tie.toml")
     assert code == 1, out
     best = out.splitlines()[1]
-    assert best.startswith(f"  profile {PIPELINE} (gouraud)") and "passes" in best, best
+    # The rule the documented pipeline computes, first, and named with that pipeline.
+    assert best.startswith("  clamp_terms = separate-specular: ") and "passes" in best, best
+    assert f"that is the {PIPELINE} profile" in best
     (line,) = [x for x in out.splitlines() if x.startswith("  undetermined: ")]
-    assert "clamp = none" in line and PIPELINE in line and "the profile is advised" in line
+    assert "clamp_terms = separate-specular; clamp = none; clamp = fragment" in line, line
+    assert "a profile computes it" in line
     assert "judge it with: " in out and "--clamp none" not in out.split("judge it with: ")[1]
     doc = tomllib.loads((folder / "tie.toml").read_text())
     assert doc["conventions"] == {"clamp_terms": "separate-specular"} and doc["profile"]["base"] == STATED
     assert "clamp = none" in doc["profile"]["description"]  # the alternative recorded, not silently dropped
-    assert "the images do not tell the profile from clamp = none" in err
+    assert "do not tell clamp_terms = separate-specular from clamp = none" in err, err

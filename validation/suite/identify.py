@@ -129,6 +129,7 @@ class Match:
     explanation: str
     score: float = 0.0
     fingerprint: dict = field(default_factory=dict)
+    profiles: list = field(default_factory=list)  # the profiles that compute this model (exact matches only)
 
     @property
     def name(self) -> str:
@@ -153,7 +154,8 @@ class Match:
                 "encoding": c.encoding, "effects": list(c.effects), "max_error": float(self.max_error),
                 "passed": bool(self.passed), "percent_over_fail": float(self.percent_over_fail), "kind": c.kind,
                 "name": self.name, "explanation": self.explanation, "rmse": float(self.score),
-                "steps": c.steps, **({"fingerprint": self.fingerprint} if self.fingerprint else {})}
+                "steps": c.steps, "profiles": list(self.profiles),
+                **({"fingerprint": self.fingerprint} if self.fingerprint else {})}
 
 
 @dataclass
@@ -180,7 +182,7 @@ class Identification:
                 "stopped_at_exact_match": self.exact, "seconds": self.seconds, "notes": list(self.notes),
                 "greedy_steps": self.steps, "images": self.images, "stopped": self.stopped,
                 "undetermined": list(self.undetermined),
-                "ambiguity": ambiguity(self.undetermined, self.matches[0].candidate.kind == "profile")
+                "ambiguity": ambiguity(self.undetermined, bool(self.matches[0].profiles))
                 if self.undetermined else ""}
 
 
@@ -476,14 +478,23 @@ def _exact(m: Match | None) -> bool:
     return m is not None and m.passed and m.max_error <= EXACT
 
 
+def _backing(judged: list[Match]) -> dict:
+    """Model key → the profiles whose exact match, pruned by :func:`_simplest`, is that model: the documented
+    pipelines that compute what the images show (a profile pruned to nothing shows none of its rules: its mode)."""
+    out: dict = {}
+    for m in judged:
+        if _exact(m) and m.candidate.kind == "profile" and m.candidate.conventions:
+            out.setdefault(m.candidate.key, []).append(m.candidate.profile)
+    return out
+
+
 def _rank(m: Match) -> tuple:
-    """Best first: passing, then exact matches — among those a profile whose rules the images show first (a
-    documented pipeline explains them as well as any flip of the stated conventions, and is the likelier; a
-    profile pruned to nothing by :func:`_simplest` shows none of its rules and is no likelier than its mode), then
-    the fewest changes — then the lowest max error."""
+    """Best first: passing, then exact matches — among those a model some profile computes first (a documented
+    pipeline explains the images as well as any other flip of the stated conventions, and is the likelier: see
+    :func:`_backing`), then the fewest changes — then the lowest max error. Ties keep the order judged (a single
+    change before the profile that is the same model: its advice is the precise one)."""
     exact = _exact(m)
-    documented = m.candidate.kind == "profile" and bool(m.candidate.conventions)
-    return (not m.passed, not exact, exact and not documented, 0.0 if exact else m.max_error,
+    return (not m.passed, not exact, exact and not m.profiles, 0.0 if exact else m.max_error,
             m.candidate.steps, len(m.candidate.conventions))
 
 
@@ -497,7 +508,7 @@ def undetermined(matches: list[Match]) -> list[str]:
 def ambiguity(ties: list[str], profile_first: bool) -> str:
     """The line that says which models the images do not tell apart, what is advised and how to decide."""
     return (f"these images do not tell apart {'; '.join(ties)} (each matches every image exactly): "
-            + ("the profile is advised (a documented pipeline); " if profile_first else
+            + ("the first is advised: a profile computes it (a documented pipeline); " if profile_first else
                "none is advised over the others (--save-profile saves none); ")
             + "to decide, add an image of a scene where they differ (compare IMG1 IMG2 … SCENE): one where the "
               "conventions act, e.g. a vertex colour over 1 for what clamp clamps")
@@ -595,6 +606,9 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
         steps, exact = _greedy(search, stated, effects, mode is None, max_steps)
     for m in search.judged:
         _simplest(search, m)  # exact matches only: what the images show, before they are ranked
+    backing = _backing(search.judged)
+    for m in search.judged:
+        m.profiles = backing.get(m.candidate.key, []) if _exact(m) else []
     ranked = sorted(search.judged, key=_rank)
     keys: set = set()  # one row per model (pruned matches may meet: a profile and its single change), the best kept
     ranked = [m for m in ranked if not (m.candidate.key in keys or keys.add(m.candidate.key))]
@@ -604,6 +618,9 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
         if m.passed:
             m.fingerprint = fingerprint(m.candidate, stated, mode, stated_encoding) if m.candidate.conventions else {}
             m.explanation = explain(m.candidate, mode, stated, stated_encoding, m.fingerprint.get("options"))
+            if m.candidate.kind != "profile" and m.profiles:  # the same model under a documented pipeline's name
+                m.explanation += (f" — in what these images show, that is the {m.profiles[0]} profile "
+                                  f"(--profile {m.profiles[0]})")
         else:
             m.explanation = "does not pass the gate: this is not what the pipeline computes"
     bound = search_bound(mode, stated, encodings, effects)
