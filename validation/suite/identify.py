@@ -31,8 +31,9 @@ verdict's — the reference store, under their own keys — so a second identifi
 Exact ties: the images may not tell several models apart (``clamp = none``, ``clamp = fragment`` and
 ``GL_SEPARATE_SPECULAR_COLOR`` are one image where no vertex colour exceeds 1 in a part). The search never
 picks among them by the order it tried them: a profile is judged even when its reference is bit-identical to an
-earlier single change (and, when the search stops at an exact match, the profiles after it still are); a
-profile whose rules the images show ranks first (:func:`_rank`: a documented pipeline); the tie is reported
+earlier single change (and, when the search stops at an exact match, the profiles after it still are); the
+model a profile computes (its match pruned to the rules the images show) ranks first (:func:`_rank`: a
+documented pipeline) and its explanation names that profile; the tie is reported
 (:attr:`Identification.undetermined`, :func:`ambiguity`), and a saved profile is refused when no profile is
 among the ties (validation/tools.py).
 
