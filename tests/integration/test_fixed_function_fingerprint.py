@@ -113,3 +113,10 @@ def test_where_the_images_cannot_tell_the_rule_from_no_clamp_the_profile_is_advi
     assert doc["conventions"] == {"clamp_terms": "separate-specular"} and doc["profile"]["base"] == STATED
     assert "clamp = none" in doc["profile"]["description"]  # the alternative recorded, not silently dropped
     assert "do not tell clamp_terms = separate-specular from clamp = none" in err, err
+    # The default (auto) search stops at its first exact match, clamp = none, but still judges the profiles:
+    # the advice is the documented pipeline's rule there too.
+    code, out, _ = run("compare", image, "highlights", *SMALL, "--shading", "gouraud", "--profile", STATED,
+                       "--store", folder / "store")
+    assert code == 1 and "undetermined: " in out, out
+    advice = out.split("judge it with: ")[1]
+    assert "--clamp-terms separate-specular" in advice and "--clamp none" not in advice, advice

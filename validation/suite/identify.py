@@ -596,8 +596,10 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
             break
         if _exact(search.judge(c)) and not exhaustive:
             exact = True
-            # The profiles still: where one matches as exactly, it (a documented pipeline) is the answer.
-            for p in first_stage[at + 1:]:
+            # A convention's flip may tie with a documented pipeline (clamp = none with GL_SEPARATE_SPECULAR_COLOR
+            # where no vertex colour exceeds 1): the profiles still, so the one that computes the image is found.
+            # (A mode, an encoding or a missing effect is the answer as it is: no profile judged, no cost.)
+            for p in first_stage[at + 1:] if c.kind == "convention" else ():
                 if p.kind == "profile" and not search.out_of_bounds():
                     search.judge(p)
             break
