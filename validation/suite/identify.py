@@ -557,6 +557,35 @@ def _simplest(search: _Search, m: Match) -> None:
     m.candidate = current
 
 
+def _first_stage(search: _Search, first_stage: list[Candidate], exhaustive: bool) -> bool:
+    """The first stage's candidates judged in order; whether it stopped at an exact match (never when
+    ``exhaustive``)."""
+    for at, c in enumerate(first_stage):
+        if search.out_of_bounds():
+            break
+        if _exact(search.judge(c)) and not exhaustive:
+            # A convention's flip may tie with a documented pipeline (clamp = none with GL_SEPARATE_SPECULAR_COLOR
+            # where no vertex colour exceeds 1): the profiles still, so the one that computes the image is found.
+            # (A mode, an encoding or a missing effect is the answer as it is: no profile judged, no cost.)
+            for p in first_stage[at + 1:] if c.kind == "convention" else ():
+                if p.kind == "profile" and not search.out_of_bounds():
+                    search.judge(p)
+            return True
+    return False
+
+
+def _ranked(search: _Search) -> list[Match]:
+    """Every judged match pruned (:func:`_simplest`), marked with the profiles that compute it, best first
+    (:func:`_rank`), one row per model (a profile and its single change may meet: the better kept)."""
+    for m in search.judged:
+        _simplest(search, m)  # exact matches only: what the images show, before they are ranked
+    backing = _backing(search.judged)
+    for m in search.judged:
+        m.profiles = backing.get(m.candidate.key, []) if _exact(m) else []
+    keys: set = set()
+    return [m for m in sorted(search.judged, key=_rank) if not (m.candidate.key in keys or keys.add(m.candidate.key))]
+
+
 def identify_all(subjects: list[Subject], *, references, exhaustive: bool = False,
                  max_candidates: int = MAX_CANDIDATES, max_seconds: float = MAX_SECONDS,
                  max_steps: int = MAX_STEPS) -> Identification:
@@ -589,32 +618,12 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
         encodings = ()
     effects = tuple(e for e in MISSING_EFFECTS if has_effect(first.scene, e))
     search = _Search(subjects, references, max_candidates, max_seconds)
-    exact = False
-    first_stage = candidates(mode, stated, encodings, effects)
-    for at, c in enumerate(first_stage):
-        if search.out_of_bounds():
-            break
-        if _exact(search.judge(c)) and not exhaustive:
-            exact = True
-            # A convention's flip may tie with a documented pipeline (clamp = none with GL_SEPARATE_SPECULAR_COLOR
-            # where no vertex colour exceeds 1): the profiles still, so the one that computes the image is found.
-            # (A mode, an encoding or a missing effect is the answer as it is: no profile judged, no cost.)
-            for p in first_stage[at + 1:] if c.kind == "convention" else ():
-                if p.kind == "profile" and not search.out_of_bounds():
-                    search.judge(p)
-            break
+    exact = _first_stage(search, candidates(mode, stated, encodings, effects), exhaustive)
     steps = 0
     exact = exact or any(_exact(m) for m in search.judged)
     if not exact:
         steps, exact = _greedy(search, stated, effects, mode is None, max_steps)
-    for m in search.judged:
-        _simplest(search, m)  # exact matches only: what the images show, before they are ranked
-    backing = _backing(search.judged)
-    for m in search.judged:
-        m.profiles = backing.get(m.candidate.key, []) if _exact(m) else []
-    ranked = sorted(search.judged, key=_rank)
-    keys: set = set()  # one row per model (pruned matches may meet: a profile and its single change), the best kept
-    ranked = [m for m in ranked if not (m.candidate.key in keys or keys.add(m.candidate.key))]
+    ranked = _ranked(search)
     ties = undetermined(ranked)
     top = ranked[:BEST]
     for m in top:  # advice only where the candidate passes (a failing one says nothing about the pipeline)
