@@ -176,6 +176,7 @@ class Identification:
     images: int = 1
     stopped: str = ""
     undetermined: list[str] = field(default_factory=list)
+    differing: list[str] = field(default_factory=list)  # the conventions the tied models differ in
 
     def stats(self) -> dict:
         return {"bound": self.bound, "judged": self.judged, "identical_references": self.identical,
@@ -183,7 +184,7 @@ class Identification:
                 "stopped_at_exact_match": self.exact, "seconds": self.seconds, "notes": list(self.notes),
                 "greedy_steps": self.steps, "images": self.images, "stopped": self.stopped,
                 "undetermined": list(self.undetermined),
-                "ambiguity": ambiguity(self.undetermined, bool(self.matches[0].profiles))
+                "ambiguity": ambiguity(self.undetermined, bool(self.matches[0].profiles), self.differing)
                 if self.undetermined else ""}
 
 
@@ -506,13 +507,21 @@ def undetermined(matches: list[Match]) -> list[str]:
     return ties if len(ties) > 1 else []
 
 
-def ambiguity(ties: list[str], profile_first: bool) -> str:
+def differing(matches: list[Match]) -> list[str]:
+    """The conventions (registry order) whose values differ among the exact matches: what a deciding image must
+    exercise."""
+    exact = [dict(m.candidate.conventions) for m in matches if _exact(m)]
+    return [k for k in CONVENTIONS if len({repr(c.get(k)) for c in exact}) > 1]
+
+
+def ambiguity(ties: list[str], profile_first: bool, conventions: list[str] = ()) -> str:
     """The line that says which models the images do not tell apart, what is advised and how to decide."""
+    where = (f"one where {', '.join(conventions)} act{'s' if len(conventions) == 1 else ''} "
+             "(shadecheck profiles --all says what each does)" if conventions else "one where they differ")
     return (f"these images do not tell apart {'; '.join(ties)} (each matches every image exactly): "
             + ("the first is advised: a profile computes it (a documented pipeline); " if profile_first else
                "none is advised over the others (--save-profile saves none); ")
-            + "to decide, add an image of a scene where they differ (compare IMG1 IMG2 … SCENE): one where the "
-              "conventions act, e.g. a vertex colour over 1 for what clamp clamps")
+            + f"to decide, add an image of a scene where they differ (compare IMG1 IMG2 … SCENE): {where}")
 
 
 def _greedy(search: _Search, stated: dict, effects: tuple[str, ...], several_modes: bool,
@@ -638,4 +647,4 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
     bound = search_bound(mode, stated, encodings, effects)
     return Identification(top, bound, len(search.judged), search.identical, search.rendered, search.reused,
                           exact, time.perf_counter() - search.t0, search.notes, steps, len(subjects),
-                          search.stopped, ties)
+                          search.stopped, ties, differing(ranked) if ties else [])
