@@ -28,6 +28,15 @@ exact match (it passes and its max error is at most :data:`EXACT`) — in ``exha
 first stage is complete. Candidate references come through the same ``references`` callable as the
 verdict's — the reference store, under their own keys — so a second identification renders nothing.
 
+Exact ties: the images may not tell several models apart (``clamp = none``, ``clamp = fragment`` and
+``GL_SEPARATE_SPECULAR_COLOR`` are one image where no vertex colour exceeds 1 in a part). The search never
+picks among them by the order it tried them: a profile is judged even when its reference is bit-identical to an
+earlier single change (and, when the search stops at an exact match, the profiles after it still are); the
+model a profile computes (its match pruned to the rules the images show) ranks first (:func:`_rank`: a
+documented pipeline) and its explanation names that profile; the tie is reported
+(:attr:`Identification.undetermined`, :func:`ambiguity`), and a saved profile is refused when no profile is
+among the ties (validation/tools.py).
+
 Several images of one pipeline (:func:`identify_all`, ``compare IMG1 IMG2 … SCENE``) are judged together:
 a candidate passes only where it passes *every* image, so a convention that fits some of them is never
 advised when another row explains all. Advice ("judge it with …") is given for passing candidates only.
@@ -121,6 +130,7 @@ class Match:
     explanation: str
     score: float = 0.0
     fingerprint: dict = field(default_factory=dict)
+    profiles: list = field(default_factory=list)  # the profiles that compute this model (exact matches only)
 
     @property
     def name(self) -> str:
@@ -145,7 +155,8 @@ class Match:
                 "encoding": c.encoding, "effects": list(c.effects), "max_error": float(self.max_error),
                 "passed": bool(self.passed), "percent_over_fail": float(self.percent_over_fail), "kind": c.kind,
                 "name": self.name, "explanation": self.explanation, "rmse": float(self.score),
-                "steps": c.steps, **({"fingerprint": self.fingerprint} if self.fingerprint else {})}
+                "steps": c.steps, "profiles": list(self.profiles),
+                **({"fingerprint": self.fingerprint} if self.fingerprint else {})}
 
 
 @dataclass
@@ -164,12 +175,17 @@ class Identification:
     steps: int = 0
     images: int = 1
     stopped: str = ""
+    undetermined: list[str] = field(default_factory=list)
+    differing: list[str] = field(default_factory=list)  # the conventions the tied models differ in
 
     def stats(self) -> dict:
         return {"bound": self.bound, "judged": self.judged, "identical_references": self.identical,
                 "references_rendered": self.rendered, "references_reused": self.reused,
                 "stopped_at_exact_match": self.exact, "seconds": self.seconds, "notes": list(self.notes),
-                "greedy_steps": self.steps, "images": self.images, "stopped": self.stopped}
+                "greedy_steps": self.steps, "images": self.images, "stopped": self.stopped,
+                "undetermined": list(self.undetermined),
+                "ambiguity": ambiguity(self.undetermined, bool(self.matches[0].profiles), self.differing)
+                if self.undetermined else ""}
 
 
 def _shown(value) -> str:
@@ -374,7 +390,8 @@ class _Search:
         self.max_candidates, self.max_seconds = max_candidates, max_seconds
         self.t0 = time.perf_counter()
         self.layers = all(s.inputs.has_layers for s in subjects)
-        self.seen = {(None, tuple(_digest(s.reference, self.layers) for s in subjects))}
+        # digest → the kind of the first candidate with those references ("stated": the verdict's own)
+        self.seen = {(None, tuple(_digest(s.reference, self.layers) for s in subjects)): "stated"}
         self.keys: set = set()
         self.judged: list[Match] = []
         self.notes: list[str] = []
@@ -439,10 +456,13 @@ class _Search:
             return None
         # Bit-identical references are one model only under one decoding of the test.
         digest = (c.encoding, tuple(_digest(im, self.layers) for im in images))
-        if digest in self.seen:
+        owner = self.seen.get(digest)
+        # A profile bit-identical to an earlier single change is still judged: the same model, but a documented
+        # pipeline, reported under its name (identification prefers it among exact matches: :func:`_rank`).
+        if owner is not None and not (c.kind == "profile" and owner not in ("profile", "stated")):
             self.identical += 1
             return None
-        self.seen.add(digest)
+        self.seen.setdefault(digest, c.kind)
         passed, worst, over, squares = True, 0.0, 0.0, []
         for s, image in zip(self.subjects, images):
             test = _redecoded(s.inputs, c.encoding) if c.encoding is not None else s.inputs
@@ -458,6 +478,50 @@ class _Search:
 
 def _exact(m: Match | None) -> bool:
     return m is not None and m.passed and m.max_error <= EXACT
+
+
+def _backing(judged: list[Match]) -> dict:
+    """Model key → the profiles whose exact match, pruned by :func:`_simplest`, is that model: the documented
+    pipelines that compute what the images show (a profile pruned to nothing shows none of its rules: its mode)."""
+    out: dict = {}
+    for m in judged:
+        if _exact(m) and m.candidate.kind == "profile" and m.candidate.conventions:
+            out.setdefault(m.candidate.key, []).append(m.candidate.profile)
+    return out
+
+
+def _rank(m: Match) -> tuple:
+    """Best first: passing, then exact matches — among those a model some profile computes first (a documented
+    pipeline explains the images as well as any other flip of the stated conventions, and is the likelier: see
+    :func:`_backing`), then the fewest changes — then the lowest max error. Ties keep the order judged (a single
+    change before the profile that is the same model: its advice is the precise one)."""
+    exact = _exact(m)
+    return (not m.passed, not exact, exact and not m.profiles, 0.0 if exact else m.max_error,
+            m.candidate.steps, len(m.candidate.conventions))
+
+
+def undetermined(matches: list[Match]) -> list[str]:
+    """The names of the exact matches when there are several: models the images cannot tell apart (empty when
+    one model, or none, matches exactly)."""
+    ties = [m.name for m in matches if _exact(m)]
+    return ties if len(ties) > 1 else []
+
+
+def differing(matches: list[Match]) -> list[str]:
+    """The conventions (registry order) whose values differ among the exact matches: what a deciding image must
+    exercise."""
+    exact = [dict(m.candidate.conventions) for m in matches if _exact(m)]
+    return [k for k in CONVENTIONS if len({repr(c.get(k)) for c in exact}) > 1]
+
+
+def ambiguity(ties: list[str], profile_first: bool, conventions: list[str] = ()) -> str:
+    """The line that says which models the images do not tell apart, what is advised and how to decide."""
+    where = (f"one where {', '.join(conventions)} act{'s' if len(conventions) == 1 else ''} "
+             "(shadecheck profiles --all says what each does)" if conventions else "one where they differ")
+    return (f"these images do not tell apart {'; '.join(ties)} (each matches every image exactly): "
+            + ("the first is advised: a profile computes it (a documented pipeline); " if profile_first else
+               "none is advised over the others (--save-profile saves none); ")
+            + f"to decide, add an image of a scene where they differ (compare IMG1 IMG2 … SCENE): {where}")
 
 
 def _greedy(search: _Search, stated: dict, effects: tuple[str, ...], several_modes: bool,
@@ -502,6 +566,35 @@ def _simplest(search: _Search, m: Match) -> None:
     m.candidate = current
 
 
+def _first_stage(search: _Search, first_stage: list[Candidate], exhaustive: bool) -> bool:
+    """The first stage's candidates judged in order; whether it stopped at an exact match (never when
+    ``exhaustive``)."""
+    for at, c in enumerate(first_stage):
+        if search.out_of_bounds():
+            break
+        if _exact(search.judge(c)) and not exhaustive:
+            # A convention's flip may tie with a documented pipeline (clamp = none with GL_SEPARATE_SPECULAR_COLOR
+            # where no vertex colour exceeds 1): the profiles still, so the one that computes the image is found.
+            # (A mode, an encoding or a missing effect is the answer as it is: no profile judged, no cost.)
+            for p in first_stage[at + 1:] if c.kind == "convention" else ():
+                if p.kind == "profile" and not search.out_of_bounds():
+                    search.judge(p)
+            return True
+    return False
+
+
+def _ranked(search: _Search) -> list[Match]:
+    """Every judged match pruned (:func:`_simplest`), marked with the profiles that compute it, best first
+    (:func:`_rank`), one row per model (a profile and its single change may meet: the better kept)."""
+    for m in search.judged:
+        _simplest(search, m)  # exact matches only: what the images show, before they are ranked
+    backing = _backing(search.judged)
+    for m in search.judged:
+        m.profiles = backing.get(m.candidate.key, []) if _exact(m) else []
+    keys: set = set()
+    return [m for m in sorted(search.judged, key=_rank) if not (m.candidate.key in keys or keys.add(m.candidate.key))]
+
+
 def identify_all(subjects: list[Subject], *, references, exhaustive: bool = False,
                  max_candidates: int = MAX_CANDIDATES, max_seconds: float = MAX_SECONDS,
                  max_steps: int = MAX_STEPS) -> Identification:
@@ -534,31 +627,24 @@ def identify_all(subjects: list[Subject], *, references, exhaustive: bool = Fals
         encodings = ()
     effects = tuple(e for e in MISSING_EFFECTS if has_effect(first.scene, e))
     search = _Search(subjects, references, max_candidates, max_seconds)
-    exact = False
-    for c in candidates(mode, stated, encodings, effects):
-        if search.out_of_bounds():
-            break
-        if _exact(search.judge(c)) and not exhaustive:
-            exact = True
-            break
+    exact = _first_stage(search, candidates(mode, stated, encodings, effects), exhaustive)
     steps = 0
     exact = exact or any(_exact(m) for m in search.judged)
     if not exact:
         steps, exact = _greedy(search, stated, effects, mode is None, max_steps)
-    ranked = sorted(search.judged, key=lambda m: (not m.passed, m.max_error, m.candidate.steps))
+    ranked = _ranked(search)
+    ties = undetermined(ranked)
     top = ranked[:BEST]
-    for m in top:
-        if m.passed:
-            _simplest(search, m)
-    keys: set = set()  # one row per model (pruned matches may meet), the best kept
-    top = [m for m in top if not (m.candidate.key in keys or keys.add(m.candidate.key))]
     for m in top:  # advice only where the candidate passes (a failing one says nothing about the pipeline)
         if m.passed:
             m.fingerprint = fingerprint(m.candidate, stated, mode, stated_encoding) if m.candidate.conventions else {}
             m.explanation = explain(m.candidate, mode, stated, stated_encoding, m.fingerprint.get("options"))
+            if m.candidate.kind != "profile" and m.profiles:  # the same model under a documented pipeline's name
+                m.explanation += (f" — in what these images show, that is the {m.profiles[0]} profile "
+                                  f"(--profile {m.profiles[0]})")
         else:
             m.explanation = "does not pass the gate: this is not what the pipeline computes"
     bound = search_bound(mode, stated, encodings, effects)
     return Identification(top, bound, len(search.judged), search.identical, search.rendered, search.reused,
                           exact, time.perf_counter() - search.t0, search.notes, steps, len(subjects),
-                          search.stopped)
+                          search.stopped, ties, differing(ranked) if ties else [])
