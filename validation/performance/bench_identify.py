@@ -24,6 +24,7 @@ def row_identify(quick: bool) -> Row:
     from shadecheck.scenes.loader import load_scene
     from shadecheck.validation.engines import render_with
     from shadecheck.validation.suite.identify import MAX_CANDIDATES, MAX_SECONDS, MAX_STEPS
+    from shadecheck.validation.request import JudgeRequest
     from shadecheck.validation.suite.runner import SuiteOptions, compare_with_scene
 
     width, height = (48, 36) if quick else (160, 120)
@@ -34,7 +35,8 @@ def row_identify(quick: bool) -> Row:
     with tempfile.TemporaryDirectory(prefix="shadecheck-bench-identify-") as store:
         for run in ("first run", "stored"):
             t0 = time.perf_counter()
-            c = compare_with_scene(image, scene, shading=MODE, options=SuiteOptions(store=store)).comparison
+            c = compare_with_scene(image, scene, JudgeRequest(shading=MODE, store=store),
+                                   SuiteOptions(store=store)).comparison
             seconds = time.perf_counter() - t0
             stats = c.identification or {}
             best = next((m for m in c.matches or () if m["passed"]), None)
